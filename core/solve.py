@@ -1,0 +1,100 @@
+"""Solve the threshold that gives a target spp (benchmarks.md: within 0.001 of the target).
+
+spp is a step function of the threshold (each pixel flips at one value) and not even monotone in general
+(a refinement changes the coarse values later levels see), so the solver keeps a bracket
+spp(lo) > target > spp(hi) and shrinks it with Illinois false position, falling back to bisection when a
+step makes little progress. It stops when spp is within ``tolerance``, or when the bracket is narrower than
+float rounding (the target sits on a jump; the closer side is returned and ``converged`` is False).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass
+class Solution:
+    threshold: float
+    spp: float
+    result: object
+    converged: bool
+    evaluations: int
+
+
+def solve_threshold(render, target_spp: float, *, tolerance: float = 1e-3, guess: float = 1.0,
+                    max_evaluations: int = 60) -> Solution:
+    """Find t with |spp(render(t)) - target_spp| <= tolerance.
+
+    Parameters
+    ----------
+    render : callable
+        ``render(threshold) -> result`` with a ``.spp`` attribute.
+    target_spp : float
+    tolerance : float
+    guess : float
+        First threshold to try above 0 (grown geometrically until spp drops below the target).
+    max_evaluations : int
+    """
+    if not (target_spp > 0 and math.isfinite(target_spp)):
+        raise ValueError(f"target spp must be a positive number, got {target_spp!r}")
+    if not tolerance > 0:
+        raise ValueError(f"tolerance must be positive, got {tolerance!r}")
+    evals = 0
+    best = None
+
+    def run(t):
+        nonlocal evals, best
+        evals += 1
+        r = render(t)
+        if best is None or abs(r.spp - target_spp) < abs(best[1].spp - target_spp):
+            best = (t, r)
+        return r
+
+    def done(t, r, ok=True):
+        return Solution(threshold=t, spp=r.spp, result=r, converged=ok, evaluations=evals)
+
+    lo, r_lo = 0.0, run(0.0)
+    if abs(r_lo.spp - target_spp) <= tolerance:
+        return done(lo, r_lo)
+    if r_lo.spp < target_spp:  # even refining everything takes fewer samples than asked for
+        return done(lo, r_lo, ok=False)
+    hi = max(float(guess), 1e-6)
+    r_hi = run(hi)
+    while r_hi.spp > target_spp + tolerance:
+        if evals >= max_evaluations or hi > 1e30:
+            r_inf = run(math.inf)
+            ok = abs(r_inf.spp - target_spp) <= tolerance
+            return done(math.inf, r_inf, ok) if ok or r_inf.spp > target_spp else done(*best, ok=False)
+        lo, r_lo = hi, r_hi
+        hi *= 4.0
+        r_hi = run(hi)
+    if abs(r_hi.spp - target_spp) <= tolerance:
+        return done(hi, r_hi)
+
+    f_lo, f_hi = r_lo.spp - target_spp, r_hi.spp - target_spp  # f_lo > 0 > f_hi
+    side = 0
+    while evals < max_evaluations:
+        if hi - lo <= 1e-9 * max(hi, 1e-12):
+            t, r = best
+            return done(t, r, ok=abs(r.spp - target_spp) <= tolerance)
+        t = hi - f_hi * (hi - lo) / (f_hi - f_lo)  # false position
+        width = hi - lo
+        if not (lo < t < hi) or min(t - lo, hi - t) < 0.05 * width:
+            t = 0.5 * (lo + hi)
+        r = run(t)
+        f = r.spp - target_spp
+        if abs(f) <= tolerance:
+            return done(t, r)
+        if f > 0:
+            lo, f_lo = t, f
+            if side == -1:
+                f_hi *= 0.5  # Illinois: halve the stale end so the next step moves it
+            side = -1
+        else:
+            hi, f_hi = t, f
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+    t, r = best
+    return done(t, r, ok=abs(r.spp - target_spp) <= tolerance)

@@ -1,0 +1,41 @@
+"""The GPU side of the sampler protocol (see ``core/sampler.py`` for the numpy side).
+
+A sampler that runs on the GPU also has
+
+- ``glsl_file``: a file in ``gpu_shaders/`` defining ``vec4 pyramid_sample(vec2 pos)`` (pos in output-pixel
+  units, as the numpy ``sample``), or ``glsl_source``: the same as a string;
+- optionally ``gl_defines``: a dict of extra ``#define`` s (``PYRAMID_HAS_FINAL`` when the source also
+  defines ``vec4 pyramid_final(ivec2 pixel, vec4 value)``, run once per output pixel after the pyramid);
+- optionally ``gl_bind(ctx, program)``: upload its textures (once) and set its uniforms on ``program``
+  before each pass that samples. Texture units are the sampler's own (the pyramid uses image units).
+"""
+
+from __future__ import annotations
+
+from .shaders import SHADER_DIR
+
+
+class GLSampler:
+    """Adapter giving the pyramid a uniform view of a sampler's GPU parts."""
+
+    def __init__(self, sampler):
+        self.sampler = sampler
+        self.channels = int(sampler.channels)
+        self.output_channels = int(getattr(sampler, "output_channels", self.channels))
+        if not 1 <= self.output_channels <= 4:
+            raise ValueError(f"a GPU sampler outputs 1 to 4 channels, not {self.output_channels}")
+        if hasattr(sampler, "glsl_source"):
+            src = sampler.glsl_source
+            self.source = src() if callable(src) else str(src)
+        elif hasattr(sampler, "glsl_file"):
+            self.source = (SHADER_DIR / sampler.glsl_file).read_text()
+        else:
+            raise TypeError(f"{type(sampler).__name__} has no GLSL (glsl_file or glsl_source): "
+                            "it can only run on the numpy reference")
+        defines = getattr(sampler, "gl_defines", None) or {}
+        self.defines = dict(defines() if callable(defines) else defines)
+
+    def bind(self, ctx, program):
+        bind = getattr(self.sampler, "gl_bind", None)
+        if bind is not None:
+            bind(ctx, program)

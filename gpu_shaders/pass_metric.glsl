@@ -1,0 +1,117 @@
+#version 430
+// The error metric of every coarse pixel, times the level's area weight (core/metrics.py: level_metric).
+// Extra defines: METRIC_POLY 1/3/5/9 (0 for the others), METRIC_CONTRAST, METRIC_RANDOM, DISTANCE_L1,
+// COMBINE_MAX, STENCIL_COUNT and STENCIL_TAPS (the stencil's ivec2 offsets in the released code's order).
+layout(local_size_x = 8, local_size_y = 8) in;
+#include "common.glsl"
+
+layout(binding = 0, STORAGE_FORMAT) readonly uniform image2D coarse_values;
+layout(binding = 1, r8ui) readonly uniform uimage2D coarse_flags;
+layout(binding = 4, r32f) writeonly uniform image2D metric_out;
+uniform ivec2 coarse_size;
+uniform float area_weight;
+uniform int level_index;
+
+#include "coarse_fetch.glsl"
+
+float tap_distance(vec4 d) {
+    d = active_channels(d);
+#if DISTANCE_L1
+    precise float s = abs(d.x);
+#if PYRAMID_CHANNELS > 1
+    s = s + abs(d.y);
+#endif
+#if PYRAMID_CHANNELS > 2
+    s = s + abs(d.z);
+#endif
+#if PYRAMID_CHANNELS > 3
+    s = s + abs(d.w);
+#endif
+    return s;
+#else
+    precise float s = d.x * d.x;
+#if PYRAMID_CHANNELS > 1
+    s = s + d.y * d.y;
+#endif
+#if PYRAMID_CHANNELS > 2
+    s = s + d.z * d.z;
+#endif
+#if PYRAMID_CHANNELS > 3
+    s = s + d.w * d.w;
+#endif
+    return sqrt(s);
+#endif
+}
+
+void main() {
+    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
+    if (p.x >= coarse_size.x || p.y >= coarse_size.y) return;
+    bool bad = false, b;
+    // The 3x3 neighbourhood the fit uses (y+ is the next row; names as in the released shader).
+    vec4 mc = coarse_fetch(p, true, b); bad = bad || b;
+    vec4 ml = coarse_fetch(p + ivec2(-1, 0), true, b); bad = bad || b;
+    vec4 mr = coarse_fetch(p + ivec2(1, 0), true, b); bad = bad || b;
+    vec4 tc = coarse_fetch(p + ivec2(0, 1), true, b); bad = bad || b;
+    vec4 bc = coarse_fetch(p + ivec2(0, -1), true, b); bad = bad || b;
+    vec4 tl = coarse_fetch(p + ivec2(-1, 1), true, b); bad = bad || b;
+    vec4 tr = coarse_fetch(p + ivec2(1, 1), true, b); bad = bad || b;
+    vec4 bl = coarse_fetch(p + ivec2(-1, -1), true, b); bad = bad || b;
+    vec4 br = coarse_fetch(p + ivec2(1, -1), true, b); bad = bad || b;
+    float m = 0.0;
+
+#if METRIC_RANDOM
+    uint h = hash_u32(uint(p.x) ^ hash_u32(uint(p.y) ^ hash_u32(uint(level_index) + 0x9E3779B9u)));
+    m = float(h >> 8) * (1.0 / 16777216.0);
+#elif METRIC_CONTRAST
+    // Mitchell's contrast (max-min)/(max+min) over the 3x3 stencil, the largest over the channels.
+    vec4 cmax = mc, cmin = mc;
+    vec4 nb[8] = vec4[8](bl, bc, br, ml, mr, tl, tc, tr);
+    for (int k = 0; k < 8; ++k) { cmax = max(cmax, nb[k]); cmin = min(cmin, nb[k]); }
+    precise vec4 den = cmax + cmin;
+    precise vec4 num = cmax - cmin;
+    vec4 c = vec4(0.0);
+    for (int k = 0; k < 4; ++k) c[k] = den[k] != 0.0 ? num[k] / den[k] : 0.0;
+    m = max_channel(c);
+#else
+    // Polynomial fit through the centre (paper: A = C, B = (R-L)/2, D = (T-B)/2, ...).
+    precise vec4 A = mc;
+    precise vec4 B = (mr - ml) * 0.5;
+    precise vec4 D = (tc - bc) * 0.5;
+#if METRIC_POLY >= 5
+    precise vec4 C = (mr + ml) * 0.5 - mc;
+    precise vec4 G = (tc + bc) * 0.5 - mc;
+#endif
+#if METRIC_POLY == 9
+    precise vec4 E = (-tl + tr + bl - br) * 0.25;
+    precise vec4 F = (tl + tr - bl - br) * 0.25 - D;
+    precise vec4 H = (-tl + tr - bl + br) * 0.25 - B;
+    precise vec4 I = (tl + tr + bl + br) * 0.25 - C - G - mc;
+#endif
+    const ivec2 taps[STENCIL_COUNT] = ivec2[STENCIL_COUNT](STENCIL_TAPS);
+    precise float total = 0.0;
+    for (int k = 0; k < STENCIL_COUNT; ++k) {
+        ivec2 o = taps[k];
+        vec4 cv = coarse_fetch(p + o, true, b); bad = bad || b;
+        float x = float(o.x), y = float(o.y);
+#if METRIC_POLY == 1
+        precise vec4 pv = A;
+#elif METRIC_POLY == 3
+        precise vec4 pv = (A + x * B) + y * D;
+#elif METRIC_POLY == 5
+        precise vec4 pv = (A + x * (B + x * C)) + y * (D + y * G);
+#else
+        precise vec4 pv = (A + x * (B + x * C)) + y * ((D + x * (E + x * F)) + y * (G + x * (H + x * I)));
+#endif
+        float err = tap_distance(pv - cv);
+#if COMBINE_MAX
+        total = k == 0 ? err : max(total, err);
+#else
+        total = k == 0 ? err : total + err;
+#endif
+    }
+    m = total;
+#endif
+    if (bad || !finite_f(m)) m = uintBitsToFloat(0x7f800000u);  // +Inf: refinement is forced
+    precise float weighted = m * area_weight;
+    imageStore(metric_out, p, vec4(weighted, 0.0, 0.0, 0.0));
+}

@@ -1,0 +1,165 @@
+"""The GLSL path against the numpy reference: the same algorithm, the same decisions, the same colours
+(within 1/255 on 8-bit levels, float rounding on float levels)."""
+
+import numpy as np
+import pytest
+from compare import explain_differences
+
+from pyramid.core.config import DEFAULT, PAPER, parse_config
+from pyramid.core.metrics import stencil_radius
+from pyramid.core.reference import render_naive, render_reference
+from pyramid.gpu.pyramid import GPUPyramid
+from pyramid.samplers.image import ImageSampler
+from pyramid.samplers.pattern import PatternSampler
+
+CONFIGS = {
+    "paper": PAPER,
+    "default": DEFAULT,
+    "paper_f32_extrapolate": PAPER.replace(storage="f32", border="extrapolate"),
+    "footprint": PAPER.replace(footprint=True),
+    "P1x4_max_L1": DEFAULT.replace(metric="P1", stencil=4, combine="max", distance="L1"),
+    "P5x20": PAPER.replace(metric="P5", stencil=20),
+    "P9x46": DEFAULT.replace(metric="P9", stencil=46),
+    "contrast": PAPER.replace(metric="contrast"),
+    "random": PAPER.replace(metric="random"),
+    "log": DEFAULT.replace(value_space="log"),
+    "start16": DEFAULT.replace(start=16),
+    "start2_u8": DEFAULT.replace(start=2, storage="u8"),
+    "supersample_nested": DEFAULT.replace(supersample=2),
+    "supersample_centre": PAPER.replace(supersample=1),
+}
+
+
+def check_same(gpu, ref, threshold, cfg, max_fraction=1e-3):
+    assert gpu.image.shape == ref.image.shape
+    per_level = explain_differences(gpu, ref, threshold, stencil_radius(cfg))
+    total = sum(d for d, _ in per_level)
+    assert all(u == 0 for _, u in per_level), f"unexplained decision differences per level: {per_level}"
+    assert total <= max_fraction * gpu.width * gpu.height, per_level
+    if total == 0:
+        assert gpu.samples_per_level == ref.samples_per_level
+        assert np.array_equal(gpu.sample_mask, ref.sample_mask)
+        assert np.array_equal(gpu.level_map, ref.level_map)
+        tol = 1.0 / 255 + 1e-6 if cfg.storage == "u8" else 2e-6
+        finite = np.isfinite(ref.image)
+        assert np.array_equal(finite, np.isfinite(gpu.image))
+        assert np.abs(gpu.image[finite] - ref.image[finite]).max(initial=0) <= tol
+    return total
+
+
+def zoneplate_source():
+    y, x = np.mgrid[0:300, 0:400].astype(np.float32)
+    r2 = (x - 200) ** 2 + (y - 150) ** 2
+    img = np.stack([0.5 + 0.5 * np.cos(r2 * 0.002), 0.5 + 0.5 * np.sin(x * 0.05), y / 300], -1)
+    img[100:140, 250:300] = [1.0, 0.2, 0.1]
+    return img.astype(np.float32)
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_gpu_matches_reference_on_an_image(gl, name):
+    cfg = CONFIGS[name]
+    s = ImageSampler(zoneplate_source(), 160, 120)
+    g = GPUPyramid(s, cfg)
+    threshold = 0.5 if cfg.metric == "random" else (0.05 if cfg.metric == "contrast" else 0.2)
+    check_same(g.render(160, 120, threshold, keep_levels=True),
+               render_reference(s, 160, 120, cfg, threshold, keep_levels=True), threshold, cfg)
+
+
+@pytest.mark.parametrize("cfg", [PAPER, DEFAULT], ids=["paper", "default"])
+@pytest.mark.parametrize(("w", "h"), [(1, 1), (1, 9), (9, 1), (13, 11), (37, 3), (101, 67)])
+@pytest.mark.parametrize("threshold", [0.0, 0.1, np.inf])
+def test_gpu_matches_reference_at_any_size(gl, cfg, w, h, threshold):
+    s = PatternSampler("zoneplate", b=(w / 2, h / 2, 0), k=0.05)
+    g = GPUPyramid(s, cfg)
+    check_same(g.render(w, h, threshold, keep_levels=True),
+               render_reference(s, w, h, cfg, threshold, keep_levels=True), threshold, cfg)
+
+
+@pytest.mark.parametrize("cfg", [PAPER, DEFAULT], ids=["paper", "default"])
+@pytest.mark.parametrize("threshold", [0.5, np.inf])
+def test_gpu_nan_and_inf_handling_matches(gl, cfg, threshold):
+    src = np.full((40, 60, 3), 0.4, np.float32)
+    src[10:16, 20:26] = np.nan
+    src[28:33, 44:49] = np.inf
+    s = ImageSampler(src, 60, 40)
+    g = GPUPyramid(s, cfg).render(60, 40, threshold, keep_levels=True)
+    r = render_reference(s, 60, 40, cfg, threshold, keep_levels=True)
+    check_same(g, r, threshold, cfg)
+    assert g.nonfinite == r.nonfinite > 0
+    assert g.sample_mask[~np.isfinite(g.image).all(-1)].all()
+
+
+def test_gpu_constant_and_ramp_cases(gl):
+    const = PatternSampler("constant", a=(128 / 255, 1.0, 0.0))
+    for cfg in (PAPER, DEFAULT):
+        r = GPUPyramid(const, cfg).render(64, 48, 0.0)
+        assert r.spp == 1 / 16
+        np.testing.assert_array_equal(r.image, np.broadcast_to(np.float32((128 / 255, 1.0, 0.0)), r.image.shape))
+    ramp = PatternSampler("ramp", a=(0.25, 0.5, 0.125), b=(1 / 512, -1 / 1024, 1 / 2048), c=(1 / 1024, 1 / 2048, 0))
+    cfg = DEFAULT.replace(box_correction=False)
+    r = GPUPyramid(ramp, cfg).render(96, 64, 0.0)
+    assert r.spp == 1 / 16
+    np.testing.assert_allclose(r.image, render_naive(ramp, 96, 64), atol=2e-7)
+
+
+def test_gpu_hdr_and_tiny_values(gl):
+    sky = np.exp(np.linspace(0, np.log(1e4), 64, dtype=np.float32))[None, :, None].repeat(48, 0).repeat(3, 2)
+    sky[20:24, 30:34] = 0.01
+    tiny = (np.random.default_rng(1).random((32, 32, 3)) * 1e-30).astype(np.float32)
+    for src, cfg, t in ((sky, DEFAULT.replace(value_space="log"), 2.0), (sky, DEFAULT, 2.0), (tiny, DEFAULT, 1e-32)):
+        s = ImageSampler(src, src.shape[1], src.shape[0])
+        w, h = src.shape[1], src.shape[0]
+        g = GPUPyramid(s, cfg).render(w, h, t, keep_levels=True)
+        assert np.isfinite(g.image).all()
+        check_same(g, render_reference(s, w, h, cfg, t, keep_levels=True), t, cfg)
+
+
+def test_gpu_is_deterministic(gl):
+    s = ImageSampler(zoneplate_source(), 200, 150)
+    g = GPUPyramid(s, DEFAULT)
+    a, b = g.render(200, 150, 0.1), g.render(200, 150, 0.1)
+    assert a.image.tobytes() == b.image.tobytes() and np.array_equal(a.level_map, b.level_map)
+
+
+def test_gpu_naive_matches_reference_naive(gl):
+    s = ImageSampler(zoneplate_source(), 150, 100)
+    img, ms = GPUPyramid(s, DEFAULT).render_naive(150, 100)
+    assert ms > 0
+    np.testing.assert_array_equal(img, render_naive(s, 150, 100))
+
+
+def test_more_than_four_channels_is_refused_clearly(gl):
+    s = ImageSampler(np.zeros((8, 8, 5), np.float32), 8, 8)
+    with pytest.raises(ValueError, match="1 to 4 channels"):
+        GPUPyramid(s, DEFAULT)
+    # the numpy reference takes any number of channels
+    assert render_reference(s, 8, 8, DEFAULT, 0.1).image.shape == (8, 8, 5)
+
+
+def test_cancel_between_levels(gl):
+    from pyramid.gpu.pyramid import Cancelled
+
+    s = ImageSampler(zoneplate_source(), 64, 48)
+    with pytest.raises(Cancelled):
+        GPUPyramid(s, DEFAULT).render(64, 48, 0.1, test_break=lambda: True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", ["paper", "default"])
+def test_gpu_matches_reference_on_the_shared_images(gl, paper_images, spec):
+    """Every shared image at 1024x768: decisions differ only within rounding of the threshold (or
+    downstream of such a difference), under 0.01% of pixels in total."""
+    from pyramid.samplers.image import load_image
+
+    cfg = parse_config(spec)
+    threshold = 0.55 if spec == "paper" else 0.65
+    total = 0
+    for path in paper_images:
+        s = ImageSampler(load_image(path), 1024, 768)
+        g = GPUPyramid(s, cfg)
+        total += check_same(g.render(1024, 768, threshold, keep_levels=True),
+                            render_reference(s, 1024, 768, cfg, threshold, keep_levels=True), threshold, cfg,
+                            max_fraction=1e-4)
+        g.release()
+        s.gl_release()
+    assert total <= 1e-4 * 1024 * 768 * len(paper_images)
