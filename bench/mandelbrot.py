@@ -1,0 +1,574 @@
+"""Mandelbrot zoom (benchmarks.md section 2, the paper's "Pyramidal Fractal Renderer", Figures 4 and 5).
+
+    bin/pyramid bench mandelbrot [--json PATH] [--report DIR] [--frames N] [--width W --height H]
+                                 [--precision ds|f32|f64] [--thresholds 0,0.01,...] [--config NAME|SPEC ...]
+                                 [--interior-check] [--repeats K] [--profile]
+
+The 62-frame zoom (centre -0.7451580638016240 + 0.1125749162054177i, field of view 1.0 times 0.8 per
+frame, iteration limit 255) at 1024x768, rendered per frame by the naive renderer (one sample per pixel)
+and by the GPU pyramid at every threshold, in the same run. Four levels from 1/8 resolution, the iteration
+count in the pyramid, the colour table only in the final pass.
+
+Thresholds are in units of the stored value count/255: "1%" is 0.01, i.e. 1% of the iteration range
+(2.55 iterations), also 1% of the colour table; 0 interpolates only where the metric is exactly 0.
+E is the paper's measure on the final RGB colours against the naive image of the same frame. Speedup of a
+threshold = total naive ms over the path / total pyramid ms over the path; per-frame speedups are in the
+rows. ``--frames N`` (N < 62) takes N frames spread evenly over the same path (quick runs).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from ..core.config import DEFAULT, PAPER, parse_config
+from ..core.errors import error_e, error_map, measure, psnr
+from ..samplers.mandelbrot import (
+    CENTRE,
+    FOV_RATIO,
+    FOV_START,
+    ITER_LIMIT,
+    PRECISIONS,
+    ZOOM_FRAMES,
+    MandelbrotSampler,
+    fma_is_fused,
+    frame_fov,
+    has_fp64,
+)
+from . import common
+
+BENCH_NAME = "mandelbrot"
+THRESHOLDS = (0.0, 0.01, 0.03, 0.06, 0.12)
+FIGURE4_THRESHOLD = 0.06
+# The two configurations of the issue, both with four levels from 1/8 resolution. The default's box
+# correction is off: it turns point samples into pixel-area estimates, but here the reference is the
+# naive point-sampled image and the stored value is an integer count, which it would smear across every
+# band edge (an error the naive renderer does not make).
+CONFIGS = {
+    "default": DEFAULT.replace(start=8, box_correction=False),
+    "paper": PAPER.replace(start=8),
+}
+
+
+def add_arguments(parser):
+    parser.add_argument("--frames", type=int, default=ZOOM_FRAMES,
+                        help=f"frames of the zoom path (default {ZOOM_FRAMES}; fewer are spread over the path)")
+    parser.add_argument("--width", type=int, default=1024, help="output width (default 1024)")
+    parser.add_argument("--height", type=int, default=768, help="output height (default 768)")
+    parser.add_argument("--precision", choices=tuple(PRECISIONS), default="ds",
+                        help="f32, ds (double-single, the paper's; default) or f64 (native double)")
+    parser.add_argument("--thresholds", default=",".join(f"{t:g}" for t in THRESHOLDS),
+                        help="comma-separated thresholds in units of count/255 (default 0,0.01,0.03,0.06,0.12)")
+    parser.add_argument("--config", action="append", metavar="NAME|SPEC",
+                        help="pyramid configuration, repeatable: 'default' (DEFAULT, start 8, no box correction), "
+                             "'paper' (PAPER, start 8) or a spec such as 'paper,start=8,metric=P1'; "
+                             "default: both named ones; the first is the headline")
+    parser.add_argument("--interior-check", action="store_true",
+                        help="skip the loop for points inside the main cardioid / period-2 bulb (naive and "
+                             "pyramid alike; same counts, less time)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="time every render this many times and keep the fastest (default 1)")
+    parser.add_argument("--profile", action="store_true",
+                        help="also time every pass separately on a few frames (always done with --report)")
+    common.add_output_arguments(parser)
+
+
+def frame_list(n: int) -> list[int]:
+    """``n`` frames of the 62-frame path: all of them, or ``n`` spread evenly from the first to the last."""
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= ZOOM_FRAMES:
+        raise ValueError(f"--frames must be from 1 to {ZOOM_FRAMES}, got {n!r}")
+    if n == 1:
+        return [ZOOM_FRAMES - 1]
+    return sorted({int(round(v)) for v in np.linspace(0, ZOOM_FRAMES - 1, n)})
+
+
+def parse_thresholds(text: str) -> list[float]:
+    try:
+        values = [float(t) for t in str(text).split(",") if t.strip()]
+    except ValueError:
+        raise ValueError(f"--thresholds takes comma-separated numbers, got {text!r}") from None
+    if not values or any(not math.isfinite(t) or t < 0 for t in values):
+        raise ValueError(f"--thresholds must be finite numbers >= 0, got {text!r}")
+    return values
+
+
+def resolve_config(text: str):
+    """A named configuration of this benchmark, or a spec for :func:`parse_config`."""
+    if text in CONFIGS:
+        return text, CONFIGS[text]
+    return text, parse_config(text)
+
+
+def _timed_render(g, w, h, t):
+    res = g.render(w, h, t)
+    return res, res.timings_ms["total"]
+
+
+def _best(fn, repeats):
+    out, best = None, math.inf
+    for _ in range(max(1, repeats)):
+        out, ms = fn()
+        best = min(best, ms)
+    return out, best
+
+
+def run(args):
+    try:
+        frames = frame_list(args.frames)
+        thresholds = parse_thresholds(args.thresholds)
+        configs = dict(resolve_config(c) for c in (args.config or list(CONFIGS)))
+        if args.repeats < 1:
+            raise ValueError(f"--repeats must be at least 1, got {args.repeats}")
+        sampler = MandelbrotSampler(args.width, args.height, precision=args.precision,
+                                    interior_check=args.interior_check)
+    except ValueError as exc:
+        raise SystemExit(f"bench mandelbrot: {exc}") from None
+    from ..gpu.context import GLUnavailable, get_context
+    from ..gpu.pyramid import GPUPyramid
+
+    try:
+        ctx = get_context()
+        pyramids = {name: GPUPyramid(sampler, cfg) for name, cfg in configs.items()}
+    except (GLUnavailable, RuntimeError) as exc:
+        raise SystemExit(f"bench mandelbrot: {exc}") from None
+    w, h = sampler.width, sampler.height
+    precision_detail = _precision_detail(ctx, args.precision)
+    naive_pyr = next(iter(pyramids.values()))
+    # Warm up: llvmpipe compiles each shader variant on its first dispatch.
+    sampler.set_frame(frames[0])
+    naive_pyr.render_naive(min(w, 64), min(h, 48))
+    for g in pyramids.values():
+        g.render(min(w, 64), min(h, 48), 0.0)
+
+    want_profile = bool(args.profile or args.report)
+    profile_frames = _profile_frames(frames) if want_profile else []
+    steps = len(frames) * (1 + len(configs) * len(thresholds)) + len(profile_frames) * (1 + 2 * len(configs))
+    progress = common.Progress(steps, "bench mandelbrot")
+    rows = []
+    t_start = time.perf_counter()
+    figure_frame = frames[-1]
+    figure = None
+    for f in frames:
+        sampler.set_frame(f)
+        naive_img, naive_ms = _best(lambda: naive_pyr.render_naive(w, h), args.repeats)
+        progress.step(f"frame {f} naive {naive_ms:.0f} ms")
+        for cname, g in pyramids.items():
+            for t in thresholds:
+                res, ms = _best(lambda g=g, t=t: _timed_render(g, w, h, t), args.repeats)
+                rows.append({
+                    "frame": f, "fov": frame_fov(f), "config": cname, "threshold": t, "spp": res.spp,
+                    "error": error_e(res.image, naive_img), "psnr": psnr(res.image, naive_img), "ms": ms,
+                    "naive_ms": naive_ms, "speedup": naive_ms / ms, "precision": args.precision,
+                    "samples_per_level": list(res.samples_per_level),
+                })
+                if f == figure_frame and cname == next(iter(pyramids)) and t == _figure_threshold(thresholds):
+                    figure = {"naive": naive_img, "result": res, "threshold": t, "frame": f, "config": cname}
+                progress.step(f"frame {f} {cname} t={t:g} {ms:.0f} ms")
+    elapsed = time.perf_counter() - t_start
+    summary = _summarise(rows, configs, thresholds)
+    breakdown = []
+    if profile_frames:
+        twice = MandelbrotSampler(w, h, precision=args.precision, interior_check=args.interior_check,
+                                  cost_repeat=2)
+        setups = ((sampler, pyramids), (twice, {name: GPUPyramid(twice, cfg) for name, cfg in configs.items()}))
+        for _, ps in setups:
+            for g in ps.values():
+                g.render(min(w, 64), min(h, 48), 0.0)
+                g.render_naive(min(w, 64), min(h, 48))
+        for f in profile_frames:
+            breakdown += _breakdown(setups, w, h, f, _profile_thresholds(thresholds), progress)
+    payload = {
+        "bench": BENCH_NAME,
+        "gl_renderer": common.gl_renderer(),
+        "config": {
+            "width": w, "height": h, "frames": frames, "precision": args.precision,
+            "precision_detail": precision_detail, "thresholds": thresholds,
+            "threshold_unit": "count/255 (0.01 = 1% of the iteration range and of the colour table)",
+            "configs": {k: v.spec() for k, v in configs.items()}, "interior_check": bool(args.interior_check),
+            "iter_limit": ITER_LIMIT, "centre": list(CENTRE), "fov_start": FOV_START, "fov_ratio": FOV_RATIO,
+            "repeats": args.repeats, "command": " ".join(["bin/pyramid", "bench", BENCH_NAME] + _argv_tail()),
+            "code_version": _code_version(),
+        },
+        "rows": rows,
+        "summary": summary,
+        "headline": _headline(summary, next(iter(configs))),
+        "pass_breakdown": breakdown,
+        "seconds": elapsed,
+    }
+    if args.json:
+        common.write_json(args.json, payload)
+    if args.report:
+        extra = _precision_demo(ctx, args, frames[-1])
+        _write_report(Path(args.report), payload, figure, extra)
+    _print_summary(payload)
+    return 0
+
+
+def _argv_tail():
+    argv = sys.argv[1:]
+    if BENCH_NAME in argv:
+        return argv[argv.index(BENCH_NAME) + 1:]
+    return argv
+
+
+def _code_version() -> str:
+    """The commit the run measured, with '+dirty' when the working tree differs (the core moves fast)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], check=False, cwd=root, capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], check=False, cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return (head or "unknown") + ("+dirty" if dirty else "")
+
+
+def _figure_threshold(thresholds):
+    return min(thresholds, key=lambda t: abs(t - FIGURE4_THRESHOLD))
+
+
+def _precision_detail(ctx, precision):
+    if precision == "ds":
+        how = "fma" if fma_is_fused(ctx) else "Dekker split (this driver's fma() is not fused)"
+        return f"double-single (float-float), two-product by {how}"
+    if precision == "f64":
+        return "native float64 (GL_ARB_gpu_shader_fp64)"
+    return "float32"
+
+
+def _summarise(rows, configs, thresholds):
+    out = []
+    for cname in configs:
+        for t in thresholds:
+            rs = [r for r in rows if r["config"] == cname and r["threshold"] == t]
+            if not rs:
+                continue
+            total = sum(r["ms"] for r in rs)
+            naive = sum(r["naive_ms"] for r in rs)
+            out.append({
+                "config": cname, "threshold": t, "frames": len(rs), "total_ms": total, "total_naive_ms": naive,
+                "speedup": naive / total, "ms": total / len(rs), "naive_ms": naive / len(rs),
+                "error": float(np.mean([r["error"] for r in rs])), "max_error": float(max(r["error"] for r in rs)),
+                "spp": float(np.mean([r["spp"] for r in rs])),
+                "min_frame_speedup": float(min(r["speedup"] for r in rs)),
+                "max_frame_speedup": float(max(r["speedup"] for r in rs)), "precision": rs[0]["precision"],
+            })
+    return out
+
+
+def _headline(summary, cname):
+    rs = [s for s in summary if s["config"] == cname]
+    zero = next((s for s in rs if s["threshold"] == 0.0), None)
+    ok = [s for s in rs if s["error"] <= 1.0]
+    best = max(ok, key=lambda s: s["speedup"]) if ok else None
+    return {
+        "config": cname,
+        "speedup_threshold0": zero["speedup"] if zero else None,
+        "best_threshold_e_le_1": best["threshold"] if best else None,
+        "best_speedup_e_le_1": best["speedup"] if best else None,
+        "best_error": best["error"] if best else None,
+        "targets": {"threshold0": 2.5, "e_le_1": 3.5},
+    }
+
+
+# -- where the time goes ---------------------------------------------------------------------------------
+# Two measurements. (1) Sampling versus the pyramid's own passes, through the public API only: the same
+# render with a sampler that computes every count twice (``cost_repeat=2``: same counts, so the same
+# decisions) costs T2 = passes + 2 x sampling, against T1 = passes + sampling. (2) When the core's passes
+# are compute programs (attributes ``p_*`` with ``run``/``run_indirect``), each dispatch timed alone.
+
+class _TimedProgram:
+    """A compiled pass that times each dispatch (finish before and after; measurement only)."""
+
+    def __init__(self, prog, name, ctx, acc):
+        self.prog, self.name, self.ctx, self.acc = prog, name, ctx, acc
+
+    def __getattr__(self, attr):
+        return getattr(self.prog, attr)
+
+    def __getitem__(self, key):
+        return self.prog[key]
+
+    def _timed(self, fn):
+        self.ctx.finish()
+        t0 = time.perf_counter()
+        fn()
+        self.ctx.finish()
+        self.acc[self.name] += (time.perf_counter() - t0) * 1000.0
+
+    def run(self, *a, **k):
+        self._timed(lambda: self.prog.run(*a, **k))
+
+    def run_indirect(self, *a, **k):
+        self._timed(lambda: self.prog.run_indirect(*a, **k))
+
+
+def _per_pass(g, render):
+    """Milliseconds per compute pass of ``render()`` on pyramid ``g``; {} when the core has no such passes."""
+    acc = defaultdict(float)
+    saved = {}
+    for name, prog in list(vars(g).items()):
+        if name.startswith("p_") and prog is not None and hasattr(prog, "run") and hasattr(prog, "run_indirect"):
+            saved[name] = prog
+            setattr(g, name, _TimedProgram(prog, name[2:], g.ctx, acc))
+    try:
+        if saved:
+            render()
+    finally:
+        for name, prog in saved.items():
+            setattr(g, name, prog)
+    return {k: round(v, 2) for k, v in acc.items()}
+
+
+def _profile_frames(frames):
+    if len(frames) <= 4:
+        return list(frames)
+    return [frames[int(round(k))] for k in np.linspace(0, len(frames) - 1, 4)]
+
+
+def _profile_thresholds(thresholds):
+    return sorted({thresholds[0], _figure_threshold(thresholds)})
+
+
+def _fastest(fn, repeats=3):
+    return min(fn() for _ in range(repeats))
+
+
+def _breakdown(setups, w, h, frame, thresholds, progress):
+    """Sampling versus passes on one frame (see above). ``setups``: (sampler, {name: pyramid}) with
+    cost_repeat 1 and 2."""
+    (s1, p1), (s2, p2) = setups
+    s1.set_frame(frame)
+    s2.set_frame(frame)
+    n1 = next(iter(p1.values()))
+    n2 = next(iter(p2.values()))
+    t1 = _fastest(lambda: n1.render_naive(w, h)[1])
+    t2 = _fastest(lambda: n2.render_naive(w, h)[1])
+    naive_sample = max(t2 - t1, 1e-6)
+    out = [{"frame": frame, "config": "naive", "threshold": None, "spp": 1.0, "total_ms": t1,
+            "sample_ms": t2 - t1, "overhead_ms": 2 * t1 - t2, "sample_ratio": 1.0,
+            "passes": _per_pass(n1, lambda: n1.render_naive(w, h))}]
+    progress.step(f"profile frame {frame} naive")
+    for cname, g in p1.items():
+        for t in thresholds:
+            res = g.render(w, h, t)
+            a = _fastest(lambda g=g, t=t: g.render(w, h, t).timings_ms["total"])
+            b = _fastest(lambda c=cname, t=t: p2[c].render(w, h, t).timings_ms["total"])
+            out.append({"frame": frame, "config": cname, "threshold": t, "spp": res.spp, "total_ms": a,
+                        "sample_ms": b - a, "overhead_ms": 2 * a - b, "sample_ratio": (b - a) / naive_sample,
+                        "naive_ms": t1, "passes": _per_pass(g, lambda g=g, t=t: g.render(w, h, t))})
+            progress.step(f"profile frame {frame} {cname} t={t:g}")
+        progress.step("", n=max(0, 2 - len(thresholds)))
+    return out
+
+
+# -- precision demonstration (report only) ----------------------------------------------------------------
+
+def _precision_demo(ctx, args, frame):
+    """Naive renders of the deepest frame in every precision the driver has: the iteration counts of each
+    against float64, and images (float32 falls apart into blocks there)."""
+    from ..gpu.pyramid import GPUPyramid
+
+    w, h = args.width, args.height
+    counts, images = {}, {}
+    for prec in PRECISIONS:
+        if prec == "f64" and not has_fp64(ctx):
+            continue
+        s = MandelbrotSampler(w, h, precision=prec, interior_check=args.interior_check, colour=False)
+        s.set_frame(frame)
+        g = GPUPyramid(s, next(iter(CONFIGS.values())))
+        g.render_naive(min(w, 64), min(h, 48))  # llvmpipe compiles on the first dispatch
+        value, ms = g.render_naive(w, h)
+        counts[prec] = np.rint(value[:, :, 0] * 255.0).astype(np.int32)
+        images[prec] = s.palette[np.clip(counts[prec], 0, 255)]
+        counts[prec + "_ms"] = ms
+        g.release()
+    ref = counts.get("f64")
+    stats = {}
+    for prec in PRECISIONS:
+        if prec in counts:
+            stats[prec] = {
+                "naive_ms": counts[prec + "_ms"],
+                "distinct_counts": int(np.unique(counts[prec]).size),
+                "match_f64": float((counts[prec] == ref).mean()) if ref is not None else None,
+            }
+    return {"frame": frame, "stats": stats, "images": images, "fp64": has_fp64(ctx)}
+
+
+# -- report -----------------------------------------------------------------------------------------------
+
+def _save_png(path, image):
+    from io import BytesIO
+
+    plt = common.pyplot()
+    buf = BytesIO()
+    plt.imsave(buf, np.clip(np.nan_to_num(image), 0, 1), format="png")
+    common.atomic_write(path, buf.getvalue())
+
+
+def _write_report(out_dir: Path, p, figure, extra):
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plt = common.pyplot()
+    cfg = p["config"]
+    rows = [{k: v for k, v in r.items() if k != "samples_per_level"} for r in p["rows"]]
+    common.write_csv(out_dir / "mandelbrot_frames.csv", rows)
+    common.write_csv(out_dir / "mandelbrot_summary.csv", p["summary"])
+    hd = p["headline"]
+    md = [f"# Mandelbrot zoom: naive versus pyramid ({cfg['precision']})", "",
+          f"`{cfg['command']}` on `{p['gl_renderer']}` (code {cfg['code_version']}), {p['seconds']:.0f} s. "
+          f"Output {cfg['width']}x{cfg['height']},"
+          f" {len(cfg['frames'])} frames of the zoom (centre {CENTRE[0]!r} + {CENTRE[1]!r}i, field of view "
+          f"{FOV_START} x {FOV_RATIO}^frame, down to {frame_fov(cfg['frames'][-1]):.3g}), iteration limit "
+          f"{cfg['iter_limit']}, interior check {'on' if cfg['interior_check'] else 'off'}.", "",
+          f"Precision: **{cfg['precision']}**, {cfg['precision_detail']}. The pyramid stores the integer "
+          f"iteration count as count/255 (one channel); the colour table is applied only in the final pass.", "",
+          f"Threshold unit: {cfg['threshold_unit']}. Threshold 0 interpolates only where the metric is exactly "
+          f"0. E: the paper's measure on the final RGB against the naive image of the same frame. Speedup: "
+          f"total naive ms / total pyramid ms over the path, both measured in this run (each render timed "
+          f"{cfg['repeats']}x, fastest kept).", "",
+          "Configurations: " + "; ".join(f"**{k}** `{v}`" for k, v in cfg["configs"].items()) + ".", ""]
+    s0, sb = hd["speedup_threshold0"], hd["best_speedup_e_le_1"]
+    md += ["## Headline", "",
+           f"Configuration **{hd['config']}** (the first given): speedup at threshold 0: "
+           f"**{_fmt(s0, '.2f')}x** (target 2.5x); best speedup with mean E <= 1%: **{_fmt(sb, '.2f')}x** at "
+           f"threshold {_fmt(hd['best_threshold_e_le_1'], 'g')} (mean E {_fmt(hd['best_error'], '.3f')}%; target "
+           "3.5x).", ""]
+    md += ["## Summary per threshold", ""]
+    md.append(common.markdown_table(p["summary"], [
+        ("config", "config", ""), ("threshold", "threshold", "g"), ("speedup", "speedup", ".2f"),
+        ("ms", "pyramid ms/frame", ".1f"), ("naive_ms", "naive ms/frame", ".1f"), ("error", "mean E %", ".3f"),
+        ("max_error", "max E %", ".3f"), ("spp", "mean spp", ".3f"),
+        ("min_frame_speedup", "min frame speedup", ".2f"), ("max_frame_speedup", "max frame speedup", ".2f")]))
+    md.append("")
+    md += _figure5(out_dir, p, plt)
+    if figure is not None:
+        md += _figure4(out_dir, figure, plt)
+    md += _breakdown_md(p["pass_breakdown"])
+    md += _precision_md(out_dir, extra, plt)
+    md += ["Per-frame rows: `mandelbrot_frames.csv`; summary: `mandelbrot_summary.csv`.", ""]
+    common.atomic_write(out_dir / "report.md", "\n".join(md) + "\n")
+
+
+def _fmt(v, spec):
+    return "n/a" if v is None else format(v, spec)
+
+
+def _figure5(out_dir, p, plt):
+    rows = p["rows"]
+    configs = list(p["config"]["configs"])
+    fig, axes = plt.subplots(1, len(configs), figsize=(7 * len(configs), 4.5), sharey=True, squeeze=False)
+    for ax, cname in zip(axes[0], configs, strict=True):
+        rs = [r for r in rows if r["config"] == cname]
+        frames = sorted({r["frame"] for r in rs})
+        naive = {r["frame"]: r["naive_ms"] for r in rs}
+        ax.plot(frames, [naive[f] for f in frames], color="k", lw=2, label="naive")
+        for t in p["config"]["thresholds"]:
+            tr = sorted((r for r in rs if r["threshold"] == t), key=lambda r: r["frame"])
+            ax.plot([r["frame"] for r in tr], [r["ms"] for r in tr], lw=1.2, label=f"threshold {t * 100:g}%")
+        ax.set_title(f"{cname}: ms per frame ({p['config']['precision']})")
+        ax.set_xlabel("frame (field of view 0.8^frame)")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("ms per frame (log)")
+    axes[0][-1].legend(fontsize=8)
+    common.save_figure(fig, out_dir / "figure5.png")
+    plt.close(fig)
+    return ["## Figure 5: time per frame along the zoom", "", "![Figure 5](figure5.png)", ""]
+
+
+def _figure4(out_dir, fig4, plt):
+    res = fig4["result"]
+    _save_png(out_dir / "figure4.png", res.image)
+    err = error_map(res.image, fig4["naive"])
+    m = measure(res.image, fig4["naive"])
+    fig, axes = plt.subplots(2, 2, figsize=(13, 10))
+    axes[0, 0].imshow(np.clip(fig4["naive"], 0, 1))
+    axes[0, 0].set_title(f"naive, frame {fig4['frame']}")
+    axes[0, 1].imshow(np.clip(res.image, 0, 1))
+    axes[0, 1].set_title(f"pyramid ({fig4['config']}) at {fig4['threshold'] * 100:g}%: E {m['error']:.2f}%, "
+                         f"{res.spp:.3f} spp")
+    axes[1, 0].imshow(res.sample_mask, cmap="gray")
+    axes[1, 0].set_title("pixels holding their own sample (white)")
+    axes[1, 1].imshow(np.clip(np.nan_to_num(err) * 10 / 3, 0, 1), cmap="gray")
+    axes[1, 1].set_title("error x10")
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    common.save_figure(fig, out_dir / "figure4_panels.png")
+    plt.close(fig)
+    return [f"## Figure 4: frame {fig4['frame']} reconstructed at {fig4['threshold'] * 100:g}%", "",
+            "![Figure 4](figure4.png)", "",
+            f"E {m['error']:.3f}%, PSNR {m['psnr']:.2f} dB, SSIM {m['ssim']:.4f}, FLIP {m['flip']:.4f}, "
+            f"{res.spp:.3f} spp. Panels (naive, pyramid, sample mask, error x10):", "",
+            "![Figure 4 panels](figure4_panels.png)", ""]
+
+
+def _breakdown_md(breakdown):
+    if not breakdown:
+        return []
+    md = ["## Where the time goes", "",
+          "`sample ms` is the sampler's share of a render, `overhead ms` the rest (the pyramid's metric, "
+          "selection, list and fill passes, the output pass with the colour table, readback): measured by "
+          "rendering the same frame with a sampler that computes every count twice (same counts, same "
+          "decisions): sample = T2 - T1, overhead = 2 T1 - T2 (fastest of 3 each). `sample ratio` = pyramid "
+          "sample ms / naive sample ms: the speedup cannot exceed 1 / sample ratio however cheap the passes. "
+          "`passes`: each compute dispatch timed alone (finish before and after), where the core has them.",
+          "", "| frame | config | threshold | spp | total ms | sample ms | overhead ms | sample ratio | "
+          "bound 1/ratio | passes (ms) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for b in breakdown:
+        passes = ", ".join(f"{k} {v:.1f}" for k, v in b["passes"].items()) or "n/a"
+        thr = "" if b["threshold"] is None else f"{b['threshold']:g}"
+        ratio = b["sample_ratio"]
+        md.append(f"| {b['frame']} | {b['config']} | {thr} | {b['spp']:.3f} | {b['total_ms']:.1f} | "
+                  f"{b['sample_ms']:.1f} | {b['overhead_ms']:.1f} | {ratio:.3f} | "
+                  f"{_fmt(1 / ratio if ratio > 0 else None, '.2f')} | {passes} |")
+    return md + [""]
+
+
+def _precision_md(out_dir, extra, plt):
+    if not extra:
+        return []
+    st = extra["stats"]
+    images = extra["images"]
+    h, w = next(iter(images.values())).shape[:2]
+    cw, ch = min(w, 256), min(h, 192)
+    x0, y0 = (w - cw) // 2, (h - ch) // 2
+    fig, axes = plt.subplots(1, len(images), figsize=(5 * len(images), 4), squeeze=False)
+    for ax, (prec, img) in zip(axes[0], images.items(), strict=True):
+        ax.imshow(img[y0:y0 + ch, x0:x0 + cw], interpolation="nearest")
+        match = st[prec]["match_f64"]
+        ax.set_title(f"{prec}: {st[prec]['distinct_counts']} distinct counts"
+                     + (f", {match * 100:.2f}% = f64" if match is not None else ""))
+        ax.set_axis_off()
+    common.save_figure(fig, out_dir / "precision.png")
+    plt.close(fig)
+    md = [f"## Precision at frame {extra['frame']} (naive renders, centre crop {cw}x{ch})", ""]
+    if not extra["fp64"]:
+        md += ["Native float64 is not available on this driver (no GL_ARB_gpu_shader_fp64): f64 left out.", ""]
+    md += ["| precision | naive ms | distinct counts | counts equal to f64 |", "|---|---|---|---|"]
+    for prec, s in st.items():
+        match = s["match_f64"]
+        md.append(f"| {prec} | {s['naive_ms']:.1f} | {s['distinct_counts']} | "
+                  f"{'n/a' if match is None else f'{match * 100:.3f}%'} |")
+    return md + ["", "![precision](precision.png)", ""]
+
+
+def _print_summary(p):
+    cfg = p["config"]
+    print(f"bench mandelbrot: {cfg['width']}x{cfg['height']}, {len(cfg['frames'])} frames, precision "
+          f"{cfg['precision']} ({cfg['precision_detail']}), on {p['gl_renderer']}, {p['seconds']:.0f} s")
+    print(common.markdown_table(p["summary"], [
+        ("config", "config", ""), ("threshold", "threshold", "g"), ("speedup", "speedup", ".2f"),
+        ("ms", "pyramid ms/frame", ".1f"), ("naive_ms", "naive ms/frame", ".1f"), ("error", "mean E %", ".3f"),
+        ("max_error", "max E %", ".3f"), ("spp", "mean spp", ".3f"), ("precision", "precision", "")]))
+    hd = p["headline"]
+    print(f"headline ({hd['config']}): threshold 0 {_fmt(hd['speedup_threshold0'], '.2f')}x (target 2.5x); "
+          f"best at mean E <= 1%: {_fmt(hd['best_speedup_e_le_1'], '.2f')}x at threshold "
+          f"{_fmt(hd['best_threshold_e_le_1'], 'g')} (target 3.5x)")
