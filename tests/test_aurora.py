@@ -239,3 +239,37 @@ def test_bad_input():
         au.AuroraSampler(10, 10, scene).set_camera("north")
     with pytest.raises(ValueError, match="implementation"):
         au.render_aurora_frame(0, 8, 8, PAPER, 0.1, scene=scene, implementation="cuda")
+
+
+def test_bench_writes_json_and_report(gl, tmp_path):
+    """The benchmark end to end on a tiny run: JSON rows and summary, the report with its figures."""
+    import argparse
+    import json
+
+    from pyramid.bench import aurora as bench
+
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    args = parser.parse_args(["--frames", "2", "--width", "64", "--height", "36", "--source", "procedural",
+                              "--thresholds-paper", "0.05,inf", "--thresholds-default", "0.1",
+                              "--breakdown-frames", "1", "--json", str(tmp_path / "a.json"),
+                              "--report", str(tmp_path / "rep")])
+    assert bench.run(args) == 0
+    data = json.loads((tmp_path / "a.json").read_text())
+    assert data["bench"] == "aurora" and data["gl_renderer"]
+    assert len(data["rows"]) == 2 * 3
+    for r in data["rows"]:
+        assert {"threshold", "spp", "error", "ms", "naive_ms", "speedup", "frame"} <= set(r)
+        assert r["speedup"] == pytest.approx(r["naive_ms"] / r["ms"])
+        assert 0 <= r["error"] < 5 and 0 < r["spp"] <= 4 / 3 + 1e-9
+    for s in data["summary"]:
+        sel = [r for r in data["rows"] if r["config"] == s["config"] and r["threshold"] == s["threshold"]]
+        assert s["speedup"] == pytest.approx(sum(r["naive_ms"] for r in sel) / sum(r["ms"] for r in sel))
+    inf_rows = [r for r in data["rows"] if r["threshold"] == "inf"]
+    assert inf_rows and all(r["spp"] == pytest.approx(1 / 16, abs=0.01) for r in inf_rows)
+    rep = tmp_path / "rep"
+    for name in ("report.md", "figure2.png", "figure3.png", "screenshot.png", "rows.csv", "summary.csv"):
+        assert (rep / name).stat().st_size > 0
+    assert "Where the time goes" in (rep / "report.md").read_text()
+    with pytest.raises(ValueError, match="thresholds"):
+        bench.run(parser.parse_args(["--thresholds-paper", "0.1,x"]))
