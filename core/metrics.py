@@ -56,17 +56,21 @@ def to_value_space(values: np.ndarray, value_space: str) -> np.ndarray:
         return (np.sign(values) * np.log2(F32(1.0) + np.abs(values))).astype(F32)
 
 
-def pad_level(values: np.ndarray, radius: int, border: str) -> np.ndarray:
+def pad_level(values: np.ndarray, radius: int, border: str, storage: str = "f32") -> np.ndarray:
     """Pad a (h, w, ...) level by ``radius`` pixels: clamp-to-edge, or linear extrapolation.
 
     Extrapolation goes along x (columns) first, then along y (rows): value(-k) = (1+k)·v(0) + (-k)·v(1).
-    An axis of one pixel is clamped (there is no slope to extrapolate).
+    An axis of one pixel is clamped (there is no slope to extrapolate). The padding is stored like the level
+    (the GPU keeps it in the level texture's apron), so 8-bit levels clamp it to [0, 1].
     """
     if border == "clamp":
         width = [(radius, radius), (radius, radius)] + [(0, 0)] * (values.ndim - 2)
         return np.pad(values, width, mode="edge")
     out = _extrapolate_axis(values, radius, axis=1)
-    return _extrapolate_axis(out, radius, axis=0)
+    out = _extrapolate_axis(out, radius, axis=0)
+    if storage == "u8":
+        out = np.clip(out, F32(0), F32(1))
+    return out
 
 
 def _extrapolate_axis(a: np.ndarray, r: int, axis: int) -> np.ndarray:
@@ -153,8 +157,9 @@ def level_metric(values: np.ndarray, bad: np.ndarray, config: PyramidConfig, lev
     if config.metric == "random":
         m = random_metric(level_index, h, w)
     else:
-        v = to_value_space(values.astype(F32, copy=False), config.value_space)
-        vp = pad_level(v, r, config.border)
+        # Pad the level, then look at it in the metric's value space (what the GPU's apron gives).
+        vp = to_value_space(pad_level(values.astype(F32, copy=False), r, config.border, config.storage),
+                            config.value_space)
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             if config.metric == "contrast":
                 m = _contrast(vp, r, h, w)

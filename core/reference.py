@@ -134,7 +134,7 @@ def _refine_centre(sampler, coarse: LevelState, fine: Level, refine: np.ndarray,
     hc, wc = coarse.level.shape
     hf, wf = fine.shape
     # Pad by one so index -1 and wc address the border (clamp or extrapolate).
-    vp = pad_level(coarse.values, 1, config.border)
+    vp = pad_level(coarse.values, 1, config.border, config.storage)
     bp = pad_bad(coarse.bad, 1, config.border)
     yi0, wy0, wy1 = _axis_weights(hf, hc)
     xi0, wx0, wx1 = _axis_weights(wf, wc)
@@ -184,7 +184,7 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
     n = coarse.values.shape[2]
     # The coarse level with one virtual row and column past its far edges (the border rule), so every
     # cell has four corners; virtual points are interpolated, never sampled.
-    cv = pad_level(coarse.values, 1, config.border)[1:, 1:]
+    cv = pad_level(coarse.values, 1, config.border, config.storage)[1:, 1:]
     cb = pad_bad(coarse.bad, 1, config.border)[1:, 1:]
     co = np.pad(coarse.origin, ((0, 1), (0, 1)), mode="edge")
     mp = np.pad(metric, ((0, 1), (0, 1)), mode="edge")
@@ -207,13 +207,15 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
         values[0::2, 1::2] = F32(0.5) * (cv[:, :-1] + cv[:, 1:])
         rz = np.zeros((hc + 2, wc), dtype=bool)
         rz[1:-1] = refine
-        want[0::2, 1::2] = rz[:-1] | rz[1:] | cb[:, :-1] | cb[:, 1:]
+        bad[0::2, 1::2] = cb[:, :-1] | cb[:, 1:]  # an interpolated (virtual) edge of a bad pair is bad
+        want[0::2, 1::2] = rz[:-1] | rz[1:] | bad[0::2, 1::2]
         origin[0::2, 1::2] = np.maximum(co[:, :-1], co[:, 1:])
         # Vertical edge midpoints (2a+1, 2b), between coarse (a, b) and (a+1, b); cells (a, b-1), (a, b).
         values[1::2, 0::2] = F32(0.5) * (cv[:-1] + cv[1:])
         rz = np.zeros((hc, wc + 2), dtype=bool)
         rz[:, 1:-1] = refine
-        want[1::2, 0::2] = rz[:, :-1] | rz[:, 1:] | cb[:-1] | cb[1:]
+        bad[1::2, 0::2] = cb[:-1] | cb[1:]
+        want[1::2, 0::2] = rz[:, :-1] | rz[:, 1:] | bad[1::2, 0::2]
         origin[1::2, 0::2] = np.maximum(co[:-1], co[1:])
         # Cell centres (2a+1, 2b+1): sampled where the cell refines, else filled after sampling.
         want[1::2, 1::2] = refine

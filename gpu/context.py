@@ -52,6 +52,16 @@ def get_context():
         return ctx
 
 
+def parking_framebuffer(ctx):
+    """A 1x1 framebuffer to make current before releasing one of ours: a standalone context has no default
+    framebuffer, and moderngl rebinds the current one later (binding a released one is a GL error)."""
+    fbo = getattr(ctx, "pyramid_parking_fbo", None)
+    if fbo is None:
+        fbo = ctx.framebuffer(color_attachments=[ctx.texture((1, 1), 1, dtype="u1")])
+        ctx.pyramid_parking_fbo = fbo
+    return fbo
+
+
 def renderer_name(ctx=None) -> str:
     """The GL renderer string (``llvmpipe (LLVM ...)`` or the GPU's name), for reports."""
     ctx = ctx or get_context()

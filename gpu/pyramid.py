@@ -1,16 +1,20 @@
-"""The GPU pyramid: the algorithm of ``core/reference.py`` as GLSL compute passes through moderngl.
+"""The GPU pyramid: the algorithm of ``core/reference.py`` as GLSL passes through moderngl.
 
-Per finer level (paper section "Pyramidal Rendering", one pass over the finer grid as in the paper's
-shader, split so that skipped pixels cost nothing):
+Per finer level (paper section "Pyramidal Rendering": one pass over the finer grid, as in the paper's
+shader, split so that pixels that interpolate cost nothing):
 
-1. ``pass_metric``: the error metric of every coarse pixel, area-weighted, into an r32f image;
-2. ``pass_select``: per fine pixel, interpolate now, or append the pixel to a compacted sample list;
-3. ``pass_args`` + ``pass_sample``: an indirect dispatch that runs the sampler only on the listed pixels
-   (on a CPU rasterizer such as llvmpipe a pixel that interpolates would otherwise still pay for a
+1. ``pass_metric`` (fragment, coarse grid): the area-weighted error metric of every coarse pixel;
+   ``pass_cells`` (nested placement): which cells refine;
+2. ``pass_select`` (fragment, fine grid): interpolate now, or append the pixel to a compacted sample list;
+3. ``pass_args`` + ``pass_sample`` (compute): an indirect dispatch running the sampler only on the listed
+   pixels (on a CPU rasterizer such as llvmpipe a pixel that interpolates would otherwise still pay for a
    neighbour in its SIMD lane that samples);
-4. ``pass_fill`` (nested placement): cell centres from their edge midpoints.
+4. ``pass_fill`` (fragment, nested placement): cell centres from their edge midpoints.
 
-``pass_output`` then box-corrects or box-filters to the output and runs the sampler's final pass.
+``pass_grid`` samples the coarsest level; ``pass_output`` box-corrects or box-filters to the output and runs
+the sampler's final pass; ``pass_naive`` is the one-sample-per-pixel renderer it is measured against.
+Full-grid passes are fragment shaders because llvmpipe shades and stores a full grid several times faster
+that way than through compute image stores; the same float32 operations run either way.
 """
 
 from __future__ import annotations
@@ -22,26 +26,74 @@ import numpy as np
 
 from ..core.config import POLY_TERMS, PyramidConfig
 from ..core.levels import Level, build_levels, output_level_index
-from ..core.metrics import area_weight, stencil_offsets
-from ..core.reference import BOX_WEIGHT
+from ..core.metrics import area_weight, stencil_offsets, stencil_radius
+from ..core.reference import BOX_WEIGHT, _check_threshold
 from ..core.result import LevelState, PyramidResult
-from .context import check_error, get_context
+from .context import check_error, get_context, parking_framebuffer
 from .sampler import GLSampler
-from .shaders import compute_program
+from .shaders import compute_program, render_program
 
 FLAG_ORIGIN, FLAG_OWN, FLAG_SAMPLED, FLAG_BAD = 31, 32, 64, 128
+INFO_BAD = 64  # pass_output's info byte: origin | own << 5 | non-finite << 6
 MAX_CHANNELS = 4
+# Texture units of the pyramid's own passes; samplers use units 0-7 for theirs.
+UNIT = {"coarse_values": 8, "coarse_flags": 9, "metric_in": 10, "cells_in": 11, "level_values": 12,
+        "level_flags": 13, "base_flags": 14}
 _programs = weakref.WeakKeyDictionary()  # ctx -> {key: program}
 
 
-def _program(ctx, name, defines, virtual):
+def _cached(ctx, key, build):
     cache = _programs.setdefault(ctx, {})
-    key = (name, tuple(sorted(defines.items())), tuple(sorted(virtual.items())))
     prog = cache.get(key)
     if prog is None:
-        prog = compute_program(ctx, name, defines, virtual)
-        cache[key] = prog
+        prog = cache[key] = build()
     return prog
+
+
+def _compute(ctx, name, defines, virtual):
+    key = ("compute", name, tuple(sorted(defines.items())), tuple(sorted(virtual.items())))
+    return _cached(ctx, key, lambda: compute_program(ctx, name, defines, virtual))
+
+
+class _Pass:
+    """A fragment pass: its program and an attribute-less vertex array drawing one covering triangle."""
+
+    def __init__(self, ctx, name, defines, virtual):
+        key = ("render", name, tuple(sorted(defines.items())), tuple(sorted(virtual.items())))
+        self.program = _cached(ctx, key, lambda: render_program(ctx, "fullscreen_vertex.glsl", name, defines,
+                                                                virtual))
+        self.vao = ctx.vertex_array(self.program, [])
+        for name_, unit in UNIT.items():
+            _set(self.program, name_, unit)
+
+    def get(self, name, default=None):
+        return self.program.get(name, default)
+
+    def draw(self, fbo, viewport=None):
+        fbo.viewport = viewport or (0, 0, *fbo.size)
+        fbo.use()
+        self.vao.render(vertices=3)
+
+
+class _Units:
+    """Which texture is bound to which of the pyramid's units. A texture that is drawn into must not stay
+    bound to a unit at the same time (a rendering feedback loop, which Mesa handles on a slow path even when
+    the program never samples that unit), so drawing first unbinds the targets."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.bound = {}
+        self.dummy = ctx.texture((1, 1), 1, dtype="u1")
+
+    def use(self, tex, unit):
+        tex.use(unit)
+        self.bound[unit] = tex
+
+    def release_targets(self, targets):
+        for unit, tex in list(self.bound.items()):
+            if any(tex is t for t in targets):
+                self.dummy.use(unit)
+                del self.bound[unit]
 
 
 def _set(prog, name, value):
@@ -77,9 +129,17 @@ class GPUPyramid:
                              "(use the numpy reference, core.reference.render_reference, for more)")
         self._textures = {}
         self._buffers = {}
+        self._fbos = {}
+        self._units = _Units(self.ctx)
+        # Formats sized to the channels (llvmpipe's image stores cost per byte).
+        self._components = {1: 1, 2: 2, 3: 4, 4: 4}[ch]
+        suffix = {1: "r", 2: "rg", 4: "rgba"}[self._components]
+        # Level textures carry an apron as wide as the furthest tap past the edge (see coarse_fetch.glsl).
+        self.apron = stencil_radius(config)
         common = {
+            "APRON": self.apron,
             "PYRAMID_CHANNELS": ch,
-            "STORAGE_FORMAT": "rgba8" if config.storage == "u8" else "rgba32f",
+            "STORAGE_FORMAT": f"{suffix}8" if config.storage == "u8" else f"{suffix}32f",
             "STORAGE_U8": config.storage == "u8",
             "VALUE_SPACE_LOG": config.value_space == "log",
             "BORDER_EXTRAPOLATE": config.border == "extrapolate",
@@ -97,25 +157,23 @@ class GPUPyramid:
             "STENCIL_COUNT": len(taps),
             "STENCIL_TAPS": ", ".join(f"ivec2({dx}, {dy})" for dx, dy in taps),
         }
-        factor = 2**config.supersample
         out_defs = {
-            "SUPERSAMPLE_FACTOR": factor,
+            "SUPERSAMPLE_FACTOR": 2**config.supersample,
             "BOX_CORRECTION": config.box_correction and config.supersample == 0,
             "BOX_WEIGHT": repr(float(BOX_WEIGHT)),
         }
         ctx = self.ctx
-        self.p_metric = _program(ctx, "pass_metric.glsl", {**common, **metric_defs}, {})
-        self.p_select = _program(ctx, "pass_select.glsl", {**common, "FOOTPRINT": config.footprint}, {})
-        self.p_args = _program(ctx, "pass_args.glsl", {}, {})
-        self.p_sample_list = _program(ctx, "pass_sample.glsl", {**common, "SAMPLE_GRID": 0}, virtual)
-        self.p_sample_grid = _program(ctx, "pass_sample.glsl", {**common, "SAMPLE_GRID": 1}, virtual)
-        self.p_fill = _program(ctx, "pass_fill.glsl", common, {}) if config.placement == "nested" else None
-        self.p_output = _program(ctx, "pass_output.glsl", {**common, **out_defs}, virtual)
-        naive = {**common, "STORAGE_FORMAT": "rgba32f", "STORAGE_U8": False, "PLACEMENT_NESTED": False}
-        self.p_naive = _program(ctx, "pass_sample.glsl", {**naive, "SAMPLE_GRID": 1}, virtual)
-        self.p_naive_out = _program(ctx, "pass_output.glsl",
-                                    {**naive, "SUPERSAMPLE_FACTOR": 1, "BOX_CORRECTION": False,
-                                     "BOX_WEIGHT": "0.0"}, virtual)
+        nested = config.placement == "nested"
+        self.p_grid = _Pass(ctx, "pass_grid.glsl", common, virtual)
+        self.p_metric = _Pass(ctx, "pass_metric.glsl", {**common, **metric_defs}, {})
+        self.p_cells = _Pass(ctx, "pass_cells.glsl", common, {}) if nested else None
+        self.p_select = _Pass(ctx, "pass_select.glsl", {**common, "FOOTPRINT": config.footprint}, {})
+        self.p_args = _compute(ctx, "pass_args.glsl", {}, {})
+        self.p_sample = _compute(ctx, "pass_sample.glsl", common, virtual)
+        self.p_fill = _compute(ctx, "pass_fill.glsl", common, {}) if nested else None
+        self.p_apron = _compute(ctx, "pass_apron.glsl", common, {})
+        self.p_output = _Pass(ctx, "pass_output.glsl", {**common, **out_defs}, virtual)
+        self.p_naive = _Pass(ctx, "pass_naive.glsl", {**common, "STORAGE_U8": False}, virtual)
         check_error(ctx, "compiling the pyramid passes")
 
     # -- resources ---------------------------------------------------------------------------------
@@ -123,14 +181,29 @@ class GPUPyramid:
         tex = self._textures.get(key)
         if tex is None or tex.size != size:
             if tex is not None:
+                parking_framebuffer(self.ctx).use()
                 tex.release()
-            tex = self.ctx.texture(size, components, dtype=dtype)
-            tex.repeat_x = tex.repeat_y = False
+                for k in [k for k in self._fbos if key in k]:
+                    self._fbos.pop(k).release()
             import moderngl
 
+            tex = self.ctx.texture(size, components, dtype=dtype)
+            tex.repeat_x = tex.repeat_y = False
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self._textures[key] = tex
         return tex
+
+    def _fbo(self, *keys):
+        """The framebuffer drawing into the textures ``keys`` (unbound from every sampling unit first)."""
+        targets = [self._textures[k] for k in keys]
+        self._units.release_targets(targets)
+        fbo = self._fbos.get(keys)
+        if fbo is None:
+            fbo = self._fbos[keys] = self.ctx.framebuffer(color_attachments=targets)
+        return fbo
+
+    def _use(self, key, unit_name):
+        self._units.use(self._textures[key], UNIT[unit_name])
 
     def _buffer(self, key, nbytes):
         buf = self._buffers.get(key)
@@ -141,20 +214,30 @@ class GPUPyramid:
             self._buffers[key] = buf
         return buf
 
-    def _level_textures(self, lv: Level):
-        size = (lv.width, lv.height)
-        values = self._texture(("values", lv.index), size, 4, "f1" if self.config.storage == "u8" else "f4")
-        flags = self._texture(("flags", lv.index), size, 1, "u1")
-        return values, flags
+    def _level_textures(self, lv: Level, prefix="level"):
+        size = (lv.width + 2 * self.apron, lv.height + 2 * self.apron)
+        dtype = "f1" if self.config.storage == "u8" else "f4"
+        vk, fk = (prefix, "values", lv.index), (prefix, "flags", lv.index)
+        self._texture(vk, size, self._components, dtype)
+        self._texture(fk, size, 1, "u1")
+        return vk, fk
+
+    def _tex(self, key):
+        return self._textures[key]
 
     def release(self):
-        """Free the textures and buffers (the compiled programs stay cached per context)."""
+        """Free the textures, framebuffers and buffers (the compiled programs stay cached per context)."""
+        parking_framebuffer(self.ctx).use()  # never leave a released framebuffer current
+        for f in self._fbos.values():
+            f.release()
         for t in self._textures.values():
             t.release()
         for b in self._buffers.values():
             b.release()
+        self._fbos.clear()
         self._textures.clear()
         self._buffers.clear()
+        self._units.bound.clear()
 
     # -- rendering ---------------------------------------------------------------------------------
     def render(self, width: int, height: int, threshold: float, *, keep_levels: bool = False,
@@ -164,105 +247,20 @@ class GPUPyramid:
         ``test_break``: optional callable checked between levels; when it returns True the render stops
         and :class:`Cancelled` is raised (nothing partial is returned).
         """
-        from ..core.reference import _check_threshold
-
         threshold = _check_threshold(threshold)
         cfg = self.config
         ctx = self.ctx
-        levels = build_levels(width, height, cfg)
-        n_levels = len(levels)
-        counters = self._buffer("counters", 4 * 32)
-        counters.write(np.zeros(32, np.uint32).tobytes())
-        args = self._buffer("args", 12 * 32)
-        biggest = max(lv.size for lv in levels)
-        sample_list = self._buffer("list", 4 * biggest)
         ctx.finish()
         t0 = time.perf_counter()
-
-        tex = [self._level_textures(lv) for lv in levels]
-        metrics = [None] * n_levels
-        # Coarsest level: every pixel.
-        v0, f0 = tex[0]
-        prog = self.p_sample_grid
-        v0.bind_to_image(2, read=False, write=True)
-        f0.bind_to_image(3, read=False, write=True)
-        _set(prog, "fine_size", (levels[0].width, levels[0].height))
-        _set(prog, "spacing", float(levels[0].spacing))
-        _set(prog, "level_index", 0)
-        self.sampler.bind(ctx, prog)
-        prog.run(_groups(levels[0].width, 8), _groups(levels[0].height, 8), 1)
-        ctx.memory_barrier()
-
-        for k in range(1, n_levels):
-            if test_break is not None and test_break():
-                raise Cancelled("render cancelled")
-            coarse, fine = levels[k - 1], levels[k]
-            cv, cf = tex[k - 1]
-            fv, ff = tex[k]
-            mt = self._texture(("metric", k), (coarse.width, coarse.height), 1, "f4")
-            metrics[k] = mt
-            prog = self.p_metric
-            cv.bind_to_image(0, read=True, write=False)
-            cf.bind_to_image(1, read=True, write=False)
-            mt.bind_to_image(4, read=False, write=True)
-            _set(prog, "coarse_size", (coarse.width, coarse.height))
-            _set(prog, "area_weight", float(area_weight(fine.spacing, cfg)))
-            _set(prog, "level_index", coarse.index)
-            prog.run(_groups(coarse.width, 8), _groups(coarse.height, 8), 1)
-            ctx.memory_barrier()
-
-            prog = self.p_select
-            fv.bind_to_image(2, read=False, write=True)
-            ff.bind_to_image(3, read=False, write=True)
-            mt.bind_to_image(4, read=True, write=False)
-            counters.bind_to_storage_buffer(0)
-            sample_list.bind_to_storage_buffer(1)
-            _set(prog, "coarse_size", (coarse.width, coarse.height))
-            _set(prog, "fine_size", (fine.width, fine.height))
-            _set(prog, "threshold", float(threshold))
-            _set(prog, "level_index", fine.index)
-            prog.run(_groups(fine.width, 8), _groups(fine.height, 8), 1)
-            ctx.memory_barrier()
-
-            args.bind_to_storage_buffer(2)
-            _set(self.p_args, "level_index", fine.index)
-            self.p_args.run(1, 1, 1)
-            ctx.memory_barrier()
-
-            prog = self.p_sample_list
-            fv.bind_to_image(2, read=False, write=True)
-            ff.bind_to_image(3, read=False, write=True)
-            _set(prog, "fine_size", (fine.width, fine.height))
-            _set(prog, "spacing", float(fine.spacing))
-            _set(prog, "level_index", fine.index)
-            self.sampler.bind(ctx, prog)
-            prog.run_indirect(args, 12 * fine.index)
-            ctx.memory_barrier()
-
-            if self.p_fill is not None:
-                prog = self.p_fill
-                cv.bind_to_image(0, read=True, write=False)
-                cf.bind_to_image(1, read=True, write=False)
-                fv.bind_to_image(2, read=True, write=True)
-                ff.bind_to_image(3, read=True, write=True)
-                _set(prog, "coarse_size", (coarse.width, coarse.height))
-                _set(prog, "fine_size", (fine.width, fine.height))
-                prog.run(_groups(fine.width // 2, 8), _groups(fine.height // 2, 8), 1)
-                ctx.memory_barrier()
-
-        image, info = self._output(tex[-1], tex[output_level_index(cfg)][1], levels[-1], width, height,
-                                   self.p_output)
-        raw = counters.read(4 * n_levels)
-        ctx.finish()
+        levels, keys, metrics, counters = self._levels(width, height, threshold, test_break)
+        image, info = self._output(keys[-1], keys[output_level_index(cfg)][1], levels[-1], width, height)
+        raw = counters.read(4 * len(levels))
         ms = (time.perf_counter() - t0) * 1000.0
         check_error(ctx, "the pyramid passes")
         counts = np.frombuffer(raw, np.uint32).astype(int).tolist()
         counts[0] = levels[0].size
-        ch = self.sampler.channels
-        bad = ~np.isfinite(image[:, :, :ch]).all(axis=-1)
-        image = image[:, :, : self.sampler.output_channels].copy()
         result = PyramidResult(
-            image=image,
+            image=image[:, :, : self.sampler.output_channels],
             level_map=(info & FLAG_ORIGIN).astype(np.uint8),
             sample_mask=(info & FLAG_OWN) != 0,
             samples_per_level=counts,
@@ -270,44 +268,147 @@ class GPUPyramid:
             height=height,
             threshold=threshold,
             config=cfg,
-            nonfinite=int(bad.sum()),
+            nonfinite=int(np.count_nonzero(info & INFO_BAD)),
             implementation="glsl",
             timings_ms={"total": ms},
         )
         if keep_levels:
-            result.levels = [self._read_level(lv, tex[lv.index], metrics[lv.index]) for lv in levels]
+            result.levels = [self._read_level(lv, keys[lv.index], metrics[lv.index]) for lv in levels]
         return result
 
-    def _output(self, finest_tex, base_flags, finest: Level, width, height, prog):
+    def count_samples(self, width: int, height: int, threshold: float) -> list[int]:
+        """Samples each level would take at ``threshold``, without the output pass or any image readback
+        (what the target-spp solver needs)."""
+        levels, _, _, counters = self._levels(width, height, _check_threshold(threshold), None)
+        counts = np.frombuffer(counters.read(4 * len(levels)), np.uint32).astype(int).tolist()
+        counts[0] = levels[0].size
+        return counts
+
+    def _levels(self, width, height, threshold, test_break):
+        """Run the coarsest level and every finer level's passes; the level textures stay on the GPU."""
+        cfg = self.config
         ctx = self.ctx
-        out_img = self._texture("out_image", (width, height), 4, "f4")
-        out_info = self._texture("out_info", (width, height), 1, "u1")
-        finest_tex[0].bind_to_image(0, read=True, write=False)
-        finest_tex[1].bind_to_image(1, read=True, write=False)
-        base_flags.bind_to_image(5, read=True, write=False)
-        out_img.bind_to_image(6, read=False, write=True)
-        out_info.bind_to_image(7, read=False, write=True)
-        _set(prog, "out_size", (width, height))
-        _set(prog, "level_size", (finest.width, finest.height))
-        self.sampler.bind(ctx, prog)
-        prog.run(_groups(width, 8), _groups(height, 8), 1)
-        ctx.memory_barrier()
-        image = np.frombuffer(out_img.read(), np.float32).reshape(height, width, 4)
-        info = np.frombuffer(out_info.read(), np.uint8).reshape(height, width)
+        levels = build_levels(width, height, cfg)
+        n_levels = len(levels)
+        counters = self._buffer("counters", 4 * 32)
+        counters.write(np.zeros(32, np.uint32).tobytes())
+        args = self._buffer("args", 12 * 32)
+        sample_list = self._buffer("list", 4 * max(lv.size for lv in levels))
+        keys = [self._level_textures(lv) for lv in levels]
+        metrics = [None] * n_levels
+
+        a = self.apron
+        p = self.p_grid  # the coarsest level: every pixel
+        _set(p, "spacing", float(levels[0].spacing))
+        _set(p, "level_index", 0)
+        self.sampler.bind(ctx, p.program)
+        p.draw(self._fbo(*keys[0]), (a, a, levels[0].width, levels[0].height))
+        self._apron(keys[0], levels[0])
+
+        for k in range(1, n_levels):
+            if test_break is not None and test_break():
+                raise Cancelled("render cancelled")
+            coarse, fine = levels[k - 1], levels[k]
+            csize = (coarse.width, coarse.height)
+            self._use(keys[k - 1][0], "coarse_values")
+            self._use(keys[k - 1][1], "coarse_flags")
+            mkey = ("metric", k)
+            self._texture(mkey, csize, 1, "f4")
+            metrics[k] = mkey
+            p = self.p_metric
+            _set(p, "coarse_size", csize)
+            _set(p, "area_weight", float(area_weight(fine.spacing, cfg)))
+            _set(p, "level_index", coarse.index)
+            p.draw(self._fbo(mkey))
+            self._use(mkey, "metric_in")
+            if self.p_cells is not None:
+                ckey = ("cells", k)
+                self._texture(ckey, csize, 1, "u1")
+                p = self.p_cells
+                _set(p, "coarse_size", csize)
+                _set(p, "threshold", float(threshold))
+                p.draw(self._fbo(ckey))
+                self._use(ckey, "cells_in")
+
+            target = keys[k]
+            counters.bind_to_storage_buffer(0)
+            sample_list.bind_to_storage_buffer(1)
+            p = self.p_select
+            _set(p, "coarse_size", csize)
+            _set(p, "fine_size", (fine.width, fine.height))
+            _set(p, "threshold", float(threshold))
+            _set(p, "level_index", fine.index)
+            extra = 1 if self.p_fill is not None else 0  # nested: the virtual row and column too
+            p.draw(self._fbo(*target), (a, a, fine.width + extra, fine.height + extra))
+            ctx.memory_barrier()
+
+            args.bind_to_storage_buffer(2)
+            _set(self.p_args, "level_index", fine.index)
+            self.p_args.run(1, 1, 1)
+            ctx.memory_barrier()
+
+            prog = self.p_sample
+            self._tex(target[0]).bind_to_image(2, read=False, write=True)
+            self._tex(target[1]).bind_to_image(3, read=False, write=True)
+            _set(prog, "spacing", float(fine.spacing))
+            _set(prog, "level_index", fine.index)
+            self.sampler.bind(ctx, prog)
+            prog.run_indirect(args, 12 * fine.index)
+            ctx.memory_barrier()
+
+            if self.p_fill is not None:
+                self._tex(target[0]).bind_to_image(0, read=True, write=True)
+                self._tex(target[1]).bind_to_image(1, read=True, write=True)
+                _set(self.p_fill, "fine_size", (fine.width, fine.height))
+                self.p_fill.run(_groups(fine.width // 2, 8), _groups(fine.height // 2, 8), 1)
+                ctx.memory_barrier()
+            self._apron(keys[k], fine)
+        return levels, keys, metrics, counters
+
+    def _apron(self, keys, lv: Level):
+        """Fill the level's apron with the border rule (pass_apron.glsl)."""
+        a = self.apron
+        n = 2 * a * (lv.width + 2 * a) + 2 * a * lv.height
+        self._units.release_targets([self._tex(keys[0]), self._tex(keys[1])])
+        self._tex(keys[0]).bind_to_image(0, read=True, write=True)
+        self._tex(keys[1]).bind_to_image(1, read=True, write=True)
+        _set(self.p_apron, "level_size", (lv.width, lv.height))
+        self.p_apron.run(_groups(n, 64), 1, 1)
+        self.ctx.memory_barrier()
+
+    def _output(self, finest_keys, base_flags_key, finest: Level, width, height):
+        self._use(finest_keys[0], "level_values")
+        self._use(finest_keys[1], "level_flags")
+        self._use(base_flags_key, "base_flags")
+        self._texture("out_image", (width, height), 4, "f4")
+        self._texture("out_info", (width, height), 1, "u1")
+        p = self.p_output
+        _set(p, "out_size", (width, height))
+        _set(p, "level_size", (finest.width, finest.height))
+        self.sampler.bind(self.ctx, p.program)
+        p.draw(self._fbo("out_image", "out_info"))
+        image = np.empty((height, width, 4), np.float32)  # fresh each time: results never alias
+        self._tex("out_image").read_into(image)
+        info = np.empty((height, width), np.uint8)
+        self._tex("out_info").read_into(info)
         return image, info
 
-    def _read_level(self, lv: Level, tex, metric_tex) -> LevelState:
-        values_tex, flags_tex = tex
+    def _read_level(self, lv: Level, keys, metric_key) -> LevelState:
+        values_tex, flags_tex = self._tex(keys[0]), self._tex(keys[1])
         h, w = lv.shape
+        nc = self._components
+        a = self.apron
+        th, tw = h + 2 * a, w + 2 * a
         if self.config.storage == "u8":
-            values = np.frombuffer(values_tex.read(), np.uint8).reshape(h, w, 4).astype(np.float32) / 255.0
+            values = np.frombuffer(values_tex.read(), np.uint8).reshape(th, tw, nc).astype(np.float32) / 255.0
         else:
-            values = np.frombuffer(values_tex.read(), np.float32).reshape(h, w, 4)
-        flags = np.frombuffer(flags_tex.read(), np.uint8).reshape(h, w)
+            values = np.frombuffer(values_tex.read(), np.float32).reshape(th, tw, nc)
+        flags = np.frombuffer(flags_tex.read(), np.uint8).reshape(th, tw)
+        values, flags = values[a : a + h, a : a + w], flags[a : a + h, a : a + w]
         metric = None
-        if metric_tex is not None:
-            mh, mw = metric_tex.size[1], metric_tex.size[0]
-            metric = np.frombuffer(metric_tex.read(), np.float32).reshape(mh, mw)
+        if metric_key is not None:
+            mt = self._tex(metric_key)
+            metric = np.frombuffer(mt.read(), np.float32).reshape(mt.size[1], mt.size[0])
         return LevelState(
             level=lv,
             values=values[:, :, : self.sampler.channels].astype(np.float32),
@@ -321,25 +422,17 @@ class GPUPyramid:
     def render_naive(self, width: int, height: int) -> tuple[np.ndarray, float]:
         """One sample per output pixel (plus the sampler's final pass): (image, milliseconds)."""
         ctx = self.ctx
-        lv = Level(index=0, spacing=1.0, height=height, width=width, placement="centre")
-        values = self._texture("naive_values", (width, height), 4, "f4")
-        flags = self._texture("naive_flags", (width, height), 1, "u1")
+        self._texture("naive_image", (width, height), 4, "f4")
         ctx.finish()
         t0 = time.perf_counter()
-        prog = self.p_naive
-        values.bind_to_image(2, read=False, write=True)
-        flags.bind_to_image(3, read=False, write=True)
-        _set(prog, "fine_size", (width, height))
-        _set(prog, "spacing", 1.0)
-        _set(prog, "level_index", 0)
-        self.sampler.bind(ctx, prog)
-        prog.run(_groups(width, 8), _groups(height, 8), 1)
-        ctx.memory_barrier()
-        image, _ = self._output((values, flags), flags, lv, width, height, self.p_naive_out)
-        ctx.finish()
+        p = self.p_naive
+        self.sampler.bind(ctx, p.program)
+        p.draw(self._fbo("naive_image"))
+        image = np.empty((height, width, 4), np.float32)
+        self._tex("naive_image").read_into(image)
         ms = (time.perf_counter() - t0) * 1000.0
         check_error(ctx, "the naive pass")
-        return image[:, :, : self.sampler.output_channels].copy(), ms
+        return image[:, :, : self.sampler.output_channels], ms
 
 
 class Cancelled(RuntimeError):

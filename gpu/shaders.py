@@ -96,3 +96,15 @@ def compute_program(ctx, name: str, defines: dict | None = None, virtual: dict |
         return ctx.compute_shader(src.text)
     except Exception as exc:
         raise ShaderError(f"compiling {name}:\n{src.explain(str(exc))}") from exc
+
+
+def render_program(ctx, vertex: str, fragment: str, defines: dict | None = None, virtual: dict | None = None):
+    """Compile a vertex + fragment program from ``gpu_shaders/`` (same defines for both stages)."""
+    vs = ShaderSource(vertex, defines, virtual)
+    fs = ShaderSource(fragment, defines, virtual)
+    try:
+        return ctx.program(vertex_shader=vs.text, fragment_shader=fs.text)
+    except Exception as exc:
+        msg = str(exc)
+        explain = fs.explain(msg) if "fragment" in msg.lower() else vs.explain(msg)
+        raise ShaderError(f"compiling {vertex} + {fragment}:\n{explain}") from exc

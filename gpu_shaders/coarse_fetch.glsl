@@ -1,8 +1,24 @@
-// Reading the coarse level with the border rule, as values (for interpolation) or in the metric's value
-// space. Expects `coarse_values` (image2D), `coarse_flags` (uimage2D) and `coarse_size` (ivec2).
+// Reading the coarse level, as values (for interpolation) or in the metric's value space. Level textures
+// carry an apron of APRON pixels on every side that pass_apron filled with the border rule (clamp or
+// linear extrapolation, as core/metrics.py pads), so a tap up to APRON pixels past the edge is one plain
+// texelFetch: no branch (llvmpipe's fragment shaders would run both sides of one).
+// Declares `coarse_values` (sampler2D), `coarse_flags` (usampler2D) and `coarse_size` (ivec2).
 
-vec4 coarse_raw(ivec2 p) { return imageLoad(coarse_values, p); }
-bool coarse_bad(ivec2 p) { return (imageLoad(coarse_flags, p).r & FLAG_BAD) != 0u; }
+uniform sampler2D coarse_values;
+uniform usampler2D coarse_flags;
+uniform ivec2 coarse_size;
+
+vec4 coarse_raw(ivec2 p) { return texelFetch(coarse_values, p + APRON, 0); }
+uint coarse_flag(ivec2 p) { return texelFetch(coarse_flags, p + APRON, 0).r; }
+#if STORAGE_U8
+// 8-bit levels cannot hold NaN: the flags carry it.
+#define BAD_OF(p, v) ((coarse_flag(p) & FLAG_BAD) != 0u)
+#else
+// Float levels store non-finite samples as they are (and the apron's extrapolations of them), so a value's
+// badness is its own: no flag load.
+#define BAD_OF(p, v) (!finite_v(v))
+#endif
+bool coarse_bad(ivec2 p) { vec4 v = coarse_raw(p); return BAD_OF(p, v); }
 
 vec4 to_value_space(vec4 v) {
 #if VALUE_SPACE_LOG
@@ -13,43 +29,9 @@ vec4 to_value_space(vec4 v) {
 #endif
 }
 
-vec4 coarse_tap(ivec2 p, bool metric_space) {
-    vec4 v = coarse_raw(p);
-    return metric_space ? to_value_space(v) : v;
-}
-
-// The coarse value at p, which may lie past the edge; `bad` tells whether any pixel it is made of is
-// not finite. Extrapolation combines along x first, then along y (core/metrics.py: pad_level).
+// The coarse value at p (up to APRON pixels past the edge); `bad`: not finite.
 vec4 coarse_fetch(ivec2 p, bool metric_space, out bool bad) {
-    ivec2 n = coarse_size;
-    bool inx = p.x >= 0 && p.x < n.x;
-    bool iny = p.y >= 0 && p.y < n.y;
-    if (inx && iny) {
-        bad = coarse_bad(p);
-        return coarse_tap(p, metric_space);
-    }
-    int x0, x1, y0, y1;
-    float wx0, wx1, wy0, wy1;
-    border_axis(p.x, n.x, x0, x1, wx0, wx1);
-    border_axis(p.y, n.y, y0, y1, wy0, wy1);
-    if (wx1 == 0.0 && wy1 == 0.0) {  // clamped on both axes
-        ivec2 q = ivec2(x0, y0);
-        bad = coarse_bad(q);
-        return coarse_tap(q, metric_space);
-    }
-    if (wy1 == 0.0) {  // past the edge in x only
-        bad = coarse_bad(ivec2(x0, y0)) || coarse_bad(ivec2(x1, y0));
-        precise vec4 r = wx0 * coarse_tap(ivec2(x0, y0), metric_space) + wx1 * coarse_tap(ivec2(x1, y0), metric_space);
-        return r;
-    }
-    if (wx1 == 0.0) {  // past the edge in y only
-        bad = coarse_bad(ivec2(x0, y0)) || coarse_bad(ivec2(x0, y1));
-        precise vec4 r = wy0 * coarse_tap(ivec2(x0, y0), metric_space) + wy1 * coarse_tap(ivec2(x0, y1), metric_space);
-        return r;
-    }
-    bad = coarse_bad(ivec2(x0, y0)) || coarse_bad(ivec2(x1, y0)) || coarse_bad(ivec2(x0, y1)) || coarse_bad(ivec2(x1, y1));
-    precise vec4 row0 = wx0 * coarse_tap(ivec2(x0, y0), metric_space) + wx1 * coarse_tap(ivec2(x1, y0), metric_space);
-    precise vec4 row1 = wx0 * coarse_tap(ivec2(x0, y1), metric_space) + wx1 * coarse_tap(ivec2(x1, y1), metric_space);
-    precise vec4 r = wy0 * row0 + wy1 * row1;
-    return r;
+    vec4 v = coarse_raw(p);
+    bad = BAD_OF(p, v);
+    return metric_space ? to_value_space(v) : v;
 }

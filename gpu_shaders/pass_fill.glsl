@@ -1,58 +1,36 @@
 #version 430
-// Nested placement: cell centres that were not sampled become the mean of the cell's four edge
-// midpoints, which may be samples taken for a neighbouring cell; the corners stand in when an edge is
-// not finite (core/reference.py: _fill_centres). An edge past the fine level's far edge is virtual: it is
-// interpolated from the coarse level (with its border rule). One invocation per cell.
+// Nested placement, in place on the fine level: cell centres that were not sampled become the mean of the
+// cell's four edge midpoints, which may be samples taken for a neighbouring cell; the corners stand in when
+// an edge is not finite (core/reference.py: _fill_centres). The row and column just past the level (in its
+// apron) hold the extended lattice's virtual points, written by pass_select; pass_apron runs after this.
+// One invocation per cell (compute: it touches a quarter of the pixels, and only those).
 layout(local_size_x = 8, local_size_y = 8) in;
 #include "common.glsl"
 
-layout(binding = 0, STORAGE_FORMAT) readonly uniform image2D coarse_values;
-layout(binding = 1, r8ui) readonly uniform uimage2D coarse_flags;
-layout(binding = 2, STORAGE_FORMAT) uniform image2D fine_values;
-layout(binding = 3, r8ui) uniform uimage2D fine_flags;
-uniform ivec2 coarse_size;
+layout(binding = 0, STORAGE_FORMAT) uniform image2D fine_values;
+layout(binding = 1, r8ui) uniform uimage2D fine_flags;
 uniform ivec2 fine_size;
 
-#include "coarse_fetch.glsl"
-
-// The fine edge midpoint q, between coarse pixels c0 and c1; virtual when q is past the fine level.
-vec4 edge(ivec2 q, ivec2 c0, ivec2 c1, out uint flags) {
-    if (q.x < fine_size.x && q.y < fine_size.y) {
-        flags = imageLoad(fine_flags, q).r;
-        return imageLoad(fine_values, q);
-    }
-    bool b0, b1;
-    vec4 v0 = coarse_fetch(c0, false, b0), v1 = coarse_fetch(c1, false, b1);
-    precise vec4 mid = 0.5 * (v0 + v1);
-    uint o0 = imageLoad(coarse_flags, clamp(c0, ivec2(0), coarse_size - 1)).r & FLAG_ORIGIN;
-    uint o1 = imageLoad(coarse_flags, clamp(c1, ivec2(0), coarse_size - 1)).r & FLAG_ORIGIN;
-    flags = max(o0, o1) | ((b0 || b1) ? FLAG_BAD : 0u);
-    return quantize(mid);
-}
+vec4 at(ivec2 q) { return imageLoad(fine_values, q + APRON); }
+uint flags_at(ivec2 q) { return imageLoad(fine_flags, q + APRON).r; }
 
 void main() {
-    ivec2 cell = ivec2(gl_GlobalInvocationID.xy);
-    ivec2 p = 2 * cell + 1;
+    ivec2 p = 2 * ivec2(gl_GlobalInvocationID.xy) + 1;
     if (p.x >= fine_size.x || p.y >= fine_size.y) return;
-    if ((imageLoad(fine_flags, p).r & FLAG_SAMPLED) != 0u) return;
-    int a = cell.y, b = cell.x;
-    uint fu, fd, fl, fr;
-    vec4 up = edge(p + ivec2(0, -1), ivec2(b, a), ivec2(b + 1, a), fu);
-    vec4 down = edge(p + ivec2(0, 1), ivec2(b, a + 1), ivec2(b + 1, a + 1), fd);
-    vec4 left = edge(p + ivec2(-1, 0), ivec2(b, a), ivec2(b, a + 1), fl);
-    vec4 right = edge(p + ivec2(1, 0), ivec2(b + 1, a), ivec2(b + 1, a + 1), fr);
+    if ((flags_at(p) & FLAG_SAMPLED) != 0u) return;
+    uint fu = flags_at(p + ivec2(0, -1)), fd = flags_at(p + ivec2(0, 1));
+    uint fl = flags_at(p + ivec2(-1, 0)), fr = flags_at(p + ivec2(1, 0));
     vec4 value;
     if (((fu | fd | fl | fr) & FLAG_BAD) != 0u) {
-        bool bb;
-        vec4 c00 = coarse_fetch(ivec2(b, a), false, bb), c01 = coarse_fetch(ivec2(b + 1, a), false, bb);
-        vec4 c10 = coarse_fetch(ivec2(b, a + 1), false, bb), c11 = coarse_fetch(ivec2(b + 1, a + 1), false, bb);
-        precise vec4 corners = 0.25 * (((c00 + c01) + c10) + c11);
+        precise vec4 corners = 0.25 * (((at(p + ivec2(-1, -1)) + at(p + ivec2(1, -1))) + at(p + ivec2(-1, 1)))
+                                       + at(p + ivec2(1, 1)));
         value = corners;
     } else {
-        precise vec4 edges = 0.25 * (((up + down) + left) + right);
+        precise vec4 edges = 0.25 * (((at(p + ivec2(0, -1)) + at(p + ivec2(0, 1))) + at(p + ivec2(-1, 0)))
+                                     + at(p + ivec2(1, 0)));
         value = edges;
     }
     uint origin = max(max(fu & FLAG_ORIGIN, fd & FLAG_ORIGIN), max(fl & FLAG_ORIGIN, fr & FLAG_ORIGIN));
-    imageStore(fine_values, p, quantize(value));
-    imageStore(fine_flags, p, uvec4(origin, 0u, 0u, 0u));
+    imageStore(fine_values, p + APRON, quantize(value));
+    imageStore(fine_flags, p + APRON, uvec4(origin, 0u, 0u, 0u));
 }

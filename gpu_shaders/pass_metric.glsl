@@ -2,13 +2,10 @@
 // The error metric of every coarse pixel, times the level's area weight (core/metrics.py: level_metric).
 // Extra defines: METRIC_POLY 1/3/5/9 (0 for the others), METRIC_CONTRAST, METRIC_RANDOM, DISTANCE_L1,
 // COMBINE_MAX, STENCIL_COUNT and STENCIL_TAPS (the stencil's ivec2 offsets in the released code's order).
-layout(local_size_x = 8, local_size_y = 8) in;
+// A fragment pass over the coarse level (fragment shading is llvmpipe's fastest path for full grids).
 #include "common.glsl"
 
-layout(binding = 0, STORAGE_FORMAT) readonly uniform image2D coarse_values;
-layout(binding = 1, r8ui) readonly uniform uimage2D coarse_flags;
-layout(binding = 4, r32f) writeonly uniform image2D metric_out;
-uniform ivec2 coarse_size;
+layout(location = 0) out float metric_out;
 uniform float area_weight;
 uniform int level_index;
 
@@ -44,8 +41,7 @@ float tap_distance(vec4 d) {
 }
 
 void main() {
-    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
-    if (p.x >= coarse_size.x || p.y >= coarse_size.y) return;
+    ivec2 p = ivec2(gl_FragCoord.xy);
     bool bad = false, b;
     // The 3x3 neighbourhood the fit uses (y+ is the next row; names as in the released shader).
     vec4 mc = coarse_fetch(p, true, b); bad = bad || b;
@@ -88,10 +84,17 @@ void main() {
     precise vec4 I = (tl + tr + bl + br) * 0.25 - C - G - mc;
 #endif
     const ivec2 taps[STENCIL_COUNT] = ivec2[STENCIL_COUNT](STENCIL_TAPS);
+    // The 3x3 neighbourhood already loaded, indexed [dy+1][dx+1]; taps beyond it are fetched.
+    vec4 nb3[3][3] = vec4[3][3](vec4[3](bl, bc, br), vec4[3](ml, mc, mr), vec4[3](tl, tc, tr));
     precise float total = 0.0;
     for (int k = 0; k < STENCIL_COUNT; ++k) {
         ivec2 o = taps[k];
-        vec4 cv = coarse_fetch(p + o, true, b); bad = bad || b;
+        vec4 cv;
+        if (abs(o.x) <= 1 && abs(o.y) <= 1) {
+            cv = nb3[o.y + 1][o.x + 1];
+        } else {
+            cv = coarse_fetch(p + o, true, b); bad = bad || b;
+        }
         float x = float(o.x), y = float(o.y);
 #if METRIC_POLY == 1
         precise vec4 pv = A;
@@ -113,5 +116,5 @@ void main() {
 #endif
     if (bad || !finite_f(m)) m = uintBitsToFloat(0x7f800000u);  // +Inf: refinement is forced
     precise float weighted = m * area_weight;
-    imageStore(metric_out, p, vec4(weighted, 0.0, 0.0, 0.0));
+    metric_out = weighted;
 }

@@ -3,15 +3,14 @@
 // (core/reference.py: _to_output, box_correction, downsample). Writes the image (NaN where a sample was
 // not finite), the level map and the sample mask. If the sampler defines PYRAMID_HAS_FINAL, its
 // pyramid_final(pixel, value) runs last (channels demultiplexed from the pyramid are composited here).
-// Extra defines: SUPERSAMPLE_FACTOR (1 = none), BOX_CORRECTION.
-layout(local_size_x = 8, local_size_y = 8) in;
+// Extra defines: SUPERSAMPLE_FACTOR (1 = none), BOX_CORRECTION. A fragment pass over the output.
 #include "common.glsl"
 
-layout(binding = 0, STORAGE_FORMAT) readonly uniform image2D level_values;  // finest level
-layout(binding = 1, r8ui) readonly uniform uimage2D level_flags;
-layout(binding = 5, r8ui) readonly uniform uimage2D base_flags;             // the 1:1 level
-layout(binding = 6, rgba32f) writeonly uniform image2D out_image;
-layout(binding = 7, r8ui) writeonly uniform uimage2D out_info;             // origin | own << 5
+layout(location = 0) out vec4 out_image;
+layout(location = 1) out uint out_info;  // origin | own << 5 | non-finite << 6
+uniform sampler2D level_values;  // the finest level
+uniform usampler2D level_flags;
+uniform usampler2D base_flags;   // the 1:1 level
 uniform ivec2 out_size;
 uniform ivec2 level_size;
 
@@ -19,16 +18,16 @@ uniform ivec2 level_size;
 
 const float NAN_VALUE = uintBitsToFloat(0x7fc00000u);
 
-vec4 value_at(ivec2 q) { return imageLoad(level_values, q); }
-bool bad_at(ivec2 q) { return (imageLoad(level_flags, q).r & FLAG_BAD) != 0u; }
+vec4 value_at(ivec2 q) { return texelFetch(level_values, q + APRON, 0); }
+uint flags_at(ivec2 q) { return texelFetch(level_flags, q + APRON, 0).r; }
+bool bad_at(ivec2 q) { return (flags_at(q) & FLAG_BAD) != 0u; }
 
 void main() {
-    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
-    if (p.x >= out_size.x || p.y >= out_size.y) return;
+    ivec2 p = ivec2(gl_FragCoord.xy);
     vec4 v;
     uint origin, own;
 #if SUPERSAMPLE_FACTOR == 1
-    uint f = imageLoad(level_flags, p).r;
+    uint f = flags_at(p);
     origin = f & FLAG_ORIGIN;
     own = (f & FLAG_OWN) != 0u ? 1u : 0u;
     if ((f & FLAG_BAD) != 0u) {
@@ -41,7 +40,14 @@ void main() {
         ivec2 q[4] = ivec2[4](clamp(p + ivec2(-1, 0), ivec2(0), hi), clamp(p + ivec2(1, 0), ivec2(0), hi),
                               clamp(p + ivec2(0, -1), ivec2(0), hi), clamp(p + ivec2(0, 1), ivec2(0), hi));
         vec4 n[4];
-        for (int k = 0; k < 4; ++k) n[k] = bad_at(q[k]) ? v : value_at(q[k]);
+        for (int k = 0; k < 4; ++k) {
+            vec4 w = value_at(q[k]);
+#if STORAGE_U8
+            n[k] = bad_at(q[k]) ? v : w;
+#else
+            n[k] = finite_v(w) ? w : v;
+#endif
+        }
         precise vec4 mean4 = 0.25 * (((n[0] + n[1]) + n[2]) + n[3]);
         precise vec4 corrected = (1.0 - BOX_WEIGHT) * v + BOX_WEIGHT * mean4;
         v = corrected;
@@ -54,7 +60,7 @@ void main() {
     vec4 acc = vec4(0.0);
     float wsum = 0.0;
     origin = 0u;
-    own = (imageLoad(base_flags, p).r & FLAG_OWN) != 0u ? 1u : 0u;
+    own = (texelFetch(base_flags, p + APRON, 0).r & FLAG_OWN) != 0u ? 1u : 0u;
     bool any_bad = false;
 #if PLACEMENT_NESTED
     for (int a = -K / 2; a <= K / 2; ++a) {
@@ -68,7 +74,7 @@ void main() {
             ivec2 q = p * K + ivec2(b, a);
             float w = 1.0;
 #endif
-            uint f = imageLoad(level_flags, q).r;
+            uint f = flags_at(q);
             any_bad = any_bad || (f & FLAG_BAD) != 0u;
             acc += w * value_at(q);
             wsum += w;
@@ -78,9 +84,10 @@ void main() {
     }
     v = any_bad ? vec4(NAN_VALUE) : acc / wsum;
 #endif
+    uint bad = finite_v(v) ? 0u : 1u;  // before the final pass, which maps the pyramid's channels
 #ifdef PYRAMID_HAS_FINAL
     v = pyramid_final(p, v);
 #endif
-    imageStore(out_image, p, v);
-    imageStore(out_info, p, uvec4(origin | (own << 5), 0u, 0u, 0u));
+    out_image = v;
+    out_info = origin | (own << 5) | (bad << 6);
 }

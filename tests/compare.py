@@ -22,10 +22,16 @@ def explain_differences(gpu, ref, threshold, radius: int):
         cg, cr = gpu.levels[k - 1], ref.levels[k - 1]
         m = r.metric
         t = np.float32(threshold)
-        near = np.abs(m - t) <= REL_TOL * np.maximum(np.abs(t), np.abs(m)) if np.isfinite(t) else np.zeros_like(m, bool)
-        coarse_diff = (cg.sampled != cr.sampled) | (np.abs(np.nan_to_num(cg.values) - np.nan_to_num(cr.values)) > 0).any(-1)
+        if np.isfinite(t):
+            near = np.abs(m - t) <= REL_TOL * np.maximum(np.abs(t), np.abs(m))
+        else:
+            near = np.zeros_like(m, bool)
+        values_differ = (np.abs(np.nan_to_num(cg.values) - np.nan_to_num(cr.values)) > 0).any(-1)
+        coarse_diff = (cg.sampled != cr.sampled) | values_differ
         suspect = binary_dilation(near | coarse_diff, iterations=radius + 1)
         hf, wf = diff.shape
-        parent = suspect[np.minimum(np.arange(hf) // 2, suspect.shape[0] - 1)][:, np.minimum(np.arange(wf) // 2, suspect.shape[1] - 1)]
+        rows = np.minimum(np.arange(hf) // 2, suspect.shape[0] - 1)
+        cols = np.minimum(np.arange(wf) // 2, suspect.shape[1] - 1)
+        parent = suspect[rows][:, cols]
         out.append((int(diff.sum()), int((diff & ~parent).sum())))
     return out

@@ -91,7 +91,7 @@ def test_contrast_is_zero_on_flat_and_one_next_to_black():
 def test_random_metric_is_uniform_and_deterministic():
     a = random_metric(1, 300, 200)
     assert np.array_equal(a, random_metric(1, 300, 200)) and not np.array_equal(a, random_metric(2, 300, 200))
-    assert 0 <= a.min() and a.max() < 1 and abs(a.mean() - 0.5) < 0.01
+    assert a.min() >= 0 and a.max() < 1 and abs(a.mean() - 0.5) < 0.01
 
 
 def test_extrapolation_pads_linearly():

@@ -1,0 +1,17 @@
+#version 430
+// The naive renderer: one sample at every output pixel centre, then the sampler's final pass, in one
+// fragment pass (the fastest way this GL has to shade a full grid).
+#include "common.glsl"
+
+layout(location = 0) out vec4 out_image;
+
+#include "sampler.glsl"
+
+void main() {
+    ivec2 p = ivec2(gl_FragCoord.xy);
+    vec4 v = active_channels(pyramid_sample(vec2(p) + 0.5));
+#ifdef PYRAMID_HAS_FINAL
+    v = pyramid_final(p, v);
+#endif
+    out_image = v;
+}
