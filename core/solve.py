@@ -54,23 +54,36 @@ def solve_threshold(render, target_spp: float, *, tolerance: float = 1e-3, guess
     def done(t, r, ok=True):
         return Solution(threshold=t, spp=r.spp, result=r, converged=ok, evaluations=evals)
 
-    lo, r_lo = 0.0, run(0.0)
-    if abs(r_lo.spp - target_spp) <= tolerance:
-        return done(lo, r_lo)
-    if r_lo.spp < target_spp:  # even refining everything takes fewer samples than asked for
-        return done(lo, r_lo, ok=False)
-    hi = max(float(guess), 1e-6)
-    r_hi = run(hi)
-    while r_hi.spp > target_spp + tolerance:
-        if evals >= max_evaluations or hi > 1e30:
-            r_inf = run(math.inf)
-            ok = abs(r_inf.spp - target_spp) <= tolerance
-            return done(math.inf, r_inf, ok) if ok or r_inf.spp > target_spp else done(*best, ok=False)
-        lo, r_lo = hi, r_hi
-        hi *= 4.0
-        r_hi = run(hi)
-    if abs(r_hi.spp - target_spp) <= tolerance:
-        return done(hi, r_hi)
+    # Bracket the target starting from the guess: spp falls as the threshold grows.
+    t = max(float(guess), 1e-6)
+    r = run(t)
+    if abs(r.spp - target_spp) <= tolerance:
+        return done(t, r)
+    if r.spp > target_spp:
+        lo, r_lo = t, r
+        hi, r_hi = t * 2.0, run(t * 2.0)
+        while r_hi.spp > target_spp + tolerance:
+            if evals >= max_evaluations or hi > 1e30:
+                r_inf = run(math.inf)  # nothing refined: the fewest samples this pyramid can take
+                ok = abs(r_inf.spp - target_spp) <= tolerance
+                return done(math.inf, r_inf, ok) if ok or r_inf.spp > target_spp else done(*best, ok=False)
+            lo, r_lo = hi, r_hi
+            hi *= 4.0
+            r_hi = run(hi)
+    else:
+        hi, r_hi = t, r
+        lo, r_lo = t * 0.5, run(t * 0.5)
+        while r_lo.spp < target_spp - tolerance:
+            if evals >= max_evaluations or lo < 1e-9:
+                r0 = run(0.0)  # refine everything that differs at all: the most this pyramid takes
+                ok = abs(r0.spp - target_spp) <= tolerance
+                return done(0.0, r0, ok) if ok or r0.spp < target_spp else done(*best, ok=False)
+            hi, r_hi = lo, r_lo
+            lo *= 0.25
+            r_lo = run(lo)
+    for t, r in ((lo, r_lo), (hi, r_hi)):
+        if abs(r.spp - target_spp) <= tolerance:
+            return done(t, r)
 
     f_lo, f_hi = r_lo.spp - target_spp, r_hi.spp - target_spp  # f_lo > 0 > f_hi
     side = 0

@@ -1,0 +1,158 @@
+"""What every benchmark shares: the --json/--report options, atomic writes, a progress bar, the GL
+renderer string, timing. Reports follow ../shared/docs/benchmarks.md: speed as ratios against the naive
+renderer measured in the same run, every speed figure beside its error."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def add_output_arguments(parser):
+    parser.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH")
+    parser.add_argument("--report", metavar="DIR", help="write a Markdown report with CSV tables and PNG plots")
+
+
+def atomic_write(path, data: bytes | str):
+    """Write a file so that it appears whole or not at all (no half-written results)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _clean(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else (None if math.isnan(obj) else ("inf" if obj > 0 else "-inf"))
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if hasattr(obj, "item"):  # numpy scalars
+        return _clean(obj.item())
+    return obj
+
+
+def write_json(path, payload: dict):
+    atomic_write(path, json.dumps(_clean(payload), indent=2) + "\n")
+
+
+def write_csv(path, rows: list[dict]):
+    if not rows:
+        atomic_write(path, "")
+        return
+    keys = list(rows[0].keys())
+    for r in rows[1:]:
+        keys += [k for k in r if k not in keys]
+    from io import StringIO
+
+    buf = StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: _fmt_csv(r.get(k)) for k in keys})
+    atomic_write(path, buf.getvalue())
+
+
+def _fmt_csv(v):
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return v
+
+
+def save_figure(fig, path):
+    """Save a matplotlib figure as PNG atomically."""
+    from io import BytesIO
+
+    buf = BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    atomic_write(path, buf.getvalue())
+
+
+def pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def gl_renderer() -> str:
+    from ..gpu.context import GLUnavailable, renderer_name
+
+    try:
+        return renderer_name()
+    except GLUnavailable as exc:
+        return f"unavailable ({exc})"
+
+
+def markdown_table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
+    """Rows as a Markdown table; columns are (key, header, format) with format like '.2f' or ''."""
+    head = "| " + " | ".join(h for _, h, _ in columns) + " |"
+    sep = "|" + "|".join("---" for _ in columns) + "|"
+    lines = [head, sep]
+    for r in rows:
+        cells = []
+        for key, _, fmt in columns:
+            v = r.get(key, "")
+            if isinstance(v, float) and fmt:
+                cells.append(format(v, fmt) if math.isfinite(v) else str(v))
+            else:
+                cells.append(str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+class Progress:
+    """A progress bar on stderr (a line per update when stderr is not a terminal)."""
+
+    def __init__(self, total: int, label: str):
+        self.total = max(int(total), 1)
+        self.label = label
+        self.done = 0
+        self.t0 = time.perf_counter()
+        self.tty = sys.stderr.isatty()
+        self._last = 0.0
+
+    def step(self, note: str = "", n: int = 1):
+        self.done += n
+        now = time.perf_counter()
+        if not self.tty and now - self._last < 2.0 and self.done < self.total:
+            return
+        self._last = now
+        frac = self.done / self.total
+        eta = (now - self.t0) / frac * (1 - frac) if frac > 0 else 0
+        bar = "#" * int(30 * frac)
+        line = f"{self.label} [{bar:<30}] {self.done}/{self.total} eta {eta:4.0f}s {note}"
+        if self.tty:
+            sys.stderr.write("\r" + line[:150].ljust(150))
+            if self.done >= self.total:
+                sys.stderr.write("\n")
+        else:
+            sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+
+
+def timed(fn, repeats: int = 1):
+    """(result of the last call, best wall time in ms over ``repeats`` calls)."""
+    best = math.inf
+    out = None
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, (time.perf_counter() - t0) * 1000.0)
+    return out, best
