@@ -282,11 +282,11 @@ def _headline(summary, cname):
 # -- where the time goes ---------------------------------------------------------------------------------
 # Two measurements. (1) Sampling versus the pyramid's own passes, through the public API only: the same
 # render with a sampler that computes every count twice (``cost_repeat=2``: same counts, so the same
-# decisions) costs T2 = passes + 2 x sampling, against T1 = passes + sampling. (2) When the core's passes
-# are compute programs (attributes ``p_*`` with ``run``/``run_indirect``), each dispatch timed alone.
+# decisions) costs T2 = passes + 2 x sampling, against T1 = passes + sampling. (2) Each of the core's
+# passes (its attributes ``p_*`` with ``run``, ``run_indirect`` or ``draw``) timed alone.
 
 class _TimedProgram:
-    """A compiled pass that times each dispatch (finish before and after; measurement only)."""
+    """A compiled pass that times each dispatch or draw (finish before and after; measurement only)."""
 
     def __init__(self, prog, name, ctx, acc):
         self.prog, self.name, self.ctx, self.acc = prog, name, ctx, acc
@@ -310,13 +310,16 @@ class _TimedProgram:
     def run_indirect(self, *a, **k):
         self._timed(lambda: self.prog.run_indirect(*a, **k))
 
+    def draw(self, *a, **k):
+        self._timed(lambda: self.prog.draw(*a, **k))
+
 
 def _per_pass(g, render):
-    """Milliseconds per compute pass of ``render()`` on pyramid ``g``; {} when the core has no such passes."""
+    """Milliseconds per pass of ``render()`` on pyramid ``g``; {} when the core has no recognisable passes."""
     acc = defaultdict(float)
     saved = {}
     for name, prog in list(vars(g).items()):
-        if name.startswith("p_") and prog is not None and hasattr(prog, "run") and hasattr(prog, "run_indirect"):
+        if name.startswith("p_") and prog is not None and any(hasattr(prog, m) for m in ("run", "draw")):
             saved[name] = prog
             setattr(g, name, _TimedProgram(prog, name[2:], g.ctx, acc))
     try:
@@ -519,7 +522,8 @@ def _breakdown_md(breakdown):
           "rendering the same frame with a sampler that computes every count twice (same counts, same "
           "decisions): sample = T2 - T1, overhead = 2 T1 - T2 (fastest of 3 each). `sample ratio` = pyramid "
           "sample ms / naive sample ms: the speedup cannot exceed 1 / sample ratio however cheap the passes. "
-          "`passes`: each compute dispatch timed alone (finish before and after), where the core has them.",
+          "`passes`: each of the core's passes timed alone (finish before and after, so they add up to a "
+          "little more than the total).",
           "", "| frame | config | threshold | spp | total ms | sample ms | overhead ms | sample ratio | "
           "bound 1/ratio | passes (ms) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for b in breakdown:

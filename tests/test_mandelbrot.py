@@ -188,6 +188,19 @@ def test_interior_check_changes_time_not_counts(gl):
     assert np.all(counts.ravel()[inside] == mb.ITER_LIMIT)
 
 
+def test_cost_repeat_keeps_the_counts(gl):
+    """The profiling variant (every count computed twice) gives the same counts, hence the same decisions."""
+    one = MandelbrotSampler.at_frame(45, 96, 72)
+    two = MandelbrotSampler.at_frame(45, 96, 72, cost_repeat=2)
+    assert two.gl_defines["MANDEL_COST_REPEAT"] == 2
+    cfg = bench.CONFIGS["default"]
+    a = GPUPyramid(one, cfg).render(96, 72, 0.03)
+    b = GPUPyramid(two, cfg).render(96, 72, 0.03)
+    assert np.array_equal(a.image, b.image) and a.samples_per_level == b.samples_per_level
+    with pytest.raises(ValueError, match="cost_repeat"):
+        MandelbrotSampler(8, 8, cost_repeat=0)
+
+
 def test_view_api_and_validation():
     s = MandelbrotSampler.at_frame(10, 64, 48)
     assert s.frame == 10 and s.fov == pytest.approx(0.8**10) and s.centre == mb.CENTRE
