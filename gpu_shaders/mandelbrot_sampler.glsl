@@ -4,9 +4,10 @@
 //
 // Defines (set by MandelbrotSampler.gl_defines):
 //   MANDEL_PRECISION       0 float32, 1 double-single (double_single.glsl), 2 native float64
-//   MANDEL_ITER_LIMIT      the iteration limit (255); a point that has not escaped by then gets the limit
-//   MANDEL_INTERIOR_CHECK  1: points safely inside the main cardioid or the period-2 bulb return the limit
-//                          at once (the same answer the loop gives, only sooner)
+//   MANDEL_ITER_LIMIT      the iteration limit (255); a point that has not escaped by then is inside:
+//                          count MANDEL_INSIDE (255, the colour table's black entry) whatever the limit
+//   MANDEL_INTERIOR_CHECK  1: points safely inside the main cardioid or the period-2 bulb return
+//                          MANDEL_INSIDE at once (the same answer the loop gives, only sooner)
 //   DS_FMA                 two-product by fma (1) or by Dekker's split (0); see double_single.glsl
 //   MANDEL_COST_REPEAT     profiling only: compute every count this many times (default 1)
 // Every float expression the numpy sampler mirrors is `precise`, so both round the same way.
@@ -22,6 +23,7 @@ uniform dvec2 mandel_centre_d;
 uniform double mandel_scale_d;
 #endif
 
+const int MANDEL_INSIDE = 255;
 const float MANDEL_VALUE_SCALE = 1.0 / 255.0;  // count -> stored value; the same float32 as numpy's
 
 // Conservative: only points inside by a margin that float32 rounding cannot cross (those never escape,
@@ -43,7 +45,7 @@ int mandel_count(vec2 pos) {
     precise float cr = mandel_centre_re.x + mandel_scale.x * dx;
     precise float ci = mandel_centre_im.x + mandel_scale.x * dy;
 #if MANDEL_INTERIOR_CHECK
-    if (mandel_interior(cr, ci)) return MANDEL_ITER_LIMIT;
+    if (mandel_interior(cr, ci)) return MANDEL_INSIDE;
 #endif
     float x = 0.0, y = 0.0;
     for (int n = 0; n < MANDEL_ITER_LIMIT; ++n) {
@@ -61,7 +63,7 @@ int mandel_count(vec2 pos) {
     vec2 cr = ds_add(mandel_centre_re, ds_mul_f(mandel_scale, dx));
     vec2 ci = ds_add(mandel_centre_im, ds_mul_f(mandel_scale, dy));
 #if MANDEL_INTERIOR_CHECK
-    if (mandel_interior(cr.x, ci.x)) return MANDEL_ITER_LIMIT;
+    if (mandel_interior(cr.x, ci.x)) return MANDEL_INSIDE;
 #endif
     vec2 x = vec2(0.0), y = vec2(0.0);
     for (int n = 0; n < MANDEL_ITER_LIMIT; ++n) {
@@ -77,7 +79,7 @@ int mandel_count(vec2 pos) {
     precise double cr = mandel_centre_d.x + mandel_scale_d * double(dx);
     precise double ci = mandel_centre_d.y + mandel_scale_d * double(dy);
 #if MANDEL_INTERIOR_CHECK
-    if (mandel_interior(float(cr), float(ci))) return MANDEL_ITER_LIMIT;
+    if (mandel_interior(float(cr), float(ci))) return MANDEL_INSIDE;
 #endif
     double x = 0.0, y = 0.0;
     for (int n = 0; n < MANDEL_ITER_LIMIT; ++n) {
@@ -92,7 +94,7 @@ int mandel_count(vec2 pos) {
         y = ny;
     }
 #endif
-    return MANDEL_ITER_LIMIT;
+    return MANDEL_INSIDE;
 }
 
 #ifndef MANDEL_COST_REPEAT

@@ -45,6 +45,7 @@ F64 = np.float64
 
 CENTRE = (-0.7451580638016240, 0.1125749162054177)
 ITER_LIMIT = 255
+INSIDE = 255  # the count of a point that did not escape within the limit (the colour table's black entry)
 FOV_START = 1.0
 FOV_RATIO = 0.8
 ZOOM_FRAMES = 62
@@ -282,6 +283,7 @@ class MandelbrotSampler:
         Complex units across the image width.
     iter_limit : int
         Iterations before a point counts as inside (255 in the paper; at most 255 so counts fit 8 bits).
+        Escaped points count 1 .. iter_limit-1; points inside count ``INSIDE`` (255) whatever the limit.
     interior_check : bool
         Return the limit at once for points safely inside the main cardioid or the period-2 bulb. The
         answer is the one the loop gives; only the time changes, in naive and pyramid renders alike.
@@ -403,19 +405,19 @@ class MandelbrotSampler:
         return x - F32(self.width / 2.0), F32(self.height / 2.0) - y
 
     def counts(self, x, y) -> np.ndarray:
-        """Escape iteration counts (int32, ``iter_limit`` for points that did not escape) at output
+        """Escape iteration counts (int32, ``INSIDE`` for points that did not escape) at output
         positions ``x``, ``y``, in this sampler's precision."""
         dx, dy = self._offsets(x, y)
         if self.precision == "f64":
             s = F64(self.pixel_size)
             cr = F64(self.centre[0]) + s * dx.astype(F64)
             ci = F64(self.centre[1]) + s * dy.astype(F64)
-            return self._iterate(cr, ci, F64, self._step_float, (cr.astype(F32), ci.astype(F32)))
+            return self._iterate(cr, ci, self._step_float, (cr.astype(F32), ci.astype(F32)))
         if self.precision == "f32":
             s = F32(split_ds(self.pixel_size)[0])
             cr = F32(split_ds(self.centre[0])[0]) + s * dx
             ci = F32(split_ds(self.centre[1])[0]) + s * dy
-            return self._iterate(cr, ci, F32, self._step_float, (cr, ci))
+            return self._iterate(cr, ci, self._step_float, (cr, ci))
         scale = tuple(np.full(dx.shape, v, F32) for v in split_ds(self.pixel_size))
         cre = tuple(np.full(dx.shape, v, F32) for v in split_ds(self.centre[0]))
         cim = tuple(np.full(dx.shape, v, F32) for v in split_ds(self.centre[1]))
@@ -442,9 +444,9 @@ class MandelbrotSampler:
         xy = x * y
         return ((x2 - y2) + c[0], (xy + xy) + c[1]), escaped
 
-    def _iterate(self, cr, ci, dtype, step, c32):
+    def _iterate(self, cr, ci, step, c32):
         n = cr.shape[0]
-        out = np.full(n, self.iter_limit, np.int32)
+        out = np.full(n, INSIDE, np.int32)
         alive = np.arange(n)
         if self.interior_check:
             keep = ~self._interior(*c32)
@@ -468,7 +470,7 @@ class MandelbrotSampler:
 
     def _iterate_ds(self, cr, ci):
         n = cr[0].shape[0]
-        out = np.full(n, self.iter_limit, np.int32)
+        out = np.full(n, INSIDE, np.int32)
         alive = np.arange(n)
         if self.interior_check:
             keep = ~self._interior(cr[0], ci[0])

@@ -169,6 +169,13 @@ def test_glsl_counts_equal_numpy_counts(gl, precision, frame):
     assert np.array_equal(s.gpu_count_image(), s.count_image())
 
 
+def test_low_iteration_limit_glsl_equals_numpy(gl):
+    s = MandelbrotSampler.at_frame(5, 64, 48, iter_limit=20)
+    counts = s.count_image()
+    assert np.array_equal(s.gpu_count_image(), counts)
+    assert (counts == mb.INSIDE).any() and counts[counts != mb.INSIDE].max() < 20
+
+
 # -- the sampler ------------------------------------------------------------------------------------------
 
 def test_interior_check_changes_time_not_counts(gl):
@@ -185,7 +192,7 @@ def test_interior_check_changes_time_not_counts(gl):
     ci = F32(checked.centre[1]) + F32(checked.pixel_size) * dy
     inside = checked._interior(cr, ci)
     assert inside.mean() > 0.2
-    assert np.all(counts.ravel()[inside] == mb.ITER_LIMIT)
+    assert np.all(counts.ravel()[inside] == mb.INSIDE)
 
 
 def test_cost_repeat_keeps_the_counts(gl):
@@ -216,6 +223,8 @@ def test_view_api_and_validation():
         MandelbrotSampler(8, 8, precision="f16")
     with pytest.raises(ValueError, match="iter_limit"):
         MandelbrotSampler(8, 8, iter_limit=300)
+    low = MandelbrotSampler.at_frame(0, 32, 24, iter_limit=20, precision="f64").count_image()
+    assert set(np.unique(low)) <= set(range(1, 20)) | {mb.INSIDE}  # inside stays black at any limit
     with pytest.raises(ValueError, match="frame"):
         mb.frame_fov(-1)
     with pytest.raises(ValueError, match="palette"):
