@@ -157,18 +157,25 @@ def run(args):
         sampler.set_frame(f)
         naive_img, naive_ms = _best(lambda: naive_pyr.render_naive(w, h), args.repeats)
         progress.step(f"frame {f} naive {naive_ms:.0f} ms")
+        frame_rows = []
         for cname, g in pyramids.items():
             for t in thresholds:
                 res, ms = _best(lambda g=g, t=t: _timed_render(g, w, h, t), args.repeats)
-                rows.append({
+                frame_rows.append({
                     "frame": f, "fov": frame_fov(f), "config": cname, "threshold": t, "spp": res.spp,
                     "error": error_e(res.image, naive_img), "psnr": psnr(res.image, naive_img), "ms": ms,
-                    "naive_ms": naive_ms, "speedup": naive_ms / ms, "precision": args.precision,
-                    "samples_per_level": list(res.samples_per_level),
+                    "precision": args.precision, "samples_per_level": list(res.samples_per_level),
                 })
                 if f == figure_frame and cname == next(iter(pyramids)) and t == _figure_threshold(thresholds):
                     figure = {"naive": naive_img, "result": res, "threshold": t, "frame": f, "config": cname}
                 progress.step(f"frame {f} {cname} t={t:g} {ms:.0f} ms")
+        # The naive render again after the frame's pyramid renders, the faster kept: a load change on the
+        # (shared) machine during the frame can then only lower the speedups.
+        naive_ms = min(naive_ms, naive_pyr.render_naive(w, h)[1])
+        for r in frame_rows:
+            r["naive_ms"] = naive_ms
+            r["speedup"] = naive_ms / r["ms"]
+        rows.extend(frame_rows)
     elapsed = time.perf_counter() - t_start
     summary = _summarise(rows, configs, thresholds)
     breakdown = []
@@ -436,7 +443,8 @@ def _write_report(out_dir: Path, p, figure, extra):
           f"Threshold unit: {cfg['threshold_unit']}. Threshold 0 interpolates only where the metric is exactly "
           f"0. E: the paper's measure on the final RGB against the naive image of the same frame. Speedup: "
           f"total naive ms / total pyramid ms over the path, both measured in this run (each render timed "
-          f"{cfg['repeats']}x, fastest kept).", "",
+          f"{cfg['repeats']}x, fastest kept; the naive render also once more after each frame's pyramid "
+          "renders, the faster kept, so a load change during a frame cannot favour the pyramid).", "",
           "Configurations: " + "; ".join(f"**{k}** `{v}`" for k, v in cfg["configs"].items()) + ".", ""]
     s0, sb = hd["speedup_threshold0"], hd["best_speedup_e_le_1"]
     md += ["## Headline", "",
