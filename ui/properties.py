@@ -1,0 +1,114 @@
+"""The Pyramid settings saved in the .blend: one PropertyGroup on the scene (``scene.pyramid``).
+
+Names are the core's names (``start``, ``metric``, ``stencil``, ``threshold``, ``target_spp``; see
+``core/config.py``), so a setting reads the same in Python, GLSL defines and the UI.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+
+# Enum items are module-level constants (Blender keeps references to the strings).
+START_ITEMS = (
+    ("2", "1/2", "The coarsest level has half the output resolution per axis"),
+    ("4", "1/4", "The coarsest level has a quarter of the output resolution per axis (the paper's choice)"),
+    ("8", "1/8", "The coarsest level has an eighth of the output resolution per axis"),
+    ("16", "1/16", "The coarsest level has a sixteenth of the output resolution per axis"),
+)
+METRIC_ITEMS = (
+    ("P1", "P1", "Residual of a constant fitted to the 3x3 neighbourhood"),
+    ("P3", "P3", "Residual of a linear polynomial through the centre and its 4 axis neighbours (the paper's)"),
+    ("P5", "P5", "Residual of a 5-term quadratic"),
+    ("P9", "P9", "Residual of a 9-term biquadratic"),
+    ("contrast", "Contrast", "Mitchell's contrast (max-min)/(max+min) over the 3x3 stencil"),
+)
+STENCIL_ITEMS = tuple((str(n), str(n), f"Compare the fit against {n} neighbours") for n in (4, 8, 12, 20, 24, 46))
+MODE_ITEMS = (
+    ("threshold", "Threshold", "Refine where the area-weighted error metric exceeds the threshold"),
+    ("target_spp", "Target Samples", "Search the threshold that takes the given samples per pixel"),
+)
+PRESET_ITEMS = (
+    ("default", "Default", "The project's method: nested grids, area-weighted threshold, float levels"),
+    ("paper", "Paper", "The paper's released harness: centre placement, 8-bit levels, one global threshold"),
+)
+INDIRECT_ITEMS = (
+    ("none", "None", "Direct light and a constant world term only"),
+    ("ao", "Ambient Occlusion", "World light weighted by the unoccluded fraction of the hemisphere"),
+    ("diffuse", "Diffuse Bounce", "One bounce of diffuse indirect light (direct light and world at the bounce)"),
+)
+PATTERN_ITEMS = (
+    ("shared", "Shared", "Every pixel uses the same stratified directions: no noise, a smooth image that the "
+                         "pyramid interpolates well (a fixed pattern instead of noise)"),
+    ("per_pixel", "Per Pixel", "Directions rotated by a per-pixel hash: unbiased across pixels, noisy"),
+)
+
+
+class PyramidSceneSettings(bpy.types.PropertyGroup):
+    """Render settings of the Pyramid engine (scene.pyramid)."""
+
+    __slots__ = ()
+
+    naive: BoolProperty(
+        name="Naive",
+        description="Take one sample per output pixel instead of the pyramid (for comparisons)",
+        default=False,
+    )
+    preset: EnumProperty(name="Method", description="Base configuration of the pyramid", items=PRESET_ITEMS,
+                         default="default")
+    start: EnumProperty(name="Start Level", description="Resolution of the coarsest pyramid level",
+                        items=START_ITEMS, default="4")
+    metric: EnumProperty(name="Metric", description="Interpolation error metric (paper section "
+                         "\"Interpolation Error Metric\")", items=METRIC_ITEMS, default="P3")
+    stencil: EnumProperty(name="Stencil", description="Neighbours the metric's fit is compared against",
+                          items=STENCIL_ITEMS, default="8")
+    mode: EnumProperty(name="Refine By", description="Fixed threshold, or a threshold searched to a sample "
+                       "budget", items=MODE_ITEMS, default="threshold")
+    threshold: FloatProperty(
+        name="Threshold",
+        description="A pixel is sampled where the area-weighted metric exceeds this (0 samples everything "
+                    "that differs; larger is faster and less exact)",
+        default=0.05, min=0.0, soft_max=2.0, precision=4, step=0.1,
+    )
+    target_spp: FloatProperty(
+        name="Target Samples",
+        description="Samples per output pixel (all levels) the threshold search aims at",
+        default=0.35, min=0.01, max=4.0, precision=3, step=1,
+    )
+    indirect: EnumProperty(name="Indirect Light", description="The expensive channel, taken through the "
+                           "pyramid", items=INDIRECT_ITEMS, default="ao")
+    indirect_samples: IntProperty(
+        name="Indirect Samples",
+        description="Rays per sample for ambient occlusion or the diffuse bounce (the sample is their mean)",
+        default=16, min=1, max=1024,
+    )
+    light_samples: IntProperty(
+        name="Light Samples",
+        description="Shadow rays per sample for soft lights (area lights, lights with a radius, a sun with an "
+                    "angle)",
+        default=8, min=1, max=256,
+    )
+    ao_distance: FloatProperty(
+        name="AO Distance", description="Occluders farther than this do not darken (ambient occlusion)",
+        default=2.0, min=0.001, soft_max=100.0, unit="LENGTH",
+    )
+    sample_pattern: EnumProperty(name="Pattern", description="How the indirect rays of a pixel are chosen",
+                                 items=PATTERN_ITEMS, default="shared")
+    shadows: BoolProperty(name="Shadows", description="Trace shadow rays to the lights", default=True)
+    error_pass: BoolProperty(
+        name="Error Pass",
+        description="Also render the naive image and add an Error pass (|pyramid - naive| summed over RGB)",
+        default=False,
+    )
+
+    @classmethod
+    def register(cls):
+        bpy.types.Scene.pyramid = PointerProperty(type=cls, name="Pyramid", description="Pyramid render settings")
+
+    @classmethod
+    def unregister(cls):
+        del bpy.types.Scene.pyramid
+
+
+classes = (PyramidSceneSettings,)
+register, unregister = bpy.utils.register_classes_factory(classes)
