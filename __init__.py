@@ -4,7 +4,7 @@ This module only registers the Blender-facing submodules; everything else (core/
 without ``bpy``.
 """
 
-_SUBMODULES = ()  # the engine, UI and operator modules register here as they arrive
+_SUBMODULES = ("ui.properties", "engine", "ui.panels")
 
 
 def register():

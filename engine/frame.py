@@ -1,0 +1,159 @@
+"""One frame of the PYRAMID engine without Blender: exported scene in, image and passes out.
+
+``engine/final.py`` (the Blender glue) and the benchmarks call :class:`FrameRenderer`. It keeps what can be
+kept between frames of an animation: when the meshes are the same objects as last frame (the export reused
+them), only the top level of the BVH is rebuilt for the new instance matrices and camera.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..core.solve import solve_threshold
+from .options import TARGET_TOLERANCE, RenderOptions
+
+
+class RenderCancelled(RuntimeError):
+    """The user cancelled the render (Esc): nothing is written."""
+
+
+@dataclass
+class FrameResult:
+    """Passes of one rendered frame (rows bottom to top, as Blender's render result)."""
+
+    combined: np.ndarray  # (h, w, 4)
+    level_map: np.ndarray  # (h, w) uint8, 0 = coarsest
+    sample_mask: np.ndarray  # (h, w) bool
+    albedo: np.ndarray  # (h, w, 3)
+    depth: np.ndarray  # (h, w)
+    error: np.ndarray | None = None  # (h, w): |combined - naive| summed over RGB
+    stats: dict = field(default_factory=dict)
+
+
+class FrameRenderer:
+    """Renders exported scenes; keeps the BVH between frames whose meshes did not change."""
+
+    def __init__(self):
+        self._bvh = None
+        self._bvh_meshes: tuple = ()
+        self._bvh_instances = None
+        self.last_sampler = None
+
+    def free(self):
+        if self.last_sampler is not None:
+            self.last_sampler.release()
+            self.last_sampler = None
+        self._bvh = None
+        self._bvh_meshes = ()
+
+    def _scene_bvh(self, scene, origin, stats):
+        from ..core.bvh import build_scene_bvh
+
+        t0 = time.perf_counter()
+        meshes = tuple(id(m) for m in scene.meshes)
+        same = (self._bvh is not None and meshes == self._bvh_meshes
+                and np.array_equal(scene.instance_mesh, self._bvh_instances))
+        if same:
+            self._bvh.update_instances(scene.instance_matrix, origin)
+            stats["bvh"] = "tlas"
+        else:
+            self._bvh = build_scene_bvh(scene.geometry(), origin=origin)
+            self._bvh_meshes = meshes
+            self._bvh_instances = scene.instance_mesh.copy()
+            stats["bvh"] = "full"
+        stats["bvh_ms"] = (time.perf_counter() - t0) * 1000.0
+        stats["dropped_triangles"] = int(self._bvh.dropped_nonfinite)
+        return self._bvh
+
+    def render(self, scene, options: RenderOptions, *, test_break=None, progress=None) -> FrameResult:
+        """Render ``scene`` (a :class:`~pyramid.scene.data.SceneData` with a camera).
+
+        ``test_break`` is checked between stages and between pyramid levels (:class:`RenderCancelled`);
+        ``progress(fraction, text)`` is called as stages finish.
+        """
+        from ..gpu.pyramid import Cancelled, GPUPyramid
+        from ..samplers.scene import SceneSampler
+
+        def check():
+            if test_break is not None and test_break():
+                raise RenderCancelled("render cancelled")
+
+        def say(fraction, text):
+            if progress is not None:
+                progress(fraction, text)
+
+        stats: dict = {"export_ms": scene.timings_ms.get("export", 0.0), "reused_meshes": scene.reused_meshes,
+                       "triangles": scene.triangle_count, "instances": int(len(scene.instance_mesh)),
+                       "meshes": len(scene.meshes), "lights": len(scene.lights)}
+        if self.last_sampler is not None:
+            self.last_sampler.release()
+            self.last_sampler = None
+        check()
+        say(0.05, "building the BVH")
+        bvh = self._scene_bvh(scene, scene.camera.position, stats)
+        check()
+        sampler = SceneSampler(scene, bvh=bvh, **options.sampler_options())
+        self.last_sampler = sampler
+        w, h = sampler.width, sampler.height
+        say(0.15, "compiling shaders")
+        t0 = time.perf_counter()
+        pyramid = GPUPyramid(sampler, options.config)
+        stats["compile_ms"] = (time.perf_counter() - t0) * 1000.0
+        check()
+        naive_image = None
+        try:
+            if options.naive or options.error_pass:
+                say(0.2, "naive render")
+                naive_image, naive_ms = pyramid.render_naive(w, h)
+                stats["naive_ms"] = naive_ms
+                check()
+            if options.naive:
+                image = naive_image
+                level_map = np.full((h, w), options.config.levels - 1 - options.config.supersample, np.uint8)
+                mask = np.ones((h, w), bool)
+                stats.update(spp=1.0, ms=stats["naive_ms"], threshold=0.0, mode="naive")
+            else:
+                say(0.4, "pyramid")
+                if options.mode == "target_spp":
+                    sol = solve_threshold(lambda t: _Count(pyramid.count_samples(w, h, t), w, h,
+                                                           test_break),
+                                          options.target_spp, tolerance=TARGET_TOLERANCE,
+                                          guess=max(options.threshold, 1e-4), max_evaluations=24)
+                    threshold = sol.threshold
+                    stats["solver_evaluations"] = sol.evaluations
+                    check()
+                else:
+                    threshold = options.threshold
+                result = pyramid.render(w, h, threshold, test_break=test_break)
+                image, level_map, mask = result.image, result.level_map, result.sample_mask
+                stats.update(spp=result.spp, ms=result.timings_ms["total"], threshold=threshold,
+                             mode=options.mode, samples_per_level=result.samples_per_level,
+                             nonfinite=result.nonfinite)
+        except Cancelled:
+            raise RenderCancelled("render cancelled") from None
+        finally:
+            pyramid.release()
+        say(0.95, "passes")
+        albedo, depth = sampler.read_aux()
+        error = None
+        if options.error_pass:
+            with np.errstate(invalid="ignore"):
+                error = np.abs(image[:, :, :3] - naive_image[:, :, :3]).sum(-1)
+            stats["error_e"] = float(np.nanmean(error) * 100.0)
+        stats.update(width=w, height=h, frame=list(scene.camera.full_size), window=list(scene.camera.window),
+                     config=options.config.spec(), indirect=options.indirect,
+                     indirect_samples=options.indirect_samples)
+        return FrameResult(np.ascontiguousarray(image, np.float32), level_map.astype(np.uint8), mask, albedo,
+                           depth, error, stats)
+
+
+class _Count:
+    """What the threshold solver needs of a render: its spp (from the sample counts alone)."""
+
+    def __init__(self, counts, w, h, test_break):
+        if test_break is not None and test_break():
+            raise RenderCancelled("render cancelled")
+        self.spp = sum(counts) / float(w * h)

@@ -1,0 +1,46 @@
+"""The engine's settings as plain values (no ``bpy``): what one render of the PYRAMID engine is asked to do."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..core.config import NAMED, PyramidConfig
+
+TARGET_TOLERANCE = 0.01  # spp; the engine's threshold search stops this close to the target
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """Everything a render needs from ``scene.pyramid`` (see ``ui/properties.py`` for the meaning)."""
+
+    naive: bool = False
+    config: PyramidConfig = NAMED["default"]
+    mode: str = "threshold"
+    threshold: float = 0.05
+    target_spp: float = 0.35
+    indirect: str = "ao"
+    indirect_samples: int = 16
+    light_samples: int = 8
+    ao_distance: float = 2.0
+    pattern: str = "shared"
+    shadows: bool = True
+    error_pass: bool = False
+
+    @classmethod
+    def from_settings(cls, s) -> RenderOptions:
+        """From a ``PyramidSceneSettings`` (or any object with the same attributes)."""
+        base = NAMED.get(s.preset)
+        if base is None:
+            raise ValueError(f"unknown method {s.preset!r}")
+        config = base.replace(start=int(s.start), metric=s.metric, stencil=int(s.stencil))
+        return cls(
+            naive=bool(s.naive), config=config, mode=s.mode, threshold=float(s.threshold),
+            target_spp=float(s.target_spp), indirect=s.indirect, indirect_samples=int(s.indirect_samples),
+            light_samples=int(s.light_samples), ao_distance=float(s.ao_distance), pattern=s.sample_pattern,
+            shadows=bool(s.shadows), error_pass=bool(s.error_pass),
+        )
+
+    def sampler_options(self) -> dict:
+        return {"indirect": self.indirect, "indirect_samples": self.indirect_samples,
+                "light_samples": self.light_samples, "ao_distance": self.ao_distance,
+                "pattern": self.pattern, "shadows": self.shadows}

@@ -1,0 +1,221 @@
+// Light transport of the scene sampler: direct light from point, sun, spot and area lights with shadow rays,
+// and the expensive channel, ambient occlusion or one diffuse bounce with N rays per sample (distribution
+// ray tracing: the sample's value is the mean). samplers/scene_reference.py mirrors this in numpy.
+//
+// Defines: SCENE_HAS_POINT, SCENE_HAS_SUN, SCENE_HAS_SPOT, SCENE_HAS_AREA (light types present),
+// SCENE_SHADOWS, SCENE_LIGHT_SAMPLES (shadow rays per soft light), SCENE_INDIRECT (0 none, 1 ambient
+// occlusion, 2 diffuse bounce), SCENE_INDIRECT_SAMPLES, SCENE_PATTERN_PER_PIXEL (0: every pixel uses the
+// same stratified directions; 1: rotated by a hash of the sample position).
+//
+// Demultiplexing (paper section "Channel Demultiplexing"): what goes through the pyramid is light, not
+// colour: D (rgb), the diffuse light such that the outgoing radiance is albedo * D (irradiance / pi), and
+// S, the specular light (GGX without the Fresnel colour, weighted by the light's luminance). Albedo,
+// textures and emission are applied per output pixel in pyramid_final.
+
+uniform float ao_distance;
+uniform uint pattern_seed;
+
+const int LIGHT_POINT = 0;
+const int LIGHT_SUN = 1;
+const int LIGHT_SPOT = 2;
+const int LIGHT_AREA_RECT = 3;
+const int LIGHT_AREA_DISK = 4;
+const float GOLDEN = 0.61803398875;
+
+// A point of the 2D stratified pattern: Hammersley point k of n, Cranley-Patterson rotated by r.
+vec2 pattern_point(int k, int n, vec2 r) {
+    uint b = bitfieldReverse(uint(k));
+    vec2 u = vec2((float(k) + 0.5) / float(n), float(b) * 2.3283064365386963e-10);
+    return fract(u + r);
+}
+
+// The rotation of a sample's pattern: shared by all pixels, or hashed from the sample position.
+vec2 pattern_rotation(vec2 pos, uint stream) {
+#if SCENE_PATTERN_PER_PIXEL
+    uint h = hash_u32(floatBitsToUint(pos.x) ^ hash_u32(floatBitsToUint(pos.y) ^ hash_u32(pattern_seed + stream)));
+    uint h2 = hash_u32(h ^ 0x9e3779b9u);
+#else
+    uint h = hash_u32(pattern_seed + stream);
+    uint h2 = hash_u32(h ^ 0x9e3779b9u);
+#endif
+    return vec2(float(h >> 8), float(h2 >> 8)) * (1.0 / 16777216.0);
+}
+
+// Orthonormal basis around n (Duff et al. 2017, "Building an Orthonormal Basis, Revisited").
+void basis(vec3 n, out vec3 t, out vec3 b) {
+    float sgn = n.z >= 0.0 ? 1.0 : -1.0;
+    float a = -1.0 / (sgn + n.z);
+    float c = n.x * n.y * a;
+    t = vec3(1.0 + sgn * n.x * n.x * a, sgn * c, -sgn * n.x);
+    b = vec3(c, sgn + n.y * n.y * a, -n.y);
+}
+
+vec3 cosine_direction(vec3 n, vec2 u) {
+    vec3 t, b;
+    basis(n, t, b);
+    float r = sqrt(u.x);
+    float phi = 2.0 * SCENE_PI * u.y;
+    return normalize(r * cos(phi) * t + r * sin(phi) * b + sqrt(max(0.0, 1.0 - u.x)) * n);
+}
+
+vec2 disk_point(vec2 u) {
+    float r = sqrt(u.x);
+    float phi = 2.0 * SCENE_PI * u.y;
+    return vec2(r * cos(phi), r * sin(phi));
+}
+
+float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
+
+// GGX specular without Fresnel: D * G / (4 cos_l cos_v) (Smith height-correlated visibility).
+float specular_brdf(vec3 n, vec3 v, vec3 l, float roughness) {
+    float a = max(roughness * roughness, 0.002);
+    vec3 h = normalize(v + l);
+    float nh = max(dot(n, h), 0.0);
+    float nl = max(dot(n, l), 1e-4);
+    float nv = max(dot(n, v), 1e-4);
+    float a2 = a * a;
+    float dd = nh * nh * (a2 - 1.0) + 1.0;
+    float D = a2 / (SCENE_PI * dd * dd);
+    float gv = nl * sqrt(nv * nv * (1.0 - a2) + a2);
+    float gl = nv * sqrt(nl * nl * (1.0 - a2) + a2);
+    return D * 0.5 / (gv + gl);
+}
+
+bool shadowed(vec3 p, vec3 ng, vec3 dir, float dist) {
+#if SCENE_SHADOWS
+    return scene_occluded(offset_ray_origin(p, ng), dir, 0.0, dist);
+#else
+    return false;
+#endif
+}
+
+// Light sample j of light i seen from p: direction to the light, distance, and the irradiance it
+// delivers on a surface facing it (before the cosine at the receiver). False when it delivers nothing.
+bool light_sample(int i, vec3 p, vec2 u, out vec3 l, out float dist, out vec3 e) {
+    vec4 a = scene_light[5 * i];
+    vec4 b = scene_light[5 * i + 1];
+    vec4 c = scene_light[5 * i + 2];
+    vec4 ax = scene_light[5 * i + 3];
+    vec4 ay = scene_light[5 * i + 4];
+    int type = int(a.w);
+    e = vec3(0.0);
+#if SCENE_HAS_SUN
+    if (type == LIGHT_SUN) {
+        // A sun of angular radius c.w: directions spread over its disk (soft shadows).
+        vec3 t, bb;
+        basis(-b.xyz, t, bb);
+        vec2 dpt = disk_point(u) * tan(c.w);
+        l = normalize(-b.xyz + dpt.x * t + dpt.y * bb);
+        dist = SCENE_INF;
+        e = c.rgb;
+        return true;
+    }
+#endif
+#if SCENE_HAS_AREA
+    if (type == LIGHT_AREA_RECT || type == LIGHT_AREA_DISK) {
+        vec2 q = type == LIGHT_AREA_RECT ? 2.0 * u - 1.0 : disk_point(u);
+        vec3 x = a.xyz + q.x * ax.xyz + q.y * ay.xyz;
+        vec3 d = x - p;
+        float d2 = dot(d, d);
+        dist = sqrt(d2);
+        l = d / dist;
+        float cos_l = dot(-l, b.xyz);  // one-sided: emits along the light's -Z axis
+        if (cos_l <= 0.0) return false;
+        float area = length(cross(ax.xyz, ay.xyz)) * (type == LIGHT_AREA_RECT ? 4.0 : SCENE_PI);
+        e = c.rgb * (cos_l * area / d2);
+        return true;
+    }
+#endif
+#if SCENE_HAS_POINT || SCENE_HAS_SPOT
+    // Point and spot: a sphere of radius c.w; shadow rays aim at a disk of that radius facing p.
+    vec3 d0 = a.xyz - p;
+    float d2 = dot(d0, d0);
+    vec3 l0 = d0 * inversesqrt(d2);
+    vec3 t, bb;
+    basis(-l0, t, bb);
+    vec2 dpt = disk_point(u) * c.w;
+    vec3 x = a.xyz + dpt.x * t + dpt.y * bb;
+    vec3 d = x - p;
+    dist = length(d);
+    l = d / dist;
+    e = c.rgb / d2;
+#if SCENE_HAS_SPOT
+    if (type == LIGHT_SPOT) {
+        float cs = dot(-l0, b.xyz);
+        if (cs <= b.w) return false;
+        float smooth_ = ax.w;
+        if (smooth_ > 0.0) e *= smoothstep(0.0, smooth_, cs - b.w);
+    }
+#endif
+    return true;
+#else
+    return false;
+#endif
+}
+
+int light_samples(int i) {
+    vec4 a = scene_light[5 * i];
+    int type = int(a.w);
+    bool soft = type >= LIGHT_AREA_RECT || scene_light[5 * i + 2].w > 0.0;
+    return soft ? SCENE_LIGHT_SAMPLES : 1;
+}
+
+// Direct light at a surface: diffuse D (rgb) and specular S (scalar) for view direction v.
+void direct_light(Surface s, vec3 v, float roughness, vec2 pos, bool with_specular, out vec3 D, out float S) {
+    D = vec3(0.0);
+    S = 0.0;
+    for (int i = 0; i < light_count; ++i) {
+        int n = light_samples(i);
+        vec2 rot = pattern_rotation(pos, uint(16 + i));
+        vec3 acc = vec3(0.0);
+        float spec = 0.0;
+        for (int j = 0; j < n; ++j) {
+            vec3 l, e;
+            float dist;
+            if (!light_sample(i, s.p, pattern_point(j, n, rot), l, dist, e)) continue;
+            float cos_s = dot(s.n, l);
+            if (cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
+            if (shadowed(s.p, s.ng, l, dist * 0.9999)) continue;
+            vec3 ei = e * cos_s;
+            acc += ei;
+            if (with_specular) spec += luminance(ei) * specular_brdf(s.n, v, l, roughness);
+        }
+        D += acc / (SCENE_PI * float(n));
+        S += spec / float(n);
+    }
+}
+
+// The expensive channel's contribution to D at a surface.
+vec3 indirect_light(Surface s, vec2 pos) {
+#if SCENE_INDIRECT == 0
+    return world_color;
+#else
+    vec2 rot = pattern_rotation(pos, 1u);
+    vec3 acc = vec3(0.0);
+    vec3 o = offset_ray_origin(s.p, s.ng);
+    for (int k = 0; k < SCENE_INDIRECT_SAMPLES; ++k) {
+        vec3 dir = cosine_direction(s.n, pattern_point(k, SCENE_INDIRECT_SAMPLES, rot));
+        if (dot(dir, s.ng) <= 0.0) continue;  // below the true surface: blocked by it
+#if SCENE_INDIRECT == 1
+        if (!scene_occluded(o, dir, 0.0, ao_distance)) acc += world_color;
+#else
+        Surface b;
+        if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) {
+            acc += world_color;
+            continue;
+        }
+        vec4 base = material_base(b.material, b.uv);
+        float metallic = material_vec(b.material, 2).x;
+        vec3 Db;
+        float Sb;
+        direct_light(b, -dir, 1.0, pos + vec2(float(k)), false, Db, Sb);
+        vec3 lb = base.rgb * (1.0 - metallic) * Db;
+#if SCENE_HAS_EMISSION
+        lb += material_vec(b.material, 1).rgb;
+#endif
+        acc += lb;
+#endif
+    }
+    return acc / float(SCENE_INDIRECT_SAMPLES);
+#endif
+}

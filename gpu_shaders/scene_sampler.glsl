@@ -1,0 +1,56 @@
+// Sampler: a Blender scene ray traced through the two-level BVH (samplers/scene.py).
+//
+// pyramid_sample(pos) traces the camera ray through output position pos and returns the light at the hit
+// (D rgb: diffuse light, a: specular light; see scene_lighting.glsl), the channel that is expensive and
+// smooth, so it goes through the pyramid. pyramid_final(pixel, value) runs once per output pixel: it
+// traces the pixel's camera ray again, reads the surface's albedo, texture, metallic and emission there
+// and composites colour = albedo * D + F0 * S + emission (paper section "Channel Demultiplexing": texture
+// detail stays sharp however coarse the light was). It also writes the Albedo and Depth passes.
+#include "bvh_traverse.glsl"
+#include "scene_surface.glsl"
+#include "scene_lighting.glsl"
+
+layout(std430, binding = 16) writeonly restrict buffer SceneAux { vec4 scene_aux[]; };  // albedo, depth
+uniform int aux_width;
+uniform int film_transparent;
+
+const float SCENE_NO_DEPTH = 1e10;  // Blender's depth of the background
+
+vec4 pyramid_sample(vec2 pos) {
+    vec3 o, d;
+    float tmax;
+    camera_ray(pos, o, d, tmax);
+    Surface s;
+    if (!scene_trace(o, d, 0.0, tmax, s)) return vec4(0.0);
+    float roughness = material_vec(s.material, 2).y;
+    vec3 D;
+    float S;
+    direct_light(s, -d, roughness, pos, true, D, S);
+    D += indirect_light(s, pos);
+    return vec4(D, S);
+}
+
+vec4 pyramid_final(ivec2 pixel, vec4 value) {
+    vec3 o, d;
+    float tmax;
+    camera_ray(vec2(pixel) + 0.5, o, d, tmax);
+    Surface s;
+    vec4 colour;
+    vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
+    if (scene_trace(o, d, 0.0, tmax, s)) {
+        vec4 base = material_base(s.material, s.uv);
+        vec4 m2 = material_vec(s.material, 2);
+        float metallic = m2.x;
+        vec3 f0 = mix(vec3(0.04), base.rgb, metallic);
+        vec3 c = base.rgb * (1.0 - metallic) * value.rgb + f0 * value.a;
+#if SCENE_HAS_EMISSION
+        c += material_vec(s.material, 1).rgb;
+#endif
+        colour = vec4(c, 1.0);
+        aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
+    } else {
+        colour = film_transparent != 0 ? vec4(0.0) : vec4(world_color, 1.0);
+    }
+    scene_aux[pixel.y * aux_width + pixel.x] = aux;
+    return colour;
+}

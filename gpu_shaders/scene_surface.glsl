@@ -1,0 +1,180 @@
+// The scene sampler's data and surfaces (samplers/scene.py uploads the buffers; scene/data.py packs them).
+// Include after bvh_traverse.glsl. Coordinates are camera-relative, as in the BVH.
+//
+// Feature defines (only what the scene uses is compiled in; samplers/scene.py: SceneSampler.gl_defines):
+//   SCENE_HAS_SMOOTH     corner normals are interpolated (otherwise the geometric normal shades)
+//   SCENE_HAS_TEXTURES   base colour / alpha image textures through the UVs
+//   SCENE_HAS_ALPHA      materials with alpha < 0.5 are holes for every ray (alpha-clip)
+//   SCENE_HAS_EMISSION   emissive materials
+//   SCENE_EMPTY          no triangle at all: every ray misses, nothing is traced
+
+layout(std430, binding = 10) readonly restrict buffer SceneTriangleAttributes { vec4 scene_tri[]; };
+layout(std430, binding = 11) readonly restrict buffer SceneMaterials { vec4 scene_mat[]; };
+layout(std430, binding = 12) readonly restrict buffer SceneLights { vec4 scene_light[]; };
+#if SCENE_HAS_TEXTURES
+layout(std430, binding = 13) readonly restrict buffer SceneTexels { vec4 scene_texel[]; };
+layout(std430, binding = 14) readonly restrict buffer SceneTextureHeaders { ivec4 scene_texture[]; };
+#endif
+layout(std430, binding = 15) readonly restrict buffer SceneNormalMatrices { vec4 scene_normal_matrix[]; };
+
+uniform mat4 camera_matrix;     // homogeneous NDC -> camera-relative world (scene/data.py Camera.ray_matrix)
+uniform vec2 frame_size;        // the whole frame in pixels
+uniform vec2 window_origin;     // the rendered window's first pixel in the frame (border render)
+uniform vec3 view_axis;         // the camera's forward axis (depth is measured along it)
+uniform vec3 world_color;       // uniform background radiance
+uniform int light_count;
+
+const float SCENE_PI = 3.14159265358979;
+const float SCENE_INF = uintBitsToFloat(0x7f800000u);
+const int SCENE_ALPHA_LAYERS = 8;  // alpha-clipped layers a ray passes before it gives up
+
+struct Surface {
+    vec3 p;        // hit position
+    vec3 ng;       // geometric normal, facing the incoming ray
+    vec3 n;        // shading normal, same side as ng
+    vec2 uv;
+    int material;
+    float t;
+};
+
+// Primary ray through output position pos of the window (scene/data.py Camera.rays).
+void camera_ray(vec2 pos, out vec3 origin, out vec3 dir, out float tmax) {
+    vec2 ndc = 2.0 * (pos + window_origin) / frame_size - 1.0;
+    vec4 a = camera_matrix * vec4(ndc, -1.0, 1.0);
+    vec4 b = camera_matrix * vec4(ndc, 1.0, 1.0);
+    vec3 near = a.xyz / a.w;
+    vec3 far = b.xyz / b.w;
+    vec3 d = far - near;
+    tmax = length(d);
+    origin = near;
+    dir = d / tmax;
+}
+
+vec4 material_vec(int m, int k) { return scene_mat[3 * m + k]; }
+
+// Texture lookup with the image node's extension and interpolation (rows bottom to top, as Blender's).
+#if SCENE_HAS_TEXTURES
+vec4 texel(ivec4 hdr, ivec2 q) {
+    int ext = hdr.w & 3;
+    ivec2 size = hdr.yz;
+    if (ext == 0) {
+        q = ((q % size) + size) % size;
+    } else if (ext == 2 && (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size)))) {
+        return vec4(0.0);
+    } else {
+        q = clamp(q, ivec2(0), size - 1);
+    }
+    return scene_texel[hdr.x + q.y * size.x + q.x];
+}
+
+vec4 texture_lookup(int index, vec2 uv) {
+    ivec4 hdr = scene_texture[index];
+    vec2 s = uv * vec2(hdr.yz) - 0.5;
+    if ((hdr.w & 4) != 0) return texel(hdr, ivec2(floor(s + 0.5)));
+    vec2 f0 = floor(s);
+    vec2 fr = s - f0;
+    ivec2 i0 = ivec2(f0);
+    vec4 c00 = texel(hdr, i0);
+    vec4 c10 = texel(hdr, i0 + ivec2(1, 0));
+    vec4 c01 = texel(hdr, i0 + ivec2(0, 1));
+    vec4 c11 = texel(hdr, i0 + ivec2(1, 1));
+    return mix(mix(c00, c10, fr.x), mix(c01, c11, fr.x), fr.y);
+}
+#endif
+
+// Base colour (rgb) and alpha of a material at uv.
+vec4 material_base(int m, vec2 uv) {
+    vec4 base = material_vec(m, 0);
+#if SCENE_HAS_TEXTURES
+    int tex = floatBitsToInt(material_vec(m, 1).w);
+    if (tex >= 0) {
+        vec4 t = texture_lookup(tex, uv);
+        base.rgb *= t.rgb;
+        if (material_vec(m, 2).z > 0.5) base.a *= t.a;
+    }
+#endif
+    return base;
+}
+
+Surface surface_at(vec3 o, vec3 d, Hit h) {
+    Surface s;
+    s.t = h.t;
+    s.p = o + h.t * d;
+    vec3 ng = hit_geometric_normal(h);
+    int tri = mesh_triangle_base(instance_mesh(h.instance)) + h.primitive;
+    vec4 a0 = scene_tri[4 * tri];
+    vec4 a1 = scene_tri[4 * tri + 1];
+    vec4 a2 = scene_tri[4 * tri + 2];
+    vec4 a3 = scene_tri[4 * tri + 3];
+    vec3 w = vec3(1.0 - h.uv.x - h.uv.y, h.uv.x, h.uv.y);
+    s.uv = w.x * vec2(a0.w, a3.x) + w.y * vec2(a1.w, a3.y) + w.z * vec2(a2.w, a3.z);
+    s.material = floatBitsToInt(a3.w);
+    vec3 n = ng;
+#if SCENE_HAS_SMOOTH
+    vec3 nl = w.x * a0.xyz + w.y * a1.xyz + w.z * a2.xyz;
+    if (dot(nl, nl) > 0.0) {
+        vec3 r0 = scene_normal_matrix[3 * h.instance].xyz;
+        vec3 r1 = scene_normal_matrix[3 * h.instance + 1].xyz;
+        vec3 r2 = scene_normal_matrix[3 * h.instance + 2].xyz;
+        vec3 nw = vec3(dot(r0, nl), dot(r1, nl), dot(r2, nl));
+        if (dot(nw, nw) > 0.0) n = normalize(nw);
+        if (dot(n, ng) < 0.0) n = -n;  // mirrored instances: keep the interpolated normal on ng's side
+    }
+#endif
+    if (dot(ng, d) > 0.0) {
+        ng = -ng;
+        n = -n;
+    }
+    s.ng = ng;
+    s.n = n;
+    return s;
+}
+
+float surface_alpha(Surface s) {
+#if SCENE_HAS_ALPHA
+    return material_base(s.material, s.uv).a;
+#else
+    return 1.0;
+#endif
+}
+
+// Closest opaque hit: alpha-clipped surfaces (alpha < 0.5) are passed through.
+bool scene_trace(vec3 o, vec3 d, float tmin, float tmax, out Surface s) {
+#if SCENE_EMPTY
+    return false;
+#else
+    Hit h;
+#if SCENE_HAS_ALPHA
+    vec3 start = o;
+    float travelled = 0.0;
+    for (int layer = 0; layer < SCENE_ALPHA_LAYERS; ++layer) {
+        if (!trace_closest(start, d, tmin, tmax - travelled, h)) return false;
+        s = surface_at(start, d, h);
+        if (surface_alpha(s) >= 0.5) {
+            s.t += travelled;
+            return true;
+        }
+        travelled += h.t;
+        start = offset_ray_origin(s.p, -s.ng);
+        tmin = 0.0;
+    }
+    return false;
+#else
+    if (!trace_closest(o, d, tmin, tmax, h)) return false;
+    s = surface_at(o, d, h);
+    return true;
+#endif
+#endif
+}
+
+// Whether anything opaque lies on the ray between tmin and tmax (shadow and AO rays).
+bool scene_occluded(vec3 o, vec3 d, float tmin, float tmax) {
+#if SCENE_EMPTY
+    return false;
+#elif SCENE_HAS_ALPHA
+    Surface s;
+    return scene_trace(o, d, tmin, tmax, s);
+#else
+    return trace_any(o, d, tmin, tmax);
+#endif
+}

@@ -1,0 +1,209 @@
+"""A Blender scene as a sampler: camera rays through the two-level BVH, shading, lights, shadows, AO or a
+diffuse bounce (``gpu_shaders/scene_sampler.glsl`` and the files it includes).
+
+The pyramid carries the light (4 channels: diffuse light D rgb and specular light S), which needs rays and
+is smooth; ``pyramid_final`` applies albedo, textures, metallic and emission per output pixel (paper
+section "Channel Demultiplexing") and writes the Albedo and Depth passes into a buffer read by
+:meth:`SceneSampler.read_aux`. Only the features the scene uses are compiled in (``gl_defines``).
+``samplers/scene_reference.py`` is the numpy twin used by the tests.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..scene.data import (
+    SceneData,
+    pack_lights,
+    pack_materials,
+    pack_textures,
+    pack_triangle_attributes,
+)
+
+INDIRECT_MODES = {"none": 0, "ao": 1, "diffuse": 2}
+PATTERNS = ("shared", "per_pixel")
+AUX_BINDING = 16
+BINDINGS = {"attributes": 10, "materials": 11, "lights": 12, "texels": 13, "texture_headers": 14,
+            "normal_matrices": 15}
+
+
+def normal_matrices(instance_matrix: np.ndarray) -> np.ndarray:
+    """(K, 3, 4) float32 rows of each instance's normal matrix: the cofactor matrix of its 3x3 part (the
+    inverse transpose times the determinant: the same directions, and defined for singular scales)."""
+    m = np.asarray(instance_matrix, np.float64).reshape(-1, 4, 4)[:, :3, :3]
+    cof = np.empty_like(m)
+    cof[:, 0] = np.cross(m[:, :, 1], m[:, :, 2])
+    cof[:, 1] = np.cross(m[:, :, 2], m[:, :, 0])
+    cof[:, 2] = np.cross(m[:, :, 0], m[:, :, 1])
+    # cof[:, i] = det * (row i of the inverse), so its transpose is det * the inverse transpose.
+    out = np.zeros((max(len(m), 1), 3, 4), np.float32)
+    out[: len(m), :, :3] = np.transpose(cof, (0, 2, 1))
+    return out
+
+
+def _check_options(indirect, indirect_samples, light_samples, ao_distance, pattern):
+    if indirect not in INDIRECT_MODES:
+        raise ValueError(f"indirect must be one of {sorted(INDIRECT_MODES)}, not {indirect!r}")
+    if pattern not in PATTERNS:
+        raise ValueError(f"sample pattern must be one of {PATTERNS}, not {pattern!r}")
+    for name, v, hi in (("indirect_samples", indirect_samples, 4096), ("light_samples", light_samples, 4096)):
+        if int(v) != v or not 1 <= int(v) <= hi:
+            raise ValueError(f"{name} must be a whole number from 1 to {hi}, not {v!r}")
+    if not (np.isfinite(ao_distance) and ao_distance > 0):
+        raise ValueError(f"ao_distance must be a positive distance, not {ao_distance!r}")
+
+
+class SceneSampler:
+    """Samples of an exported scene's camera view (see the module docstring).
+
+    Parameters
+    ----------
+    scene : SceneData
+        From :func:`pyramid.scene.export.export_scene` (or built directly); needs a camera.
+    indirect : str
+        ``"none"``, ``"ao"`` (ambient occlusion of the world light) or ``"diffuse"`` (one bounce).
+    indirect_samples : int
+        Rays per sample for the indirect light (the sample is their mean).
+    light_samples : int
+        Shadow rays per sample for soft lights (area lights, lights with a radius, a sun with an angle).
+    ao_distance : float
+        Occluders farther than this do not darken (AO).
+    pattern : str
+        ``"shared"``: every pixel uses the same stratified directions (no noise; a fixed pattern whose error
+        the pyramid interpolates smoothly); ``"per_pixel"``: rotated by a hash of the sample position.
+    shadows : bool
+    seed : int
+        Rotation of the shared pattern (a new seed is a new, equally valid pattern).
+    bvh : SceneBVH, optional
+        A BVH already built for ``scene`` with the camera position as origin (frames of an animation).
+    """
+
+    glsl_file = "scene_sampler.glsl"
+    channels = 4
+    output_channels = 4
+
+    def __init__(self, scene: SceneData, *, indirect: str = "ao", indirect_samples: int = 16,
+                 light_samples: int = 8, ao_distance: float = 1.0, pattern: str = "shared",
+                 shadows: bool = True, seed: int = 0, bvh=None, ctx=None):
+        _check_options(indirect, indirect_samples, light_samples, ao_distance, pattern)
+        if scene.camera is None:
+            raise ValueError("the scene has no camera to render from")
+        self.scene = scene
+        self.camera = scene.camera
+        self.origin = self.camera.position
+        self.indirect = indirect
+        self.indirect_samples = int(indirect_samples)
+        self.light_samples = int(light_samples)
+        self.ao_distance = float(ao_distance)
+        self.pattern = pattern
+        self.shadows = bool(shadows)
+        self.seed = int(seed) & 0xFFFFFFFF
+        self.width, self.height = int(self.camera.window[2]), int(self.camera.window[3])
+        if bvh is None:
+            from ..core.bvh import build_scene_bvh
+
+            bvh = build_scene_bvh(scene.geometry(), origin=self.origin)
+        self.bvh = bvh
+        self._ctx = ctx
+        self._tracer = None
+        self._buffers: dict = {}
+
+    # -- GPU --------------------------------------------------------------------------------------
+    @property
+    def tracer(self):
+        if self._tracer is None:
+            from ..gpu.context import get_context
+            from ..gpu.tracer import GPUTracer
+
+            self._ctx = self._ctx or get_context()
+            self._tracer = GPUTracer(self.bvh, self._ctx)
+        return self._tracer
+
+    @property
+    def gl_defines(self) -> dict:
+        f = self.scene.features()
+        empty = self.bvh.empty
+        return {
+            **self.tracer.glsl_defines,
+            "PYRAMID_HAS_FINAL": 1,
+            "SCENE_HAS_POINT": int(f["point"]),
+            "SCENE_HAS_SUN": int(f["sun"]),
+            "SCENE_HAS_SPOT": int(f["spot"]),
+            "SCENE_HAS_AREA": int(f["area"]),
+            "SCENE_HAS_TEXTURES": int(f["textures"] and f["uv"]),
+            "SCENE_HAS_ALPHA": int(f["alpha"]),
+            "SCENE_HAS_EMISSION": int(f["emission"]),
+            "SCENE_HAS_SMOOTH": int(f["smooth"]),
+            "SCENE_EMPTY": int(empty),
+            "SCENE_SHADOWS": int(self.shadows and not empty),
+            "SCENE_LIGHT_SAMPLES": self.light_samples,
+            "SCENE_INDIRECT": INDIRECT_MODES[self.indirect] if not empty else 0,
+            "SCENE_INDIRECT_SAMPLES": self.indirect_samples,
+            "SCENE_PATTERN_PER_PIXEL": int(self.pattern == "per_pixel"),
+        }
+
+    def _upload(self, ctx):
+        s = self.scene
+        texels, headers = pack_textures(s.textures)
+        arrays = {
+            "attributes": pack_triangle_attributes(s.meshes),
+            "materials": pack_materials(s.materials),
+            "lights": pack_lights(s.lights, self.origin),
+            "texels": texels,
+            "texture_headers": headers,
+            "normal_matrices": normal_matrices(s.instance_matrix),
+        }
+        limit = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
+        for name, a in arrays.items():
+            if a.nbytes > limit:
+                raise ValueError(f"the scene's {name.replace('_', ' ')} take {a.nbytes / 2**20:.0f} MiB, more than "
+                                 f"the {limit / 2**20:.0f} MiB one GPU buffer may hold here")
+            self._buffers[name] = ctx.buffer(np.ascontiguousarray(a).tobytes())
+        self._buffers["aux"] = ctx.buffer(reserve=max(16, 16 * self.width * self.height))
+
+    def gl_bind(self, ctx, program):
+        """Upload the scene once; bind the BVH and scene buffers and set the uniforms on ``program``."""
+        if not self._buffers:
+            self._upload(ctx)
+        self.tracer.bind()
+        for name, binding in BINDINGS.items():
+            self._buffers[name].bind_to_storage_buffer(binding)
+        self._buffers["aux"].bind_to_storage_buffer(AUX_BINDING)
+        cam = self.camera
+        values = {
+            "camera_matrix": tuple(cam.ray_matrix(self.origin).T.ravel().tolist()),
+            "frame_size": tuple(float(v) for v in cam.full_size),
+            "window_origin": (float(cam.window[0]), float(cam.window[1])),
+            "view_axis": tuple(float(v) for v in cam.forward),
+            "world_color": tuple(float(v) for v in self.scene.world.color[:3]),
+            "light_count": len(self.scene.lights),
+            "ao_distance": self.ao_distance,
+            "pattern_seed": self.seed,
+            "aux_width": self.width,
+            "film_transparent": int(self.scene.film_transparent),
+        }
+        for name, value in values.items():
+            u = program.get(name, None)
+            if u is not None:
+                u.value = value
+
+    def read_aux(self) -> tuple[np.ndarray, np.ndarray]:
+        """Albedo (h, w, 3) and depth (h, w) written by the last final pass (rows bottom to top)."""
+        if "aux" not in self._buffers:
+            raise RuntimeError("no render has run with this sampler yet")
+        raw = np.frombuffer(self._buffers["aux"].read(size=16 * self.width * self.height), np.float32)
+        aux = raw.reshape(self.height, self.width, 4)
+        return aux[:, :, :3].copy(), aux[:, :, 3].copy()
+
+    def update_camera(self, camera):
+        """A new camera for the same geometry (the BVH origin stays; rays are relative to it)."""
+        self.camera = camera
+        self.scene.camera = camera
+
+    def release(self):
+        for b in self._buffers.values():
+            b.release()
+        self._buffers.clear()
+        if self._tracer is not None:
+            self._tracer.release()
+            self._tracer = None

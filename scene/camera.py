@@ -1,0 +1,68 @@
+"""The render camera and frame from Blender: :class:`~pyramid.scene.data.Camera`.
+
+The projection is Blender's own ``Object.calc_matrix_camera`` (sensor size and fit, shift, focal length or
+orthographic scale, clipping, pixel aspect), so rays match what Cycles and EEVEE see. The border window
+follows Blender's render pipeline: ``border.min * size`` truncated to whole pixels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .data import Camera
+
+
+class CameraError(ValueError):
+    """A camera the engine cannot render from (none, panoramic, degenerate)."""
+
+
+def frame_size(render) -> tuple[int, int]:
+    """Full frame size in pixels: resolution times percentage, as Blender computes it."""
+    pct = int(render.resolution_percentage)
+    return max(1, int(render.resolution_x) * pct // 100), max(1, int(render.resolution_y) * pct // 100)
+
+
+def border_window(render, width: int, height: int) -> tuple[int, int, int, int]:
+    """(x0, y0, w, h) of the rendered region (the whole frame without a border)."""
+    if not render.use_border:
+        return 0, 0, width, height
+    f = np.float32
+    x0 = int(f(render.border_min_x) * f(width))
+    x1 = int(f(render.border_max_x) * f(width))
+    y0 = int(f(render.border_min_y) * f(height))
+    y1 = int(f(render.border_max_y) * f(height))
+    if x1 - x0 < 1 or y1 - y0 < 1:
+        return 0, 0, width, height
+    return x0, y0, x1 - x0, y1 - y0
+
+
+def export_camera(depsgraph, width: int, height: int, window=None) -> Camera:
+    """The scene camera of ``depsgraph`` for a ``width`` x ``height`` frame."""
+    scene = depsgraph.scene_eval
+    cam = scene.camera
+    if cam is None:
+        raise CameraError("the scene has no active camera: add a camera and make it the scene camera "
+                          "(Scene Properties > Camera)")
+    cam_eval = cam.evaluated_get(depsgraph) if not cam.is_evaluated else cam
+    if cam_eval.type != "CAMERA":
+        raise CameraError(f"the scene camera {cam.name!r} is a {cam_eval.type.lower()} object, not a camera; "
+                          "this engine renders through camera objects only")
+    data = cam_eval.data
+    if data.type == "PANO":
+        raise CameraError(f"camera {cam.name!r} is panoramic; the Pyramid engine renders perspective and "
+                          "orthographic cameras")
+    render = scene.render
+    proj = np.array(cam_eval.calc_matrix_camera(depsgraph, x=width, y=height,
+                                                scale_x=render.pixel_aspect_x, scale_y=render.pixel_aspect_y),
+                    dtype=np.float64)
+    world = np.array(cam_eval.matrix_world, dtype=np.float64)
+    if not (np.isfinite(proj).all() and np.isfinite(world).all()):
+        raise CameraError(f"camera {cam.name!r} has a non-finite transform or projection")
+    # Blender's render ignores the camera object's scale (the view matrix is normalised).
+    norms = np.linalg.norm(world[:3, :3], axis=0)
+    if np.all(norms > 0):
+        world[:3, :3] /= norms
+    if abs(np.linalg.det(proj)) < 1e-300 or abs(np.linalg.det(world[:3, :3])) < 1e-300:
+        raise CameraError(f"camera {cam.name!r} is degenerate (zero scale or zero clipping range)")
+    return Camera(world, proj, data.type == "ORTHO", float(data.clip_start), float(data.clip_end),
+                  (int(width), int(height)), tuple(window or (0, 0, width, height)))

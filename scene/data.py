@@ -1,0 +1,277 @@
+"""Plain numpy structures of an exported scene (no ``bpy``): what the scene sampler and the BVH consume.
+
+``scene/export.py`` fills them from Blender's evaluated depsgraph; tests and benchmarks can also build them
+directly. Packed layouts (``pack_*``) are what the scene shaders read from SSBOs (``gpu_shaders/scene_*.glsl``);
+each comment names the vec4 slots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+F32 = np.float32
+
+# Light types (the same constants appear in gpu_shaders/scene_lights.glsl).
+LIGHT_POINT, LIGHT_SUN, LIGHT_SPOT, LIGHT_AREA_RECT, LIGHT_AREA_DISK = 0, 1, 2, 3, 4
+LIGHT_TYPE_NAMES = {LIGHT_POINT: "point", LIGHT_SUN: "sun", LIGHT_SPOT: "spot",
+                    LIGHT_AREA_RECT: "area", LIGHT_AREA_DISK: "area"}
+LIGHT_VEC4 = 5
+MATERIAL_VEC4 = 3
+TRIANGLE_ATTR_VEC4 = 4
+NO_TEXTURE = -1
+
+
+@dataclass
+class MeshData:
+    """One exported mesh in object space, triangles in Blender's loop-triangle order.
+
+    ``uv`` (M, 3, 2) per triangle corner or None; ``normals`` (M, 3, 3) per corner (Blender's corner
+    normals: smooth, flat or custom) or None when every face is flat; ``material`` (M,) int32 index into
+    :attr:`SceneData.materials`.
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    material: np.ndarray
+    uv: np.ndarray | None = None
+    normals: np.ndarray | None = None
+    name: str = ""
+
+    @property
+    def triangle_count(self) -> int:
+        return len(self.triangles)
+
+
+@dataclass
+class Material:
+    """What the shading uses of a material (paper-independent; Principled BSDF subset)."""
+
+    name: str = "default"
+    base_color: tuple = (0.8, 0.8, 0.8)
+    alpha: float = 1.0
+    metallic: float = 0.0
+    roughness: float = 0.5
+    emission: tuple = (0.0, 0.0, 0.0)  # colour times strength
+    texture: int = NO_TEXTURE  # base colour texture (index into SceneData.textures)
+    alpha_from_texture: bool = False
+    source: str = "default"  # "principled", "emission", "viewport" (fallback) or "default"
+
+
+@dataclass
+class Texture:
+    """A linear RGBA float32 image (rows bottom to top, as Blender stores them) and how it repeats."""
+
+    name: str
+    pixels: np.ndarray  # (h, w, 4) float32, scene-linear
+    extension: str = "REPEAT"  # REPEAT, EXTEND or CLIP
+    interpolation: str = "Linear"  # Linear or Closest
+
+
+@dataclass
+class Light:
+    """One light in world space with Blender's power units converted to what the shading integrates.
+
+    ``intensity``: W/sr per colour channel for point and spot lights (power / 4 pi), W/m^2 irradiance
+    for the sun, W/(m^2 sr) radiance for area lights (power / (pi area)).
+    """
+
+    type: int
+    position: np.ndarray  # (3,) float64 world
+    direction: np.ndarray  # (3,) unit, the light's -Z axis
+    intensity: np.ndarray  # (3,)
+    radius: float = 0.0  # point/spot soft radius; sun: half the angular diameter (radians)
+    spot_cos: float = -1.0  # cos(spot_size / 2)
+    spot_smooth: float = 0.0  # (1 - spot_cos) * spot_blend
+    axis_u: np.ndarray = field(default_factory=lambda: np.zeros(3))  # area: half size along local X
+    axis_v: np.ndarray = field(default_factory=lambda: np.zeros(3))  # area: half size along local Y
+    name: str = ""
+
+
+@dataclass
+class Camera:
+    """The render camera: Blender's own projection (``calc_matrix_camera``: sensor fit, shift, clipping,
+    orthographic scale) and the frame the pyramid renders.
+
+    ``full_size`` (W, H) is the whole frame in pixels (resolution times percentage); ``window``
+    (x0, y0, w, h) the part rendered (the border region; the whole frame without a border). Pixel rows run
+    bottom to top, as in Blender's render result.
+    """
+
+    world_from_camera: np.ndarray  # (4, 4) float64
+    projection: np.ndarray  # (4, 4) float64
+    ortho: bool
+    clip_start: float
+    clip_end: float
+    full_size: tuple
+    window: tuple
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.asarray(self.world_from_camera, np.float64)[:3, 3].copy()
+
+    @property
+    def forward(self) -> np.ndarray:
+        f = -np.asarray(self.world_from_camera, np.float64)[:3, 2]
+        return f / np.linalg.norm(f)
+
+    def ray_matrix(self, origin) -> np.ndarray:
+        """(4, 4) float32: homogeneous NDC (x, y, z, 1) to origin-relative world (divide by w)."""
+        m = np.array(self.world_from_camera, np.float64)
+        m[:3, 3] -= np.asarray(origin, np.float64)
+        return (m @ np.linalg.inv(np.asarray(self.projection, np.float64))).astype(F32)
+
+    def rays(self, x, y, origin):
+        """Primary rays through output positions (x, y) of the window (pixel units, float32 arrays).
+
+        Returns origin-relative ray starts on the near clipping plane, unit directions and the distance
+        to the far plane, in float32 with the arithmetic of ``scene_camera.glsl``.
+        """
+        m = self.ray_matrix(origin)
+        W, H = self.full_size
+        x0, y0 = self.window[0], self.window[1]
+        nx = (F32(2) * (np.asarray(x, F32) + F32(x0)) / F32(W) - F32(1)).astype(F32)
+        ny = (F32(2) * (np.asarray(y, F32) + F32(y0)) / F32(H) - F32(1)).astype(F32)
+        one = np.ones_like(nx)
+        near = np.stack([nx, ny, -one, one], -1) @ m.T
+        far = np.stack([nx, ny, one, one], -1) @ m.T
+        near = near[:, :3] / near[:, 3:4]
+        far = far[:, :3] / far[:, 3:4]
+        d = far - near
+        length = np.sqrt((d * d).sum(-1))
+        return near.astype(F32), (d / length[:, None]).astype(F32), length.astype(F32)
+
+
+@dataclass
+class World:
+    color: tuple = (0.05, 0.05, 0.05)  # background radiance (colour times strength)
+    source: str = "default"
+
+
+@dataclass
+class SceneData:
+    """An exported scene: unique meshes, their instances, materials, textures, lights, world, camera."""
+
+    meshes: list
+    instance_mesh: np.ndarray  # (K,) int32
+    instance_matrix: np.ndarray  # (K, 4, 4) float64
+    materials: list
+    textures: list
+    lights: list
+    world: World
+    camera: Camera | None
+    film_transparent: bool = False
+    warnings: list = field(default_factory=list)
+    timings_ms: dict = field(default_factory=dict)
+    reused_meshes: int = 0  # meshes taken from the previous frame's export unchanged
+
+    @property
+    def triangle_count(self) -> int:
+        """Triangles as rendered (instances counted)."""
+        counts = np.array([m.triangle_count for m in self.meshes] or [0])
+        return int(counts[self.instance_mesh].sum()) if len(self.instance_mesh) else 0
+
+    @property
+    def unique_triangle_count(self) -> int:
+        return int(sum(m.triangle_count for m in self.meshes))
+
+    def geometry(self):
+        """The BVH input (:class:`pyramid.core.bvh.SceneGeometry`)."""
+        from ..core.bvh import MeshGeometry, SceneGeometry
+
+        return SceneGeometry([MeshGeometry(m.vertices, m.triangles) for m in self.meshes],
+                             self.instance_mesh, self.instance_matrix)
+
+    def features(self) -> dict:
+        """Which shader features this scene uses (only those are compiled in)."""
+        types = {lt.type for lt in self.lights}
+        mats = self.materials
+        return {
+            "point": LIGHT_POINT in types,
+            "sun": LIGHT_SUN in types,
+            "spot": LIGHT_SPOT in types,
+            "area": bool(types & {LIGHT_AREA_RECT, LIGHT_AREA_DISK}),
+            "textures": any(m.texture != NO_TEXTURE for m in mats) and bool(self.textures),
+            "alpha": any(m.alpha < 1.0 or m.alpha_from_texture for m in mats),
+            "emission": any(max(m.emission) > 0.0 for m in mats),
+            "metallic": any(m.metallic > 0.0 for m in mats),
+            "smooth": any(m.normals is not None for m in self.meshes),
+            "uv": any(m.uv is not None for m in self.meshes),
+        }
+
+
+# ------------------------------------------------------------------------------------------------------
+# Packing for the GPU (std430 arrays of vec4)
+# ------------------------------------------------------------------------------------------------------
+
+
+def pack_triangle_attributes(meshes: list) -> np.ndarray:
+    """(T, 4, 4) float32 per triangle of every mesh in mesh order (index = mesh_triangle_base + primitive).
+
+    vec4 0..2: corner normal k (xyz) and uv.x of corner k (w); vec4 3: uv.y of corners 0, 1, 2 and the
+    material index (int bits). Meshes without corner normals store zero normals (the shader then uses
+    the geometric normal); meshes without UVs store zero UVs.
+    """
+    total = sum(m.triangle_count for m in meshes)
+    out = np.zeros((max(total, 1), TRIANGLE_ATTR_VEC4, 4), F32)
+    base = 0
+    for m in meshes:
+        n = m.triangle_count
+        if n == 0:
+            continue
+        block = out[base:base + n]
+        if m.normals is not None:
+            block[:, 0:3, 0:3] = m.normals
+        if m.uv is not None:
+            block[:, 0:3, 3] = m.uv[:, :, 0]
+            block[:, 3, 0:3] = m.uv[:, :, 1]
+        block[:, 3, 3] = np.asarray(m.material, np.int32).view(F32)
+        base += n
+    return out
+
+
+def pack_materials(materials: list) -> np.ndarray:
+    """(N, 3, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
+    alpha from texture, 0)."""
+    mats = materials or [Material()]
+    out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
+    for i, m in enumerate(mats):
+        out[i, 0] = (*m.base_color[:3], m.alpha)
+        out[i, 1, :3] = m.emission[:3]
+        out[i, 1, 3] = np.array([m.texture], np.int32).view(F32)[0]
+        out[i, 2] = (m.metallic, m.roughness, 1.0 if m.alpha_from_texture else 0.0, 0.0)
+    return out
+
+
+def pack_lights(lights: list, origin) -> np.ndarray:
+    """(L, 5, 4) float32: (position - origin, type), (direction, spot_cos), (intensity, radius),
+    (axis_u, spot_smooth), (axis_v, 0)."""
+    out = np.zeros((max(len(lights), 1), LIGHT_VEC4, 4), F32)
+    o = np.asarray(origin, np.float64)
+    for i, lt in enumerate(lights):
+        out[i, 0] = (*(np.asarray(lt.position, np.float64) - o), lt.type)
+        out[i, 1] = (*lt.direction, lt.spot_cos)
+        out[i, 2] = (*lt.intensity, lt.radius)
+        out[i, 3] = (*lt.axis_u, lt.spot_smooth)
+        out[i, 4, :3] = lt.axis_v
+    return out
+
+
+def pack_textures(textures: list) -> tuple[np.ndarray, np.ndarray]:
+    """All texels in one array and a header per texture.
+
+    Returns (texels (N, 4) float32, headers (T, 4) int32: first texel, width, height, flags) where flags
+    bit 0-1 is the extension (0 repeat, 1 extend, 2 clip) and bit 2 set for closest interpolation.
+    """
+    ext_code = {"REPEAT": 0, "EXTEND": 1, "CLIP": 2, "MIRROR": 0}
+    headers = np.zeros((max(len(textures), 1), 4), np.int32)
+    chunks = []
+    base = 0
+    for i, t in enumerate(textures):
+        h, w = t.pixels.shape[:2]
+        headers[i] = (base, w, h, ext_code.get(t.extension, 0) | (4 if t.interpolation == "Closest" else 0))
+        chunks.append(np.ascontiguousarray(t.pixels, F32).reshape(-1, 4))
+        base += w * h
+    texels = np.concatenate(chunks) if chunks else np.zeros((1, 4), F32)
+    return texels, headers

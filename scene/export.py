@@ -1,0 +1,199 @@
+"""Export from Blender's evaluated depsgraph into :class:`~pyramid.scene.data.SceneData` (numpy).
+
+Every object instance that evaluates to a mesh is taken: mesh objects with their modifiers, curves, text,
+surfaces and metaballs (they arrive as evaluated meshes), geometry-nodes and particle instances, collection
+instances; hidden and render-disabled objects are not in a render depsgraph at all. Each distinct evaluated
+mesh is read once with bulk ``foreach_get`` into numpy and shared by all its instances (the two-level BVH
+keeps one BLAS per mesh). Between frames of an animation a mesh whose evaluated positions and topology did
+not change is taken from the previous frame's export (``ExportCache``), so its BLAS is kept too.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .camera import border_window, export_camera, frame_size
+from .data import MeshData, SceneData
+from .lights import export_light
+from .materials import TextureTable, export_material, export_world
+
+
+class ExportCache:
+    """Meshes of the previous export, by a key that is stable across frames."""
+
+    def __init__(self):
+        self.meshes: dict = {}  # stable key -> (fingerprint, MeshData)
+        self.scene_key = None
+
+    def clear(self):
+        self.meshes.clear()
+
+
+def read_mesh(mesh, material_slots: tuple) -> MeshData:
+    """One evaluated mesh as a :class:`MeshData` (loop triangles, corner normals, active render UVs)."""
+    mesh.calc_loop_triangles()
+    nv = len(mesh.vertices)
+    nt = len(mesh.loop_triangles)
+    verts = np.empty(nv * 3, np.float32)
+    mesh.vertices.foreach_get("co", verts)
+    tris = np.empty(nt * 3, np.int32)
+    mesh.loop_triangles.foreach_get("vertices", tris)
+    mat = np.empty(nt, np.int32)
+    mesh.loop_triangles.foreach_get("material_index", mat)
+    slots = np.asarray(material_slots or (0,), np.int32)
+    material = slots[np.clip(mat, 0, len(slots) - 1)]
+    uv = normals = None
+    if nt:
+        loops = np.empty(nt * 3, np.int32)
+        mesh.loop_triangles.foreach_get("loops", loops)
+        layer = mesh.uv_layers.active
+        for candidate in mesh.uv_layers:
+            if candidate.active_render:
+                layer = candidate
+        if layer is not None:
+            corner_uv = np.empty(len(mesh.loops) * 2, np.float32)
+            layer.uv.foreach_get("vector", corner_uv)
+            uv = corner_uv.reshape(-1, 2)[loops].reshape(nt, 3, 2)
+        if mesh.normals_domain != "FACE":
+            corner_n = np.empty(len(mesh.loops) * 3, np.float32)
+            mesh.corner_normals.foreach_get("vector", corner_n)
+            normals = corner_n.reshape(-1, 3)[loops].reshape(nt, 3, 3)
+    return MeshData(verts.reshape(nv, 3), tris.reshape(nt, 3), material, uv, normals, mesh.name)
+
+
+def _fingerprint(mesh, material_slots):
+    """Positions and sizes of an evaluated mesh: equal fingerprints mean the export would be equal."""
+    nv = len(mesh.vertices)
+    verts = np.empty(nv * 3, np.float32)
+    mesh.vertices.foreach_get("co", verts)
+    return (nv, len(mesh.loops), len(mesh.polygons), material_slots, mesh.normals_domain), verts
+
+
+def _same(a, b) -> bool:
+    return a[0] == b[0] and np.array_equal(a[1], b[1])
+
+
+def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None,
+                 size: tuple[int, int] | None = None) -> SceneData:
+    """Read the evaluated scene of ``depsgraph`` (a render depsgraph inside the engine).
+
+    Parameters
+    ----------
+    depsgraph : bpy.types.Depsgraph
+    cache : ExportCache, optional
+        Meshes of the previous frame; unchanged ones are reused (and the cache is updated).
+    test_break : callable, optional
+        Checked every few hundred instances; when it returns True, :class:`ExportCancelled` is raised.
+    size : (int, int), optional
+        Frame size for the camera (default: the scene's resolution times percentage).
+
+    Returns
+    -------
+    SceneData
+        With ``camera`` None when the scene has none (the engine reports that).
+    """
+    t0 = time.perf_counter()
+    scene = depsgraph.scene_eval
+    textures = TextureTable()
+    materials = []
+    material_index: dict = {}
+    meshes: list[MeshData] = []
+    mesh_of_pointer: dict = {}
+    stable_count: dict = {}
+    instance_mesh: list[int] = []
+    matrices: list = []
+    lights = []
+    warnings = []
+    slots_of: dict = {}
+    reused = 0
+    new_cache = {}
+
+    def material_id(mat):
+        key = mat.name if mat is not None else None
+        idx = material_index.get(key)
+        if idx is None:
+            idx = len(materials)
+            materials.append(export_material(mat, textures))
+            material_index[key] = idx
+        return idx
+
+    for k, inst in enumerate(depsgraph.object_instances):
+        if test_break is not None and k % 256 == 0 and test_break():
+            raise ExportCancelled("export cancelled")
+        obj = inst.object
+        otype = obj.type
+        if otype == "LIGHT":
+            light = export_light(obj.data, inst.matrix_world, obj.name)
+            if light is not None:
+                lights.append(light)
+            continue
+        if otype != "MESH" or not inst.show_self:
+            continue
+        data = obj.data
+        if data is None or len(data.polygons) == 0:
+            continue
+        owner = obj.original.as_pointer() if obj.original is not None else 0
+        skey = (data.as_pointer(), owner)
+        slots = slots_of.get(skey)
+        if slots is None:
+            mats = [s.material for s in obj.material_slots] or list(data.materials)
+            slots = tuple(material_id(m) for m in mats) or (material_id(None),)
+            slots_of[skey] = slots
+        mkey = (data.as_pointer(), slots)
+        idx = mesh_of_pointer.get(mkey)
+        if idx is None:
+            # A key that survives the next frame's new depsgraph: names, and the order of appearance.
+            base = (obj.original.name if obj.original is not None else obj.name, data.name, slots)
+            n = stable_count.get(base, 0)
+            stable_count[base] = n + 1
+            stable = (*base, n)
+            fp = _fingerprint(data, slots)
+            old = cache.meshes.get(stable) if cache is not None else None
+            if old is not None and _same(old[0], fp):
+                md = old[1]
+                reused += 1
+            else:
+                md = read_mesh(data, slots)
+            new_cache[stable] = (fp, md)
+            idx = len(meshes)
+            meshes.append(md)
+            mesh_of_pointer[mkey] = idx
+        instance_mesh.append(idx)
+        matrices.append(np.array(inst.matrix_world, dtype=np.float64))
+
+    if cache is not None:
+        cache.meshes = new_cache
+    if not materials:
+        material_id(None)
+    bad = [i for i, m in enumerate(matrices) if not np.isfinite(m).all()]
+    if bad:
+        warnings.append(f"{len(bad)} object instance(s) with a non-finite transform were skipped")
+        keep = np.setdiff1d(np.arange(len(matrices)), bad)
+        instance_mesh = [instance_mesh[i] for i in keep]
+        matrices = [matrices[i] for i in keep]
+    width, height = size or frame_size(scene.render)
+    camera = None
+    if scene.camera is not None:
+        camera = export_camera(depsgraph, width, height, border_window(scene.render, width, height))
+    warnings.extend(textures.warnings)
+    data = SceneData(
+        meshes=meshes,
+        instance_mesh=np.asarray(instance_mesh, np.int32),
+        instance_matrix=np.asarray(matrices, np.float64).reshape(-1, 4, 4),
+        materials=materials,
+        textures=textures.textures,
+        lights=lights,
+        world=export_world(scene.world),
+        camera=camera,
+        film_transparent=bool(scene.render.film_transparent),
+        warnings=warnings,
+        reused_meshes=reused,
+    )
+    data.timings_ms["export"] = (time.perf_counter() - t0) * 1000.0
+    return data
+
+
+class ExportCancelled(RuntimeError):
+    """The render was cancelled while the scene was being read."""
