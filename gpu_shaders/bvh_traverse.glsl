@@ -1,0 +1,326 @@
+// Ray casting through the two-level 4-wide scene BVH of core/bvh.py (uploaded by gpu/tracer.py).
+// Include after #version (430 or later) in a compute shader. Defines (GPUTracer.glsl_defines):
+//   BVH_STACK_SIZE              traversal stack entries (computed from the built trees)
+//   BVH_RECORD_IMAGE_UNIT       image unit of the records (rgba32f image2D, 7 texels per record)
+//   BVH_RECORDS_PER_ROW         records per image row
+//   BVH_INSTANCE_BINDING, BVH_MESH_BINDING, BVH_TRIANGLE_INDEX_BINDING   SSBO bindings
+//   BVH_ROBUST_SCALE            1 + 2 gamma(3) in float32
+//   BVH_SINGLE_INSTANCE         1 when the scene has one instance: traversal starts in its BLAS
+//
+// Coordinates are camera-relative (world minus SceneBVH.origin). t is measured in units of the ray's
+// direction vector (which need not be normalised) and is the same in world and local space.
+//
+// Records (core/bvh.py RECORD_VEC4): a node holds its 4 children's boxes (lo_x, hi_x, lo_y, hi_y,
+// lo_z, hi_z: 4 children per vec4) and their refs; a leaf two triangles (v0, v1, v2; v0.w holds the
+// original triangle index, -1 for an unused slot); an instance its world -> local rows and (BLAS root
+// ref, instance). A ref is (record << 2) | type (0 node, 1 leaf, 2 instance); -1 is empty.
+//
+// Why this shape (Mesa llvmpipe, where this runs without a GPU, executes every branch of an `if`
+// whatever the SIMD mask, and an imageLoad costs about a third of an SSBO load): each step of the
+// loop reads one record with seven imageLoads and computes all three interpretations, then keeps the
+// one its type asks for. On a GPU the same code is a plain stack traversal.
+//
+// The triangle test is Woop, Benthin & Wald (2013), "Watertight Ray/Triangle Intersection"; the box
+// test scales the far distance by 1 + 2 gamma(3) (Ize 2013, "Robust BVH Ray Traversal"). Both are
+// `precise`, so the compiler cannot fuse them differently for two triangles sharing an edge.
+// core/bvh.py: intersect_watertight is the numpy reference of bvh_intersect_triangle.
+
+#ifndef BVH_STACK_SIZE
+#define BVH_STACK_SIZE 64
+#endif
+#ifndef BVH_RECORD_IMAGE_UNIT
+#define BVH_RECORD_IMAGE_UNIT 8
+#endif
+#ifndef BVH_RECORDS_PER_ROW
+#define BVH_RECORDS_PER_ROW 2340
+#endif
+#ifndef BVH_INSTANCE_BINDING
+#define BVH_INSTANCE_BINDING 4
+#endif
+#ifndef BVH_MESH_BINDING
+#define BVH_MESH_BINDING 5
+#endif
+#ifndef BVH_TRIANGLE_INDEX_BINDING
+#define BVH_TRIANGLE_INDEX_BINDING 6
+#endif
+#ifndef BVH_SINGLE_INSTANCE
+#define BVH_SINGLE_INSTANCE 0
+#endif
+#ifndef BVH_ROBUST_SCALE
+#define BVH_ROBUST_SCALE 1.0000003576278687
+#endif
+
+layout(binding = BVH_RECORD_IMAGE_UNIT, rgba32f) readonly restrict uniform image2D bvh_records;
+layout(std430, binding = BVH_INSTANCE_BINDING) readonly restrict buffer BvhInstances { vec4 bvh_instances[]; };
+layout(std430, binding = BVH_MESH_BINDING) readonly restrict buffer BvhMeshes { ivec4 bvh_meshes[]; };
+layout(std430, binding = BVH_TRIANGLE_INDEX_BINDING) readonly restrict buffer BvhTriangleIndex {
+    int bvh_triangle_index[];
+};
+
+struct Hit {
+    float t;        // distance in units of the ray direction; the closest found so far
+    int instance;   // instance index (SceneGeometry order), -1 on a miss
+    int primitive;  // ORIGINAL triangle index within the instance's mesh, -1 on a miss
+    vec2 uv;        // barycentrics of v1 and v2: p = (1 - u - v) v0 + u v1 + v v2
+};
+
+// A ray prepared for one space (the world, or an instance's local space).
+struct BvhRay {
+    vec3 o;
+    vec3 inv_d;
+    bvec3 neg;      // direction sign per axis: which box plane is near
+    ivec3 k;        // watertight test: kx, ky, kz
+    vec3 shear;     // Sx, Sy, Sz
+};
+
+ivec2 bvh_texel(int record) {
+    int row = record / BVH_RECORDS_PER_ROW;
+    return ivec2((record - row * BVH_RECORDS_PER_ROW) * 7, row);
+}
+
+float bvh_pick(vec3 a, int i) {
+    return i == 0 ? a.x : (i == 1 ? a.y : a.z);
+}
+
+BvhRay bvh_make_ray(vec3 o, vec3 d) {
+    BvhRay r;
+    r.o = o;
+    // No zero components: 1/0 = inf times a zero plane distance would be NaN.
+    bvec3 tiny = lessThan(abs(d), vec3(1e-30));
+    vec3 dd = vec3(tiny.x ? (d.x < 0.0 ? -1e-30 : 1e-30) : d.x,
+                   tiny.y ? (d.y < 0.0 ? -1e-30 : 1e-30) : d.y,
+                   tiny.z ? (d.z < 0.0 ? -1e-30 : 1e-30) : d.z);
+    r.inv_d = 1.0 / dd;
+    r.neg = lessThan(d, vec3(0.0));
+    vec3 ad = abs(d);
+    int kz = (ad.x >= ad.y) ? (ad.x >= ad.z ? 0 : 2) : (ad.y >= ad.z ? 1 : 2);
+    int kx = kz == 2 ? 0 : kz + 1;
+    int ky = kx == 2 ? 0 : kx + 1;
+    float dz = bvh_pick(d, kz);
+    bool swap = dz < 0.0;
+    r.k = ivec3(swap ? ky : kx, swap ? kx : ky, kz);
+    precise float sx = bvh_pick(d, r.k.x) / dz;
+    precise float sy = bvh_pick(d, r.k.y) / dz;
+    precise float sz = 1.0 / dz;
+    r.shear = vec3(sx, sy, sz);
+    return r;
+}
+
+// The watertight test against one triangle, without branches: true (and t, u, v set) for a hit
+// with tmin < t < tmax.
+bool bvh_intersect_triangle(BvhRay r, vec3 p0, vec3 p1, vec3 p2, float tmin, float tmax,
+                            out float t, out float u, out float v) {
+    precise vec3 a = p0 - r.o;
+    precise vec3 b = p1 - r.o;
+    precise vec3 c = p2 - r.o;
+    precise float az = bvh_pick(a, r.k.z);
+    precise float bz = bvh_pick(b, r.k.z);
+    precise float cz = bvh_pick(c, r.k.z);
+    precise float ax = bvh_pick(a, r.k.x) - r.shear.x * az;
+    precise float ay = bvh_pick(a, r.k.y) - r.shear.y * az;
+    precise float bx = bvh_pick(b, r.k.x) - r.shear.x * bz;
+    precise float by = bvh_pick(b, r.k.y) - r.shear.y * bz;
+    precise float cx = bvh_pick(c, r.k.x) - r.shear.x * cz;
+    precise float cy = bvh_pick(c, r.k.y) - r.shear.y * cz;
+    precise float U = cx * by - cy * bx;
+    precise float V = ax * cy - ay * cx;
+    precise float W = bx * ay - by * ax;
+    bool outside = (U < 0.0 || V < 0.0 || W < 0.0) && (U > 0.0 || V > 0.0 || W > 0.0);
+    precise float det = U + V + W;
+    precise float T = U * (r.shear.z * az) + V * (r.shear.z * bz) + W * (r.shear.z * cz);
+    precise float tt = T / det;
+    t = tt;
+    u = V / det;
+    v = W / det;
+    return !outside && det != 0.0 && tt > tmin && tt < tmax;
+}
+
+// Sort two (key, value) pairs by key.
+void bvh_sort2(inout float ka, inout int va, inout float kb, inout int vb) {
+    bool s = kb < ka;
+    float k = ka;
+    int x = va;
+    ka = s ? kb : ka;
+    va = s ? vb : va;
+    kb = s ? k : kb;
+    vb = s ? x : vb;
+}
+
+// Depth first, nearest child first, with a stack of (ref, entry distance) that skips entries behind
+// the closest hit. Shared by trace_closest (any_hit false) and trace_any (true).
+bool bvh_traverse(vec3 origin, vec3 dir, float tmin, float tmax, const bool any_hit, inout Hit hit) {
+    int stack_ref[BVH_STACK_SIZE];
+    float stack_t[BVH_STACK_SIZE];
+    int sp = 0;
+    int blas_sp = -1;   // stack height when the current instance was entered; -1 in the TLAS
+    int instance = -1;
+    BvhRay world = bvh_make_ray(origin, dir);
+    BvhRay ray = world;
+    hit.t = tmax;
+    hit.instance = -1;
+    hit.primitive = -1;
+    hit.uv = vec2(0.0);
+    bool found = false;
+    int ref = 0;  // the TLAS root node
+#if BVH_SINGLE_INSTANCE
+    // One instance: start in its BLAS (two loop steps fewer per ray); the TLAS root's first child is
+    // the instance record, or empty when the instance has no triangles.
+    int inst_ref = floatBitsToInt(imageLoad(bvh_records, bvh_texel(0) + ivec2(6, 0))).x;
+    if (inst_ref < 0) return false;
+    {
+        ivec2 ipx = bvh_texel(inst_ref >> 2);
+        vec4 m0 = imageLoad(bvh_records, ipx);
+        vec4 m1 = imageLoad(bvh_records, ipx + ivec2(1, 0));
+        vec4 m2 = imageLoad(bvh_records, ipx + ivec2(2, 0));
+        ivec4 info = floatBitsToInt(imageLoad(bvh_records, ipx + ivec2(3, 0)));
+        ray = bvh_make_ray(vec3(dot(m0.xyz, origin) + m0.w, dot(m1.xyz, origin) + m1.w, dot(m2.xyz, origin) + m2.w),
+                           vec3(dot(m0.xyz, dir), dot(m1.xyz, dir), dot(m2.xyz, dir)));
+        instance = info.y;
+        ref = info.x;
+        blas_sp = 0;
+    }
+#endif
+    while (ref >= 0) {
+        int type = ref & 3;
+        ivec2 px = bvh_texel(ref >> 2);
+        vec4 r0 = imageLoad(bvh_records, px);
+        vec4 r1 = imageLoad(bvh_records, px + ivec2(1, 0));
+        vec4 r2 = imageLoad(bvh_records, px + ivec2(2, 0));
+        vec4 r3 = imageLoad(bvh_records, px + ivec2(3, 0));
+        vec4 r4 = imageLoad(bvh_records, px + ivec2(4, 0));
+        vec4 r5 = imageLoad(bvh_records, px + ivec2(5, 0));
+        vec4 r6 = imageLoad(bvh_records, px + ivec2(6, 0));
+
+        // As a node: the four child boxes (empty slots are inverted boxes and never hit).
+        precise vec4 tnx = ((ray.neg.x ? r1 : r0) - ray.o.x) * ray.inv_d.x;
+        precise vec4 tfx = ((ray.neg.x ? r0 : r1) - ray.o.x) * ray.inv_d.x;
+        precise vec4 tny = ((ray.neg.y ? r3 : r2) - ray.o.y) * ray.inv_d.y;
+        precise vec4 tfy = ((ray.neg.y ? r2 : r3) - ray.o.y) * ray.inv_d.y;
+        precise vec4 tnz = ((ray.neg.z ? r5 : r4) - ray.o.z) * ray.inv_d.z;
+        precise vec4 tfz = ((ray.neg.z ? r4 : r5) - ray.o.z) * ray.inv_d.z;
+        vec4 tn = max(max(tnx, tny), max(tnz, vec4(tmin)));
+        precise vec4 tf = min(min(tfx, tfy), tfz) * BVH_ROBUST_SCALE;
+        bvec4 in_box = lessThanEqual(tn, min(tf, vec4(hit.t)));
+        vec4 key = mix(vec4(uintBitsToFloat(0x7f800000u)), tn, in_box);
+        ivec4 child = floatBitsToInt(r6);
+        float k0 = key.x, k1 = key.y, k2 = key.z, k3 = key.w;
+        int c0 = child.x, c1 = child.y, c2 = child.z, c3 = child.w;
+        // Nearest first; the missed children (key inf) sort to the back.
+        bvh_sort2(k0, c0, k1, c1);
+        bvh_sort2(k2, c2, k3, c3);
+        bvh_sort2(k0, c0, k2, c2);
+        bvh_sort2(k1, c1, k3, c3);
+        bvh_sort2(k1, c1, k2, c2);
+        int hits = int(in_box.x) + int(in_box.y) + int(in_box.z) + int(in_box.w);
+
+        // As a leaf: two triangles.
+        float ta, ua, va, tb, ub, vb;
+        bool ha = bvh_intersect_triangle(ray, r0.xyz, r1.xyz, r2.xyz, tmin, hit.t, ta, ua, va);
+        bool hb = bvh_intersect_triangle(ray, r3.xyz, r4.xyz, r5.xyz, tmin, hit.t, tb, ub, vb);
+
+        // As an instance: its local ray.
+        vec3 lo = vec3(dot(r0.xyz, origin) + r0.w, dot(r1.xyz, origin) + r1.w, dot(r2.xyz, origin) + r2.w);
+        vec3 ld = vec3(dot(r0.xyz, dir), dot(r1.xyz, dir), dot(r2.xyz, dir));
+        BvhRay local = bvh_make_ray(lo, ld);
+
+        bool pop = true;
+        if (type == 0) {
+            // Push the far children (farthest first); the stack has slack for the unconditional writes.
+            stack_ref[sp] = c3;
+            stack_t[sp] = k3;
+            sp += hits > 3 ? 1 : 0;
+            stack_ref[sp] = c2;
+            stack_t[sp] = k2;
+            sp += hits > 2 ? 1 : 0;
+            stack_ref[sp] = c1;
+            stack_t[sp] = k1;
+            sp += hits > 1 ? 1 : 0;
+            pop = hits == 0;
+            ref = c0;
+        } else if (type == 1) {
+            bool take_b = hb && (!ha || tb < ta);
+            if (ha || hb) {
+                hit.t = take_b ? tb : ta;
+                hit.uv = take_b ? vec2(ub, vb) : vec2(ua, va);
+                hit.primitive = floatBitsToInt(take_b ? r3.w : r0.w);
+                hit.instance = instance;
+                found = true;
+            }
+            if (any_hit && found) break;
+        } else {
+            ivec4 info = floatBitsToInt(r3);
+            instance = info.y;
+            ray = local;
+            blas_sp = sp;
+            ref = info.x;
+            pop = false;
+        }
+        if (pop) {
+            // The next entry in front of the closest hit; leave the BLAS when its entries are done.
+            ref = -1;
+            while (true) {
+                if (sp == blas_sp) {
+                    blas_sp = -1;
+                    ray = world;
+                }
+                if (sp == 0) break;
+                sp--;
+                if (stack_t[sp] <= hit.t) {
+                    ref = stack_ref[sp];
+                    break;
+                }
+            }
+        }
+    }
+    return found;
+}
+
+bool trace_closest(vec3 origin, vec3 dir, float tmin, float tmax, out Hit hit) {
+    hit.t = tmax;
+    return bvh_traverse(origin, dir, tmin, tmax, false, hit);
+}
+
+bool trace_any(vec3 origin, vec3 dir, float tmin, float tmax) {
+    Hit hit;
+    return bvh_traverse(origin, dir, tmin, tmax, true, hit);
+}
+
+int instance_mesh(int instance) {
+    return floatBitsToInt(bvh_instances[4 * instance + 3]).y;
+}
+
+int mesh_triangle_base(int mesh) {
+    return bvh_meshes[mesh].x;
+}
+
+// World-space (camera-relative frame) geometric normal of a hit, normalised. It follows the mesh's
+// winding (counter-clockwise v0, v1, v2 seen from the front), not the ray.
+vec3 hit_geometric_normal(Hit hit) {
+    ivec4 info = floatBitsToInt(bvh_instances[4 * hit.instance + 3]);
+    int slot = bvh_triangle_index[info.z + hit.primitive];
+    ivec2 px = bvh_texel(slot >> 1) + ivec2(3 * (slot & 1), 0);
+    vec3 p0 = imageLoad(bvh_records, px).xyz;
+    vec3 n = cross(imageLoad(bvh_records, px + ivec2(1, 0)).xyz - p0, imageLoad(bvh_records, px + ivec2(2, 0)).xyz - p0);
+    // Normals transform with the inverse transpose of local -> world: the transpose of the stored
+    // world -> local rows.
+    vec4 r0 = bvh_instances[4 * hit.instance];
+    vec4 r1 = bvh_instances[4 * hit.instance + 1];
+    vec4 r2 = bvh_instances[4 * hit.instance + 2];
+    return normalize(n.x * r0.xyz + n.y * r1.xyz + n.z * r2.xyz);
+}
+
+// Start point for a secondary ray leaving a surface at p with normal n (facing the side the new ray
+// goes to): Waechter & Binder, "A Fast and Robust Method for Avoiding Self-Intersection", Ray
+// Tracing Gems ch. 6. The offset is a few float32 ulps of p, so it scales with the hit's magnitude;
+// near zero, where ulps vanish, a small absolute offset takes over.
+vec3 offset_ray_origin(vec3 p, vec3 n) {
+    const float origin_limit = 1.0 / 32.0;
+    const float float_scale = 1.0 / 65536.0;
+    const float int_scale = 256.0;
+    ivec3 of_i = ivec3(int_scale * n);
+    ivec3 bits = floatBitsToInt(p);
+    vec3 p_i = intBitsToFloat(ivec3(p.x < 0.0 ? bits.x - of_i.x : bits.x + of_i.x,
+                                    p.y < 0.0 ? bits.y - of_i.y : bits.y + of_i.y,
+                                    p.z < 0.0 ? bits.z - of_i.z : bits.z + of_i.z));
+    return mix(p_i, p + float_scale * n, lessThan(abs(p), vec3(origin_limit)));
+}
