@@ -444,24 +444,9 @@ class AuroraSampler:
     def radiance(self, d: np.ndarray) -> np.ndarray:
         """Aurora plus air glow (before tone mapping) along unit rays ``d`` from the camera: (N, 3)."""
         s = self._basis[0]
-        n = d.shape[0]
         t_planet = _planet_hit(s, d)
-        air_l, air_h = _span(s, d, F32(AIR_TOP))
-        air_l = np.maximum(air_l, F32(0))
-        air_h = np.minimum(air_h, t_planet)
-        trans = np.ones(n, F32)
-        has_air = air_h > air_l
-        if has_air.any():
-            trans[has_air] = np.exp(-air_mass(s, d[has_air], air_l[has_air], air_h[has_air]))
-        top_l, top_h = _span(s, d, F32(AURORA_TOP))
-        bot_l, bot_h = _span(s, d, F32(AURORA_BOTTOM))
-        hit_bot = bot_h > bot_l
-        # Segment 1: from entering the shell to the bottom sphere (or the far side), before any air.
-        s1_l = np.maximum(top_l, F32(0))
-        s1_h = np.minimum(np.where(hit_bot, bot_l, top_h), t_planet)
-        # Segment 2: from leaving the bottom sphere to leaving the shell, behind the air.
-        s2_l = np.where(hit_bot, np.maximum(bot_h, F32(0)), F32(0))
-        s2_h = np.where(hit_bot, np.minimum(top_h, t_planet), F32(0))
+        trans = _transmittance(s, d, t_planet)
+        (s1_l, s1_h), (s2_l, s2_h) = _shell_segments(s, d, t_planet)
         a1 = self._march(s, d, s1_l, s1_h)
         a2 = self._march(s, d, s2_l, s2_h)
         scale = self.step * F32(1.0 / (BRIGHTNESS_KM * KM))
@@ -473,15 +458,8 @@ class AuroraSampler:
         """Iterations of the march per ray (both segments): the per-sample cost, for reports."""
         d = self.rays(x, y)
         s = self._basis[0]
-        t_planet = _planet_hit(s, d)
-        top_l, top_h = _span(s, d, F32(AURORA_TOP))
-        bot_l, bot_h = _span(s, d, F32(AURORA_BOTTOM))
-        hit_bot = bot_h > bot_l
-        s1 = (np.maximum(top_l, F32(0)), np.minimum(np.where(hit_bot, bot_l, top_h), t_planet))
-        s2 = (np.where(hit_bot, np.maximum(bot_h, F32(0)), F32(0)),
-              np.where(hit_bot, np.minimum(top_h, t_planet), F32(0)))
         counts = np.zeros(d.shape[0], np.int64)
-        for lo, hi in (s1, s2):
+        for lo, hi in _shell_segments(s, d, _planet_hit(s, d)):
             self._march(s, d, lo, hi, counts)
         return counts
 
@@ -501,18 +479,13 @@ class AuroraSampler:
             r = np.sqrt(_dot(p, p))
             q = p / r[:, None]
             cg = _map_lookup(scene.curtain_map, q[:, 0], q[:, 1])
-            if self.skip:
+            if self.skip:  # a step of length L moves the map point by at most L: nothing emits within dist
                 dist = (off - cg[:, 1]) * scl
-                jump = dist > step
-                emit = ~jump
-                adv = np.where(jump, dist, step)
+                emit = dist <= step
+                adv = np.where(emit, step, dist)
+                out[idx[emit]] += cg[emit, 0:1] * _deposition_lookup(scene.deposition, r[emit] - F32(1))
             else:
-                emit = slice(None)
                 adv = step
-            if self.skip:
-                e_idx = idx[emit]
-                out[e_idx] += cg[emit, 0:1] * _deposition_lookup(scene.deposition, r[emit] - F32(1))
-            else:
                 out[idx] += cg[:, 0:1] * _deposition_lookup(scene.deposition, r - F32(1))
             t[idx] = t[idx] + adv
             steps[idx] += 1
@@ -528,13 +501,7 @@ class AuroraSampler:
         d = self.rays(x, y)
         s = self._basis[0]
         t_planet = _planet_hit(s, d)
-        air_l, air_h = _span(s, d, F32(AIR_TOP))
-        air_l = np.maximum(air_l, F32(0))
-        air_h = np.minimum(air_h, t_planet)
-        trans = np.ones(d.shape[0], F32)
-        has_air = air_h > air_l
-        if has_air.any():
-            trans[has_air] = np.exp(-air_mass(s, d[has_air], air_l[has_air], air_h[has_air]))
+        trans = _transmittance(s, d, t_planet)
         star = _star_lookup(self.scene.stars, d)
         s2 = _dot(star, star)
         star = star * (F32(STAR_GAIN) * s2 * s2)[:, None]
@@ -604,6 +571,29 @@ def _span(s, d, radius):
 def _planet_hit(s, d):
     near, _ = _span(s, d, F32(1))
     return np.where(near > 0, near, F32(np.inf)).astype(F32)
+
+
+def _transmittance(s, d, t_planet):
+    """Transmittance of the air between the camera and the end of each ray (the planet, or space)."""
+    air_l, air_h = _span(s, d, F32(AIR_TOP))
+    air_l = np.maximum(air_l, F32(0))
+    air_h = np.minimum(air_h, t_planet)
+    trans = np.ones(d.shape[0], F32)
+    has_air = air_h > air_l
+    if has_air.any():
+        trans[has_air] = np.exp(-air_mass(s, d[has_air], air_l[has_air], air_h[has_air]))
+    return trans
+
+
+def _shell_segments(s, d, t_planet):
+    """The two ray segments inside the curtain shell: entering it down to the bottom sphere (or out the far
+    side), before any air; and from leaving the bottom sphere out of the shell, behind the air."""
+    top_l, top_h = _span(s, d, F32(AURORA_TOP))
+    bot_l, bot_h = _span(s, d, F32(AURORA_BOTTOM))
+    hit_bot = bot_h > bot_l
+    s1 = (np.maximum(top_l, F32(0)), np.minimum(np.where(hit_bot, bot_l, top_h), t_planet))
+    s2 = (np.where(hit_bot, np.maximum(bot_h, F32(0)), F32(0)), np.where(hit_bot, np.minimum(top_h, t_planet), F32(0)))
+    return s1, s2
 
 
 def erfcx(z: np.ndarray) -> np.ndarray:
