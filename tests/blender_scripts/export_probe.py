@@ -1,0 +1,169 @@
+"""Build a scene with bpy and export it with the repository's scene/export.py (no engine); report numbers.
+
+argv[1]: which scene ("kinds", "instances", "materials", "lights", "camera")."""
+
+import math
+import sys
+
+import _common
+import numpy as np
+
+bpy = _common.start()
+import _scenes  # noqa: E402
+
+from pyramid.scene.export import export_scene  # noqa: E402
+
+kind = sys.argv[1]
+scene = bpy.context.scene
+out = {}
+
+
+def dump(data):
+    return {
+        "meshes": [{"name": m.name, "triangles": int(m.triangle_count), "uv": m.uv is not None,
+                    "normals": m.normals is not None, "materials": sorted(set(m.material.tolist()))}
+                   for m in data.meshes],
+        "instance_mesh": data.instance_mesh.tolist(),
+        "instance_matrix": data.instance_matrix.tolist(),
+        "materials": [m.__dict__ for m in data.materials],
+        "lights": [{k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in lt.__dict__.items()}
+                   for lt in data.lights],
+        "world": list(data.world.color),
+        "triangles": data.triangle_count,
+        "export_ms": data.timings_ms["export"],
+    }
+
+
+if kind == "kinds":
+    _scenes.camera()
+    bpy.ops.mesh.primitive_cube_add(location=(0, 0, 0))
+    bpy.context.object.modifiers.new("sub", "SUBSURF").levels = 2
+    bpy.ops.curve.primitive_bezier_circle_add(location=(3, 0, 0))
+    bpy.context.object.data.bevel_depth = 0.1
+    bpy.ops.object.text_add(location=(-3, 0, 0))
+    bpy.ops.surface.primitive_nurbs_surface_sphere_add(location=(0, 3, 0))
+    bpy.ops.object.metaball_add(location=(0, -3, 0))
+    bpy.ops.object.empty_add(location=(5, 5, 5))  # no geometry
+    out = dump(export_scene(bpy.context.evaluated_depsgraph_get()))
+    out["names"] = [m["name"] for m in out["meshes"]]
+elif kind == "instances":
+    _scenes.camera()
+    # Geometry nodes: an ico sphere instanced on the 9 points of a 3x3 grid.
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=3, y_subdivisions=3, size=2, location=(0, -4, 0))
+    g = bpy.context.object
+    tree = bpy.data.node_groups.new("inst", "GeometryNodeTree")
+    tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    gi, go = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    iop, ico = tree.nodes.new("GeometryNodeInstanceOnPoints"), tree.nodes.new("GeometryNodeMeshIcoSphere")
+    tree.links.new(gi.outputs[0], iop.inputs["Points"])
+    tree.links.new(ico.outputs[0], iop.inputs["Instance"])
+    tree.links.new(iop.outputs[0], go.inputs[0])
+    g.modifiers.new("gn", "NODES").node_group = tree
+    # A collection instance of a scaled cube, placed by an empty.
+    coll = bpy.data.collections.new("C")
+    cube = bpy.data.objects.new("InC", bpy.data.meshes.new("CubeMesh"))
+    import bmesh
+
+    bm = bmesh.new()
+    bmesh.ops.create_cube(bm, size=1.0)
+    bm.to_mesh(cube.data)
+    bm.free()
+    cube.location = (1.0, 0.0, 0.0)
+    cube.scale = (2.0, 1.0, 1.0)
+    coll.objects.link(cube)
+    empty = bpy.data.objects.new("CI", None)
+    empty.instance_type = "COLLECTION"
+    empty.instance_collection = coll
+    empty.location = (0.0, 5.0, 0.0)
+    empty.rotation_euler = (0.0, 0.0, math.radians(90))
+    scene.collection.objects.link(empty)
+    # Particles: 7 copies of a monkey on a plane's surface.
+    bpy.ops.mesh.primitive_monkey_add(location=(0, 0, -30))
+    monkey = bpy.context.object
+    bpy.ops.mesh.primitive_plane_add(size=4, location=(6, 0, 0))
+    emitter = bpy.context.object
+    psys = emitter.modifiers.new("p", "PARTICLE_SYSTEM").particle_system
+    psys.settings.count = 7
+    psys.settings.frame_end = 1
+    psys.settings.render_type = "OBJECT"
+    psys.settings.instance_object = monkey
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = dump(data)
+    out["expected_ci_matrix"] = (np.array(empty.matrix_world) @ np.array(cube.matrix_world)).tolist()
+    out["mesh_names"] = [m.name for m in data.meshes]
+elif kind == "materials":
+    _scenes.camera()
+    img = bpy.data.images.new("Checker", 4, 2, alpha=True)
+    px = np.zeros((2, 4, 4), np.float32)
+    px[..., :3] = np.array([[0.0, 0.5, 1.0, 0.25]] * 2)[..., None]
+    px[..., 3] = 0.5
+    img.pixels.foreach_set(px.ravel())
+    mat = _scenes.principled("Tex", (1, 1, 1), Metallic=0.25, Roughness=0.75)
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
+    emit = _scenes.principled("Glow", (0.1, 0.2, 0.3), **{"Emission Color": (1.0, 0.5, 0.25, 1.0),
+                                                         "Emission Strength": 4.0, "Alpha": 0.3})
+    other = bpy.data.materials.new("Glass")
+    other.use_nodes = True
+    nt2 = other.node_tree
+    glass = nt2.nodes.new("ShaderNodeBsdfGlass")
+    nt2.links.new(glass.outputs[0], nt2.nodes["Material Output"].inputs["Surface"])
+    other.diffuse_color = (0.2, 0.9, 0.4, 1.0)
+    bpy.ops.mesh.primitive_cube_add()
+    for m in (mat, emit, other):
+        bpy.context.object.data.materials.append(m)
+    faces = bpy.context.object.data.polygons
+    mi = np.array([0, 0, 1, 1, 2, 2], np.int32)
+    faces.foreach_set("material_index", mi)
+    _scenes.world((0.2, 0.3, 0.4), 2.0)
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = dump(data)
+    out["texture"] = data.textures[0].pixels.tolist() if data.textures else None
+elif kind == "lights":
+    _scenes.camera()
+    for kind_, energy, extra in (("POINT", 100.0, {"shadow_soft_size": 0.25}), ("SUN", 3.0, {"angle": 0.1}),
+                                 ("SPOT", 50.0, {"spot_size": math.radians(60), "spot_blend": 0.2}),
+                                 ("AREA", 200.0, {"shape": "RECTANGLE", "size": 2.0, "size_y": 0.5})):
+        bpy.ops.object.light_add(type=kind_, location=(1.0, 2.0, 3.0))
+        lt = bpy.context.object
+        lt.data.energy = energy
+        lt.data.color = (1.0, 0.5, 0.25)
+        for k, v in extra.items():
+            setattr(lt.data, k, v)
+        if kind_ == "AREA":
+            lt.scale = (3.0, 1.0, 1.0)
+    out = dump(export_scene(bpy.context.evaluated_depsgraph_get()))
+elif kind == "camera":
+    from bpy_extras.object_utils import world_to_camera_view
+
+    results = []
+    rng = np.random.default_rng(1)
+    for spec in ({}, {"sensor_fit": "VERTICAL", "shift_x": 0.2, "shift_y": -0.1, "lens": 35.0},
+                    {"ortho": True, "shift_x": 0.1}, {"sensor_fit": "HORIZONTAL", "clip_start": 0.5}):
+        bpy.ops.wm.read_homefile(use_empty=True)
+        scene = bpy.context.scene
+        variant = dict(spec)
+        ortho = variant.pop("ortho", False)
+        cam = _scenes.camera(location=(0.5, -6.0, 2.0), rotation=(math.radians(70), 0.0, math.radians(10)),
+                             ortho=ortho, **variant)
+        scene.render.resolution_x, scene.render.resolution_y = 160, 90
+        scene.render.pixel_aspect_x = 1.0
+        data = export_scene(bpy.context.evaluated_depsgraph_get())
+        pts = rng.uniform(-2, 2, (50, 3)) + np.array([0.0, 0.0, 1.0])
+        errs = []
+        for p in pts:
+            v = world_to_camera_view(scene, cam, __import__("mathutils").Vector(p))
+            x, y = v.x * 160, v.y * 90
+            o, d, length = data.camera.rays(np.array([x], np.float32), np.array([y], np.float32),
+                                            data.camera.position)
+            o = o[0] + data.camera.position
+            # Distance from the point to the ray, relative to its distance along the ray.
+            rel = p - o
+            along = float(rel @ d[0])
+            errs.append(float(np.linalg.norm(rel - along * d[0]) / max(along, 1e-9)))
+        results.append({"variant": variant, "ortho": ortho, "max_rel_error": max(errs)})
+    out = {"cameras": results}
+_common.report(out)

@@ -1,0 +1,105 @@
+"""Export from real Blender scenes (bpy in a subprocess): every geometry kind, instances with their
+matrices and shared meshes, materials and textures, lights in Blender's units, and the camera against
+Blender's own projection (bpy_extras.world_to_camera_view)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from blender_harness import ROOT, new_home, run_script
+
+pytestmark = pytest.mark.blender
+
+
+@pytest.fixture(scope="module")
+def home():
+    # The export runs from the working tree (pyramid.scene.export): no installed extension needed.
+    return new_home(f"export-{id(object())}")
+
+
+def probe(kind, home):
+    return run_script("export_probe.py", kind, home=home, env={"PYTHONPATH": str(ROOT.parent)})
+
+
+def test_every_object_that_evaluates_to_a_mesh_is_exported(home):
+    r = probe("kinds", home)
+    tris = [m["triangles"] for m in r["meshes"]]
+    # In creation order: the subdivided cube (2 levels: 6 faces x 16 quads x 2 triangles), the bevelled
+    # curve, the text, the NURBS surface and the metaball; the empty has no geometry.
+    assert len(tris) == 5 and tris[0] == 192
+    assert all(n > 0 for n in tris)
+    assert [m["name"] for m in r["meshes"]][1:4] == ["BézierCircle", "Text", "SurfSphere"]
+    assert len(r["instance_mesh"]) == 5
+
+
+def test_instances_share_meshes_and_carry_their_matrices(home):
+    r = probe("instances", home)
+    names = r["mesh_names"]
+    counts = {name: 0 for name in names}
+    for i in r["instance_mesh"]:
+        counts[names[i]] += 1
+    # 16 geometry-nodes instances (a 3-cut grid has 4 x 4 points) of one ico sphere mesh, read once.
+    assert counts["Mesh"] == 16
+    # The monkey: the object itself plus 7 particle instances, one shared mesh.
+    assert counts["Suzanne"] == 8
+    # The collection instance: empty matrix times the object's own matrix.
+    k = names.index("CubeMesh")
+    got = np.array(r["instance_matrix"])[np.array(r["instance_mesh"]) == k]
+    assert got.shape == (1, 4, 4)
+    assert np.allclose(got[0], np.array(r["expected_ci_matrix"]), atol=1e-6)
+
+
+def test_materials_textures_and_fallbacks(home):
+    r = probe("materials", home)
+    mats = {m["name"]: m for m in r["materials"]}
+    tex = mats["Tex"]
+    assert tex["source"] == "principled" and tex["texture"] == 0
+    assert tex["metallic"] == pytest.approx(0.25) and tex["roughness"] == pytest.approx(0.75)
+    glow = mats["Glow"]
+    assert glow["emission"] == pytest.approx((4.0, 2.0, 1.0))
+    assert glow["alpha"] == pytest.approx(0.3) and glow["base_color"] == pytest.approx((0.1, 0.2, 0.3))
+    glass = mats["Glass"]  # a Glass BSDF: not modelled, so the viewport display colour
+    assert glass["source"] == "viewport" and glass["base_color"] == pytest.approx((0.2, 0.9, 0.4))
+    # Two faces (4 triangles) per material, in slot order.
+    assert r["meshes"][0]["materials"] == [0, 1, 2]
+    # A byte image in sRGB (what bpy.data.images.new makes): stored values are display-encoded, so the
+    # export linearises them (the sRGB curve; 8-bit storage, hence the tolerance); alpha is kept.
+    px = np.array(r["texture"])
+    assert px.shape == (2, 4, 4)
+    srgb = np.array([0.0, 0.5, 1.0, 0.25])
+    linear = np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)
+    assert np.allclose(px[0, :, 0], linear, atol=0.01)
+    assert np.allclose(px[..., 3], 0.5, atol=1 / 255)
+    assert r["world"] == pytest.approx([0.4, 0.6, 0.8])
+
+
+def test_lights_in_blender_power_units(home):
+    r = probe("lights", home)
+    by_type = {lt["type"]: lt for lt in r["lights"]}
+    colour = np.array([1.0, 0.5, 0.25])
+    point = by_type[0]
+    assert np.allclose(point["intensity"], colour * 100.0 / (4 * math.pi))
+    assert point["radius"] == pytest.approx(0.25)
+    sun = by_type[1]
+    assert np.allclose(sun["intensity"], colour * 3.0) and sun["radius"] == pytest.approx(0.05)
+    spot = by_type[2]
+    assert spot["spot_cos"] == pytest.approx(math.cos(math.radians(30)))
+    assert spot["spot_smooth"] == pytest.approx((1 - math.cos(math.radians(30))) * 0.2)
+    area = by_type[3]
+    # 2 m x 0.5 m, scaled 3x along X: 6 m x 0.5 m = 3 m^2; radiance P / (pi A).
+    assert np.allclose(area["intensity"], colour * 200.0 / (math.pi * 3.0))
+    assert np.linalg.norm(area["axis_u"]) == pytest.approx(3.0)
+    assert np.linalg.norm(area["axis_v"]) == pytest.approx(0.25)
+    for lt in r["lights"]:
+        assert np.allclose(lt["position"], [1.0, 2.0, 3.0])
+
+
+def test_camera_rays_hit_what_blender_projects_there(home):
+    """A world point projected by Blender to (x, y) lies on the engine's ray through (x, y): relative
+    distance below 1e-5 (float32 rays), for perspective, sensor fit, shift, orthographic and clipping."""
+    r = probe("camera", home)
+    assert len(r["cameras"]) == 4
+    for c in r["cameras"]:
+        assert c["max_rel_error"] < 1e-5, c
