@@ -19,6 +19,7 @@ rows. ``--frames N`` (N < 62) takes N frames spread evenly over the same path (q
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections import defaultdict
@@ -150,6 +151,7 @@ def run(args):
     steps = len(frames) * (1 + len(configs) * len(thresholds)) + len(profile_frames) * (1 + 2 * len(configs))
     progress = common.Progress(steps, "bench mandelbrot")
     rows = []
+    load_start = _load()
     t_start = time.perf_counter()
     figure_frame = frames[-1]
     figure = None
@@ -200,6 +202,7 @@ def run(args):
             "iter_limit": ITER_LIMIT, "centre": list(CENTRE), "fov_start": FOV_START, "fov_ratio": FOV_RATIO,
             "repeats": args.repeats, "command": " ".join(["bin/pyramid", "bench", BENCH_NAME] + _argv_tail()),
             "code_version": _code_version(),
+            "load_average": {"start": load_start, "end": _load(), "cpus": os.cpu_count()},
         },
         "rows": rows,
         "summary": summary,
@@ -221,6 +224,14 @@ def _argv_tail():
     if BENCH_NAME in argv:
         return argv[argv.index(BENCH_NAME) + 1:]
     return argv
+
+
+def _load():
+    """The 1-minute load average (the CPU is shared; llvmpipe's passes slow down under load)."""
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None
 
 
 def _code_version() -> str:
@@ -437,7 +448,10 @@ def _write_report(out_dir: Path, p, figure, extra):
           f"Output {cfg['width']}x{cfg['height']},"
           f" {len(cfg['frames'])} frames of the zoom (centre {CENTRE[0]!r} + {CENTRE[1]!r}i, field of view "
           f"{FOV_START} x {FOV_RATIO}^frame, down to {frame_fov(cfg['frames'][-1]):.3g}), iteration limit "
-          f"{cfg['iter_limit']}, interior check {'on' if cfg['interior_check'] else 'off'}.", "",
+          f"{cfg['iter_limit']}, interior check {'on' if cfg['interior_check'] else 'off'}. Load average "
+          f"{cfg['load_average']['start']} at the start, {cfg['load_average']['end']} at the end, on "
+          f"{cfg['load_average']['cpus']} CPUs (other work on the machine slows the many short pyramid passes "
+          "more than the one naive pass).", "",
           f"Precision: **{cfg['precision']}**, {cfg['precision_detail']}. The pyramid stores the integer "
           f"iteration count as count/255 (one channel); the colour table is applied only in the final pass.", "",
           f"Threshold unit: {cfg['threshold_unit']}. Threshold 0 interpolates only where the metric is exactly "
