@@ -35,6 +35,7 @@ Bad input is handled explicitly, never silently:
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -192,14 +193,11 @@ def _half_area(ext: np.ndarray) -> np.ndarray:
 
 
 def _radius(m: int) -> int:
-    # A small window while clusters are single triangles (their Morton neighbours are their spatial
-    # neighbours), a wider one near the top where Morton order says less about proximity (PLOC's
-    # quality comes from the upper levels).
-    if m > 1 << 17:
-        return 2
-    if m > 1 << 12:
-        return 8
-    return 16
+    # The PLOC search window. Measured here (SAH cost against a full sweep build, and BVH nodes visited by
+    # primary rays) windows of 2 to 16 give the same trees within a few percent once a binned SAH builds
+    # the top levels (TOP_CLUSTERS), so the window stays small while there are many clusters (the build
+    # time is the window times the cluster count).
+    return 2 if m > 1 << 16 else 4
 
 
 def _nearest(B: np.ndarray, radius: int, best: np.ndarray, nn: np.ndarray, ar: np.ndarray, block: int = 16384):
@@ -249,22 +247,18 @@ class _BinaryTree:
     rounds: list  # [(first, end)) node ids created per round; children always come from earlier rounds
 
 
-def _ploc(lo: np.ndarray, hi: np.ndarray) -> _BinaryTree:
-    n = len(lo)
-    total = 2 * n - 1
-    box = np.empty((6, total), np.float32)
-    box[:3, :n] = lo.T
-    box[3:, :n] = hi.T
-    left = np.full(total, -1, np.int32)
-    right = np.full(total, -1, np.int32)
-    B = box[:, :n].copy()
-    ids = np.arange(n, dtype=np.int32)
-    ar = np.arange(n, dtype=np.int32)
-    best = np.empty(n, np.float32)
-    nn = np.empty(n, np.int32)
+def _ploc_rounds(B: np.ndarray, ids: np.ndarray, box: np.ndarray, left: np.ndarray, right: np.ndarray,
+                 nxt: int, stop: int):
+    """PLOC merge rounds over the clusters ``ids`` (boxes ``B``, (6, m)) until ``stop`` clusters are left.
+
+    New nodes get ids from ``nxt`` on (written into ``box``/``left``/``right``). Returns the remaining
+    clusters' boxes and ids, the rounds [(first, end)) and the next free id."""
+    m0 = len(ids)
+    ar = np.arange(m0, dtype=np.int32)
+    best = np.empty(m0, np.float32)
+    nn = np.empty(m0, np.int32)
     rounds = []
-    nxt = n
-    while len(ids) > 1:
+    while len(ids) > stop:
         m = len(ids)
         nnm = nn[:m]
         arm = ar[:m]
@@ -296,7 +290,184 @@ def _ploc(lo: np.ndarray, hi: np.ndarray) -> _BinaryTree:
         ids = ids[kidx]
         rounds.append((nxt, nxt + cnt))
         nxt += cnt
-    return _BinaryTree(box, left, right, int(ids[0]), rounds)
+    return B, ids, rounds, nxt
+
+
+PARALLEL_PRIMITIVES = 1 << 17
+"""From this many primitives on, the two halves of the Morton order are clustered in two threads (numpy
+releases the GIL in its loops); the SAH top joins them."""
+
+
+def _ploc(lo: np.ndarray, hi: np.ndarray) -> _BinaryTree:
+    n = len(lo)
+    total = 2 * n - 1
+    box = np.empty((6, total), np.float32)
+    box[:3, :n] = lo.T
+    box[3:, :n] = hi.T
+    left = np.full(total, -1, np.int32)
+    right = np.full(total, -1, np.int32)
+    stop = min(TOP_CLUSTERS, n)
+    if n >= PARALLEL_PRIMITIVES and (os.cpu_count() or 1) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        half = n // 2
+        parts = [(0, half), (half, n)]
+        # Node ids: part k may create up to (size - 1) nodes from its reserved start.
+        starts = [n, n + half - 1]
+        with ThreadPoolExecutor(2) as pool:
+            jobs = [pool.submit(_ploc_rounds, box[:, a:b].copy(), np.arange(a, b, dtype=np.int32), box, left,
+                                right, start, stop // 2) for (a, b), start in zip(parts, starts, strict=True)]
+            (b0, ids0, r0, e0), (b1, ids1, r1, e1) = [j.result() for j in jobs]
+        # Close the gap between the two id ranges so ids stay 0 .. 2n-2.
+        gap = starts[1] - e0
+        if gap:
+            src = slice(starts[1], e1)
+            dst = slice(starts[1] - gap, e1 - gap)
+            lo_, ro_, bx = left[src].copy(), right[src].copy(), box[:, src].copy()
+            lo_[lo_ >= starts[1]] -= gap
+            ro_[ro_ >= starts[1]] -= gap
+            left[dst], right[dst], box[:, dst] = lo_, ro_, bx
+            ids1 = np.where(ids1 >= starts[1], ids1 - gap, ids1).astype(np.int32)
+            r1 = [(a - gap, b - gap) for a, b in r1]
+        B = np.concatenate([b0, b1], axis=1)
+        ids = np.concatenate([ids0, ids1])
+        rounds = r0 + r1
+        nxt = e1 - gap
+    else:
+        B, ids, rounds, nxt = _ploc_rounds(box[:, :n].copy(), np.arange(n, dtype=np.int32), box, left, right, n,
+                                           stop)
+    if len(ids) > 1:
+        # The last clusters: a top-down binned SAH over them decides the upper levels, which every
+        # ray crosses (PLOC's greedy pairing is at its weakest there).
+        nxt = _sah_top(B, ids, box, left, right, rounds, nxt)
+        root = nxt - 1
+    else:
+        root = int(ids[0])
+    return _BinaryTree(box, left, right, root, rounds)
+
+
+TOP_CLUSTERS = 4096
+"""PLOC stops at this many clusters; a top-down binned SAH builds the levels above them."""
+SAH_BINS = 16
+
+
+def _sah_top(B: np.ndarray, ids: np.ndarray, box: np.ndarray, left: np.ndarray, right: np.ndarray,
+             rounds: list, nxt: int) -> int:
+    """Top-down binned SAH (``SAH_BINS`` bins per axis on the centroids) over the clusters ``ids`` with
+    boxes ``B`` (6, m), level by level for all nodes at once. New nodes get ids from ``nxt`` on, in
+    rounds of equal height (children before parents, as ``rounds`` requires); the root gets the last
+    id. Returns the next free id."""
+    m = len(ids)
+    perm = np.arange(m)
+    cent = (B[:3] + B[3:]) * 0.5
+    # Segments of perm, each a node under construction: (start, end, parent slot).
+    seg_start, seg_end = np.array([0]), np.array([m])
+    seg_parent = np.array([-1])  # index into the node list of the parent, -1 for the root
+    seg_side = np.array([0])
+    node_parent, node_side = [], []  # per internal node, in creation (top-down) order
+    node_first_leaf = []
+    # child references per internal node: internal node index (>= 0) or ~cluster position
+    child = []
+    while len(seg_start):
+        counts = seg_end - seg_start
+        single = counts == 1
+        # single clusters are leaves of the top tree: attach to their parents
+        for k in np.flatnonzero(single):
+            if seg_parent[k] >= 0:
+                child[seg_parent[k]][seg_side[k]] = ~int(perm[seg_start[k]])
+        multi = np.flatnonzero(~single)
+        if len(multi) == 0:
+            break
+        first_node = len(child)
+        for j, k in enumerate(multi):
+            child.append([0, 0])
+            node_parent.append(int(seg_parent[k]))
+            node_side.append(int(seg_side[k]))
+            if seg_parent[k] >= 0:
+                child[seg_parent[k]][seg_side[k]] = first_node + j
+        starts, ends = seg_start[multi], seg_end[multi]
+        nseg = len(multi)
+        seg_of = np.repeat(np.arange(nseg), ends - starts)
+        members = perm[np.concatenate([np.arange(a, b) for a, b in zip(starts, ends, strict=True)])]
+        c = cent[:, members]
+        cmin = np.full((3, nseg), np.inf, np.float32)
+        cmax = np.full((3, nseg), -np.inf, np.float32)
+        for a in range(3):
+            np.minimum.at(cmin[a], seg_of, c[a])
+            np.maximum.at(cmax[a], seg_of, c[a])
+        ext = cmax - cmin
+        best_cost = np.full(nseg, np.inf)
+        best_axis = np.zeros(nseg, np.int64)
+        best_split = np.zeros(nseg, np.int64)
+        bins_of = np.zeros((3, len(members)), np.int64)
+        for a in range(3):
+            scale = np.where(ext[a] > 0, SAH_BINS / np.where(ext[a] > 0, ext[a], 1), 0.0)
+            b = np.clip(((c[a] - cmin[a, seg_of]) * scale[seg_of]).astype(np.int64), 0, SAH_BINS - 1)
+            bins_of[a] = b
+            key = seg_of * SAH_BINS + b
+            cnt = np.bincount(key, minlength=nseg * SAH_BINS).reshape(nseg, SAH_BINS)
+            lo = np.full((3, nseg * SAH_BINS), np.inf, np.float32)
+            hi = np.full((3, nseg * SAH_BINS), -np.inf, np.float32)
+            for d in range(3):
+                np.minimum.at(lo[d], key, B[d, members])
+                np.maximum.at(hi[d], key, B[3 + d, members])
+            lo = lo.reshape(3, nseg, SAH_BINS)
+            hi = hi.reshape(3, nseg, SAH_BINS)
+            plo, phi = np.minimum.accumulate(lo, axis=2), np.maximum.accumulate(hi, axis=2)
+            slo = np.minimum.accumulate(lo[:, :, ::-1], axis=2)[:, :, ::-1]
+            shi = np.maximum.accumulate(hi[:, :, ::-1], axis=2)[:, :, ::-1]
+            cl = np.cumsum(cnt, axis=1)[:, :-1]
+            cr = cnt.sum(axis=1, keepdims=True) - cl
+            with np.errstate(invalid="ignore", over="ignore"):
+                cost = (_half_area(phi[:, :, :-1] - plo[:, :, :-1]) * cl
+                        + _half_area(shi[:, :, 1:] - slo[:, :, 1:]) * cr).astype(np.float64)
+            cost[(cl == 0) | (cr == 0) | ~np.isfinite(cost)] = np.inf
+            k = np.argmin(cost, axis=1)
+            kc = cost[np.arange(nseg), k]
+            better = kc < best_cost
+            best_cost[better] = kc[better]
+            best_axis[better] = a
+            best_split[better] = k[better]
+        # Partition every segment: left of the split, right of it; no valid split (all centroids in
+        # one bin): halve in the current order.
+        side = bins_of[best_axis[seg_of], np.arange(len(members))] > best_split[seg_of]
+        sizes = ends - starts
+        rank = np.arange(len(members)) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+        nosplit = ~np.isfinite(best_cost)
+        half = np.repeat(sizes // 2, sizes)
+        side = np.where(nosplit[seg_of], rank >= half, side)
+        order = np.lexsort((side, seg_of))
+        perm[np.concatenate([np.arange(a, b) for a, b in zip(starts, ends, strict=True)])] = members[order]
+        nleft = np.bincount(seg_of, weights=~side, minlength=nseg).astype(np.int64)
+        mids = starts + nleft
+        seg_start = np.concatenate([starts, mids])
+        seg_end = np.concatenate([mids, ends])
+        parents = first_node + np.arange(nseg)
+        seg_parent = np.concatenate([parents, parents])
+        seg_side = np.concatenate([np.zeros(nseg, np.int64), np.ones(nseg, np.int64)])
+    del node_parent, node_side, node_first_leaf
+    # Heights bottom-up, then ids by height so children come before parents.
+    t = len(child)
+    ch = np.array(child, np.int64).reshape(t, 2)
+    height = np.zeros(t, np.int64)
+    for i in range(t - 1, -1, -1):
+        a, b = ch[i]
+        height[i] = 1 + max(height[a] if a >= 0 else 0, height[b] if b >= 0 else 0)
+    order = np.argsort(height, kind="stable")
+    new_id = np.empty(t, np.int64)
+    new_id[order] = nxt + np.arange(t)
+    for h in np.unique(height):
+        sel = order[height[order] == h]
+        rounds.append((int(new_id[sel[0]]), int(new_id[sel[-1]]) + 1))
+    ref = np.where(ch >= 0, new_id[np.maximum(ch, 0)], ids[~np.minimum(ch, -1)])
+    left[new_id] = ref[:, 0]
+    right[new_id] = ref[:, 1]
+    for h in np.unique(height):
+        sel = new_id[order[height[order] == h]]
+        lc, rc = left[sel], right[sel]
+        box[:3, sel] = np.minimum(box[:3, lc], box[:3, rc])
+        box[3:, sel] = np.maximum(box[3:, lc], box[3:, rc])
+    return nxt + t
 
 
 # --------------------------------------------------------------------------------------------------
@@ -429,23 +600,19 @@ def build_wide_bvh(lo: np.ndarray, hi: np.ndarray, *, max_leaf: int = MAX_LEAF) 
     child[inner] = 1 + np.arange(int(inner.sum()))  # the root is node 0, the rest in slot order
     leaf_nodes = s[leafy]
     firsts = offset[leaf_nodes]
-    rank = np.empty(len(firsts), np.int64)
-    rank[np.argsort(firsts, kind="stable")] = np.arange(len(firsts))
-    child[leafy] = -2 - rank
-    leaf_first = np.sort(firsts)
+    mark = np.zeros(n, np.int32)
+    mark[firsts] = 1
+    rank_at = np.cumsum(mark) - 1  # leaf number of the leaf starting at each position
+    child[leafy] = -2 - rank_at[firsts]
+    leaf_first = np.flatnonzero(mark)
     leaf_count = np.empty(len(firsts), np.int64)
-    leaf_count[rank] = count[leaf_nodes]
+    leaf_count[rank_at[firsts]] = count[leaf_nodes]
     flat = s.ravel()
-    boxes = np.empty((w_count, 6, WIDTH), np.float32)
     gathered = np.take(box, flat, axis=1).reshape(6, w_count, WIDTH)
     invalid = ~valid
-    for axis in range(3):
-        lo_row = gathered[axis]
-        hi_row = gathered[3 + axis]
-        lo_row[invalid] = np.inf
-        hi_row[invalid] = -np.inf
-        boxes[:, 2 * axis] = lo_row
-        boxes[:, 2 * axis + 1] = hi_row
+    gathered[:3, invalid] = np.inf
+    gathered[3:, invalid] = -np.inf
+    boxes = np.ascontiguousarray(gathered[[0, 3, 1, 4, 2, 5]].transpose(1, 0, 2))
     # Stack bound: entries pushed along the worst root-to-node path, (children - 1) per node.
     nchild = valid.sum(axis=1)
     need = np.zeros(w_count, np.int64)
@@ -499,7 +666,7 @@ class _BLAS:
 
     mesh: int
     wide: WideBVH | None  # None: no triangle survived
-    triangles: np.ndarray  # (T, 3, 4) float32, BVH order, local coordinates, [:, 0, 3] original index bits
+    triangles: np.ndarray  # (T, 3, 3) float32 local vertices in BVH order
     original: np.ndarray  # (T,) int32 original index per BVH position
     centre: np.ndarray  # (3,) float64: local = object - centre
     dropped_nonfinite: int
@@ -525,43 +692,52 @@ def _triangle_soup(vertices: np.ndarray, triangles: np.ndarray, matrix: np.ndarr
     if matrix is not None:
         v = v @ matrix[:3, :3].T + matrix[:3, 3]
     finite_v = np.isfinite(v).all(axis=1)
-    tri_ok = finite_v[triangles].all(axis=1) if len(triangles) else np.zeros(0, bool)
-    used = np.zeros(len(v), bool)
-    used[triangles[tri_ok].ravel()] = True
-    if used.any():
-        vu = v[used]
-        centre = (vu.min(axis=0) + vu.max(axis=0)) * 0.5
-    else:
-        centre = np.zeros(3)
-    local = np.where(finite_v[:, None], v - centre, 0.0).astype(np.float32)
-    if np.abs(local).max(initial=0.0) > MAX_COORDINATE:
+    all_finite = bool(finite_v.all())
+    cols = v[finite_v].T if not all_finite else v.T
+    centre = (cols.min(axis=1) + cols.max(axis=1)) * 0.5 if cols.shape[1] else np.zeros(3)
+    local = (v - centre).astype(np.float32)
+    if not all_finite:
+        local[~finite_v] = 0.0
+    if float(np.abs(local).max(initial=0.0)) > MAX_COORDINATE:
         raise ValueError(f"a transformed vertex lies {float(np.abs(local).max()):.3g} from its mesh centre, "
                          f"beyond the +-{MAX_COORDINATE:.0e} the float32 triangle test can take")
-    kept = np.flatnonzero(tri_ok)
+    if all_finite:
+        kept = np.arange(len(triangles))
+    else:
+        kept = np.flatnonzero(finite_v[triangles].all(axis=1))
     tri = local[triangles[kept]]  # (T, 3, 3)
-    # Exactly zero area in the local float32 coordinates the tracer sees (differences and products of
-    # float32 values are exact in float64, so "zero" is exact): such a triangle can never be hit.
-    e1 = tri[:, 1].astype(np.float64) - tri[:, 0]
-    e2 = tri[:, 2].astype(np.float64) - tri[:, 0]
-    nonzero = ((e1[:, 1] * e2[:, 2] != e1[:, 2] * e2[:, 1]) | (e1[:, 2] * e2[:, 0] != e1[:, 0] * e2[:, 2])
-               | (e1[:, 0] * e2[:, 1] != e1[:, 1] * e2[:, 0]))
-    return tri[nonzero], kept[nonzero], centre, int((~tri_ok).sum()), int((~nonzero).sum())
+    # Drop triangles of exactly zero area in the float32 coordinates the tracer sees: they can never be
+    # hit. A float32 cross product far from zero settles most; the rest are checked exactly in float64
+    # (differences and products of float32 values are exact there).
+    e1 = tri[:, 1] - tri[:, 0]
+    e2 = tri[:, 2] - tri[:, 0]
+    c = np.cross(e1, e2)
+    scale = np.einsum("ij,ij->i", e1, e1) * np.einsum("ij,ij->i", e2, e2)
+    doubt = np.flatnonzero(np.einsum("ij,ij->i", c, c) <= 1e-10 * scale)
+    zero = np.zeros(len(tri), bool)
+    if len(doubt):
+        t64 = tri[doubt].astype(np.float64)
+        f1 = t64[:, 1] - t64[:, 0]
+        f2 = t64[:, 2] - t64[:, 0]
+        zero[doubt] = ((f1[:, 1] * f2[:, 2] == f1[:, 2] * f2[:, 1]) & (f1[:, 2] * f2[:, 0] == f1[:, 0] * f2[:, 2])
+                       & (f1[:, 0] * f2[:, 1] == f1[:, 1] * f2[:, 0]))
+    if zero.any():
+        tri, kept = tri[~zero], kept[~zero]
+    return tri, kept, centre, int(len(triangles) - len(zero)), int(zero.sum())
 
 
 def _build_blas(mesh_index: int, mesh: MeshGeometry, *, max_leaf: int, matrix=None) -> _BLAS:
     tri, kept, centre, bad, degenerate = _triangle_soup(mesh.vertices, mesh.triangles, matrix)
     if len(tri) == 0:
-        return _BLAS(mesh_index, None, np.zeros((0, 3, 4), np.float32), np.zeros(0, np.int32), centre,
+        return _BLAS(mesh_index, None, np.zeros((0, 3, 3), np.float32), np.zeros(0, np.int32), centre,
                      bad, degenerate)
-    lo = np.minimum(np.minimum(tri[:, 0], tri[:, 1]), tri[:, 2])
-    hi = np.maximum(np.maximum(tri[:, 0], tri[:, 1]), tri[:, 2])
+    x, y, z = tri[:, :, 0].T, tri[:, :, 1].T, tri[:, :, 2].T
+    lo = np.stack([np.minimum(np.minimum(x[0], x[1]), x[2]), np.minimum(np.minimum(y[0], y[1]), y[2]),
+                   np.minimum(np.minimum(z[0], z[1]), z[2])], axis=1)
+    hi = np.stack([np.maximum(np.maximum(x[0], x[1]), x[2]), np.maximum(np.maximum(y[0], y[1]), y[2]),
+                   np.maximum(np.maximum(z[0], z[1]), z[2])], axis=1)
     wide = build_wide_bvh(lo, hi, max_leaf=max_leaf)
-    order = wide.order
-    packed = np.zeros((len(tri), 3, 4), np.float32)
-    packed[:, :, :3] = tri[order]
-    original = kept[order].astype(np.int32)
-    packed[:, 0, 3] = original.view(np.float32)
-    return _BLAS(mesh_index, wide, packed, original, centre, bad, degenerate)
+    return _BLAS(mesh_index, wide, tri[wide.order], kept[wide.order].astype(np.int32), centre, bad, degenerate)
 
 
 def _node_records(wide: WideBVH, node_base: int, leaf_base: int, leaf_kind: int, leaf_target=None) -> np.ndarray:
@@ -582,11 +758,15 @@ def _node_records(wide: WideBVH, node_base: int, leaf_base: int, leaf_kind: int,
 
 def _leaf_records(blas: _BLAS) -> np.ndarray:
     w = blas.wide
-    rec = np.zeros((len(w.leaf_first), RECORD_VEC4, 4), np.float32)
-    rec[:, 0, 3] = rec[:, 3, 3] = np.int32(-1).view(np.float32)
-    for slot in range(TRIANGLES_PER_LEAF):
-        has = w.leaf_count > slot
-        rec[has, 3 * slot:3 * slot + 3] = blas.triangles[w.leaf_first[has] + slot]
+    nl = len(w.leaf_first)
+    rec = np.zeros((nl, RECORD_VEC4, 4), np.float32)
+    rec[:, 0:3, :3] = blas.triangles[w.leaf_first]
+    rec[:, 0, 3] = blas.original[w.leaf_first].view(np.float32)
+    two = np.flatnonzero(w.leaf_count > 1)
+    rec[two, 3:6, :3] = blas.triangles[w.leaf_first[two] + 1]
+    second = np.full(nl, -1, np.int32)
+    second[two] = blas.original[w.leaf_first[two] + 1]
+    rec[:, 3, 3] = second.view(np.float32)
     return rec
 
 
@@ -973,6 +1153,16 @@ def intersect_watertight(origins, directions, v0, v1, v2, tmin, tmax):
     return hit, t, u, v
 
 
+def _affine(m: np.ndarray, p: np.ndarray, w: float) -> np.ndarray:
+    """float32 rows of ``m`` (3, 4) applied to points/directions ``p`` (N, 3) in the order of
+    ``bvh_affine`` in ``bvh_traverse.glsl`` (w = 1 for points, 0 for directions)."""
+    m = m.astype(np.float32)
+    p = p.astype(np.float32)
+    w = np.float32(w)
+    return np.stack([((m[r, 0] * p[:, 0] + m[r, 1] * p[:, 1]) + m[r, 2] * p[:, 2]) + m[r, 3] * w for r in range(3)],
+                    axis=1).astype(np.float32)
+
+
 def trace_reference(scene: SceneBVH, origins, directions, tmin=0.0, tmax=np.inf, *, chunk: int = 1 << 22):
     """Closest hits by brute force over every instance and triangle (numpy; small scenes only).
 
@@ -998,14 +1188,14 @@ def trace_reference(scene: SceneBVH, origins, directions, tmin=0.0, tmax=np.inf,
     for i in np.flatnonzero(info[:, 3] >= 0):
         b = scene._blas_list[info[i, 3]]
         m = scene.instances[i, :3]  # (3, 4) float32
-        lo_ = (o @ m[:, :3].T + m[:, 3]).astype(np.float32)
-        ld = (d @ m[:, :3].T).astype(np.float32)
+        lo_ = _affine(m, o, 1.0)
+        ld = _affine(m, d, 0.0)
         tris = b.triangles
         step = max(1, chunk // max(1, len(tris)))
         for r0 in range(0, n, step):
             r = slice(r0, r0 + step)
-            hit, t, u, v = intersect_watertight(lo_[r, None], ld[r, None], tris[None, :, 0, :3], tris[None, :, 1, :3],
-                                                tris[None, :, 2, :3], tmin_a[r, None], best_t[r, None])
+            hit, t, u, v = intersect_watertight(lo_[r, None], ld[r, None], tris[None, :, 0], tris[None, :, 1],
+                                                tris[None, :, 2], tmin_a[r, None], best_t[r, None])
             j = np.argmin(t, axis=1)
             rows = np.arange(len(j))
             tj = t[rows, j]
@@ -1013,8 +1203,26 @@ def trace_reference(scene: SceneBVH, origins, directions, tmin=0.0, tmax=np.inf,
             sel = np.flatnonzero(better)
             best_t[r][sel] = tj[sel]
             out_i[r][sel] = i
-            out_p[r][sel] = tris[j[sel], 0, 3].view(np.int32)
+            out_p[r][sel] = b.original[j[sel]]
             out_u[r][sel] = u[rows, j][sel]
             out_v[r][sel] = v[rows, j][sel]
     best_t[out_i < 0] = np.inf
     return {"t": best_t, "instance": out_i, "primitive": out_p, "u": out_u, "v": out_v}
+
+
+def offset_ray_origin(points, normals) -> np.ndarray:
+    """numpy reference of ``offset_ray_origin`` in ``gpu_shaders/bvh_traverse.glsl`` (float32).
+
+    Waechter & Binder, "A Fast and Robust Method for Avoiding Self-Intersection" (Ray Tracing Gems,
+    ch. 6): move ``points`` off their surface along ``normals`` by a few ulps (integer steps of the
+    float32 bit pattern, so the offset grows with the coordinate's magnitude); within 1/32 of zero,
+    where ulps vanish, by 1/65536 of the normal instead.
+    """
+    p = np.asarray(points, np.float32)
+    n = np.asarray(normals, np.float32)
+    with np.errstate(invalid="ignore"):
+        of_i = (np.float32(256.0) * n).astype(np.int32)  # truncation toward zero, as GLSL's int()
+    bits = p.view(np.int32)
+    p_i = np.where(p < 0, bits - of_i, bits + of_i).astype(np.int32).view(np.float32)
+    near = np.abs(p) < np.float32(1.0 / 32.0)
+    return np.where(near, p + np.float32(1.0 / 65536.0) * n, p_i).astype(np.float32)

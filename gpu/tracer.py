@@ -35,6 +35,9 @@ from .shaders import compute_program
 BINDINGS = {"instances": 4, "meshes": 5, "triangle_index": 6}
 RECORD_IMAGE_UNIT = 8
 LOCAL_SIZE = 64
+MODE_CLOSEST, MODE_ANY, MODE_SURFACE, MODE_OFFSET = 0, 1, 2, 3
+"""trace_rays.glsl TRACE_MODE values."""
+OUT_BYTES = {MODE_CLOSEST: 32, MODE_ANY: 4, MODE_SURFACE: 48, MODE_OFFSET: 16}
 MAX_GROUPS = 65535
 _programs = weakref.WeakKeyDictionary()  # ctx -> {defines key: program}
 
@@ -146,14 +149,14 @@ class GPUTracer:
         self._buffers.clear()
 
     # ------------------------------------------------------------------------------------------
-    def _rays(self, origins, directions, tmin, tmax) -> tuple[np.ndarray, int]:
+    def _rays(self, origins, directions, tmin, tmax, relative: bool = False) -> tuple[np.ndarray, int]:
         o = np.asarray(origins, dtype=np.float64)
         d = np.asarray(directions, dtype=np.float64)
         if o.ndim != 2 or o.shape[1] != 3 or d.shape != o.shape:
             raise ValueError(f"origins and directions must both have shape (N, 3); got {o.shape} and {d.shape}")
         n = len(o)
         rays = np.empty((n, 2, 4), np.float32)
-        rays[:, 0, :3] = o - self.scene.origin  # camera-relative, in float64 first
+        rays[:, 0, :3] = o if relative else o - self.scene.origin  # camera-relative, in float64 first
         rays[:, 1, :3] = d
         rays[:, 0, 3] = np.broadcast_to(np.asarray(tmin, np.float64), (n,))
         rays[:, 1, 3] = np.broadcast_to(np.asarray(tmax, np.float64), (n,))
@@ -161,23 +164,25 @@ class GPUTracer:
             raise ValueError("ray origins and directions must be finite")
         return rays, n
 
-    def upload_rays(self, origins, directions, tmin=0.0, tmax=np.inf):
+    def upload_rays(self, origins, directions, tmin=0.0, tmax=np.inf) -> dict:
         """Rays into a GPU buffer for :meth:`dispatch` (benchmarks time the dispatch alone).
 
         ``origins`` are world positions (float64 is fine: they are made camera-relative first)."""
         rays, n = self._rays(origins, directions, tmin, tmax)
-        return {"rays": self.ctx.buffer(_as_bytes(rays)), "count": n, "out": None, "any": None}
+        return {"rays": self.ctx.buffer(_as_bytes(rays)), "count": n, "out": {}}
 
-    def dispatch(self, batch: dict, *, any_hit: bool = False) -> float:
-        """Trace an uploaded batch; returns the wall time in ms (dispatch to finish)."""
+    def dispatch(self, batch: dict, *, any_hit: bool = False, mode: int | None = None) -> float:
+        """Trace an uploaded batch (closest hits, or any hit); returns the wall time in ms from the
+        dispatch to ``ctx.finish()``. ``mode`` selects another ``trace_rays.glsl`` TRACE_MODE."""
         n = batch["count"]
-        key = "any" if any_hit else "out"
-        if batch[key] is None:
-            batch[key] = self.ctx.buffer(reserve=max(16, n * (4 if any_hit else 32)))
-        prog = _program(self.ctx, {**self.glsl_defines, "TRACE_ANY": int(any_hit)})
+        mode = (MODE_ANY if any_hit else MODE_CLOSEST) if mode is None else mode
+        out = batch["out"].get(mode)
+        if out is None:
+            out = batch["out"][mode] = self.ctx.buffer(reserve=max(16, n * OUT_BYTES[mode]))
+        prog = _program(self.ctx, {**self.glsl_defines, "TRACE_MODE": mode})
         self.bind()
         batch["rays"].bind_to_storage_buffer(0)
-        batch[key].bind_to_storage_buffer(1)
+        out.bind_to_storage_buffer(1)
         prog["ray_count"].value = n
         per = LOCAL_SIZE * MAX_GROUPS
         t0 = time.perf_counter()
@@ -189,28 +194,50 @@ class GPUTracer:
         check_error(self.ctx, "tracing rays")
         return ms
 
-    def read(self, batch: dict, *, any_hit: bool = False):
+    def read(self, batch: dict, *, any_hit: bool = False, mode: int | None = None):
+        """Results of the last :meth:`dispatch` of ``batch`` in that mode (see :meth:`trace`)."""
         n = batch["count"]
-        if any_hit:
-            return np.frombuffer(batch["any"].read(size=max(4, 4 * n)), np.int32)[:n] != 0
-        raw = np.frombuffer(batch["out"].read(size=max(32, 32 * n)), np.float32)[:8 * n].reshape(n, 8)
-        return {
+        mode = (MODE_ANY if any_hit else MODE_CLOSEST) if mode is None else mode
+        raw = np.frombuffer(batch["out"][mode].read(size=max(4, OUT_BYTES[mode] * n)), np.float32)
+        if mode == MODE_ANY:
+            return raw[:n].view(np.int32) != 0
+        if mode == MODE_OFFSET:
+            return raw[:4 * n].reshape(n, 4)[:, :3].copy()
+        per = OUT_BYTES[mode] // 4
+        raw = raw[:per * n].reshape(n, per)
+        out = {
             "t": raw[:, 0].copy(),
             "instance": raw[:, 3].copy().view(np.int32),
             "primitive": raw[:, 4].copy().view(np.int32),
             "u": raw[:, 1].copy(),
             "v": raw[:, 2].copy(),
         }
+        if mode == MODE_SURFACE:
+            out["mesh"] = raw[:, 5].copy().view(np.int32)
+            out["attribute"] = raw[:, 6].copy().view(np.int32)
+            out["normal"] = raw[:, 8:11].copy()
+        return out
 
     @staticmethod
     def release_batch(batch: dict):
-        for key in ("rays", "out", "any"):
-            if batch.get(key) is not None:
-                batch[key].release()
-                batch[key] = None
+        batch["rays"].release()
+        for buf in batch["out"].values():
+            buf.release()
+        batch["out"] = {}
+
+    def _run(self, origins, directions, tmin, tmax, mode, relative=False):
+        rays, n = self._rays(origins, directions, tmin, tmax, relative)
+        batch = {"rays": self.ctx.buffer(_as_bytes(rays)), "count": n, "out": {}}
+        try:
+            if batch["count"] == 0:
+                return None
+            self.dispatch(batch, mode=mode)
+            return self.read(batch, mode=mode)
+        finally:
+            self.release_batch(batch)
 
     # ------------------------------------------------------------------------------------------
-    def trace(self, origins, directions, tmin=0.0, tmax=np.inf) -> dict:
+    def trace(self, origins, directions, tmin=0.0, tmax=np.inf, *, surface: bool = False) -> dict:
         """Closest hits of a batch of rays.
 
         Parameters
@@ -221,6 +248,10 @@ class GPUTracer:
             Ray directions (any length; t is in units of it).
         tmin, tmax : float or (N,) array_like
             Accepted open interval of t.
+        surface : bool
+            Also return what a shader reads at the hit through ``bvh_traverse.glsl``: ``mesh``
+            (``instance_mesh``), ``attribute`` (``mesh_triangle_base(mesh) + primitive``) and ``normal``
+            (``hit_geometric_normal``, (N, 3); zero on a miss).
 
         Returns
         -------
@@ -229,15 +260,13 @@ class GPUTracer:
             the original triangle index within the instance's mesh, -1 on a miss), ``u``, ``v``
             (float32 barycentrics of the triangle's second and third vertex).
         """
-        batch = self.upload_rays(origins, directions, tmin, tmax)
-        try:
-            if batch["count"] == 0:
-                return {k: np.zeros(0, np.float32 if k in "tuv" else np.int32)
-                        for k in ("t", "instance", "primitive", "u", "v")}
-            self.dispatch(batch)
-            return self.read(batch)
-        finally:
-            self.release_batch(batch)
+        out = self._run(origins, directions, tmin, tmax, MODE_SURFACE if surface else MODE_CLOSEST)
+        if out is None:
+            out = {k: np.zeros(0, np.float32 if k in "tuv" else np.int32) for k in ("t", "instance", "primitive",
+                                                                                  "u", "v")}
+            if surface:
+                out.update(mesh=np.zeros(0, np.int32), attribute=np.zeros(0, np.int32), normal=np.zeros((0, 3)))
+        return out
 
     def occluded(self, origins, directions, tmax, tmin=0.0) -> np.ndarray:
         """Whether anything lies on each ray between ``tmin`` and ``tmax`` (shadow / AO rays).
@@ -246,11 +275,11 @@ class GPUTracer:
         -------
         (N,) bool array
         """
-        batch = self.upload_rays(origins, directions, tmin, tmax)
-        try:
-            if batch["count"] == 0:
-                return np.zeros(0, bool)
-            self.dispatch(batch, any_hit=True)
-            return self.read(batch, any_hit=True)
-        finally:
-            self.release_batch(batch)
+        out = self._run(origins, directions, tmin, tmax, MODE_ANY)
+        return np.zeros(0, bool) if out is None else out
+
+    def offset_ray_origin(self, points, normals) -> np.ndarray:
+        """``offset_ray_origin(p, n)`` of ``bvh_traverse.glsl`` on the GPU, for camera-relative points
+        (tests compare it with :func:`pyramid.core.bvh.offset_ray_origin`)."""
+        out = self._run(points, normals, 0.0, 0.0, MODE_OFFSET, relative=True)
+        return np.zeros((0, 3), np.float32) if out is None else out

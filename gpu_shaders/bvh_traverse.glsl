@@ -135,6 +135,15 @@ bool bvh_intersect_triangle(BvhRay r, vec3 p0, vec3 p1, vec3 p2, float tmin, flo
     return !outside && det != 0.0 && tt > tmin && tt < tmax;
 }
 
+// World -> local through the rows of a 3x4 matrix, in a fixed order (w = 1 for points, 0 for
+// directions); core/bvh.py: _affine is the numpy mirror.
+vec3 bvh_affine(vec4 m0, vec4 m1, vec4 m2, vec3 p, float w) {
+    precise vec3 r = vec3(((m0.x * p.x + m0.y * p.y) + m0.z * p.z) + m0.w * w,
+                          ((m1.x * p.x + m1.y * p.y) + m1.z * p.z) + m1.w * w,
+                          ((m2.x * p.x + m2.y * p.y) + m2.z * p.z) + m2.w * w);
+    return r;
+}
+
 // Sort two (key, value) pairs by key.
 void bvh_sort2(inout float ka, inout int va, inout float kb, inout int vb) {
     bool s = kb < ka;
@@ -146,131 +155,156 @@ void bvh_sort2(inout float ka, inout int va, inout float kb, inout int vb) {
     vb = s ? x : vb;
 }
 
+// A node record (r0..r5: child boxes, r6: child refs) against a ray: the children it enters, nearest
+// first, with their entry distances (inf for the missed ones, which sort to the back).
+int bvh_node_children(BvhRay ray, vec4 r0, vec4 r1, vec4 r2, vec4 r3, vec4 r4, vec4 r5, vec4 r6,
+                      float tmin, float tmax, out float k0, out int c0, out float k1, out int c1,
+                      out float k2, out int c2, out float k3, out int c3) {
+    precise vec4 tnx = ((ray.neg.x ? r1 : r0) - ray.o.x) * ray.inv_d.x;
+    precise vec4 tfx = ((ray.neg.x ? r0 : r1) - ray.o.x) * ray.inv_d.x;
+    precise vec4 tny = ((ray.neg.y ? r3 : r2) - ray.o.y) * ray.inv_d.y;
+    precise vec4 tfy = ((ray.neg.y ? r2 : r3) - ray.o.y) * ray.inv_d.y;
+    precise vec4 tnz = ((ray.neg.z ? r5 : r4) - ray.o.z) * ray.inv_d.z;
+    precise vec4 tfz = ((ray.neg.z ? r4 : r5) - ray.o.z) * ray.inv_d.z;
+    vec4 tn = max(max(tnx, tny), max(tnz, vec4(tmin)));
+    precise vec4 tf = min(min(tfx, tfy), tfz) * BVH_ROBUST_SCALE;
+    bvec4 in_box = lessThanEqual(tn, min(tf, vec4(tmax)));
+    vec4 key = mix(vec4(uintBitsToFloat(0x7f800000u)), tn, in_box);
+    ivec4 child = floatBitsToInt(r6);
+    k0 = key.x;
+    k1 = key.y;
+    k2 = key.z;
+    k3 = key.w;
+    c0 = child.x;
+    c1 = child.y;
+    c2 = child.z;
+    c3 = child.w;
+    bvh_sort2(k0, c0, k1, c1);
+    bvh_sort2(k2, c2, k3, c3);
+    bvh_sort2(k0, c0, k2, c2);
+    bvh_sort2(k1, c1, k3, c3);
+    bvh_sort2(k1, c1, k2, c2);
+    return int(in_box.x) + int(in_box.y) + int(in_box.z) + int(in_box.w);
+}
+
+// Push the far children of a node (farthest first); the stack has slack for the unconditional writes.
+#define BVH_PUSH_FAR(hits)          \
+    stack_ref[sp] = c3;             \
+    stack_t[sp] = k3;               \
+    sp += (hits) > 3 ? 1 : 0;       \
+    stack_ref[sp] = c2;             \
+    stack_t[sp] = k2;               \
+    sp += (hits) > 2 ? 1 : 0;       \
+    stack_ref[sp] = c1;             \
+    stack_t[sp] = k1;               \
+    sp += (hits) > 1 ? 1 : 0;
+
+// Pop down to `floor` the next entry in front of the closest hit into `ref` (-1 when none is left).
+#define BVH_POP(ref, floor)                 \
+    ref = -1;                               \
+    while (sp > (floor)) {                  \
+        sp--;                               \
+        if (stack_t[sp] <= hit.t) {         \
+            ref = stack_ref[sp];            \
+            break;                          \
+        }                                   \
+    }
+
+#define BVH_LOAD_RECORD(ref)                                        \
+    ivec2 px = bvh_texel((ref) >> 2);                               \
+    vec4 r0 = imageLoad(bvh_records, px);                           \
+    vec4 r1 = imageLoad(bvh_records, px + ivec2(1, 0));             \
+    vec4 r2 = imageLoad(bvh_records, px + ivec2(2, 0));             \
+    vec4 r3 = imageLoad(bvh_records, px + ivec2(3, 0));             \
+    vec4 r4 = imageLoad(bvh_records, px + ivec2(4, 0));             \
+    vec4 r5 = imageLoad(bvh_records, px + ivec2(5, 0));             \
+    vec4 r6 = imageLoad(bvh_records, px + ivec2(6, 0));
+
 // Depth first, nearest child first, with a stack of (ref, entry distance) that skips entries behind
-// the closest hit. Shared by trace_closest (any_hit false) and trace_any (true).
+// the closest hit. The TLAS and each instance's BLAS have their own loops, so the BLAS loop, where the
+// time goes, carries no instance code (llvmpipe would run it on every step). Shared by
+// trace_closest (any_hit false) and trace_any (true).
 bool bvh_traverse(vec3 origin, vec3 dir, float tmin, float tmax, const bool any_hit, inout Hit hit) {
     int stack_ref[BVH_STACK_SIZE];
     float stack_t[BVH_STACK_SIZE];
     int sp = 0;
-    int blas_sp = -1;   // stack height when the current instance was entered; -1 in the TLAS
-    int instance = -1;
-    BvhRay world = bvh_make_ray(origin, dir);
-    BvhRay ray = world;
     hit.t = tmax;
     hit.instance = -1;
     hit.primitive = -1;
     hit.uv = vec2(0.0);
     bool found = false;
-    int ref = 0;  // the TLAS root node
+    float k0, k1, k2, k3;
+    int c0, c1, c2, c3;
 #if BVH_SINGLE_INSTANCE
-    // One instance: start in its BLAS (two loop steps fewer per ray); the TLAS root's first child is
-    // the instance record, or empty when the instance has no triangles.
-    int inst_ref = floatBitsToInt(imageLoad(bvh_records, bvh_texel(0) + ivec2(6, 0))).x;
-    if (inst_ref < 0) return false;
-    {
-        ivec2 ipx = bvh_texel(inst_ref >> 2);
-        vec4 m0 = imageLoad(bvh_records, ipx);
-        vec4 m1 = imageLoad(bvh_records, ipx + ivec2(1, 0));
-        vec4 m2 = imageLoad(bvh_records, ipx + ivec2(2, 0));
-        ivec4 info = floatBitsToInt(imageLoad(bvh_records, ipx + ivec2(3, 0)));
-        ray = bvh_make_ray(vec3(dot(m0.xyz, origin) + m0.w, dot(m1.xyz, origin) + m1.w, dot(m2.xyz, origin) + m2.w),
-                           vec3(dot(m0.xyz, dir), dot(m1.xyz, dir), dot(m2.xyz, dir)));
-        instance = info.y;
-        ref = info.x;
-        blas_sp = 0;
-    }
+    // One instance: the TLAS root's first child is its record (or empty: no triangles).
+    int ref = floatBitsToInt(imageLoad(bvh_records, bvh_texel(0) + ivec2(6, 0))).x;
+#else
+    BvhRay world = bvh_make_ray(origin, dir);
+    int ref = 0;  // the TLAS root node
 #endif
+#if BVH_SINGLE_INSTANCE
+    if (ref < 0) return false;
+    {
+#else
     while (ref >= 0) {
-        int type = ref & 3;
-        ivec2 px = bvh_texel(ref >> 2);
-        vec4 r0 = imageLoad(bvh_records, px);
-        vec4 r1 = imageLoad(bvh_records, px + ivec2(1, 0));
-        vec4 r2 = imageLoad(bvh_records, px + ivec2(2, 0));
-        vec4 r3 = imageLoad(bvh_records, px + ivec2(3, 0));
-        vec4 r4 = imageLoad(bvh_records, px + ivec2(4, 0));
-        vec4 r5 = imageLoad(bvh_records, px + ivec2(5, 0));
-        vec4 r6 = imageLoad(bvh_records, px + ivec2(6, 0));
-
-        // As a node: the four child boxes (empty slots are inverted boxes and never hit).
-        precise vec4 tnx = ((ray.neg.x ? r1 : r0) - ray.o.x) * ray.inv_d.x;
-        precise vec4 tfx = ((ray.neg.x ? r0 : r1) - ray.o.x) * ray.inv_d.x;
-        precise vec4 tny = ((ray.neg.y ? r3 : r2) - ray.o.y) * ray.inv_d.y;
-        precise vec4 tfy = ((ray.neg.y ? r2 : r3) - ray.o.y) * ray.inv_d.y;
-        precise vec4 tnz = ((ray.neg.z ? r5 : r4) - ray.o.z) * ray.inv_d.z;
-        precise vec4 tfz = ((ray.neg.z ? r4 : r5) - ray.o.z) * ray.inv_d.z;
-        vec4 tn = max(max(tnx, tny), max(tnz, vec4(tmin)));
-        precise vec4 tf = min(min(tfx, tfy), tfz) * BVH_ROBUST_SCALE;
-        bvec4 in_box = lessThanEqual(tn, min(tf, vec4(hit.t)));
-        vec4 key = mix(vec4(uintBitsToFloat(0x7f800000u)), tn, in_box);
-        ivec4 child = floatBitsToInt(r6);
-        float k0 = key.x, k1 = key.y, k2 = key.z, k3 = key.w;
-        int c0 = child.x, c1 = child.y, c2 = child.z, c3 = child.w;
-        // Nearest first; the missed children (key inf) sort to the back.
-        bvh_sort2(k0, c0, k1, c1);
-        bvh_sort2(k2, c2, k3, c3);
-        bvh_sort2(k0, c0, k2, c2);
-        bvh_sort2(k1, c1, k3, c3);
-        bvh_sort2(k1, c1, k2, c2);
-        int hits = int(in_box.x) + int(in_box.y) + int(in_box.z) + int(in_box.w);
-
-        // As a leaf: two triangles.
-        float ta, ua, va, tb, ub, vb;
-        bool ha = bvh_intersect_triangle(ray, r0.xyz, r1.xyz, r2.xyz, tmin, hit.t, ta, ua, va);
-        bool hb = bvh_intersect_triangle(ray, r3.xyz, r4.xyz, r5.xyz, tmin, hit.t, tb, ub, vb);
-
-        // As an instance: its local ray.
-        vec3 lo = vec3(dot(r0.xyz, origin) + r0.w, dot(r1.xyz, origin) + r1.w, dot(r2.xyz, origin) + r2.w);
-        vec3 ld = vec3(dot(r0.xyz, dir), dot(r1.xyz, dir), dot(r2.xyz, dir));
-        BvhRay local = bvh_make_ray(lo, ld);
-
-        bool pop = true;
-        if (type == 0) {
-            // Push the far children (farthest first); the stack has slack for the unconditional writes.
-            stack_ref[sp] = c3;
-            stack_t[sp] = k3;
-            sp += hits > 3 ? 1 : 0;
-            stack_ref[sp] = c2;
-            stack_t[sp] = k2;
-            sp += hits > 2 ? 1 : 0;
-            stack_ref[sp] = c1;
-            stack_t[sp] = k1;
-            sp += hits > 1 ? 1 : 0;
-            pop = hits == 0;
+#endif
+#if !BVH_SINGLE_INSTANCE
+        // TLAS nodes until this ray reaches an instance (or runs out).
+        while (ref >= 0 && (ref & 3) == 0) {
+            BVH_LOAD_RECORD(ref)
+            int hits = bvh_node_children(world, r0, r1, r2, r3, r4, r5, r6, tmin, hit.t, k0, c0, k1, c1, k2, c2, k3, c3);
+            BVH_PUSH_FAR(hits)
             ref = c0;
-        } else if (type == 1) {
-            bool take_b = hb && (!ha || tb < ta);
-            if (ha || hb) {
-                hit.t = take_b ? tb : ta;
-                hit.uv = take_b ? vec2(ub, vb) : vec2(ua, va);
-                hit.primitive = floatBitsToInt(take_b ? r3.w : r0.w);
-                hit.instance = instance;
-                found = true;
+            if (hits == 0) {
+                BVH_POP(ref, 0)
             }
-            if (any_hit && found) break;
-        } else {
-            ivec4 info = floatBitsToInt(r3);
+        }
+        if (ref < 0) break;
+#endif
+        // Enter the instance: its local ray, then its BLAS.
+        int instance;
+        BvhRay ray;
+        {
+            ivec2 ipx = bvh_texel(ref >> 2);
+            vec4 m0 = imageLoad(bvh_records, ipx);
+            vec4 m1 = imageLoad(bvh_records, ipx + ivec2(1, 0));
+            vec4 m2 = imageLoad(bvh_records, ipx + ivec2(2, 0));
+            ivec4 info = floatBitsToInt(imageLoad(bvh_records, ipx + ivec2(3, 0)));
+            ray = bvh_make_ray(bvh_affine(m0, m1, m2, origin, 1.0), bvh_affine(m0, m1, m2, dir, 0.0));
             instance = info.y;
-            ray = local;
-            blas_sp = sp;
             ref = info.x;
-            pop = false;
         }
-        if (pop) {
-            // The next entry in front of the closest hit; leave the BLAS when its entries are done.
-            ref = -1;
-            while (true) {
-                if (sp == blas_sp) {
-                    blas_sp = -1;
-                    ray = world;
+        int blas_sp = sp;
+        while (ref >= 0) {
+            BVH_LOAD_RECORD(ref)
+            // As a node: the four child boxes (empty slots are inverted boxes and never hit).
+            int hits = bvh_node_children(ray, r0, r1, r2, r3, r4, r5, r6, tmin, hit.t, k0, c0, k1, c1, k2, c2, k3, c3);
+            // As a leaf: two triangles.
+            float ta, ua, va, tb, ub, vb;
+            bool ha = bvh_intersect_triangle(ray, r0.xyz, r1.xyz, r2.xyz, tmin, hit.t, ta, ua, va);
+            bool hb = bvh_intersect_triangle(ray, r3.xyz, r4.xyz, r5.xyz, tmin, hit.t, tb, ub, vb);
+            bool pop = true;
+            if ((ref & 3) == 0) {
+                BVH_PUSH_FAR(hits)
+                pop = hits == 0;
+                ref = c0;
+            } else {
+                bool take_b = hb && (!ha || tb < ta);
+                if (ha || hb) {
+                    hit.t = take_b ? tb : ta;
+                    hit.uv = take_b ? vec2(ub, vb) : vec2(ua, va);
+                    hit.primitive = floatBitsToInt(take_b ? r3.w : r0.w);
+                    hit.instance = instance;
+                    found = true;
                 }
-                if (sp == 0) break;
-                sp--;
-                if (stack_t[sp] <= hit.t) {
-                    ref = stack_ref[sp];
-                    break;
-                }
+                if (any_hit && found) return true;
+            }
+            if (pop) {
+                BVH_POP(ref, blas_sp)
             }
         }
+        // The instance is done: back to the TLAS entries.
+        BVH_POP(ref, 0)
     }
     return found;
 }
