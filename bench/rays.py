@@ -20,6 +20,7 @@ the same rays), beside the absolute rays per second and the GL renderer string.
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -270,13 +271,17 @@ def _agreement(t_a, p_a, t_b, p_b) -> tuple[float, float]:
 
 
 def _best(fn, repeats):
-    best = math.inf
+    """(result, best wall ms, CPU ms of that run); CPU time counts every thread of the process (llvmpipe's
+    too), so cpu / wall says how many cores a tracer got on this shared machine."""
+    best, cpu = math.inf, math.inf
     out = None
     for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return out, best * 1000.0
+        wall = time.perf_counter() - t0
+        if wall < best:
+            best, cpu = wall, time.process_time() - c0
+    return out, best * 1000.0, cpu * 1000.0
 
 
 def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
@@ -301,7 +306,7 @@ def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
     tracer.dispatch(warm, any_hit=True)
     tracer.release_batch(warm)
     batch = tracer.upload_rays(o, d)
-    glsl_ms = min(tracer.dispatch(batch) for _ in range(max(1, args.repeats)))
+    _, glsl_ms, glsl_cpu = _best(lambda: tracer.dispatch(batch), args.repeats)
     hits = tracer.read(batch)
     tracer.release_batch(batch)
     progress.step(f"{name}: GLSL primary")
@@ -315,7 +320,7 @@ def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
     t0 = time.perf_counter()
     scene.run(o_rel[:1], d[:1])  # commits (builds) the scene
     embree_build_ms = (time.perf_counter() - t0) * 1000.0
-    _, embree_ms = _best(lambda: scene.run(o_rel, d), args.repeats)
+    _, embree_ms, embree_cpu = _best(lambda: scene.run(o_rel, d), args.repeats)
     e = scene.run(o_rel, d, output=1)
     e_prim = np.asarray(e["primID"], np.int64)
     e_t = np.where(e_prim >= 0, np.asarray(e["tfar"], np.float64), np.inf)
@@ -331,12 +336,13 @@ def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
     ao_o, ao_d = ao_rays(o, d, hits["t"], normals)
     ao_tmax = args.ao_distance * size
     ao_batch = tracer.upload_rays(ao_o, ao_d, 0.0, ao_tmax)
-    ao_glsl_ms = min(tracer.dispatch(ao_batch, any_hit=True) for _ in range(max(1, args.repeats)))
+    _, ao_glsl_ms, ao_glsl_cpu = _best(lambda: tracer.dispatch(ao_batch, any_hit=True), args.repeats)
     ao_glsl = tracer.read(ao_batch, any_hit=True)
     tracer.release_batch(ao_batch)
     ao_o_rel = (ao_o - origin).astype(np.float32)
     ao_dist = np.full(len(ao_o), ao_tmax, np.float32)
-    _, ao_embree_ms = _best(lambda: scene.run(ao_o_rel, ao_d, dists=ao_dist, query="OCCLUDED"), args.repeats)
+    _, ao_embree_ms, ao_embree_cpu = _best(lambda: scene.run(ao_o_rel, ao_d, dists=ao_dist, query="OCCLUDED"),
+                                           args.repeats)
     ao_embree = np.asarray(scene.run(ao_o_rel, ao_d, dists=ao_dist, query="OCCLUDED")) >= 0
     ao_differ = float((ao_glsl != ao_embree).mean()) if len(ao_o) else 0.0
     progress.step(f"{name}: AO rays")
@@ -345,19 +351,21 @@ def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
               "build_ms": build_ms, "baseline": "embree"}
     n_primary, n_ao = len(o), len(ao_o)
     rows = [
-        {**common, "tracer": "glsl", "rays": "primary", "count": n_primary, "ms": glsl_ms,
+        {**common, "tracer": "glsl", "rays": "primary", "count": n_primary, "ms": glsl_ms, "cpu_ms": glsl_cpu,
          "rays_per_s": n_primary / glsl_ms * 1e3, "baseline_ms": embree_ms, "speedup": embree_ms / glsl_ms,
          "differ_vs_embree": g_differ, "max_rel_t_vs_embree": g_rel},
-        {**common, "tracer": "embree", "rays": "primary", "count": n_primary, "ms": embree_ms,
+        {**common, "tracer": "embree", "rays": "primary", "count": n_primary, "ms": embree_ms, "cpu_ms": embree_cpu,
          "rays_per_s": n_primary / embree_ms * 1e3, "baseline_ms": embree_ms, "speedup": 1.0,
          "differ_vs_embree": 0.0, "max_rel_t_vs_embree": 0.0, "embree_build_ms": embree_build_ms},
-        {**common, "tracer": "glsl", "rays": "ao", "count": n_ao, "ms": ao_glsl_ms,
+        {**common, "tracer": "glsl", "rays": "ao", "count": n_ao, "ms": ao_glsl_ms, "cpu_ms": ao_glsl_cpu,
          "rays_per_s": n_ao / ao_glsl_ms * 1e3 if n_ao else 0.0, "baseline_ms": ao_embree_ms,
          "speedup": ao_embree_ms / ao_glsl_ms if n_ao else 0.0, "differ_vs_embree": ao_differ},
-        {**common, "tracer": "embree", "rays": "ao", "count": n_ao, "ms": ao_embree_ms,
+        {**common, "tracer": "embree", "rays": "ao", "count": n_ao, "ms": ao_embree_ms, "cpu_ms": ao_embree_cpu,
          "rays_per_s": n_ao / ao_embree_ms * 1e3 if n_ao else 0.0, "baseline_ms": ao_embree_ms, "speedup": 1.0,
          "differ_vs_embree": 0.0},
     ]
+    for r in rows:
+        r["rays_per_cpu_s"] = r["count"] / r["cpu_ms"] * 1e3 if r["count"] and r["cpu_ms"] > 0 else 0.0
     if args.bvhtree_rays > 0:
         rng = np.random.default_rng(7)
         pick = np.sort(rng.choice(len(o), size=min(args.bvhtree_rays, len(o)), replace=False))
@@ -369,9 +377,11 @@ def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
         cast_ms = float(bt["cast_s"]) * 1000.0
         # Embree and GLSL on the same subset, for a ratio on identical rays.
         rows.append({**common, "tracer": "bvhtree", "rays": "primary", "count": len(pick), "ms": cast_ms,
+                     "cpu_ms": float(bt["cast_cpu_s"]) * 1000.0,
                      "rays_per_s": len(pick) / cast_ms * 1e3, "baseline_ms": embree_ms * len(pick) / n_primary,
                      "speedup": embree_ms * len(pick) / n_primary / cast_ms, "differ_vs_embree": b_differ,
                      "max_rel_t_vs_embree": b_rel, "bvhtree_build_ms": float(bt["build_s"]) * 1000.0})
+        rows[-1]["rays_per_cpu_s"] = len(pick) / max(rows[-1]["cpu_ms"], 1e-9) * 1e3
         progress.step(f"{name}: BVHTree")
     else:
         progress.step(f"{name}: BVHTree skipped")
@@ -390,6 +400,7 @@ def run(args) -> int:
     except ImportError as exc:
         raise SystemExit(f"bench rays needs the embreex package (a benchmark-only dependency): {exc}") from exc
     progress = Progress(5 * len(names), "bench rays")
+    load_before = os.getloadavg()
     rows, scenes = [], []
     for s in names:
         r, info = _scene_rows(s, args, progress)
@@ -403,6 +414,7 @@ def run(args) -> int:
                    "ao_distance": args.ao_distance, "bvhtree_rays": args.bvhtree_rays, "repeats": args.repeats},
         "rows": rows,
         "scenes": scenes,
+        "load_average": {"before": list(load_before), "after": list(os.getloadavg()), "cpus": os.cpu_count()},
         "summary": {
             "largest_build_ms": max((r["build_ms"] for r in glsl_primary), default=0.0),
             "largest_triangles": max((r["triangles"] for r in glsl_primary), default=0),
@@ -420,8 +432,8 @@ def run(args) -> int:
 
 COLUMNS = [("scene", "scene", ""), ("triangles", "triangles", ""), ("build_ms", "BVH build ms", ".0f"),
            ("tracer", "tracer", ""), ("rays", "rays", ""), ("count", "count", ""), ("ms", "ms", ".1f"),
-           ("rays_per_s", "rays/s", ".3g"), ("speedup", "vs Embree", ".2f"),
-           ("differ_vs_embree", "differ vs Embree", ".2e")]
+           ("cpu_ms", "CPU ms", ".0f"), ("rays_per_s", "rays/s", ".3g"), ("rays_per_cpu_s", "rays/CPU-s", ".3g"),
+           ("speedup", "vs Embree", ".2f"), ("differ_vs_embree", "differ vs Embree", ".2e")]
 
 
 def _print_table(rows):
@@ -457,11 +469,15 @@ def _report(folder: Path, payload: dict):
     text = [
         "# bench rays: scene BVH build and ray rates",
         "",
-        f"GL renderer: `{payload['gl_renderer']}`. Configuration: `{payload['config']}`.",
+        f"GL renderer: `{payload['gl_renderer']}`. Configuration: `{payload['config']}`. Load average "
+        f"(1, 5, 15 min) before and after: {payload['load_average']['before']}, "
+        f"{payload['load_average']['after']} on {payload['load_average']['cpus']} CPUs (the machine is shared).",
         "",
         "GLSL ms: dispatch to `ctx.finish()` with the rays uploaded; Embree ms: `EmbreeScene.run` (single-ray "
         "queries, instances flattened); BVHTree: a Python loop over `ray_cast` on a subset of the primary rays. "
-        "`vs Embree` = Embree ms / tracer ms on the same rays, in this run.",
+        "`vs Embree` = Embree ms / tracer ms on the same rays, in this run. CPU ms counts all threads of the "
+        "process (llvmpipe runs a dispatch on up to one thread per CPU; embreex's queries are single-threaded), "
+        "so CPU ms / ms is the number of cores a tracer actually got.",
         "",
         markdown_table(rows, COLUMNS),
         "",

@@ -608,11 +608,12 @@ def build_wide_bvh(lo: np.ndarray, hi: np.ndarray, *, max_leaf: int = MAX_LEAF) 
     leaf_count = np.empty(len(firsts), np.int64)
     leaf_count[rank_at[firsts]] = count[leaf_nodes]
     flat = s.ravel()
-    gathered = np.take(box, flat, axis=1).reshape(6, w_count, WIDTH)
     invalid = ~valid
-    gathered[:3, invalid] = np.inf
-    gathered[3:, invalid] = -np.inf
-    boxes = np.ascontiguousarray(gathered[[0, 3, 1, 4, 2, 5]].transpose(1, 0, 2))
+    boxes = np.empty((w_count, 6, WIDTH), np.float32)
+    for row, src in enumerate((0, 3, 1, 4, 2, 5)):  # lo_x, hi_x, lo_y, hi_y, lo_z, hi_z
+        plane = box[src][s]
+        plane[invalid] = np.inf if src < 3 else -np.inf
+        boxes[:, row] = plane
     # Stack bound: entries pushed along the worst root-to-node path, (children - 1) per node.
     nchild = valid.sum(axis=1)
     need = np.zeros(w_count, np.int64)
@@ -649,8 +650,10 @@ RECORD_VEC4 = 7
 leaf: two triangles (v0, v1, v2 each; the w of the first vertex holds the original triangle index, -1
 for an unused slot). An instance: world -> local rows, then (BLAS root ref, instance) as ints."""
 TRIANGLES_PER_LEAF = 2
-RECORDS_PER_ROW = 16384 // RECORD_VEC4
-"""Records per row of the rgba32f image the GPU reads them from (16380 texels, under the 16384 limit)."""
+RECORDS_PER_ROW_LOG2 = 11
+RECORDS_PER_ROW = 1 << RECORDS_PER_ROW_LOG2
+"""Records per row of the rgba32f image the GPU reads them from (14336 texels, under the 16384 limit; a
+power of two so the shader finds a record's texel with a shift and a mask)."""
 REF_NODE, REF_LEAF, REF_INSTANCE = 0, 1, 2
 """Child references: (record << 2) | type; -1 is an empty slot."""
 MAX_RECORDS = RECORDS_PER_ROW * 16384
@@ -691,9 +694,9 @@ def _triangle_soup(vertices: np.ndarray, triangles: np.ndarray, matrix: np.ndarr
     v = vertices.astype(np.float64)
     if matrix is not None:
         v = v @ matrix[:3, :3].T + matrix[:3, 3]
-    finite_v = np.isfinite(v).all(axis=1)
-    all_finite = bool(finite_v.all())
-    cols = v[finite_v].T if not all_finite else v.T
+    all_finite = bool(np.isfinite(v).all())
+    finite_v = np.isfinite(v).all(axis=1) if not all_finite else None
+    cols = np.ascontiguousarray((v[finite_v] if not all_finite else v).T)
     centre = (cols.min(axis=1) + cols.max(axis=1)) * 0.5 if cols.shape[1] else np.zeros(3)
     local = (v - centre).astype(np.float32)
     if not all_finite:
@@ -703,17 +706,19 @@ def _triangle_soup(vertices: np.ndarray, triangles: np.ndarray, matrix: np.ndarr
                          f"beyond the +-{MAX_COORDINATE:.0e} the float32 triangle test can take")
     if all_finite:
         kept = np.arange(len(triangles))
+        tri = local[triangles]  # (T, 3, 3)
     else:
         kept = np.flatnonzero(finite_v[triangles].all(axis=1))
-    tri = local[triangles[kept]]  # (T, 3, 3)
+        tri = local[triangles[kept]]
     # Drop triangles of exactly zero area in the float32 coordinates the tracer sees: they can never be
     # hit. A float32 cross product far from zero settles most; the rest are checked exactly in float64
     # (differences and products of float32 values are exact there).
-    e1 = tri[:, 1] - tri[:, 0]
-    e2 = tri[:, 2] - tri[:, 0]
-    c = np.cross(e1, e2)
-    scale = np.einsum("ij,ij->i", e1, e1) * np.einsum("ij,ij->i", e2, e2)
-    doubt = np.flatnonzero(np.einsum("ij,ij->i", c, c) <= 1e-10 * scale)
+    cols = tri.transpose(1, 2, 0)  # (vertex, axis, T) views
+    ax, ay, az = cols[1, 0] - cols[0, 0], cols[1, 1] - cols[0, 1], cols[1, 2] - cols[0, 2]
+    bx, by, bz = cols[2, 0] - cols[0, 0], cols[2, 1] - cols[0, 1], cols[2, 2] - cols[0, 2]
+    cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    scale = (ax * ax + ay * ay + az * az) * (bx * bx + by * by + bz * bz)
+    doubt = np.flatnonzero(cx * cx + cy * cy + cz * cz <= 1e-10 * scale)
     zero = np.zeros(len(tri), bool)
     if len(doubt):
         t64 = tri[doubt].astype(np.float64)
@@ -731,19 +736,18 @@ def _build_blas(mesh_index: int, mesh: MeshGeometry, *, max_leaf: int, matrix=No
     if len(tri) == 0:
         return _BLAS(mesh_index, None, np.zeros((0, 3, 3), np.float32), np.zeros(0, np.int32), centre,
                      bad, degenerate)
-    x, y, z = tri[:, :, 0].T, tri[:, :, 1].T, tri[:, :, 2].T
-    lo = np.stack([np.minimum(np.minimum(x[0], x[1]), x[2]), np.minimum(np.minimum(y[0], y[1]), y[2]),
-                   np.minimum(np.minimum(z[0], z[1]), z[2])], axis=1)
-    hi = np.stack([np.maximum(np.maximum(x[0], x[1]), x[2]), np.maximum(np.maximum(y[0], y[1]), y[2]),
-                   np.maximum(np.maximum(z[0], z[1]), z[2])], axis=1)
+    soa = np.ascontiguousarray(tri.transpose(1, 2, 0))  # (vertex, axis, T)
+    lo = np.minimum(np.minimum(soa[0], soa[1]), soa[2]).T
+    hi = np.maximum(np.maximum(soa[0], soa[1]), soa[2]).T
     wide = build_wide_bvh(lo, hi, max_leaf=max_leaf)
     return _BLAS(mesh_index, wide, tri[wide.order], kept[wide.order].astype(np.int32), centre, bad, degenerate)
 
 
-def _node_records(wide: WideBVH, node_base: int, leaf_base: int, leaf_kind: int, leaf_target=None) -> np.ndarray:
-    """Node records of a wide BVH: child boxes and refs (inner children -> node records, leaves ->
-    leaf records at ``leaf_base + leaf``, or ``leaf_target[leaf]`` when given)."""
-    rec = np.zeros((wide.node_count, RECORD_VEC4, 4), np.float32)
+def _node_records(wide: WideBVH, node_base: int, leaf_base: int, leaf_kind: int, leaf_target=None,
+                  out: np.ndarray | None = None) -> np.ndarray:
+    """Node records of a wide BVH (into ``out`` when given): child boxes and refs (inner children ->
+    node records, leaves -> leaf records at ``leaf_base + leaf``, or ``leaf_target[leaf]`` when given)."""
+    rec = np.empty((wide.node_count, RECORD_VEC4, 4), np.float32) if out is None else out
     rec[:, :6] = wide.boxes
     ch = wide.child
     refs = np.full(ch.shape, -1, np.int64)
@@ -756,13 +760,19 @@ def _node_records(wide: WideBVH, node_base: int, leaf_base: int, leaf_kind: int,
     return rec
 
 
-def _leaf_records(blas: _BLAS) -> np.ndarray:
+def _leaf_records(blas: _BLAS, out: np.ndarray) -> np.ndarray:
+    """Leaf records of a BLAS, written into ``out`` (L, 7, 4): every field is set (an unused second
+    triangle is all zeros, which no ray hits: its determinant is 0)."""
     w = blas.wide
     nl = len(w.leaf_first)
-    rec = np.zeros((nl, RECORD_VEC4, 4), np.float32)
+    rec = out
     rec[:, 0:3, :3] = blas.triangles[w.leaf_first]
     rec[:, 0, 3] = blas.original[w.leaf_first].view(np.float32)
+    rec[:, 1:3, 3] = 0.0
+    rec[:, 4:, 3] = 0.0
+    rec[:, 6, :3] = 0.0
     two = np.flatnonzero(w.leaf_count > 1)
+    rec[:, 3:6, :3] = 0.0
     rec[two, 3:6, :3] = blas.triangles[w.leaf_first[two] + 1]
     second = np.full(nl, -1, np.int32)
     second[two] = blas.original[w.leaf_first[two] + 1]
@@ -943,7 +953,7 @@ class SceneBVH:
             if base > MAX_RECORDS:
                 raise ValueError(f"the scene needs {base} BVH records, more than the {MAX_RECORDS} one GL "
                                  "image can hold")
-            records = np.zeros((base, RECORD_VEC4, 4), np.float32)
+            records = np.empty((base, RECORD_VEC4, 4), np.float32)
             index = np.full(index_base, -1, np.int32)
             for b in blas_list:
                 if b.wide is None:
@@ -951,8 +961,8 @@ class SceneBVH:
                 w = b.wide
                 nb = b.record_base
                 lb = nb + w.node_count
-                records[nb:lb] = _node_records(w, nb, lb, REF_LEAF)
-                records[lb:lb + len(w.leaf_first)] = _leaf_records(b)
+                _node_records(w, nb, lb, REF_LEAF, out=records[nb:lb])
+                _leaf_records(b, records[lb:lb + len(w.leaf_first)])
                 # packed slot of each BVH position: 2 * leaf record + slot within the leaf
                 leaf_of = np.repeat(np.arange(len(w.leaf_first)), w.leaf_count)
                 slot = np.arange(len(b.original)) - w.leaf_first[leaf_of]

@@ -28,7 +28,7 @@ import weakref
 
 import numpy as np
 
-from ..core.bvh import RECORD_VEC4, RECORDS_PER_ROW, ROBUST_SCALE, SceneBVH
+from ..core.bvh import RECORD_VEC4, RECORDS_PER_ROW, RECORDS_PER_ROW_LOG2, ROBUST_SCALE, SceneBVH
 from .context import check_error, get_context
 from .shaders import compute_program
 
@@ -107,7 +107,7 @@ class GPUTracer:
         return {
             "BVH_STACK_SIZE": self._stack_size,
             "BVH_RECORD_IMAGE_UNIT": RECORD_IMAGE_UNIT,
-            "BVH_RECORDS_PER_ROW": RECORDS_PER_ROW,
+            "BVH_RECORDS_PER_ROW_LOG2": RECORDS_PER_ROW_LOG2,
             "BVH_INSTANCE_BINDING": BINDINGS["instances"],
             "BVH_MESH_BINDING": BINDINGS["meshes"],
             "BVH_TRIANGLE_INDEX_BINDING": BINDINGS["triangle_index"],

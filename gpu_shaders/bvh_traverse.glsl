@@ -2,7 +2,7 @@
 // Include after #version (430 or later) in a compute shader. Defines (GPUTracer.glsl_defines):
 //   BVH_STACK_SIZE              traversal stack entries (computed from the built trees)
 //   BVH_RECORD_IMAGE_UNIT       image unit of the records (rgba32f image2D, 7 texels per record)
-//   BVH_RECORDS_PER_ROW         records per image row
+//   BVH_RECORDS_PER_ROW_LOG2    log2 of the records per image row
 //   BVH_INSTANCE_BINDING, BVH_MESH_BINDING, BVH_TRIANGLE_INDEX_BINDING   SSBO bindings
 //   BVH_ROBUST_SCALE            1 + 2 gamma(3) in float32
 //   BVH_SINGLE_INSTANCE         1 when the scene has one instance: traversal starts in its BLAS
@@ -31,8 +31,8 @@
 #ifndef BVH_RECORD_IMAGE_UNIT
 #define BVH_RECORD_IMAGE_UNIT 8
 #endif
-#ifndef BVH_RECORDS_PER_ROW
-#define BVH_RECORDS_PER_ROW 2340
+#ifndef BVH_RECORDS_PER_ROW_LOG2
+#define BVH_RECORDS_PER_ROW_LOG2 11
 #endif
 #ifndef BVH_INSTANCE_BINDING
 #define BVH_INSTANCE_BINDING 4
@@ -74,8 +74,7 @@ struct BvhRay {
 };
 
 ivec2 bvh_texel(int record) {
-    int row = record / BVH_RECORDS_PER_ROW;
-    return ivec2((record - row * BVH_RECORDS_PER_ROW) * 7, row);
+    return ivec2((record & ((1 << BVH_RECORDS_PER_ROW_LOG2) - 1)) * 7, record >> BVH_RECORDS_PER_ROW_LOG2);
 }
 
 float bvh_pick(vec3 a, int i) {
@@ -106,10 +105,11 @@ BvhRay bvh_make_ray(vec3 o, vec3 d) {
     return r;
 }
 
-// The watertight test against one triangle, without branches: true (and t, u, v set) for a hit
-// with tmin < t < tmax.
+// The watertight test against one triangle, without branches: true (and t set) for a hit with
+// tmin < t < tmax. vwd = (V, W, det): the barycentrics of v1 and v2 are V / det and W / det, divided
+// only for the closest hit.
 bool bvh_intersect_triangle(BvhRay r, vec3 p0, vec3 p1, vec3 p2, float tmin, float tmax,
-                            out float t, out float u, out float v) {
+                            out float t, out vec3 vwd) {
     precise vec3 a = p0 - r.o;
     precise vec3 b = p1 - r.o;
     precise vec3 c = p2 - r.o;
@@ -130,8 +130,7 @@ bool bvh_intersect_triangle(BvhRay r, vec3 p0, vec3 p1, vec3 p2, float tmin, flo
     precise float T = U * (r.shear.z * az) + V * (r.shear.z * bz) + W * (r.shear.z * cz);
     precise float tt = T / det;
     t = tt;
-    u = V / det;
-    v = W / det;
+    vwd = vec3(V, W, det);
     return !outside && det != 0.0 && tt > tmin && tt < tmax;
 }
 
@@ -205,10 +204,11 @@ int bvh_node_children(BvhRay ray, vec4 r0, vec4 r1, vec4 r2, vec4 r3, vec4 r4, v
     while (sp > (floor)) {                  \
         sp--;                               \
         if (stack_t[sp] <= hit.t) {         \
-            ref = stack_ref[sp];            \
+            ref = 0;                        \
             break;                          \
         }                                   \
-    }
+    }                                       \
+    ref = ref == 0 ? stack_ref[sp] : -1;
 
 #define BVH_LOAD_RECORD(ref)                                        \
     ivec2 px = bvh_texel((ref) >> 2);                               \
@@ -235,6 +235,7 @@ bool bvh_traverse(vec3 origin, vec3 dir, float tmin, float tmax, const bool any_
     bool found = false;
     float k0, k1, k2, k3;
     int c0, c1, c2, c3;
+    vec3 vwd = vec3(0.0, 0.0, 1.0);
 #if BVH_SINGLE_INSTANCE
     // One instance: the TLAS root's first child is its record (or empty: no triangles).
     int ref = floatBitsToInt(imageLoad(bvh_records, bvh_texel(0) + ivec2(6, 0))).x;
@@ -280,9 +281,10 @@ bool bvh_traverse(vec3 origin, vec3 dir, float tmin, float tmax, const bool any_
             // As a node: the four child boxes (empty slots are inverted boxes and never hit).
             int hits = bvh_node_children(ray, r0, r1, r2, r3, r4, r5, r6, tmin, hit.t, k0, c0, k1, c1, k2, c2, k3, c3);
             // As a leaf: two triangles.
-            float ta, ua, va, tb, ub, vb;
-            bool ha = bvh_intersect_triangle(ray, r0.xyz, r1.xyz, r2.xyz, tmin, hit.t, ta, ua, va);
-            bool hb = bvh_intersect_triangle(ray, r3.xyz, r4.xyz, r5.xyz, tmin, hit.t, tb, ub, vb);
+            float ta, tb;
+            vec3 qa, qb;
+            bool ha = bvh_intersect_triangle(ray, r0.xyz, r1.xyz, r2.xyz, tmin, hit.t, ta, qa);
+            bool hb = bvh_intersect_triangle(ray, r3.xyz, r4.xyz, r5.xyz, tmin, hit.t, tb, qb);
             bool pop = true;
             if ((ref & 3) == 0) {
                 BVH_PUSH_FAR(hits)
@@ -292,20 +294,25 @@ bool bvh_traverse(vec3 origin, vec3 dir, float tmin, float tmax, const bool any_
                 bool take_b = hb && (!ha || tb < ta);
                 if (ha || hb) {
                     hit.t = take_b ? tb : ta;
-                    hit.uv = take_b ? vec2(ub, vb) : vec2(ua, va);
+                    vwd = take_b ? qb : qa;
                     hit.primitive = floatBitsToInt(take_b ? r3.w : r0.w);
                     hit.instance = instance;
                     found = true;
                 }
-                if (any_hit && found) return true;
+                if (any_hit && found) break;
             }
             if (pop) {
                 BVH_POP(ref, blas_sp)
             }
         }
+#if !BVH_SINGLE_INSTANCE
+        if (any_hit && found) break;
         // The instance is done: back to the TLAS entries.
         BVH_POP(ref, 0)
+#endif
     }
+    precise vec2 uv = vec2(vwd.x / vwd.z, vwd.y / vwd.z);
+    hit.uv = found ? uv : vec2(0.0);
     return found;
 }
 

@@ -7,7 +7,8 @@ Run in a fresh Python with ``bpy`` (bpy in the test process can interfere with o
 IN.npz holds ``vertices`` (N, 3) and ``triangles`` (M, 3) in one space (the caller flattens instances and
 makes coordinates camera-relative), ``origins`` and ``directions`` (R, 3). OUT.npz gets ``t`` (distance in
 units of each direction's length, inf on a miss), ``index`` (polygon index, -1 on a miss), ``build_s``
-(BVHTree build) and ``cast_s`` (the Python loop over ``ray_cast``, what ``bench rays`` reports).
+(BVHTree build), ``cast_s`` and ``cast_cpu_s`` (wall and CPU time of the Python loop over ``ray_cast``,
+what ``bench rays`` reports).
 """
 
 import sys
@@ -35,16 +36,16 @@ def main(argv):
     o_list = [Vector(o) for o in origins]
     d_list = [Vector(d) for d in directions]
     cast = tree.ray_cast
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     hits = [cast(o, d) for o, d in zip(o_list, d_list, strict=True)]
-    cast_s = time.perf_counter() - t0
+    cast_s, cast_cpu_s = time.perf_counter() - t0, time.process_time() - c0
     lengths = np.linalg.norm(directions, axis=1)
     for i, (_loc, _normal, idx, dist) in enumerate(hits):
         if idx is not None:
             # ray_cast normalises the direction: its distance is in world units.
             t[i] = dist / lengths[i]
             index[i] = idx
-    np.savez(dst, t=t, index=index, build_s=build_s, cast_s=cast_s)
+    np.savez(dst, t=t, index=index, build_s=build_s, cast_s=cast_s, cast_cpu_s=cast_cpu_s)
 
 
 if __name__ == "__main__":
