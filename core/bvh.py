@@ -6,31 +6,40 @@ instance of that mesh, and one top-level BVH (TLAS) over the instances. The GPU 
 
 Build (vectorised numpy, no per-triangle Python loop):
 
-1. primitives are sorted along a Morton curve of their box centres;
+1. primitives are sorted along a Morton curve of their box centres (one ``np.sort`` of 64-bit keys);
 2. PLOC (Meister & Bittner 2018, "Parallel Locally-Ordered Clustering for Bounding Volume Hierarchy
    Construction") merges, in each round, every pair of clusters that are each other's nearest neighbour
    (smallest merged surface area) within a small window of the Morton order; a round is a handful of
-   whole-array numpy operations;
-3. the binary tree is cut into leaves of up to ``max_leaf`` triangles by the surface area heuristic
+   whole-array numpy operations. From :data:`PARALLEL_PRIMITIVES` on, the two halves of the Morton order
+   are clustered in two threads;
+3. once :data:`TOP_CLUSTERS` clusters are left, a level-synchronous binned SAH builds the levels above
+   them (the HLBVH idea: the top levels, which every ray crosses, get the better heuristic);
+4. the binary tree is cut into leaves of up to ``max_leaf`` triangles by the surface area heuristic
    (SAH), then collapsed into 4-wide nodes by repeatedly opening the child with the largest surface
    area, which is what the GLSL traversal tests at once.
+
+Packing: every node, leaf and instance is one *record* of :data:`RECORD_VEC4` vec4 (``SceneBVH.records``),
+read on the GPU from an rgba32f image (see ``gpu/tracer.py`` for why an image). Record 0 is the TLAS root;
+the TLAS and the instance records come first (``update_instances`` rewrites only them), then each BLAS.
 
 Precision: world positions are shifted by ``origin`` (float64, the camera's position in a renderer)
 before they become float32, and each mesh is re-centred on its own bounding-box centre, so a scene far
 from the world origin keeps float32 precision near the camera. The ray/triangle test is the watertight
 one of Woop, Benthin & Wald (2013); :func:`intersect_watertight` is its numpy reference, doing the same
-float32 arithmetic in the same order as the GLSL.
+float32 arithmetic in the same order as the GLSL (and :func:`trace_reference` a brute-force tracer with
+it, for tests).
 
 Bad input is handled explicitly, never silently:
 
 - a triangle with a non-finite vertex, or of exactly zero area, is dropped and counted
   (``SceneBVH.dropped_nonfinite``, ``dropped_degenerate``); it could never be hit anyway;
 - a finite coordinate larger than :data:`MAX_COORDINATE` raises ``ValueError`` (float32 products in
-  the triangle test would overflow);
+  the triangle test would overflow), as do out-of-range vertex indices;
 - an instance matrix that is not finite or not affine raises ``ValueError``; a singular one (an object
   scaled to zero along an axis) cannot be inverted, so its triangles are transformed to world space and
   get their own BLAS ("baked" instance) and it still renders;
-- an empty scene (no instance with a triangle left) builds a BVH that every ray misses.
+- an empty scene (no instance with a triangle left) builds a BVH that every ray misses (``empty``);
+- a scene needing more than :data:`MAX_RECORDS` records (about 35 million triangles) raises ``ValueError``.
 """
 
 from __future__ import annotations
@@ -1029,6 +1038,12 @@ class SceneBVH:
     def empty(self) -> bool:
         """True when no instance has a triangle: every ray misses."""
         return self.empty_instances == self.instance_count
+
+    def triangle_order(self, mesh: int) -> np.ndarray:
+        """Original triangle index of each triangle of ``mesh``'s BLAS, in BVH order (dropped triangles
+        are absent); ``triangle_index`` is the inverse map into the packed leaf slots."""
+        blas = self._mesh_blas[mesh]
+        return np.zeros(0, np.int32) if blas is None else blas.original
 
     def mesh_triangle_base(self, mesh: int) -> int:
         """First attribute index of ``mesh`` (its triangles in original order after all earlier meshes')."""

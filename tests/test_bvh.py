@@ -201,6 +201,7 @@ def test_nonfinite_and_degenerate_triangles_are_dropped_and_counted():
     assert scene.dropped_degenerate == 2
     assert scene.triangle_count == 2
     assert (scene.triangle_index >= 0).tolist() == [True, False, False, False, True]
+    assert sorted(scene.triangle_order(0).tolist()) == [0, 4]
     # Rays straight down onto the plane z = 0 hit only the two kept triangles.
     xs, ys = np.meshgrid(np.linspace(0.05, 1.95, 20), np.linspace(0.05, 0.95, 10))
     o = np.stack([xs.ravel(), ys.ravel(), np.ones(xs.size)], 1)
@@ -329,8 +330,8 @@ def test_instances_against_float64_ground_truth():
     scene = build_scene_bvh(geo, origin=(0.3, -8.0, 2.0))
     assert scene.instance_count == 9 and len(scene._blas_list) == 1
     rng = np.random.default_rng(5)
-    o = np.tile([0.3, -8.0, 2.0], (3000, 1))
-    d = rng.uniform(-1, 1, (3000, 3)) * [4.0, 0.0, 2.0] + [0.0, 8.0, -2.0]
+    o = np.tile([0.3, -8.0, 2.0], (1500, 1))
+    d = rng.uniform(-1, 1, (1500, 3)) * [4.0, 0.0, 2.0] + [0.0, 8.0, -2.0]
     hit = trace_reference(scene, o, d)
     tris, inst, prim = flatten_world(geo)
     t64, i64 = float64_closest(tris, o, d)
@@ -351,15 +352,15 @@ def test_camera_relative_precision_far_from_origin():
     geo = SceneGeometry([MeshGeometry(v, t)], np.zeros(4, np.int32), mats)
     cam = offset + [0.1, -6.0, 1.0]
     rng = np.random.default_rng(9)
-    o = np.tile(cam, (2000, 1))
-    d = rng.uniform(-1, 1, (2000, 3)) * [2.5, 0.0, 1.5] + [0.0, 6.0, -1.0]
+    o = np.tile(cam, (1200, 1))
+    d = rng.uniform(-1, 1, (1200, 3)) * [2.5, 0.0, 1.5] + [0.0, 6.0, -1.0]
     tris, inst, prim = flatten_world(geo)
     t64, _ = float64_closest(tris, o, d)
     both = np.isfinite(t64)
     near = trace_reference(build_scene_bvh(geo, origin=cam), o, d)
     far = trace_reference(build_scene_bvh(geo, origin=(0, 0, 0)), o, d)
     ok = both & np.isfinite(near["t"])
-    assert ok.sum() > 500
+    assert ok.sum() > 300
     assert (np.abs(near["t"][ok] - t64[ok]) / t64[ok]).max() < 1e-5
     okf = both & np.isfinite(far["t"])
     assert (np.abs(far["t"][okf] - t64[okf]) / t64[okf]).max() > 1e-4

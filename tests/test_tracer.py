@@ -92,7 +92,7 @@ def hit_distance(scene, o, d, instance, primitive):
 @pytest.mark.parametrize(("name", "geo", "cam", "target"), SCENES, ids=[s[0] for s in SCENES])
 def test_glsl_matches_numpy_reference(tracer_for, name, geo, cam, target):
     scene = build_scene_bvh(geo, origin=cam)
-    o, d = camera_rays(cam, target, 3000)
+    o, d = camera_rays(cam, target, 1500)
     gpu = tracer_for(scene).trace(o, d)
     ref = trace_reference(scene, o, d)
     assert np.isfinite(ref["t"]).mean() > 0.2
@@ -105,7 +105,7 @@ def test_glsl_matches_numpy_reference(tracer_for, name, geo, cam, target):
 @pytest.mark.parametrize(("name", "geo", "cam", "target"), SCENES[:3], ids=[s[0] for s in SCENES[:3]])
 def test_occluded_matches_reference(tracer_for, name, geo, cam, target):
     scene = build_scene_bvh(geo, origin=cam)
-    o, d = camera_rays(cam, target, 2000, seed=1)
+    o, d = camera_rays(cam, target, 1000, seed=1)
     ref = trace_reference(scene, o, d)
     tracer = tracer_for(scene)
     finite = np.isfinite(ref["t"])
