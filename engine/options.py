@@ -14,7 +14,7 @@ class RenderOptions:
     """Everything a render needs from ``scene.pyramid`` (see ``ui/properties.py`` for the meaning)."""
 
     naive: bool = False
-    config: PyramidConfig = NAMED["default"]
+    config: PyramidConfig = NAMED["default"].replace(box_correction=False)
     mode: str = "threshold"
     threshold: float = 0.05
     target_spp: float = 0.35
@@ -32,7 +32,10 @@ class RenderOptions:
         base = NAMED.get(s.preset)
         if base is None:
             raise ValueError(f"unknown method {s.preset!r}")
-        config = base.replace(start=int(s.start), metric=s.metric, stencil=int(s.stencil))
+        # No box correction: the engine's samples are point samples at pixel centres, as the naive render
+        # it is compared with, and albedo is applied per pixel afterwards; the correction's blur of the
+        # light would be a difference from that reference at every pixel.
+        config = base.replace(start=int(s.start), metric=s.metric, stencil=int(s.stencil), box_correction=False)
         return cls(
             naive=bool(s.naive), config=config, mode=s.mode, threshold=float(s.threshold),
             target_spp=float(s.target_spp), indirect=s.indirect, indirect_samples=int(s.indirect_samples),

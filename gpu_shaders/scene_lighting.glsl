@@ -160,19 +160,23 @@ int light_samples(int i) {
     return soft ? SCENE_LIGHT_SAMPLES : 1;
 }
 
-// Direct light at a surface: diffuse D (rgb) and specular S (scalar) for view direction v.
-void direct_light(Surface s, vec3 v, float roughness, vec2 pos, bool with_specular, out vec3 D, out float S) {
+// Direct light at a surface: diffuse D (rgb) and specular S (scalar) for view direction v. At a bounce
+// (bounce >= 0, the index of the indirect ray) each light gets one shadow ray, point `bounce` of the
+// indirect pattern, so the N bounces of a sample still spread over the light's area.
+void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out vec3 D, out float S) {
     D = vec3(0.0);
     S = 0.0;
+    bool with_specular = bounce < 0;
     for (int i = 0; i < light_count; ++i) {
-        int n = light_samples(i);
+        int n = bounce < 0 ? light_samples(i) : 1;
         vec2 rot = pattern_rotation(pos, uint(16 + i));
         vec3 acc = vec3(0.0);
         float spec = 0.0;
         for (int j = 0; j < n; ++j) {
             vec3 l, e;
             float dist;
-            if (!light_sample(i, s.p, pattern_point(j, n, rot), l, dist, e)) continue;
+            vec2 u = bounce < 0 ? pattern_point(j, n, rot) : pattern_point(bounce, SCENE_INDIRECT_SAMPLES, rot);
+            if (!light_sample(i, s.p, u, l, dist, e)) continue;
             float cos_s = dot(s.n, l);
             if (cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
             if (shadowed(s.p, s.ng, l, dist * 0.9999)) continue;
@@ -208,7 +212,7 @@ vec3 indirect_light(Surface s, vec2 pos) {
         float metallic = material_vec(b.material, 2).x;
         vec3 Db;
         float Sb;
-        direct_light(b, -dir, 1.0, pos + vec2(float(k)), false, Db, Sb);
+        direct_light(b, -dir, 1.0, pos, k, Db, Sb);
         vec3 lb = base.rgb * (1.0 - metallic) * Db;
 #if SCENE_HAS_EMISSION
         lb += material_vec(b.material, 1).rgb;

@@ -25,7 +25,7 @@ vec4 pyramid_sample(vec2 pos) {
     float roughness = material_vec(s.material, 2).y;
     vec3 D;
     float S;
-    direct_light(s, -d, roughness, pos, true, D, S);
+    direct_light(s, -d, roughness, pos, -1, D, S);
     D += indirect_light(s, pos);
     return vec4(D, S);
 }

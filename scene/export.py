@@ -31,43 +31,102 @@ class ExportCache:
         self.meshes.clear()
 
 
-def read_mesh(mesh, material_slots: tuple) -> MeshData:
-    """One evaluated mesh as a :class:`MeshData` (loop triangles, corner normals, active render UVs)."""
+def _attribute(mesh, name, field, dtype, count, width=1):
+    attr = mesh.attributes.get(name)
+    if attr is None:
+        return None
+    buf = np.empty(count * width, dtype)
+    attr.data.foreach_get(field, buf)
+    return buf.reshape(count, width) if width > 1 else buf
+
+
+def _triangulate(mesh):
+    """(corner indices (M, 3), polygon of each triangle (M,)) in Blender's loop-triangle order.
+
+    Meshes of triangles and quads (almost all) are split in numpy exactly as Blender splits them (a quad
+    a, b, c, d into a, b, c and a, c, d), which is ~20x faster than reading ``loop_triangles`` through RNA;
+    n-gons fall back to Blender's own triangulation (ear clipping).
+    """
+    npoly = len(mesh.polygons)
+    nloop = len(mesh.loops)
+    start = np.empty(npoly, np.int32)
+    mesh.polygons.foreach_get("loop_start", start)
+    size = np.diff(np.append(start, nloop)).astype(np.int32)
+    if npoly and size.max() <= 4 and size.min() >= 3:
+        ntri = size - 2
+        poly = np.repeat(np.arange(npoly, dtype=np.int32), ntri)
+        first = np.repeat(start, ntri)
+        # k = 0 for the first triangle of a polygon, 1 for a quad's second.
+        k = np.arange(len(poly), dtype=np.int32) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+        loops = np.stack([first, first + 1 + k, first + 2 + k], axis=1)
+        return loops, poly
     mesh.calc_loop_triangles()
-    nv = len(mesh.vertices)
     nt = len(mesh.loop_triangles)
-    verts = np.empty(nv * 3, np.float32)
-    mesh.vertices.foreach_get("co", verts)
-    tris = np.empty(nt * 3, np.int32)
-    mesh.loop_triangles.foreach_get("vertices", tris)
-    mat = np.empty(nt, np.int32)
-    mesh.loop_triangles.foreach_get("material_index", mat)
+    loops = np.empty(nt * 3, np.int32)
+    mesh.loop_triangles.foreach_get("loops", loops)
+    poly = np.empty(nt, np.int32)
+    mesh.loop_triangle_polygons.foreach_get("value", poly)
+    return loops.reshape(nt, 3), poly
+
+
+def read_mesh(mesh, material_slots: tuple) -> MeshData:
+    """One evaluated mesh as a :class:`MeshData`: triangles in Blender's loop-triangle order, corner
+    normals (vertex normals where the mesh is smooth everywhere), active render UVs, materials.
+
+    Everything is read through the attribute API (a raw copy) where Blender offers it; RNA collections of
+    structs cost ~100 ns per element.
+    """
+    nv = len(mesh.vertices)
+    nloop = len(mesh.loops)
+    npoly = len(mesh.polygons)
+    verts = _attribute(mesh, "position", "vector", np.float32, nv, 3)
+    if verts is None:
+        verts = np.empty(nv * 3, np.float32)
+        mesh.vertices.foreach_get("co", verts)
+        verts = verts.reshape(nv, 3)
+    loops, poly = _triangulate(mesh)
+    nt = len(loops)
+    corner_vert = _attribute(mesh, ".corner_vert", "value", np.int32, nloop)
+    if corner_vert is None:
+        corner_vert = np.empty(nloop, np.int32)
+        mesh.loops.foreach_get("vertex_index", corner_vert)
+    tris = np.take(corner_vert, loops)
     slots = np.asarray(material_slots or (0,), np.int32)
+    poly_mat = _attribute(mesh, "material_index", "value", np.int32, npoly)
+    mat = np.take(poly_mat, poly) if poly_mat is not None else np.zeros(nt, np.int32)
     material = slots[np.clip(mat, 0, len(slots) - 1)]
     uv = normals = None
     if nt:
-        loops = np.empty(nt * 3, np.int32)
-        mesh.loop_triangles.foreach_get("loops", loops)
         layer = mesh.uv_layers.active
         for candidate in mesh.uv_layers:
             if candidate.active_render:
                 layer = candidate
         if layer is not None:
-            corner_uv = np.empty(len(mesh.loops) * 2, np.float32)
-            layer.uv.foreach_get("vector", corner_uv)
-            uv = corner_uv.reshape(-1, 2)[loops].reshape(nt, 3, 2)
-        if mesh.normals_domain != "FACE":
-            corner_n = np.empty(len(mesh.loops) * 3, np.float32)
-            mesh.corner_normals.foreach_get("vector", corner_n)
-            normals = corner_n.reshape(-1, 3)[loops].reshape(nt, 3, 3)
-    return MeshData(verts.reshape(nv, 3), tris.reshape(nt, 3), material, uv, normals, mesh.name)
+            corner_uv = _attribute(mesh, layer.name, "vector", np.float32, nloop, 2)
+            if corner_uv is None:
+                corner_uv = np.empty(nloop * 2, np.float32)
+                layer.uv.foreach_get("vector", corner_uv)
+                corner_uv = corner_uv.reshape(nloop, 2)
+            uv = np.take(corner_uv, loops, axis=0)
+        domain = mesh.normals_domain
+        if domain == "POINT":
+            vn = np.empty(nv * 3, np.float32)
+            mesh.vertex_normals.foreach_get("vector", vn)
+            normals = np.take(vn.reshape(nv, 3), tris, axis=0)
+        elif domain == "CORNER":
+            cn = np.empty(nloop * 3, np.float32)
+            mesh.corner_normals.foreach_get("vector", cn)
+            normals = np.take(cn.reshape(nloop, 3), loops, axis=0)
+    return MeshData(verts, tris.astype(np.int32), material.astype(np.int32), uv, normals, mesh.name)
 
 
 def _fingerprint(mesh, material_slots):
     """Positions and sizes of an evaluated mesh: equal fingerprints mean the export would be equal."""
     nv = len(mesh.vertices)
-    verts = np.empty(nv * 3, np.float32)
-    mesh.vertices.foreach_get("co", verts)
+    verts = _attribute(mesh, "position", "vector", np.float32, nv, 3)
+    if verts is None:
+        verts = np.empty(nv * 3, np.float32)
+        mesh.vertices.foreach_get("co", verts)
     return (nv, len(mesh.loops), len(mesh.polygons), material_slots, mesh.normals_domain), verts
 
 

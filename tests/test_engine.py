@@ -1,0 +1,172 @@
+"""The PYRAMID engine rendering as a user would: bpy.ops.render.render in background Blender with the
+installed extension (F12 and animation), its passes, border and percentage, cancelling, and bad input.
+
+Tolerances are stated per test; images are compared as float32 read back from Blender's EXR files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from blender_harness import read_exr, run_script
+
+pytestmark = pytest.mark.blender
+
+
+def render(tmp_path, name="out.exr", **spec):
+    out = tmp_path / name
+    spec.setdefault("out", str(out))
+    result = run_script("engine_render.py", json.dumps(spec))
+    return result, out
+
+
+def test_f12_render_writes_every_pass(tmp_path):
+    result, out = render(tmp_path, settings={"error_pass": True})
+    assert result["error"] is None and result["operator"] == ["FINISHED"]
+    assert result["scene_unchanged"]
+    ex = read_exr(out)
+    for name, channels in (("Combined", 4), ("Depth", 1), ("Albedo", 3), ("Pyramid Level", 1),
+                           ("Sample Mask", 1), ("Error", 1)):
+        assert ex[name].shape == (48, 64, channels), name
+    meta = ex["_meta"]
+    spp = float(meta["Pyramid spp"])
+    assert 0.05 < spp < 1.0
+    # The sample mask marks output pixels whose value is their own sample: at most the samples taken.
+    assert ex["Sample Mask"].mean() <= spp + 1e-6
+    levels = ex["Pyramid Level"][..., 0]
+    assert set(np.unique(levels)) <= {0.0, 1.0, 2.0} and (levels == 2).any() and (levels < 2).any()
+    # Background pixels (the sky above the horizon) have Blender's background depth and zero albedo.
+    depth = ex["Depth"][..., 0]
+    sky = depth >= 1e9
+    assert sky[0].mean() > 0.5 and not sky[-1].any()
+    assert np.allclose(ex["Albedo"][sky], 0.0)
+    # The ground plane's albedo is its base colour (0.8), wherever the pyramid interpolated the light.
+    assert np.allclose(ex["Albedo"][-1], 0.8, atol=1e-6)
+    assert np.all(ex["Combined"][..., 3] == 1.0)
+    # The Error pass is |pyramid - naive| summed over RGB; its mean is the E the engine recorded.
+    assert abs(ex["Error"].mean() * 100.0 - float(meta["Pyramid error E"])) < 1e-3
+    assert result["moderngl"] and "/extensions/.local/" in result["moderngl"]
+
+
+def test_naive_mode_samples_every_pixel(tmp_path):
+    result, out = render(tmp_path, settings={"naive": True})
+    ex = read_exr(out)
+    assert float(ex["_meta"]["Pyramid spp"]) == 1.0
+    assert np.all(ex["Sample Mask"] == 1.0)
+
+
+def test_percentage_and_film_transparent(tmp_path):
+    result, out = render(tmp_path, render={"resolution_percentage": 50, "film_transparent": True})
+    ex = read_exr(out)
+    assert ex["Combined"].shape == (24, 32, 4)
+    alpha = ex["Combined"][..., 3]
+    sky = ex["Depth"][..., 0] >= 1e9
+    assert np.all(alpha[sky] == 0.0) and np.all(alpha[~sky] == 1.0)
+    assert np.all(ex["Combined"][sky][:, :3] == 0.0)
+
+
+@pytest.mark.parametrize("crop", [True, False])
+def test_border_render_matches_the_same_pixels_of_a_full_render(tmp_path, crop):
+    """Naive mode (one ray per pixel, deterministic): the border's pixels equal the full frame's within
+    float32 rounding of the camera rays (1e-5)."""
+    _, full = render(tmp_path, "full.exr", settings={"naive": True})
+    border = {"use_border": True, "use_crop_to_border": crop, "border_min_x": 0.25, "border_max_x": 0.75,
+              "border_min_y": 0.125, "border_max_y": 0.5}
+    _, part = render(tmp_path, "part.exr", settings={"naive": True}, render=border)
+    a = read_exr(full)["Combined"]
+    b = read_exr(part)["Combined"]
+    # Blender's border: x from int(0.25*64)=16 to 48, y (bottom-up) from 6 to 24, i.e. rows 24..42 top-down.
+    window = a[48 - 24:48 - 6, 16:48]
+    if crop:
+        assert b.shape == (18, 32, 4)
+        assert np.abs(b - window).max() < 1e-5
+    else:
+        assert b.shape == a.shape
+        assert np.abs(b[48 - 24:48 - 6, 16:48] - window).max() < 1e-5
+
+
+def test_animation_writes_each_frame_and_keeps_unchanged_meshes(tmp_path):
+    spec = {"animation": True, "frames": [1, 3], "edit": "animate", "out": str(tmp_path / "frame_")}
+    result = run_script("engine_render.py", json.dumps(spec))
+    assert result["error"] is None
+    files = [f for f in result["files"] if f.startswith("frame_")]
+    assert files == ["frame_0001.exr", "frame_0002.exr", "frame_0003.exr"]
+    frames = [read_exr(tmp_path / f) for f in files]
+    assert not np.array_equal(frames[0]["Combined"], frames[2]["Combined"])  # the cube moved
+    assert frames[0]["_meta"]["Pyramid bvh"] == "full"
+    for f in frames[1:]:
+        # Every mesh is the same as last frame: nothing re-exported, only the BVH's top level rebuilt.
+        assert int(f["_meta"]["Pyramid reused meshes"]) == 3
+        assert f["_meta"]["Pyramid bvh"] == "tlas"
+
+
+@pytest.mark.parametrize("checks", [2, 5, 6])
+def test_cancelled_render_writes_no_file(tmp_path, checks):
+    """Esc after the export (2), before the pyramid (5) or between its first two levels (6)."""
+    result, out = render(tmp_path, cancel_after=checks)
+    assert result["error"] is not None and "cancelled" in result["error"]
+    assert not out.exists()
+    assert result["scene_unchanged"]
+
+
+def test_missing_moderngl_is_a_clear_error_in_blender(tmp_path):
+    result, out = render(tmp_path, gl="missing")
+    assert result["returncode"] == 0  # Blender itself carries on
+    assert "moderngl" in result["error"] and "not installed" in result["error"]
+    assert not out.exists()
+
+
+def test_gl_context_that_cannot_be_created_is_a_clear_error(tmp_path):
+    out = tmp_path / "out.exr"
+    result = run_script("engine_render.py", json.dumps({"out": str(out)}),
+                        env={"PYRAMID_GL_BACKEND": "no-such-backend"})
+    assert "cannot create a headless OpenGL" in result["error"]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("edit, message", [
+    ("no_camera", "no camera"),  # Blender itself refuses before the engine runs
+    ("huge", "exceeds"),
+])
+def test_bad_scenes_are_reported_not_crashed(tmp_path, edit, message):
+    result, out = render(tmp_path, edit=edit)
+    assert result["returncode"] == 0
+    assert message in result["error"]
+    assert not out.exists()
+    assert result["scene_unchanged"]
+
+
+def test_empty_scene_renders_the_world(tmp_path):
+    result, out = render(tmp_path, edit="empty")
+    assert result["error"] is None
+    ex = read_exr(out)
+    world = np.array([0.05, 0.06, 0.08], np.float32)
+    assert np.allclose(ex["Combined"][..., :3], world, atol=1e-6)
+
+
+def test_nan_vertex_is_dropped_and_the_rest_renders(tmp_path):
+    _, ref = render(tmp_path, "ref.exr", settings={"naive": True})
+    result, out = render(tmp_path, settings={"naive": True}, edit="nan_vertex")
+    assert result["error"] is None
+    a, b = read_exr(ref)["Combined"], read_exr(out)["Combined"]
+    assert np.isfinite(b).all()
+    # Only pixels that saw the cube (3 of its 12 triangles use the NaN vertex) can differ.
+    assert 0 < (np.abs(a - b).max(-1) > 1e-6).mean() < 0.1
+
+
+def test_hidden_in_render_objects_are_skipped(tmp_path):
+    _, ref = render(tmp_path, "ref.exr", settings={"naive": True})
+    _, out = render(tmp_path, settings={"naive": True}, edit="hide_sphere")
+    a, b = read_exr(ref)["Albedo"], read_exr(out)["Albedo"]
+    red = (a[..., 0] > 0.7) & (a[..., 1] < 0.2)
+    assert red.sum() > 50 and not ((b[..., 0] > 0.7) & (b[..., 1] < 0.2)).any()
+
+
+@pytest.mark.parametrize("size", [(1, 1), (7, 3)])
+def test_tiny_outputs_render(tmp_path, size):
+    # Blender's resolution fields start at 4 pixels; 25% of them gives the tiny outputs.
+    result, out = render(tmp_path, size=[4 * size[0], 4 * size[1]], render={"resolution_percentage": 25})
+    assert result["error"] is None
+    ex = read_exr(out)
+    assert ex["Combined"].shape == (size[1], size[0], 4) and np.isfinite(ex["Combined"]).all()
