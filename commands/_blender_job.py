@@ -41,9 +41,12 @@ def main():
     scene.render.image_settings.file_format = "OPEN_EXR_MULTILAYER"
     scene.render.image_settings.color_depth = "32"
     report = {"renders": [], "scene": scene_arg, "blender": bpy.app.version_string}
+    percentage = scene.render.resolution_percentage
     for r in job["renders"]:
         for key, value in {**base, **r.get("settings", {})}.items():
             setattr(scene.pyramid, key, value)
+        # Warm-up renders run smaller: llvmpipe compiles a shader on its first use whatever the size.
+        scene.render.resolution_percentage = int(r.get("percentage", percentage))
         path = out / f"{r['name']}.exr"
         scene.render.filepath = str(path)
         t0 = time.perf_counter()

@@ -62,6 +62,9 @@ def run(args) -> int:
         home = ensure_installed(log=_log)
         renders = [{"name": "passes", "settings": {}}]
         if args.report:
+            # Compile first (small warm-up renders), so the timings compare rendering, not shader compiles.
+            renders = [{"name": "warmup_naive", "settings": {"naive": True}, "percentage": 10},
+                       {"name": "warmup_pyramid", "settings": {}, "percentage": 10}, *renders]
             renders.append({"name": "naive", "settings": {"naive": True}})
             renders += [{"name": f"sweep_{t:g}", "settings": {"naive": False, "mode": "threshold", "threshold": t}}
                         for t in REPORT_THRESHOLDS]

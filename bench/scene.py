@@ -1,0 +1,219 @@
+"""Blender demo scenes through the engine's pipeline: export, BVH, rays per second, naive versus pyramid.
+
+Per scene (``scene/demo.py``, built with ``bpy`` in this process, benchmarks.md section 4):
+
+- export ms (``scene/export.py`` from the evaluated depsgraph, after Blender has evaluated it) and BVH build
+  ms (``core/bvh.py``);
+- rays per second on the camera's primary rays for the GLSL tracer, and on the same rays for Embree
+  (``embreex``, instances flattened) and a Python loop over ``BVHTree.ray_cast`` (a subset of the rays, in a
+  ``bpy`` subprocess; ``bench/rays.py``'s helpers);
+- naive ms (one sample per output pixel) and, at several thresholds, pyramid ms, spp, E against the naive
+  image (and PSNR), the speedup naive / pyramid and the overhead ratio ``pyramid ms / (spp x naive ms)``
+  (1.0: the pyramid costs only the samples it takes), all in the same process on the same compiled shaders
+  (each timing is the best of ``--repeats`` after a warm-up render that lets llvmpipe compile).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .common import (
+    Progress,
+    add_output_arguments,
+    gl_renderer,
+    markdown_table,
+    pyplot,
+    save_figure,
+    write_csv,
+    write_json,
+)
+
+BENCH_NAME = "scene"
+SCENES = ("interior", "outdoor", "highpoly")
+DEFAULT_THRESHOLDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+
+
+def add_arguments(parser):
+    parser.add_argument("--scene", default="interior", help=f"one of {', '.join(SCENES)}, or all")
+    parser.add_argument("--width", type=int, default=480)
+    parser.add_argument("--height", type=int, default=300)
+    parser.add_argument("--thresholds", default=",".join(str(t) for t in DEFAULT_THRESHOLDS),
+                        help="comma-separated pyramid thresholds")
+    parser.add_argument("--repeats", type=int, default=2, help="timed repeats per measurement (best is kept)")
+    parser.add_argument("--bvhtree-rays", type=int, default=20000,
+                        help="rays for the BVHTree.ray_cast Python loop (0 skips it)")
+    add_output_arguments(parser)
+
+
+def _best(fn, repeats):
+    best, out = float("inf"), None
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, (time.perf_counter() - t0) * 1000.0)
+    return out, best
+
+
+def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
+    import bpy
+
+    from ..core.bvh import build_scene_bvh
+    from ..core.errors import error_e, psnr
+    from ..engine.options import RenderOptions
+    from ..gpu.pyramid import GPUPyramid
+    from ..samplers.scene import SceneSampler
+    from ..scene import demo
+    from ..scene.export import export_scene
+
+    scene = demo.build(name, args.width, args.height)
+    dg = bpy.context.evaluated_depsgraph_get()
+    for inst in dg.object_instances:  # make Blender evaluate everything before the export is timed
+        _ = inst.object.data
+    data, export_ms = _best(lambda: export_scene(dg), args.repeats)
+    bvh, bvh_ms = _best(lambda: build_scene_bvh(data.geometry(), origin=data.camera.position), args.repeats)
+    progress.step(f"{name}: exported in {export_ms:.0f} ms, BVH in {bvh_ms:.0f} ms")
+    options = RenderOptions.from_settings(scene.pyramid)
+    sampler = SceneSampler(data, bvh=bvh, **options.sampler_options())
+    pyramid = GPUPyramid(sampler, options.config)
+    w, h = sampler.width, sampler.height
+    thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
+    pyramid.render_naive(w, h)  # warm-up: llvmpipe compiles each program on its first use
+    pyramid.render(w, h, thresholds[0])
+    (naive, _), naive_ms = _best(lambda: pyramid.render_naive(w, h), args.repeats)
+    progress.step(f"{name}: naive {naive_ms:.0f} ms")
+    rows = []
+    for t in thresholds:
+        res, ms = _best(lambda t=t: pyramid.render(w, h, t), args.repeats)
+        e = error_e(res.image[..., :3], naive[..., :3])
+        rows.append({"scene": name, "threshold": t, "spp": res.spp, "ms": ms, "error": e,
+                     "psnr": psnr(res.image[..., :3], naive[..., :3]), "naive_ms": naive_ms,
+                     "speedup": naive_ms / ms, "overhead": ms / (res.spp * naive_ms)})
+        progress.step(f"{name}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {naive_ms / ms:.2f}x")
+    pyramid.release()
+    rays = _ray_rates(data, bvh, sampler, args, progress, name)
+    sampler.release()
+    info = {"scene": name, "width": w, "height": h, "export_ms": export_ms, "bvh_ms": bvh_ms,
+            "triangles": data.triangle_count, "unique_triangles": data.unique_triangle_count,
+            "instances": int(len(data.instance_mesh)), "meshes": len(data.meshes), "lights": len(data.lights),
+            "naive_ms": naive_ms, "options": {k: v for k, v in options.__dict__.items() if k != "config"},
+            "config": options.config.spec(), **rays}
+    best = [r for r in rows if r["error"] <= 1.0]
+    if best:
+        top = max(best, key=lambda r: r["speedup"])
+        info.update(best_speedup_at_e1=top["speedup"], overhead_at_best=top["overhead"],
+                    threshold_at_best=top["threshold"], spp_at_best=top["spp"], error_at_best=top["error"])
+    return rows, info
+
+
+def _ray_rates(data, bvh, sampler, args, progress, name) -> dict:
+    """Primary rays of the camera through the GLSL tracer, Embree and BVHTree.ray_cast (same rays)."""
+    from embreex import mesh_construction, rtcore_scene
+
+    from .rays import flatten, run_bvhtree
+
+    cam = data.camera
+    w, h = sampler.width, sampler.height
+    y, x = np.mgrid[0:h, 0:w]
+    o_rel, d, length = cam.rays((x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32),
+                                cam.position)
+    origins = o_rel.astype(np.float64) + cam.position
+    tracer = sampler.tracer
+    warm = tracer.upload_rays(origins[:64], d[:64], 0.0, length[:64])
+    tracer.dispatch(warm)
+    tracer.release_batch(warm)
+    batch = tracer.upload_rays(origins, d, 0.0, length)
+    glsl_ms = min(tracer.dispatch(batch) for _ in range(max(1, args.repeats)))
+    hits = tracer.read(batch)
+    tracer.release_batch(batch)
+    verts, tris, _ = flatten(data.geometry(), cam.position)
+    out = {"rays": int(len(d)), "glsl_ms": glsl_ms, "glsl_rays_per_s": len(d) / glsl_ms * 1e3,
+           "hit_fraction": float(np.isfinite(hits["t"]).mean())}
+    if len(tris):
+        es = rtcore_scene.EmbreeScene()
+        mesh_construction.TriangleMesh(es, verts, tris)
+        es.run(o_rel[:1], d[:1])  # builds
+        _, embree_ms = _best(lambda: es.run(o_rel, d, dists=length), args.repeats)
+        out.update(embree_ms=embree_ms, embree_rays_per_s=len(d) / embree_ms * 1e3)
+        if args.bvhtree_rays > 0:
+            rng = np.random.default_rng(5)
+            pick = np.sort(rng.choice(len(d), size=min(args.bvhtree_rays, len(d)), replace=False))
+            bt = run_bvhtree(verts, tris, o_rel[pick], d[pick])
+            cast_ms = float(bt["cast_s"]) * 1000.0
+            out.update(bvhtree_rays=int(len(pick)), bvhtree_ms=cast_ms, bvhtree_rays_per_s=len(pick) / cast_ms * 1e3)
+    progress.step(f"{name}: rays {out['glsl_rays_per_s'] / 1e6:.2f} M/s GLSL")
+    return out
+
+
+def run(args) -> int:
+    import pyramid as extension  # the extension's own registration, so the demo scenes get scene.pyramid
+
+    names = SCENES if args.scene == "all" else (args.scene,)
+    for n in names:
+        if n not in SCENES:
+            raise SystemExit(f"unknown scene {n!r}: use one of {', '.join(SCENES)} or all")
+    thresholds = [t for t in args.thresholds.split(",") if t.strip()]
+    progress = Progress(len(names) * (len(thresholds) + 3), "bench scene")
+    rows, infos = [], []
+    extension.register()
+    try:
+        for n in names:
+            r, info = measure_scene(n, args, progress)
+            rows += r
+            infos.append(info)
+    finally:
+        extension.unregister()  # a registration left at exit hangs Blender's shutdown
+    payload = {"bench": BENCH_NAME, "gl_renderer": gl_renderer(), "config": infos[0]["config"],
+               "resolution": [args.width, args.height], "scenes": infos, "rows": rows}
+    for info in infos:
+        print(f"{info['scene']}: export {info['export_ms']:.0f} ms, BVH {info['bvh_ms']:.0f} ms, "
+              f"{info['triangles']} triangles, naive {info['naive_ms']:.0f} ms, GLSL "
+              f"{info['glsl_rays_per_s'] / 1e6:.2f} Mrays/s, Embree {info.get('embree_rays_per_s', 0) / 1e6:.2f} "
+              f"Mrays/s, BVHTree {info.get('bvhtree_rays_per_s', 0) / 1e3:.1f} krays/s")
+    print(markdown_table(rows, _COLUMNS))
+    if args.json:
+        write_json(args.json, payload)
+    if args.report:
+        _report(Path(args.report), payload)
+    return 0
+
+
+_COLUMNS = [("scene", "scene", ""), ("threshold", "threshold", ".3g"), ("spp", "spp", ".3f"),
+            ("ms", "ms", ".0f"), ("naive_ms", "naive ms", ".0f"), ("error", "E (%)", ".3f"),
+            ("psnr", "PSNR", ".1f"), ("speedup", "speedup", ".2f"), ("overhead", "ms/(spp x naive)", ".2f")]
+
+
+def _report(folder: Path, payload: dict):
+    from .common import atomic_write
+
+    folder.mkdir(parents=True, exist_ok=True)
+    write_csv(folder / "scene.csv", payload["rows"])
+    write_csv(folder / "scene_summary.csv", [{k: v for k, v in i.items() if not isinstance(v, dict)}
+                                             for i in payload["scenes"]])
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    for info in payload["scenes"]:
+        rs = sorted((r for r in payload["rows"] if r["scene"] == info["scene"]), key=lambda r: r["error"])
+        line, = ax.plot([r["error"] for r in rs], [r["ms"] for r in rs], "o-", label=f"{info['scene']} pyramid")
+        ax.axhline(info["naive_ms"], color=line.get_color(), ls="--", lw=0.8, label=f"{info['scene']} naive")
+    ax.set_xlabel("E against the naive image (%)")
+    ax.set_ylabel("ms per frame")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    ax.set_title("Blender scenes: speed versus error")
+    save_figure(fig, folder / "scene_ms_vs_error.png")
+    plt.close(fig)
+    lines = [f"# Blender demo scenes ({payload['gl_renderer']})", "",
+             f"Resolution {payload['resolution'][0]}x{payload['resolution'][1]}; naive and pyramid timed in the "
+             "same process on the same compiled shaders (best of the repeats).", ""]
+    summary_cols = [("scene", "scene", ""), ("triangles", "triangles", ""), ("instances", "instances", ""),
+                    ("export_ms", "export ms", ".0f"), ("bvh_ms", "BVH ms", ".0f"),
+                    ("glsl_rays_per_s", "GLSL rays/s", ".3g"), ("embree_rays_per_s", "Embree rays/s", ".3g"),
+                    ("bvhtree_rays_per_s", "BVHTree rays/s", ".3g"), ("naive_ms", "naive ms", ".0f"),
+                    ("best_speedup_at_e1", "best speedup at E<=1%", ".2f"),
+                    ("overhead_at_best", "overhead there", ".2f")]
+    lines += [markdown_table(payload["scenes"], summary_cols), "", markdown_table(payload["rows"], _COLUMNS), "",
+              "![ms versus E](scene_ms_vs_error.png)", ""]
+    atomic_write(folder / "scene.md", "\n".join(lines))
