@@ -1,0 +1,314 @@
+"""numpy twin of the scene sampler's GLSL (``gpu_shaders/scene_*.glsl``), for tests on small scenes.
+
+Same functions, same order of operations in float32, rays through ``core.bvh.trace_reference`` (the numpy
+reference of the GLSL traversal's triangle test, brute force over every triangle): camera rays, surfaces
+(geometric and interpolated normals, UVs, materials), point / sun / spot / area lights with shadow rays,
+GGX specular, ambient occlusion and the world term, and the final composite. Not modelled here: image
+textures, alpha clipping and the diffuse bounce (the GLSL has them; the Blender tests cover them).
+Transcendental functions differ in the last bits between numpy and llvmpipe, so comparisons use a
+tolerance and allow the rare shadow or AO ray that grazes an edge to flip.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.bvh import trace_reference
+from ..core.metrics import hash_u32
+from ..scene.data import (
+    LIGHT_AREA_DISK,
+    LIGHT_AREA_RECT,
+    LIGHT_SPOT,
+    LIGHT_SUN,
+    pack_lights,
+    pack_materials,
+    pack_triangle_attributes,
+)
+from .scene import INDIRECT_MODES, normal_matrices
+
+F32 = np.float32
+PI = F32(3.14159265358979)
+NO_DEPTH = F32(1e10)
+
+
+def _dot(a, b):
+    return (a * b).sum(-1)
+
+
+def _normalize(v):
+    return (v / np.sqrt(_dot(v, v))[..., None]).astype(F32)
+
+
+def _u32(x):
+    return np.asarray(int(x) & 0xFFFFFFFF, np.uint32)
+
+
+def bit_reverse(k: np.ndarray) -> np.ndarray:
+    """GLSL bitfieldReverse of uint32 values."""
+    x = np.asarray(k, np.uint64) & np.uint64(0xFFFFFFFF)
+    out = np.zeros_like(x)
+    for i in range(32):
+        out |= ((x >> np.uint64(i)) & np.uint64(1)) << np.uint64(31 - i)
+    return out.astype(np.uint32)
+
+
+def pattern_point(k, n, r):
+    """Hammersley point k of n, rotated by r (vec2): scene_lighting.glsl pattern_point."""
+    b = bit_reverse(np.asarray(k))
+    u = np.stack(np.broadcast_arrays((np.asarray(k, F32) + F32(0.5)) / F32(n),
+                                     b.astype(F32) * F32(2.3283064365386963e-10)), -1)
+    v = u + r
+    return (v - np.floor(v)).astype(F32)
+
+
+def pattern_rotation(seed: int, stream: int):
+    """The shared pattern's rotation (SCENE_PATTERN_PER_PIXEL 0)."""
+    h = hash_u32(_u32(seed + stream))
+    h2 = hash_u32(h ^ np.uint32(0x9E3779B9))
+    return np.array([float(h >> 8), float(h2 >> 8)], F32) * F32(1.0 / 16777216.0)
+
+
+def basis(n):
+    sgn = np.where(n[..., 2] >= 0, F32(1), F32(-1))
+    a = F32(-1) / (sgn + n[..., 2])
+    c = n[..., 0] * n[..., 1] * a
+    t = np.stack([1 + sgn * n[..., 0] ** 2 * a, sgn * c, -sgn * n[..., 0]], -1)
+    b = np.stack([c, sgn + n[..., 1] ** 2 * a, -n[..., 1]], -1)
+    return t.astype(F32), b.astype(F32)
+
+
+def cosine_direction(n, u):
+    t, b = basis(n)
+    r = np.sqrt(u[..., 0])
+    phi = F32(2) * PI * u[..., 1]
+    d = (r * np.cos(phi))[..., None] * t + (r * np.sin(phi))[..., None] * b + np.sqrt(
+        np.maximum(F32(0), F32(1) - u[..., 0]))[..., None] * n
+    return _normalize(d)
+
+
+def disk_point(u):
+    r = np.sqrt(u[..., 0])
+    phi = F32(2) * PI * u[..., 1]
+    return np.stack([r * np.cos(phi), r * np.sin(phi)], -1).astype(F32)
+
+
+def luminance(c):
+    return (c @ np.array([0.2126, 0.7152, 0.0722], F32)).astype(F32)
+
+
+def specular_brdf(n, v, lv, roughness):
+    a = np.maximum(roughness * roughness, F32(0.002))
+    h = _normalize(v + lv)
+    nh = np.maximum(_dot(n, h), 0)
+    nl = np.maximum(_dot(n, lv), F32(1e-4))
+    nv = np.maximum(_dot(n, v), F32(1e-4))
+    a2 = a * a
+    dd = nh * nh * (a2 - 1) + 1
+    D = a2 / (PI * dd * dd)
+    gv = nl * np.sqrt(nv * nv * (1 - a2) + a2)
+    gl = nv * np.sqrt(nl * nl * (1 - a2) + a2)
+    return (D * F32(0.5) / (gv + gl)).astype(F32)
+
+
+class SceneReferenceSampler:
+    """The scene sampler in numpy (see the module docstring); same constructor options as SceneSampler."""
+
+    channels = 4
+    output_channels = 4
+
+    def __init__(self, sampler):
+        """Mirror a :class:`~pyramid.samplers.scene.SceneSampler` (its scene, BVH and options)."""
+        if sampler.indirect == "diffuse" or sampler.pattern != "shared":
+            raise ValueError("the numpy reference models indirect 'none' and 'ao' with the shared pattern")
+        f = sampler.scene.features()
+        if f["alpha"] or f["textures"]:
+            raise ValueError("the numpy reference does not model alpha clipping or image textures")
+        self.s = sampler
+        self.scene = sampler.scene
+        self.bvh = sampler.bvh
+        self.origin = sampler.origin
+        self.attr = pack_triangle_attributes(self.scene.meshes)
+        self.mats = pack_materials(self.scene.materials)
+        self.lights = pack_lights(self.scene.lights, self.origin)
+        self.normal_rows = normal_matrices(self.scene.instance_matrix)
+        counts = [m.triangle_count for m in self.scene.meshes]
+        self.tri_base = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64) if counts else np.zeros(0)
+        self.world = np.asarray(self.scene.world.color[:3], F32)
+        self.mode = INDIRECT_MODES[sampler.indirect]
+
+    # -- rays -------------------------------------------------------------------------------------
+    def _trace(self, o, d, tmin, tmax):
+        return trace_reference(self.bvh, o.astype(np.float64) + self.origin, d, tmin, tmax)
+
+    def _occluded(self, o, d, tmax):
+        if len(o) == 0:
+            return np.zeros(0, bool)
+        return self._trace(o, d, 0.0, tmax)["instance"] >= 0
+
+    def _surface(self, o, d, hit):
+        inst = hit["instance"]
+        prim = hit["primitive"]
+        t = hit["t"]
+        p = (o + t[:, None] * d).astype(F32)
+        mesh = self.scene.instance_mesh[inst]
+        tri = self.tri_base[mesh] + prim
+        a = self.attr[tri]
+        u, v = hit["u"], hit["v"]
+        w = np.stack([1 - u - v, u, v], -1).astype(F32)
+        uv = (w[:, 0:1] * np.stack([a[:, 0, 3], a[:, 3, 0]], -1) + w[:, 1:2] * np.stack([a[:, 1, 3], a[:, 3, 1]], -1)
+              + w[:, 2:3] * np.stack([a[:, 2, 3], a[:, 3, 2]], -1)).astype(F32)
+        material = a[:, 3, 3].view(np.int32)
+        # Geometric normal from the mesh in world orientation (the cofactor rows, as the GLSL's transpose).
+        md = [self.scene.meshes[k] for k in mesh]
+        vs = np.stack([m.vertices[m.triangles[j]] for m, j in zip(md, prim, strict=True)]).astype(np.float64)
+        nl = np.cross(vs[:, 1] - vs[:, 0], vs[:, 2] - vs[:, 0])
+        rows = self.normal_rows[inst, :, :3].astype(np.float64)
+        ng = _normalize(np.einsum("kij,kj->ki", rows, nl).astype(F32))
+        n = ng.copy()
+        ns = (w[:, 0:1] * a[:, 0, :3] + w[:, 1:2] * a[:, 1, :3] + w[:, 2:3] * a[:, 2, :3]).astype(F32)
+        has = _dot(ns, ns) > 0
+        if has.any():
+            nw = np.einsum("kij,kj->ki", self.normal_rows[inst[has], :, :3], ns[has]).astype(F32)
+            ok = _dot(nw, nw) > 0
+            nn = n[has]
+            nn[ok] = _normalize(nw[ok])
+            flip = _dot(nn, ng[has]) < 0
+            nn[flip] = -nn[flip]
+            n[has] = nn
+        back = _dot(ng, d) > 0
+        ng[back] = -ng[back]
+        n[back] = -n[back]
+        return {"p": p, "ng": ng, "n": n, "uv": uv, "material": material, "t": t}
+
+    # -- shading ----------------------------------------------------------------------------------
+    def _offset(self, p, n):
+        """offset_ray_origin (Waechter & Binder), on float32 bit patterns as the GLSL."""
+        of = (F32(256) * n).astype(np.int32)
+        bits = p.view(np.int32)
+        pi = np.where(p < 0, bits - of, bits + of).astype(np.int32).view(F32)
+        return np.where(np.abs(p) < F32(1 / 32), p + F32(1 / 65536) * n, pi).astype(F32)
+
+    def _light_sample(self, i, p, u):
+        a, b, c, ax, ay = self.lights[i]
+        kind = int(a[3])
+        n = len(p)
+        if kind == LIGHT_SUN:
+            t, bb = basis(np.broadcast_to(-b[:3], (n, 3)).astype(F32))
+            dpt = disk_point(u) * np.tan(c[3])
+            lv = _normalize(-b[:3] + dpt[:, :1] * t + dpt[:, 1:2] * bb)
+            return lv, np.full(n, np.inf, F32), np.broadcast_to(c[:3], (n, 3)).astype(F32), np.ones(n, bool)
+        if kind in (LIGHT_AREA_RECT, LIGHT_AREA_DISK):
+            q = F32(2) * u - 1 if kind == LIGHT_AREA_RECT else disk_point(u)
+            x = a[:3] + q[:, :1] * ax[:3] + q[:, 1:2] * ay[:3]
+            dv = (x - p).astype(F32)
+            d2 = _dot(dv, dv)
+            dist = np.sqrt(d2)
+            lv = (dv / dist[:, None]).astype(F32)
+            cos_l = _dot(-lv, b[:3])
+            area = np.linalg.norm(np.cross(ax[:3], ay[:3])) * (4.0 if kind == LIGHT_AREA_RECT else PI)
+            e = c[:3] * (cos_l * F32(area) / d2)[:, None]
+            return lv, dist, e.astype(F32), cos_l > 0
+        d0 = (a[:3] - p).astype(F32)
+        d2 = _dot(d0, d0)
+        l0 = (d0 / np.sqrt(d2)[:, None]).astype(F32)
+        t, bb = basis(-l0)
+        dpt = disk_point(u) * c[3]
+        x = a[:3] + dpt[:, :1] * t + dpt[:, 1:2] * bb
+        dv = (x - p).astype(F32)
+        dist = np.sqrt(_dot(dv, dv))
+        lv = (dv / dist[:, None]).astype(F32)
+        e = (c[:3] / d2[:, None]).astype(F32)
+        ok = np.ones(n, bool)
+        if kind == LIGHT_SPOT:
+            cs = _dot(-l0, b[:3])
+            ok = cs > b[3]
+            if ax[3] > 0:
+                x_ = np.clip((cs - b[3]) / ax[3], 0, 1)
+                e = e * (x_ * x_ * (3 - 2 * x_))[:, None]
+        return lv, dist, e, ok
+
+    def _direct(self, s, v, roughness):
+        n = len(s["p"])
+        D = np.zeros((n, 3), F32)
+        S = np.zeros(n, F32)
+        for i in range(len(self.scene.lights)):
+            kind = int(self.lights[i, 0, 3])
+            soft = kind >= LIGHT_AREA_RECT or self.lights[i, 2, 3] > 0
+            ns = self.s.light_samples if soft else 1
+            rot = pattern_rotation(self.s.seed, 16 + i)
+            acc = np.zeros((n, 3), F32)
+            spec = np.zeros(n, F32)
+            for j in range(ns):
+                u = np.broadcast_to(pattern_point(j, ns, rot), (n, 2)).astype(F32)
+                lv, dist, e, ok = self._light_sample(i, s["p"], u)
+                cos_s = _dot(s["n"], lv)
+                ok = ok & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
+                if self.s.shadows:
+                    idx = np.flatnonzero(ok)
+                    o = self._offset(s["p"][idx], s["ng"][idx])
+                    occ = self._occluded(o, lv[idx], (dist[idx] * F32(0.9999)).astype(F32))
+                    ok[idx[occ]] = False
+                ei = e * cos_s[:, None]
+                acc += np.where(ok[:, None], ei, 0)
+                spec += np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), 0)
+            D += acc / (PI * F32(ns))
+            S += spec / F32(ns)
+        return D, S
+
+    def _indirect(self, s):
+        n = len(s["p"])
+        if self.mode == 0:
+            return np.broadcast_to(self.world, (n, 3)).astype(F32)
+        rot = pattern_rotation(self.s.seed, 1)
+        acc = np.zeros((n, 3), F32)
+        o = self._offset(s["p"], s["ng"])
+        N = self.s.indirect_samples
+        for k in range(N):
+            d = cosine_direction(s["n"], np.broadcast_to(pattern_point(k, N, rot), (n, 2)).astype(F32))
+            ok = _dot(d, s["ng"]) > 0
+            idx = np.flatnonzero(ok)
+            occ = self._occluded(o[idx], d[idx], F32(self.s.ao_distance))
+            acc[idx[~occ]] += self.world
+        return acc / F32(N)
+
+    def _primary(self, x, y):
+        o, d, tmax = self.scene.camera.rays(x, y, self.origin)
+        hit = self._trace(o, d, 0.0, tmax)
+        return o, d, hit
+
+    def sample(self, x, y):
+        o, d, hit = self._primary(x, y)
+        out = np.zeros((len(o), 4), F32)
+        h = np.flatnonzero(hit["instance"] >= 0)
+        if len(h) == 0:
+            return out
+        s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
+        roughness = self.mats[s["material"], 2, 1]
+        D, S = self._direct(s, -d[h], roughness)
+        D = D + self._indirect(s)
+        out[h, :3] = D
+        out[h, 3] = S
+        return out
+
+    def final(self, image):
+        hgt, wid = image.shape[:2]
+        y, x = np.mgrid[0:hgt, 0:wid]
+        xs = (x.ravel() + 0.5).astype(F32)
+        ys = (y.ravel() + 0.5).astype(F32)
+        o, d, hit = self._primary(xs, ys)
+        value = image.reshape(-1, 4)
+        out = np.zeros_like(value)
+        hitm = hit["instance"] >= 0
+        if not self.scene.film_transparent:
+            out[~hitm] = (*self.world, 1.0)
+        h = np.flatnonzero(hitm)
+        if len(h):
+            s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
+            m = self.mats[s["material"]]
+            base = m[:, 0, :3]
+            metallic = m[:, 2, 0]
+            f0 = F32(0.04) * (1 - metallic[:, None]) + base * metallic[:, None]
+            c = base * (1 - metallic)[:, None] * value[h, :3] + f0 * value[h, 3:4] + m[:, 1, :3]
+            out[h, :3] = c
+            out[h, 3] = 1.0
+        return out.reshape(hgt, wid, 4)

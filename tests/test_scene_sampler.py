@@ -1,0 +1,145 @@
+"""The scene sampler's GLSL against its numpy twin (samplers/scene_reference.py) on a small scene built
+without Blender: instanced meshes with flat and smooth normals, every light type with shadow rays, GGX
+specular, ambient occlusion and the world term, metallic and emissive materials.
+
+Tolerance: llvmpipe's sin/cos/sqrt differ from numpy's in the last bits, so a shadow or AO ray that grazes
+an edge may flip; at least 98% of pixels agree within 2e-3 + 1e-3 x value per channel, and the mean
+absolute difference is below 1e-3."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pyramid.core.config import DEFAULT
+from pyramid.gpu.pyramid import GPUPyramid
+from pyramid.samplers.scene import SceneSampler
+from pyramid.samplers.scene_reference import SceneReferenceSampler
+from pyramid.scene.data import (
+    LIGHT_AREA_RECT,
+    LIGHT_POINT,
+    LIGHT_SPOT,
+    LIGHT_SUN,
+    Camera,
+    Light,
+    Material,
+    MeshData,
+    SceneData,
+    World,
+)
+
+
+def perspective(fov_y, aspect, near, far):
+    f = 1.0 / math.tan(fov_y / 2)
+    return np.array([[f / aspect, 0, 0, 0], [0, f, 0, 0],
+                     [0, 0, (far + near) / (near - far), 2 * far * near / (near - far)], [0, 0, -1, 0]])
+
+
+def look_at(eye, target, up=(0, 0, 1)):
+    eye, target, up = (np.asarray(v, float) for v in (eye, target, up))
+    z = eye - target
+    z /= np.linalg.norm(z)
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, y, z, eye
+    return m
+
+
+def box():
+    v = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (0, 1)], np.float32)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    t = np.array([tri for a, b, c, d in quads for tri in ((a, b, c), (a, c, d))], np.int32)
+    return MeshData(v, t, np.zeros(len(t), np.int32), name="box")
+
+
+def sphere(n=16):
+    th, ph = np.meshgrid(np.linspace(0, math.pi, n + 1), np.linspace(0, 2 * math.pi, 2 * n + 1), indexing="ij")
+    v = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], -1).reshape(-1, 3)
+    idx = np.arange(len(v)).reshape(n + 1, 2 * n + 1)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    t = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    t = t[np.abs(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])).sum(-1) > 1e-9].astype(np.int32)
+    normals = v[t].astype(np.float32)
+    return MeshData(v.astype(np.float32) * 0.6, t, np.full(len(t), 1, np.int32), normals=normals, name="sphere")
+
+
+def scene(width=40, height=30, lights=("point", "sun", "spot", "area")):
+    plane = MeshData(np.array([[-5, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0]], np.float32),
+                     np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.full(2, 2, np.int32), name="ground")
+    mats = [Material("red", (0.8, 0.1, 0.1), roughness=0.3), Material("gold", (1.0, 0.8, 0.3), metallic=0.8,
+                                                                       roughness=0.4),
+            Material("grey", (0.6, 0.6, 0.6), emission=(0.05, 0.0, 0.0))]
+    m_box2 = np.eye(4)
+    m_box2[:3, :3] = np.diag([0.6, 1.4, 0.8]) @ np.array([[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1]])
+    m_box2[:3, 3] = (1.3, 0.6, 0.0)
+    m_box = np.eye(4)
+    m_box[:3, 3] = (-1.2, 0.3, 0.0)
+    m_sph = np.eye(4)
+    m_sph[:3, 3] = (0.1, -0.4, 0.6)
+    all_lights = {
+        "point": Light(LIGHT_POINT, np.array([1.5, -2.0, 3.0]), np.array([0, 0, -1.0]), np.array([4.0, 4.0, 3.5]),
+                       radius=0.2),
+        "sun": Light(LIGHT_SUN, np.zeros(3), -np.array([0.3, 0.4, 0.866]) / np.linalg.norm([0.3, 0.4, 0.866]),
+                     np.array([1.5, 1.4, 1.2]), radius=0.02),
+        "spot": Light(LIGHT_SPOT, np.array([-2.0, -1.0, 3.0]), -np.array([-0.4, -0.2, 1.0]) / np.linalg.norm(
+            [-0.4, -0.2, 1.0]), np.array([6.0, 5.0, 4.0]), spot_cos=math.cos(0.5), spot_smooth=0.05),
+        "area": Light(LIGHT_AREA_RECT, np.array([0.0, 1.5, 2.5]), np.array([0.0, -0.5, -0.866]),
+                      np.array([2.0, 2.0, 2.0]), axis_u=np.array([0.5, 0, 0]),
+                      axis_v=np.array([0, 0.866, -0.5]) * 0.3),
+    }
+    W, H = width, height
+    cam = Camera(look_at((0.5, -6.0, 3.0), (0.0, 0.3, 0.5)), perspective(math.radians(40), W / H, 0.1, 100.0),
+                 False, 0.1, 100.0, (W, H), (0, 0, W, H))
+    return SceneData([box(), sphere(), plane], np.array([0, 0, 1, 2], np.int32),
+                     np.stack([m_box, m_box2, m_sph, np.eye(4)]), mats, [], [all_lights[k] for k in lights],
+                     World((0.2, 0.25, 0.3)), cam)
+
+
+def compare(gpu, ref):
+    diff = np.abs(gpu - ref)
+    ok = diff <= 2e-3 + 1e-3 * np.abs(ref)
+    return ok.all(-1).mean(), diff.mean()
+
+
+@pytest.mark.parametrize("indirect, lights", [("none", ("point", "sun")), ("ao", ("spot", "area")),
+                                              ("ao", ("point", "sun", "spot", "area"))])
+def test_glsl_shading_matches_numpy(gl, indirect, lights):
+    sc = scene(lights=lights)
+    sampler = SceneSampler(sc, indirect=indirect, indirect_samples=6, light_samples=3, ao_distance=1.5)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    image, _ = pyr.render_naive(40, 30)
+    pyr.release()
+    ref_s = SceneReferenceSampler(sampler)
+    y, x = np.mgrid[0:30, 0:40]
+    values = ref_s.sample((x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32))
+    ref = ref_s.final(values.reshape(30, 40, 4))
+    frac, mean = compare(image, ref)
+    sampler.release()
+    assert frac >= 0.98 and mean < 1e-3, (frac, mean)
+    # The scene is actually lit and shadowed: not a constant image.
+    assert ref[..., :3].std() > 0.02
+
+
+def test_aux_passes_are_albedo_and_camera_depth(gl):
+    sc = scene(lights=("sun",))
+    sampler = SceneSampler(sc, indirect="none")
+    pyr = GPUPyramid(sampler, DEFAULT)
+    pyr.render(40, 30, 0.05)
+    pyr.release()
+    albedo, depth = sampler.read_aux()
+    sampler.release()
+    ref_s = SceneReferenceSampler(sampler)
+    y, x = np.mgrid[0:30, 0:40]
+    o, d, hit = ref_s._primary((x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32))
+    hitm = (hit["instance"] >= 0).reshape(30, 40)
+    assert np.all(depth[~hitm] == 1e10)
+    # Depth along the view axis: t times cos(ray, axis) plus the near-plane start, for hits.
+    h = hitm.ravel()
+    p = o[h] + hit["t"][h, None] * d[h]
+    assert np.allclose(depth[hitm], p @ sc.camera.forward, rtol=1e-4)
+    ground = albedo[hitm & (np.abs(albedo - 0.6).max(-1) < 1e-6)]
+    assert len(ground) > 100
