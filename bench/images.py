@@ -429,6 +429,12 @@ def _write_report(out_dir: Path, s, per_image, rows, panels):
             md.append(f"| {label} | {bl[label]['error']:.3f}% | {bl[label]['spp']:.4f} |")
     md.append(f"| default | {abl[ABLATION[6][0]]['error']:.3f}% | {abl[ABLATION[6][0]]['spp']:.4f} |")
     md.append("")
+    if "uniform + bilinear" in bl:
+        u, p, d = bl["uniform + bilinear"]["error"], abl[ABLATION[0][0]]["error"], abl[ABLATION[6][0]]["error"]
+        verdict = "beats" if u < p else "does not beat"
+        md += [f"Uniform sampling with bilinear upsampling at the same spp {verdict} the paper configuration on "
+               f"this set ({u:.3f}% versus {p:.3f}%): the paper's samples at offset level centres are spent on "
+               f"levels that never reach the output. The default is {d / u:.3f} of uniform.", ""]
     md += _figure7(out_dir, rows, plt)
     md += _figure8(out_dir, panels, plt)
     md += ["## Speed", "",

@@ -200,7 +200,12 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
     own = np.zeros((he, we), dtype=bool)
     values[0::2, 0::2] = cv
     bad[0::2, 0::2] = cb
-    origin[0::2, 0::2] = co
+    # A carried coarse pixel shows the refinement around it: the fine level when any of its four cells
+    # refined (else the level map of a refined region would be a checkerboard of old corners).
+    rp = np.zeros((hc + 2, wc + 2), dtype=bool)
+    rp[1:-1, 1:-1] = refine
+    around = rp[:-1, :-1] | rp[:-1, 1:] | rp[1:, :-1] | rp[1:, 1:]  # cells (a-1|a, b-1|b) of pixel (a, b)
+    origin[0::2, 0::2] = np.where(around, np.uint8(fine.index), co)
     own[:-1:2, :-1:2] = coarse.own
     with np.errstate(invalid="ignore", over="ignore"):
         # Horizontal edge midpoints (2a, 2b+1), between coarse (a, b) and (a, b+1); cells (a-1, b), (a, b).

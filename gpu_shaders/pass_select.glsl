@@ -42,10 +42,13 @@ void main() {
     uint f0 = coarse_flag(q0), f1 = coarse_flag(q1);
     bool carried = ox == 0 && oy == 0, centre = ox == 1 && oy == 1;
     bool here = cell_refines(a, b), across = cell_refines(a - (1 - oy), b - (1 - ox));
+    // A carried pixel shows the refinement around it: the fine level when any of its four cells refined.
+    bool around = here || across || cell_refines(a - 1, b) || cell_refines(a, b - 1);
     precise vec4 mid = 0.5 * (v0 + v1);
     value = carried ? v0 : mid;
     uint edge_flags = max(f0 & FLAG_ORIGIN, f1 & FLAG_ORIGIN) | ((b0 || b1) ? FLAG_BAD : 0u);
-    flags = carried ? (f0 & ~FLAG_SAMPLED) : (centre ? 0u : edge_flags);
+    uint carried_flags = around ? ((f0 & ~(FLAG_SAMPLED | FLAG_ORIGIN)) | uint(level_index)) : (f0 & ~FLAG_SAMPLED);
+    flags = carried ? carried_flags : (centre ? 0u : edge_flags);
     need = !carried && (here || (!centre && (across || b0 || b1)));
     // The row and column past the fine level hold the extended lattice's virtual points for pass_fill:
     // interpolated, never sampled.
