@@ -363,29 +363,57 @@ def _fastest(fn, repeats=3):
     return min(fn() for _ in range(repeats))
 
 
+SIMD_LANES = 8  # llvmpipe, 256-bit vectors of float32: a vector runs until its slowest lane is done
+
+
+def _lane_work(counts: np.ndarray) -> float:
+    """Iterations a SIMD machine spends on samples taken in this order: groups of SIMD_LANES consecutive
+    samples each cost their largest count (the loop runs count + 1 tests, at most the limit)."""
+    c = np.minimum(counts.astype(np.float64) + 1.0, ITER_LIMIT)
+    n = c.size // SIMD_LANES * SIMD_LANES
+    return float(c[:n].reshape(-1, SIMD_LANES).max(axis=1).sum() * SIMD_LANES + c[n:].sum())
+
+
+def _work_ratio(levels, reference) -> float:
+    """The iteration work of a pyramid render's samples (every level, each in row order) over the naive
+    render's (rows of pixels), from float64 counts: what the speedup would be bounded by with free passes.
+    A model (lanes and order as llvmpipe runs them, roughly), independent of the machine's load."""
+    total = 0.0
+    for lv in levels:
+        ii, jj = np.nonzero(lv.sampled)
+        if ii.size:
+            x, y = lv.level.positions(ii, jj)
+            total += _lane_work(reference.counts(x, y))
+    return total
+
+
 def _breakdown(setups, w, h, frame, thresholds, progress):
     """Sampling versus passes on one frame (see above). ``setups``: (sampler, {name: pyramid}) with
     cost_repeat 1 and 2."""
     (s1, p1), (s2, p2) = setups
     s1.set_frame(frame)
     s2.set_frame(frame)
+    reference = MandelbrotSampler.at_frame(frame, w, h, precision="f64")
+    naive_work = _lane_work(reference.count_image().ravel())
     n1 = next(iter(p1.values()))
     n2 = next(iter(p2.values()))
     t1 = _fastest(lambda: n1.render_naive(w, h)[1])
     t2 = _fastest(lambda: n2.render_naive(w, h)[1])
     naive_sample = max(t2 - t1, 1e-6)
     out = [{"frame": frame, "config": "naive", "threshold": None, "spp": 1.0, "total_ms": t1,
-            "sample_ms": t2 - t1, "overhead_ms": 2 * t1 - t2, "sample_ratio": 1.0,
+            "sample_ms": t2 - t1, "overhead_ms": 2 * t1 - t2, "sample_ratio": 1.0, "work_ratio": 1.0,
             "passes": _per_pass(n1, lambda: n1.render_naive(w, h))}]
     progress.step(f"profile frame {frame} naive")
     for cname, g in p1.items():
         for t in thresholds:
-            res = g.render(w, h, t)
+            res = g.render(w, h, t, keep_levels=True)
+            work = _work_ratio(res.levels, reference) / naive_work
             a = _fastest(lambda g=g, t=t: g.render(w, h, t).timings_ms["total"])
             b = _fastest(lambda c=cname, t=t: p2[c].render(w, h, t).timings_ms["total"])
             out.append({"frame": frame, "config": cname, "threshold": t, "spp": res.spp, "total_ms": a,
                         "sample_ms": b - a, "overhead_ms": 2 * a - b, "sample_ratio": (b - a) / naive_sample,
-                        "naive_ms": t1, "passes": _per_pass(g, lambda g=g, t=t: g.render(w, h, t))})
+                        "work_ratio": work, "naive_ms": t1,
+                        "passes": _per_pass(g, lambda g=g, t=t: g.render(w, h, t))})
             progress.step(f"profile frame {frame} {cname} t={t:g}")
         progress.step("", n=max(0, 2 - len(thresholds)))
     return out
@@ -544,17 +572,20 @@ def _breakdown_md(breakdown):
           "rendering the same frame with a sampler that computes every count twice (same counts, same "
           "decisions): sample = T2 - T1, overhead = 2 T1 - T2 (fastest of 3 each). `sample ratio` = pyramid "
           "sample ms / naive sample ms: the speedup cannot exceed 1 / sample ratio however cheap the passes. "
+          "`work ratio`: the same bound from the counts instead of the clock (load-independent): the "
+          "iterations of the samples the pyramid takes over those of the naive render, in groups of 8 SIMD "
+          "lanes that each cost their slowest lane, from float64 counts. "
           "`passes`: each of the core's passes timed alone (finish before and after, so they add up to a "
           "little more than the total).",
           "", "| frame | config | threshold | spp | total ms | sample ms | overhead ms | sample ratio | "
-          "bound 1/ratio | passes (ms) |", "|---|---|---|---|---|---|---|---|---|---|"]
+          "work ratio | bound 1/work | passes (ms) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for b in breakdown:
         passes = ", ".join(f"{k} {v:.1f}" for k, v in b["passes"].items()) or "n/a"
         thr = "" if b["threshold"] is None else f"{b['threshold']:g}"
-        ratio = b["sample_ratio"]
+        work = b["work_ratio"]
         md.append(f"| {b['frame']} | {b['config']} | {thr} | {b['spp']:.3f} | {b['total_ms']:.1f} | "
-                  f"{b['sample_ms']:.1f} | {b['overhead_ms']:.1f} | {ratio:.3f} | "
-                  f"{_fmt(1 / ratio if ratio > 0 else None, '.2f')} | {passes} |")
+                  f"{b['sample_ms']:.1f} | {b['overhead_ms']:.1f} | {b['sample_ratio']:.3f} | {work:.3f} | "
+                  f"{_fmt(1 / work if work > 0 else None, '.2f')} | {passes} |")
     return md + [""]
 
 
@@ -575,7 +606,8 @@ def _precision_md(out_dir, extra, plt):
         ax.set_axis_off()
     common.save_figure(fig, out_dir / "precision.png")
     plt.close(fig)
-    md = [f"## Precision at frame {extra['frame']} (naive renders, centre crop {cw}x{ch})", ""]
+    md = [f"## Precision at frame {extra['frame']} (naive renders of the whole frame; the images show its "
+          f"centre {cw}x{ch})", ""]
     if not extra["fp64"]:
         md += ["Native float64 is not available on this driver (no GL_ARB_gpu_shader_fp64): f64 left out.", ""]
     md += ["| precision | naive ms | distinct counts | counts equal to f64 |", "|---|---|---|---|"]
