@@ -22,6 +22,15 @@ vec4 value_at(ivec2 q) { return texelFetch(level_values, q + APRON, 0); }
 uint flags_at(ivec2 q) { return texelFetch(level_flags, q + APRON, 0).r; }
 bool bad_at(ivec2 q) { return (flags_at(q) & FLAG_BAD) != 0u; }
 
+vec4 neighbour(ivec2 q, vec4 fallback) {
+    vec4 w = value_at(q);
+#if STORAGE_U8
+    return bad_at(q) ? fallback : w;
+#else
+    return finite_v(w) ? w : fallback;  // float levels keep NaN/Inf
+#endif
+}
+
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
     vec4 v;
@@ -35,20 +44,14 @@ void main() {
     } else {
         v = value_at(p);
 #if BOX_CORRECTION
-        // 1/6 towards the mean of the 4 neighbours (clamped; non-finite neighbours replaced by the pixel).
+        // 1/6 towards the mean of the 4 neighbours (clamped; a non-finite neighbour counts as the pixel).
+        // Written out, not looped over arrays: llvmpipe keeps small arrays in memory.
         ivec2 hi = out_size - 1;
-        ivec2 q[4] = ivec2[4](clamp(p + ivec2(-1, 0), ivec2(0), hi), clamp(p + ivec2(1, 0), ivec2(0), hi),
-                              clamp(p + ivec2(0, -1), ivec2(0), hi), clamp(p + ivec2(0, 1), ivec2(0), hi));
-        vec4 n[4];
-        for (int k = 0; k < 4; ++k) {
-            vec4 w = value_at(q[k]);
-#if STORAGE_U8
-            n[k] = bad_at(q[k]) ? v : w;
-#else
-            n[k] = finite_v(w) ? w : v;
-#endif
-        }
-        precise vec4 mean4 = 0.25 * (((n[0] + n[1]) + n[2]) + n[3]);
+        vec4 l = neighbour(clamp(p + ivec2(-1, 0), ivec2(0), hi), v);
+        vec4 r = neighbour(clamp(p + ivec2(1, 0), ivec2(0), hi), v);
+        vec4 d = neighbour(clamp(p + ivec2(0, -1), ivec2(0), hi), v);
+        vec4 u = neighbour(clamp(p + ivec2(0, 1), ivec2(0), hi), v);
+        precise vec4 mean4 = 0.25 * (((l + r) + d) + u);
         precise vec4 corrected = (1.0 - BOX_WEIGHT) * v + BOX_WEIGHT * mean4;
         v = corrected;
 #endif
