@@ -74,6 +74,9 @@ def add_arguments(parser):
                              "pyramid alike; same counts, less time)")
     parser.add_argument("--repeats", type=int, default=1,
                         help="time every render this many times and keep the fastest (default 1)")
+    parser.add_argument("--work", action="store_true",
+                        help="also compute, for every row, the iteration work of the samples taken over the naive "
+                             "render's (from float64 counts; slow): the speedup a pyramid with free passes would get")
     parser.add_argument("--profile", action="store_true",
                         help="also time every pass separately on a few frames (always done with --report)")
     common.add_output_arguments(parser)
@@ -157,6 +160,10 @@ def run(args):
     figure = None
     for f in frames:
         sampler.set_frame(f)
+        if args.work:
+            reference = MandelbrotSampler.at_frame(f, w, h, precision="f64")
+            count_image = reference.count_image()
+            naive_work = _lane_work(count_image.ravel())
         naive_img, naive_ms = _best(lambda: naive_pyr.render_naive(w, h), args.repeats)
         progress.step(f"frame {f} naive {naive_ms:.0f} ms")
         frame_rows = []
@@ -168,6 +175,10 @@ def run(args):
                     "error": error_e(res.image, naive_img), "psnr": psnr(res.image, naive_img), "ms": ms,
                     "precision": args.precision, "samples_per_level": list(res.samples_per_level),
                 })
+                if args.work:  # an untimed render that keeps its levels
+                    levels = g.render(w, h, t, keep_levels=True).levels
+                    work = _work_ratio(levels, reference, count_image if g.config.placement == "nested" else None)
+                    frame_rows[-1].update(work=work, naive_work=naive_work, work_ratio=work / naive_work)
                 if f == figure_frame and cname == next(iter(pyramids)) and t == _figure_threshold(thresholds):
                     figure = {"naive": naive_img, "result": res, "threshold": t, "frame": f, "config": cname}
                 progress.step(f"frame {f} {cname} t={t:g} {ms:.0f} ms")
@@ -279,6 +290,8 @@ def _summarise(rows, configs, thresholds):
                 "min_frame_speedup": float(min(r["speedup"] for r in rs)),
                 "max_frame_speedup": float(max(r["speedup"] for r in rs)), "precision": rs[0]["precision"],
             })
+            if "work" in rs[0]:
+                out[-1]["work_speedup"] = sum(r["naive_work"] for r in rs) / sum(r["work"] for r in rs)
     return out
 
 
@@ -374,14 +387,20 @@ def _lane_work(counts: np.ndarray) -> float:
     return float(c[:n].reshape(-1, SIMD_LANES).max(axis=1).sum() * SIMD_LANES + c[n:].sum())
 
 
-def _work_ratio(levels, reference) -> float:
-    """The iteration work of a pyramid render's samples (every level, each in row order) over the naive
-    render's (rows of pixels), from float64 counts: what the speedup would be bounded by with free passes.
-    A model (lanes and order as llvmpipe runs them, roughly), independent of the machine's load."""
+def _work_ratio(levels, reference, count_image=None) -> float:
+    """The iteration work of a pyramid render's samples (every level, each in row order), from float64
+    counts; over the naive render's work (rows of pixels) it bounds the speedup a pyramid with free passes
+    could reach. A model (lanes and order roughly as llvmpipe runs them), independent of the machine's
+    load. ``count_image``: the counts at pixel centres, enough for nested grids (every sample is one)."""
     total = 0.0
     for lv in levels:
         ii, jj = np.nonzero(lv.sampled)
-        if ii.size:
+        if not ii.size:
+            continue
+        if count_image is not None:
+            k = int(lv.level.spacing)
+            total += _lane_work(count_image[ii * k, jj * k])
+        else:
             x, y = lv.level.positions(ii, jj)
             total += _lane_work(reference.counts(x, y))
     return total
@@ -394,7 +413,8 @@ def _breakdown(setups, w, h, frame, thresholds, progress):
     s1.set_frame(frame)
     s2.set_frame(frame)
     reference = MandelbrotSampler.at_frame(frame, w, h, precision="f64")
-    naive_work = _lane_work(reference.count_image().ravel())
+    count_image = reference.count_image()
+    naive_work = _lane_work(count_image.ravel())
     n1 = next(iter(p1.values()))
     n2 = next(iter(p2.values()))
     t1 = _fastest(lambda: n1.render_naive(w, h)[1])
@@ -407,7 +427,8 @@ def _breakdown(setups, w, h, frame, thresholds, progress):
     for cname, g in p1.items():
         for t in thresholds:
             res = g.render(w, h, t, keep_levels=True)
-            work = _work_ratio(res.levels, reference) / naive_work
+            nested = count_image if g.config.placement == "nested" else None
+            work = _work_ratio(res.levels, reference, nested) / naive_work
             a = _fastest(lambda g=g, t=t: g.render(w, h, t).timings_ms["total"])
             b = _fastest(lambda c=cname, t=t: p2[c].render(w, h, t).timings_ms["total"])
             out.append({"frame": frame, "config": cname, "threshold": t, "spp": res.spp, "total_ms": a,
@@ -499,8 +520,13 @@ def _write_report(out_dir: Path, p, figure, extra):
         ("config", "config", ""), ("threshold", "threshold", "g"), ("speedup", "speedup", ".2f"),
         ("ms", "pyramid ms/frame", ".1f"), ("naive_ms", "naive ms/frame", ".1f"), ("error", "mean E %", ".3f"),
         ("max_error", "max E %", ".3f"), ("spp", "mean spp", ".3f"),
-        ("min_frame_speedup", "min frame speedup", ".2f"), ("max_frame_speedup", "max frame speedup", ".2f")]))
+        ("min_frame_speedup", "min frame speedup", ".2f"), ("max_frame_speedup", "max frame speedup", ".2f")]
+        + ([("work_speedup", "work bound", ".2f")] if "work_speedup" in p["summary"][0] else [])))
     md.append("")
+    if "work_speedup" in p["summary"][0]:
+        md += ["`work bound` (`--work`): total naive iteration work over total pyramid iteration work along the "
+               "path, in groups of 8 SIMD lanes that cost their slowest lane, from float64 counts: the speedup a "
+               "pyramid whose own passes cost nothing would reach (see 'Where the time goes').", ""]
     md += _figure5(out_dir, p, plt)
     if figure is not None:
         md += _figure4(out_dir, figure, plt)
@@ -625,7 +651,8 @@ def _print_summary(p):
     print(common.markdown_table(p["summary"], [
         ("config", "config", ""), ("threshold", "threshold", "g"), ("speedup", "speedup", ".2f"),
         ("ms", "pyramid ms/frame", ".1f"), ("naive_ms", "naive ms/frame", ".1f"), ("error", "mean E %", ".3f"),
-        ("max_error", "max E %", ".3f"), ("spp", "mean spp", ".3f"), ("precision", "precision", "")]))
+        ("max_error", "max E %", ".3f"), ("spp", "mean spp", ".3f"), ("precision", "precision", "")]
+        + ([("work_speedup", "work bound", ".2f")] if "work_speedup" in p["summary"][0] else [])))
     hd = p["headline"]
     print(f"headline ({hd['config']}): threshold 0 {_fmt(hd['speedup_threshold0'], '.2f')}x (target 2.5x); "
           f"best at mean E <= 1%: {_fmt(hd['best_speedup_e_le_1'], '.2f')}x at threshold "

@@ -326,7 +326,7 @@ def test_bench_writes_json_and_report(gl, tmp_path):
     out = tmp_path / "m.json"
     rep = tmp_path / "report"
     rc = main(["bench", "mandelbrot", "--frames", "2", "--width", "64", "--height", "48", "--thresholds", "0,0.06",
-               "--json", str(out), "--report", str(rep)])
+               "--work", "--json", str(out), "--report", str(rep)])
     assert rc == 0
     data = json.loads(out.read_text())
     assert data["bench"] == "mandelbrot" and data["gl_renderer"]
@@ -338,11 +338,13 @@ def test_bench_writes_json_and_report(gl, tmp_path):
             assert key in r
         assert r["precision"] == "ds"
         assert r["speedup"] == pytest.approx(r["naive_ms"] / r["ms"])
+        assert 0 < r["work_ratio"] <= 1.4  # at most every pixel of every level (4/3 with centre grids)
     summary = {(s["config"], s["threshold"]): s for s in data["summary"]}
     assert set(summary) == {(c, t) for c in bench.CONFIGS for t in (0.0, 0.06)}
     s = summary[("default", 0.0)]
     rs = [r for r in rows if r["config"] == "default" and r["threshold"] == 0.0]
     assert s["speedup"] == pytest.approx(sum(r["naive_ms"] for r in rs) / sum(r["ms"] for r in rs))
+    assert s["work_speedup"] == pytest.approx(sum(r["naive_work"] for r in rs) / sum(r["work"] for r in rs))
     for name in ("report.md", "figure5.png", "figure4.png", "figure4_panels.png", "precision.png",
                  "mandelbrot_frames.csv", "mandelbrot_summary.csv"):
         assert (rep / name).stat().st_size > 0, name
