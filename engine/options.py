@@ -16,7 +16,7 @@ class RenderOptions:
     naive: bool = False
     config: PyramidConfig = NAMED["default"].replace(box_correction=False)
     mode: str = "threshold"
-    threshold: float = 0.05
+    threshold: float = 0.5
     target_spp: float = 0.35
     indirect: str = "ao"
     indirect_samples: int = 16

@@ -99,6 +99,8 @@ class SceneSampler:
         self.shadows = bool(shadows)
         self.seed = int(seed) & 0xFFFFFFFF
         self.width, self.height = int(self.camera.window[2]), int(self.camera.window[3])
+        if self.width < 1 or self.height < 1:
+            raise ValueError(f"the render window is {self.width}x{self.height} pixels; it needs at least 1x1")
         if bvh is None:
             from ..core.bvh import build_scene_bvh
 
@@ -116,8 +118,19 @@ class SceneSampler:
             from ..gpu.tracer import GPUTracer
 
             self._ctx = self._ctx or get_context()
+            self._check_size(self._ctx)
             self._tracer = GPUTracer(self.bvh, self._ctx)
         return self._tracer
+
+    def _check_size(self, ctx):
+        """The Albedo/Depth buffer holds 16 bytes per pixel in one SSBO; say so before rendering anything."""
+        limit = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
+        need = 16 * self.width * self.height
+        if need > limit:
+            most = limit // 16
+            raise ValueError(f"{self.width}x{self.height} pixels is more than this GL can render in one piece "
+                             f"(its storage buffers hold {limit // 2**20} MiB, {most / 1e6:.1f} million pixels "
+                             "for the Albedo and Depth passes); lower the resolution or render a border region")
 
     @property
     def gl_defines(self) -> dict:

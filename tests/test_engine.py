@@ -170,3 +170,42 @@ def test_tiny_outputs_render(tmp_path, size):
     assert result["error"] is None
     ex = read_exr(out)
     assert ex["Combined"].shape == (size[1], size[0], 4) and np.isfinite(ex["Combined"]).all()
+
+
+def test_alpha_zero_material_is_a_hole(tmp_path):
+    _, out = render(tmp_path, settings={"naive": True}, edit="alpha_hole")
+    albedo = read_exr(out)["Albedo"]
+    assert not ((albedo[..., 0] > 0.7) & (albedo[..., 1] < 0.2)).any()  # the red sphere is gone
+
+
+def test_image_texture_reaches_the_albedo_pass(tmp_path):
+    """A 2x2 texture with closest interpolation: every ground pixel's albedo is one of its 4 colours
+    (exactly: pure primaries and white survive the sRGB decode unchanged)."""
+    _, out = render(tmp_path, settings={"naive": True}, edit="texture")
+    albedo = read_exr(out)["Albedo"].reshape(-1, 3)
+    colours = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], np.float32)
+    ground = np.isin(albedo, [0.0, 1.0]).all(-1) & (albedo.sum(-1) > 0)
+    assert ground.mean() > 0.3
+    seen = {tuple(c) for c in albedo[ground].tolist()}
+    assert seen <= {tuple(c) for c in colours.tolist()} and len(seen) == 4
+
+
+def test_8k_output_is_reported_not_crashed(tmp_path):
+    result, out = render(tmp_path, size=[7680, 4320])
+    assert result["returncode"] == 0
+    assert "more than this GL can render in one piece" in result["error"]
+    assert not out.exists()
+
+
+def test_settings_are_saved_in_the_blend(tmp_path):
+    r = run_script("settings_roundtrip.py", str(tmp_path / "settings.blend"))
+    assert r["fresh"] != r["set"]  # a new file has the defaults
+    for key, value in r["set"].items():
+        assert r["loaded"][key] == pytest.approx(value) if isinstance(value, float) else r["loaded"][key] == value
+
+
+def test_target_spp_mode_finds_the_threshold(tmp_path):
+    _, out = render(tmp_path, settings={"mode": "target_spp", "target_spp": 0.4})
+    meta = read_exr(out)["_meta"]
+    assert meta["Pyramid mode"] == "target_spp"
+    assert abs(float(meta["Pyramid spp"]) - 0.4) <= 0.02  # the solver's tolerance (0.01) plus the step size

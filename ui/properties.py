@@ -68,7 +68,7 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
         name="Threshold",
         description="A pixel is sampled where the area-weighted metric exceeds this (0 samples everything "
                     "that differs; larger is faster and less exact)",
-        default=0.05, min=0.0, soft_max=2.0, precision=4, step=0.1,
+        default=0.5, min=0.0, soft_max=8.0, precision=4, step=10,
     )
     target_spp: FloatProperty(
         name="Target Samples",

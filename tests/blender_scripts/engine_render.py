@@ -44,6 +44,21 @@ elif edit == "huge":
     bpy.data.objects["Cube"].location = (1e20, 0.0, 0.0)
 elif edit == "hide_sphere":
     bpy.data.objects["Sphere"].hide_render = True
+elif edit == "alpha_hole":
+    bsdf = bpy.data.materials["Red"].node_tree.nodes["Principled BSDF"]
+    bsdf.inputs["Alpha"].default_value = 0.0
+elif edit == "texture":
+    import numpy as np
+
+    img = bpy.data.images.new("Checker", 2, 2)
+    px = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0]],
+                  np.float32)
+    img.pixels.foreach_set(px.ravel())
+    nt = bpy.data.materials["Ground"].node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    tex.interpolation = "Closest"
+    nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
 elif edit == "animate":
     cube = bpy.data.objects["Cube"]
     cube.location.x = 1.4
