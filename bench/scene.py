@@ -105,6 +105,12 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
         top = max(best, key=lambda r: r["speedup"])
         info.update(best_speedup_at_e1=top["speedup"], overhead_at_best=top["overhead"],
                     threshold_at_best=top["threshold"], spp_at_best=top["spp"], error_at_best=top["error"])
+    # The operating point: E <= 1% and overhead <= 1.3 (fixed per-frame costs weigh more at low spp).
+    both = [r for r in best if r["overhead"] <= 1.3]
+    if both:
+        top = max(both, key=lambda r: r["speedup"])
+        info.update(speedup_at_e1_overhead13=top["speedup"], threshold_at_e1_overhead13=top["threshold"],
+                    overhead_at_e1_overhead13=top["overhead"], error_at_e1_overhead13=top["error"])
     return rows, info
 
 
@@ -213,7 +219,8 @@ def _report(folder: Path, payload: dict):
                     ("glsl_rays_per_s", "GLSL rays/s", ".3g"), ("embree_rays_per_s", "Embree rays/s", ".3g"),
                     ("bvhtree_rays_per_s", "BVHTree rays/s", ".3g"), ("naive_ms", "naive ms", ".0f"),
                     ("best_speedup_at_e1", "best speedup at E<=1%", ".2f"),
-                    ("overhead_at_best", "overhead there", ".2f")]
+                    ("overhead_at_best", "overhead there", ".2f"),
+                    ("speedup_at_e1_overhead13", "best speedup at E<=1%, overhead<=1.3", ".2f")]
     lines += [markdown_table(payload["scenes"], summary_cols), "", markdown_table(payload["rows"], _COLUMNS), "",
               "![ms versus E](scene_ms_vs_error.png)", ""]
     atomic_write(folder / "scene.md", "\n".join(lines))
