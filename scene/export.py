@@ -40,12 +40,13 @@ def _attribute(mesh, name, field, dtype, count, width=1):
     return buf.reshape(count, width) if width > 1 else buf
 
 
-def _triangulate(mesh):
+def _triangulate(mesh, positions=None, corner_vert=None):
     """(corner indices (M, 3), polygon of each triangle (M,)) in Blender's loop-triangle order.
 
-    Meshes of triangles and quads (almost all) are split in numpy exactly as Blender splits them (a quad
-    a, b, c, d into a, b, c and a, c, d), which is ~20x faster than reading ``loop_triangles`` through RNA;
-    n-gons fall back to Blender's own triangulation (ear clipping).
+    Meshes of triangles and quads (almost all) are split in numpy exactly as Blender splits them, which is
+    ~20x faster than reading ``loop_triangles`` through RNA: a quad a, b, c, d becomes a, b, c and a, c, d,
+    unless that diagonal folds it (Blender's ``is_quad_flip_v3_first_third_fast``: the normals of a, b, c and
+    of a, d, c point the same way), then a, b, d and b, c, d. N-gons use Blender's own triangulation.
     """
     npoly = len(mesh.polygons)
     nloop = len(mesh.loops)
@@ -59,6 +60,17 @@ def _triangulate(mesh):
         # k = 0 for the first triangle of a polygon, 1 for a quad's second.
         k = np.arange(len(poly), dtype=np.int32) - np.repeat(np.cumsum(ntri) - ntri, ntri)
         loops = np.stack([first, first + 1 + k, first + 2 + k], axis=1)
+        quad = np.flatnonzero(size == 4)
+        if len(quad) and positions is not None and corner_vert is not None:
+            s0 = start[quad]
+            v1, v2, v3, v4 = (positions[corner_vert[s0 + i]] for i in range(4))
+            d13 = v3 - v1
+            flip = (np.cross(v2 - v1, d13) * np.cross(v4 - v1, d13)).sum(-1, dtype=np.float32) > 0
+            if flip.any():
+                t0 = (np.cumsum(ntri) - ntri)[quad[flip]]  # the quad's first triangle
+                s0 = s0[flip]
+                loops[t0] = np.stack([s0, s0 + 1, s0 + 3], axis=1)
+                loops[t0 + 1] = np.stack([s0 + 1, s0 + 2, s0 + 3], axis=1)
         return loops, poly
     mesh.calc_loop_triangles()
     nt = len(mesh.loop_triangles)
@@ -84,12 +96,12 @@ def read_mesh(mesh, material_slots: tuple) -> MeshData:
         verts = np.empty(nv * 3, np.float32)
         mesh.vertices.foreach_get("co", verts)
         verts = verts.reshape(nv, 3)
-    loops, poly = _triangulate(mesh)
-    nt = len(loops)
     corner_vert = _attribute(mesh, ".corner_vert", "value", np.int32, nloop)
     if corner_vert is None:
         corner_vert = np.empty(nloop, np.int32)
         mesh.loops.foreach_get("vertex_index", corner_vert)
+    loops, poly = _triangulate(mesh, verts, corner_vert)
+    nt = len(loops)
     tris = np.take(corner_vert, loops)
     slots = np.asarray(material_slots or (0,), np.int32)
     poly_mat = _attribute(mesh, "material_index", "value", np.int32, npoly)
@@ -121,17 +133,41 @@ def read_mesh(mesh, material_slots: tuple) -> MeshData:
 
 
 def _fingerprint(mesh, material_slots):
-    """Positions and sizes of an evaluated mesh: equal fingerprints mean the export would be equal."""
-    nv = len(mesh.vertices)
+    """What an evaluated mesh's export depends on, read through fast attribute copies: positions,
+    topology (corner vertices), per-face materials, the render UV map, sharpness and custom normals.
+    Equal fingerprints mean the export would be equal, so the previous frame's can be kept."""
+    nv, nloop, npoly = len(mesh.vertices), len(mesh.loops), len(mesh.polygons)
     verts = _attribute(mesh, "position", "vector", np.float32, nv, 3)
     if verts is None:
         verts = np.empty(nv * 3, np.float32)
         mesh.vertices.foreach_get("co", verts)
-    return (nv, len(mesh.loops), len(mesh.polygons), material_slots, mesh.normals_domain), verts
+    arrays = [verts, _attribute(mesh, ".corner_vert", "value", np.int32, nloop),
+              _attribute(mesh, "material_index", "value", np.int32, npoly),
+              _attribute(mesh, "sharp_face", "value", bool, npoly),
+              _attribute(mesh, "sharp_edge", "value", bool, len(mesh.edges))]
+    uv_name = next((layer.name for layer in mesh.uv_layers if layer.active_render), None)
+    if uv_name is not None:
+        arrays.append(_attribute(mesh, uv_name, "vector", np.float32, nloop, 2))
+    custom = mesh.attributes.get("custom_normal")
+    if custom is not None and custom.data_type == "INT16_2D" and custom.domain == "CORNER":
+        arrays.append(_attribute(mesh, "custom_normal", "value", np.int16, nloop, 2))
+    elif mesh.has_custom_normals:
+        arrays.append(_UNCOMPARABLE)  # custom normals we cannot compare cheaply: never reuse
+    return (nv, nloop, npoly, material_slots, mesh.normals_domain, uv_name), arrays
+
+
+_UNCOMPARABLE = "uncomparable"
 
 
 def _same(a, b) -> bool:
-    return a[0] == b[0] and np.array_equal(a[1], b[1])
+    if a[0] != b[0] or len(a[1]) != len(b[1]):
+        return False
+    for x, y in zip(a[1], b[1], strict=True):
+        if isinstance(x, str) or isinstance(y, str) or (x is None) != (y is None):
+            return False
+        if x is not None and not np.array_equal(x, y):
+            return False
+    return True
 
 
 def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None,

@@ -103,3 +103,12 @@ def test_camera_rays_hit_what_blender_projects_there(home):
     assert len(r["cameras"]) == 4
     for c in r["cameras"]:
         assert c["max_rel_error"] < 1e-5, c
+
+
+def test_numpy_triangulation_is_blenders(home):
+    """Quads split in numpy exactly as Blender's loop triangles (same triangles, same order, same UVs);
+    n-gons take Blender's own triangulation."""
+    r = probe("triangulation", home)
+    for name in ("Suzanne", "Circle"):
+        assert r[name]["same_triangles"] and r[name]["same_uv"], name
+    assert r["Suzanne"]["triangles"] == 968 and r["Circle"]["triangles"] == 5

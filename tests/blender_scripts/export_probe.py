@@ -166,4 +166,26 @@ elif kind == "camera":
             errs.append(float(np.linalg.norm(rel - along * d[0]) / max(along, 1e-9)))
         results.append({"variant": variant, "ortho": ortho, "max_rel_error": max(errs)})
     out = {"cameras": results}
+elif kind == "triangulation":
+    from pyramid.scene.export import read_mesh
+
+    bpy.ops.mesh.primitive_monkey_add()  # triangles and quads: the numpy split
+    monkey = bpy.context.object
+    bpy.ops.mesh.primitive_circle_add(vertices=7, fill_type="NGON", location=(3, 0, 0))  # an n-gon: Blender's
+    ngon = bpy.context.object
+    res = {}
+    for obj in (monkey, ngon):
+        mesh = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+        md = read_mesh(mesh, (0,))
+        mesh.calc_loop_triangles()
+        ref = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+        mesh.loop_triangles.foreach_get("vertices", ref)
+        uv_ref = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+        mesh.loop_triangles.foreach_get("loops", uv_ref)
+        corner_uv = np.empty(len(mesh.loops) * 2, np.float32)
+        mesh.uv_layers.active.uv.foreach_get("vector", corner_uv)
+        res[obj.name] = {"same_triangles": bool(np.array_equal(md.triangles.ravel(), ref)),
+                         "same_uv": bool(np.array_equal(md.uv.reshape(-1, 2), corner_uv.reshape(-1, 2)[uv_ref])),
+                         "triangles": int(md.triangle_count)}
+    out = res
 _common.report(out)
