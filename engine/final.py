@@ -116,19 +116,11 @@ def _render(engine, depsgraph):
         _set_pass(passes, "Sample Mask", frame.sample_mask[:, :, None].astype("float32"))
         if frame.error is not None:
             _set_pass(passes, "Error", frame.error[:, :, None])
-        st = frame.stats
-        for key, value in (("Pyramid spp", f"{st['spp']:.4f}"), ("Pyramid ms", f"{st['ms']:.1f}"),
-                           ("Pyramid threshold", f"{st['threshold']:.6g}"), ("Pyramid mode", st["mode"]),
-                           ("Pyramid config", st["config"]), ("Pyramid triangles", str(st["triangles"])),
-                           ("Pyramid export ms", f"{st['export_ms']:.1f}"), ("Pyramid bvh ms", f"{st['bvh_ms']:.1f}"),
-                           ("Pyramid naive ms", f"{st.get('naive_ms', float('nan')):.1f}"),
-                           ("Pyramid error E", f"{st.get('error_e', float('nan')):.4f}"),
-                           ("Pyramid reused meshes", str(st["reused_meshes"]))):
-            result.stamp_data_add_field(key, value)
     except BaseException:
         engine.end_result(result, cancel=True)
         raise
     engine.end_result(result)
+    _stamp(engine, frame.stats)
     total = (time.perf_counter() - t0) * 1000.0
     progress(1.0, f"{frame.stats['spp']:.3f} spp, {frame.stats['ms']:.0f} ms pyramid, {total:.0f} ms total")
 
@@ -158,3 +150,20 @@ def _check_size(width: int, height: int):
     if width > MAX_SIDE or height > MAX_SIDE:
         raise ValueError(f"the output is {width}x{height} pixels; this engine renders up to {MAX_SIDE} pixels "
                          "per side (the GL texture limit)")
+
+
+def _stamp(engine, st: dict):
+    """Engine facts into the image metadata (EXR and PNG headers), as Cycles records its samples: on the
+    engine's whole result, not the region result."""
+    full = engine.get_result()
+    if full is None:
+        return
+    nan = float("nan")
+    for key, value in (("Pyramid spp", f"{st['spp']:.4f}"), ("Pyramid ms", f"{st['ms']:.1f}"),
+                       ("Pyramid threshold", f"{st['threshold']:.6g}"), ("Pyramid mode", st["mode"]),
+                       ("Pyramid config", st["config"]), ("Pyramid triangles", str(st["triangles"])),
+                       ("Pyramid export ms", f"{st['export_ms']:.1f}"), ("Pyramid bvh ms", f"{st['bvh_ms']:.1f}"),
+                       ("Pyramid bvh", st["bvh"]), ("Pyramid naive ms", f"{st.get('naive_ms', nan):.1f}"),
+                       ("Pyramid error E", f"{st.get('error_e', nan):.4f}"),
+                       ("Pyramid reused meshes", str(st["reused_meshes"]))):
+        full.stamp_data_add_field(key, value)
