@@ -10,7 +10,8 @@ Per scene (``scene/demo.py``, built with ``bpy`` in this process, benchmarks.md 
 - naive ms (one sample per output pixel) and, at several thresholds, pyramid ms, spp, E against the naive
   image (and PSNR), the speedup naive / pyramid and the overhead ratio ``pyramid ms / (spp x naive ms)``
   (1.0: the pyramid costs only the samples it takes), all in the same process on the same compiled shaders
-  (each timing is the best of ``--repeats`` after a warm-up render that lets llvmpipe compile).
+  (after a warm-up render that lets llvmpipe compile; per threshold, naive and pyramid renders alternate
+  ``--repeats`` times and the best of each is kept, so load changes on a shared machine hit both).
 """
 
 from __future__ import annotations
@@ -82,16 +83,27 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
     pyramid.render_naive(w, h)  # warm-up: llvmpipe compiles each program on its first use
     pyramid.render(w, h, thresholds[0])
-    (naive, _), naive_ms = _best(lambda: pyramid.render_naive(w, h), args.repeats)
-    progress.step(f"{name}: naive {naive_ms:.0f} ms")
+    naive, naive_ms = None, float("inf")
     rows = []
     for t in thresholds:
-        res, ms = _best(lambda t=t: pyramid.render(w, h, t), args.repeats)
+        # Naive and pyramid alternate, so a change of load on a shared machine hits both alike; each row
+        # keeps its own best naive time for its ratios.
+        row_naive, row_ms, res = float("inf"), float("inf"), None
+        for _ in range(max(1, args.repeats)):
+            (img, _), ms = _best(lambda: pyramid.render_naive(w, h), 1)
+            row_naive = min(row_naive, ms)
+            if naive is None:
+                naive = img
+            res_k, ms = _best(lambda t=t: pyramid.render(w, h, t), 1)
+            if ms < row_ms:
+                row_ms, res = ms, res_k
+        naive_ms = min(naive_ms, row_naive)
         e = error_e(res.image[..., :3], naive[..., :3])
-        rows.append({"scene": name, "threshold": t, "spp": res.spp, "ms": ms, "error": e,
-                     "psnr": psnr(res.image[..., :3], naive[..., :3]), "naive_ms": naive_ms,
-                     "speedup": naive_ms / ms, "overhead": ms / (res.spp * naive_ms)})
-        progress.step(f"{name}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {naive_ms / ms:.2f}x")
+        rows.append({"scene": name, "threshold": t, "spp": res.spp, "ms": row_ms, "error": e,
+                     "psnr": psnr(res.image[..., :3], naive[..., :3]), "naive_ms": row_naive,
+                     "speedup": row_naive / row_ms, "overhead": row_ms / (res.spp * row_naive)})
+        progress.step(f"{name}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {row_naive / row_ms:.2f}x")
+    progress.step(f"{name}: naive {naive_ms:.0f} ms")
     pyramid.release()
     rays = _ray_rates(data, bvh, sampler, args, progress, name)
     sampler.release()
