@@ -52,6 +52,8 @@ def add_arguments(parser):
     parser.add_argument("--report", action="store_true",
                         help="also render the naive image and a threshold sweep (error map, speed-versus-error report)")
     parser.add_argument("--timeout", type=float, default=1800, help="seconds Blender may take (default 1800)")
+    parser.add_argument("--blender-home", default=str(HOME),
+                        help="isolated Blender user folder to install the extension into (default .cache/blender-home)")
 
 
 def run(args) -> int:
@@ -59,7 +61,7 @@ def run(args) -> int:
         settings = _settings(args)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        home = ensure_installed(log=_log)
+        home = ensure_installed(home=Path(args.blender_home), log=_log)
         renders = [{"name": "passes", "settings": {}}]
         if args.report:
             # Compile first (small warm-up renders), so the timings compare rendering, not shader compiles.

@@ -1,0 +1,43 @@
+"""``bin/pyramid render``: the README's main job end to end (build, install into an isolated user folder,
+render in background Blender, write the image, maps, passes, summary and the speed-versus-error report)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from blender_harness import ROOT
+
+pytestmark = pytest.mark.blender
+
+
+def test_render_command_writes_image_maps_passes_and_report(tmp_path):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "pyramid.cli", "render", "--scene", "interior", "--width", "64", "--height", "40",
+           "--samples", "4", "--out", str(out), "--report", "--blender-home", str(tmp_path / "home")]
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900, check=False)
+    assert res.returncode == 0, res.stdout + res.stderr
+    for name in ("image.png", "levels.png", "mask.png", "passes.exr", "summary.json", "error.png", "report.md",
+                 "sweep.csv", "speed_error.png"):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["resolution"] == [64, 40]
+    assert 0 < summary["spp"] < 1 and summary["ms"] > 0 and summary["naive_ms"] > 0
+    assert 0 <= summary["error_e"] < 5
+    image = oiio.ImageBuf(str(out / "image.png"))
+    assert (image.spec().width, image.spec().height, image.spec().nchannels) == (64, 40, 4)
+    pixels = np.asarray(image.get_pixels(oiio.FLOAT))
+    assert pixels[..., :3].std() > 0.05  # a lit room, not a blank frame
+    assert "| sweep_" in (out / "report.md").read_text()
+    assert not list(out.glob(".render-*"))  # the scratch folder is gone
+
+
+def test_render_command_reports_bad_input(tmp_path):
+    cmd = [sys.executable, "-m", "pyramid.cli", "render", "--scene", str(tmp_path / "missing.blend"),
+           "--out", str(tmp_path / "out"), "--blender-home", str(tmp_path / "home")]
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, check=False)
+    assert res.returncode == 1 and "no such .blend file" in res.stderr
