@@ -58,6 +58,14 @@ def _best(fn, repeats):
     return out, best
 
 
+def _timed(fn):
+    """(result, wall ms, CPU ms of this process). llvmpipe renders on this process's threads, so the CPU
+    time is what the render itself cost, whatever other processes on a shared machine were doing."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    out = fn()
+    return out, (time.perf_counter() - t0) * 1000.0, (time.process_time() - c0) * 1000.0
+
+
 def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     import bpy
 
@@ -89,19 +97,23 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
         # Naive and pyramid alternate, so a change of load on a shared machine hits both alike; each row
         # keeps its own best naive time for its ratios.
         row_naive, row_ms, res = float("inf"), float("inf"), None
+        cpu_naive, cpu_ms = float("inf"), float("inf")
         for _ in range(max(1, args.repeats)):
-            (img, _), ms = _best(lambda: pyramid.render_naive(w, h), 1)
-            row_naive = min(row_naive, ms)
+            (img, _), ms, cpu = _timed(lambda: pyramid.render_naive(w, h))
+            row_naive, cpu_naive = min(row_naive, ms), min(cpu_naive, cpu)
             if naive is None:
                 naive = img
-            res_k, ms = _best(lambda t=t: pyramid.render(w, h, t), 1)
+            res_k, ms, cpu = _timed(lambda t=t: pyramid.render(w, h, t))
+            cpu_ms = min(cpu_ms, cpu)
             if ms < row_ms:
                 row_ms, res = ms, res_k
         naive_ms = min(naive_ms, row_naive)
         e = error_e(res.image[..., :3], naive[..., :3])
         rows.append({"scene": name, "threshold": t, "spp": res.spp, "ms": row_ms, "error": e,
                      "psnr": psnr(res.image[..., :3], naive[..., :3]), "naive_ms": row_naive,
-                     "speedup": row_naive / row_ms, "overhead": row_ms / (res.spp * row_naive)})
+                     "speedup": row_naive / row_ms, "overhead": row_ms / (res.spp * row_naive),
+                     "cpu_ms": cpu_ms, "naive_cpu_ms": cpu_naive, "speedup_cpu": cpu_naive / cpu_ms,
+                     "overhead_cpu": cpu_ms / (res.spp * cpu_naive)})
         progress.step(f"{name}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {row_naive / row_ms:.2f}x")
     progress.step(f"{name}: naive {naive_ms:.0f} ms")
     pyramid.release()
@@ -123,6 +135,11 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
         top = max(both, key=lambda r: r["speedup"])
         info.update(speedup_at_e1_overhead13=top["speedup"], threshold_at_e1_overhead13=top["threshold"],
                     overhead_at_e1_overhead13=top["overhead"], error_at_e1_overhead13=top["error"])
+    both_cpu = [r for r in best if r["overhead_cpu"] <= 1.3]
+    if both_cpu:
+        top = max(both_cpu, key=lambda r: r["speedup_cpu"])
+        info.update(cpu_speedup_at_e1_overhead13=top["speedup_cpu"], cpu_threshold_at_e1_overhead13=top["threshold"],
+                    cpu_overhead_at_e1_overhead13=top["overhead_cpu"])
     return rows, info
 
 
@@ -200,7 +217,8 @@ def run(args) -> int:
 
 _COLUMNS = [("scene", "scene", ""), ("threshold", "threshold", ".3g"), ("spp", "spp", ".3f"),
             ("ms", "ms", ".0f"), ("naive_ms", "naive ms", ".0f"), ("error", "E (%)", ".3f"),
-            ("psnr", "PSNR", ".1f"), ("speedup", "speedup", ".2f"), ("overhead", "ms/(spp x naive)", ".2f")]
+            ("psnr", "PSNR", ".1f"), ("speedup", "speedup", ".2f"), ("overhead", "ms/(spp x naive)", ".2f"),
+            ("speedup_cpu", "speedup (CPU time)", ".2f"), ("overhead_cpu", "overhead (CPU time)", ".2f")]
 
 
 def _report(folder: Path, payload: dict):
@@ -225,14 +243,17 @@ def _report(folder: Path, payload: dict):
     plt.close(fig)
     lines = [f"# Blender demo scenes ({payload['gl_renderer']})", "",
              f"Resolution {payload['resolution'][0]}x{payload['resolution'][1]}; naive and pyramid timed in the "
-             "same process on the same compiled shaders (best of the repeats).", ""]
+             "same process on the same compiled shaders, alternating (best of the repeats). Wall-clock ratios "
+             "swing with the load of other processes on a shared machine; the CPU-time columns count only "
+             "this process's threads (llvmpipe renders on them).", ""]
     summary_cols = [("scene", "scene", ""), ("triangles", "triangles", ""), ("instances", "instances", ""),
                     ("export_ms", "export ms", ".0f"), ("bvh_ms", "BVH ms", ".0f"),
                     ("glsl_rays_per_s", "GLSL rays/s", ".3g"), ("embree_rays_per_s", "Embree rays/s", ".3g"),
                     ("bvhtree_rays_per_s", "BVHTree rays/s", ".3g"), ("naive_ms", "naive ms", ".0f"),
                     ("best_speedup_at_e1", "best speedup at E<=1%", ".2f"),
                     ("overhead_at_best", "overhead there", ".2f"),
-                    ("speedup_at_e1_overhead13", "best speedup at E<=1%, overhead<=1.3", ".2f")]
+                    ("speedup_at_e1_overhead13", "best speedup at E<=1%, overhead<=1.3", ".2f"),
+                    ("cpu_speedup_at_e1_overhead13", "same, CPU time", ".2f")]
     lines += [markdown_table(payload["scenes"], summary_cols), "", markdown_table(payload["rows"], _COLUMNS), "",
               "![ms versus E](scene_ms_vs_error.png)", ""]
     atomic_write(folder / "scene.md", "\n".join(lines))
