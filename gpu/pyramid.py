@@ -8,8 +8,9 @@ shader, split so that pixels that interpolate cost nothing):
 2. ``pass_select`` (fragment, fine grid): interpolate now, or append the pixel to a compacted sample list;
 3. ``pass_args`` + ``pass_sample`` (compute): an indirect dispatch running the sampler only on the listed
    pixels (on a CPU rasterizer such as llvmpipe a pixel that interpolates would otherwise still pay for a
-   neighbour in its SIMD lane that samples);
-4. ``pass_fill`` (fragment, nested placement): cell centres from their edge midpoints.
+   neighbour in its SIMD lane that samples); the list is an r32ui image (an SSBO caps at 128 MiB there);
+4. ``pass_fill`` (compute, nested placement): cell centres from their edge midpoints, in place;
+   ``pass_apron``: the level's apron, filled with the border rule.
 
 ``pass_grid`` samples the coarsest level; ``pass_output`` box-corrects or box-filters to the output and runs
 the sampler's final pass; ``pass_naive`` is the one-sample-per-pixel renderer it is measured against.
@@ -36,7 +37,8 @@ from .shaders import compute_program, render_program
 FLAG_ORIGIN, FLAG_OWN, FLAG_SAMPLED, FLAG_BAD = 31, 32, 64, 128
 INFO_BAD = 64  # pass_output's info byte: origin | own << 5 | non-finite << 6
 MAX_CHANNELS = 4
-# Texture units of the pyramid's own passes; samplers use units 0-7 for theirs.
+# Texture units of the pyramid's own passes; samplers use units 0-7 for theirs. Image units: 0-3 levels,
+# 5 the sample list (the scene tracer takes 8).
 UNIT = {"coarse_values": 8, "coarse_flags": 9, "metric_in": 10, "cells_in": 11, "level_values": 12,
         "level_flags": 13, "base_flags": 14}
 _programs = weakref.WeakKeyDictionary()  # ctx -> {key: program}
@@ -174,6 +176,7 @@ class GPUPyramid:
         self.p_apron = _compute(ctx, "pass_apron.glsl", common, {})
         self.p_output = _Pass(ctx, "pass_output.glsl", {**common, **out_defs}, virtual)
         self.p_naive = _Pass(ctx, "pass_naive.glsl", {**common, "STORAGE_U8": False}, virtual)
+        self.p_preview = _Pass(ctx, "pass_preview.glsl", common, virtual)
         check_error(ctx, "compiling the pyramid passes")
 
     # -- resources ---------------------------------------------------------------------------------
@@ -247,123 +250,27 @@ class GPUPyramid:
         ``test_break``: optional callable checked between levels; when it returns True the render stops
         and :class:`Cancelled` is raised (nothing partial is returned).
         """
-        threshold = _check_threshold(threshold)
-        cfg = self.config
-        ctx = self.ctx
-        ctx.finish()
+        self.ctx.finish()
         t0 = time.perf_counter()
-        levels, keys, metrics, counters = self._levels(width, height, threshold, test_break)
-        image, info = self._output(keys[-1], keys[output_level_index(cfg)][1], levels[-1], width, height)
-        raw = counters.read(4 * len(levels))
-        ms = (time.perf_counter() - t0) * 1000.0
-        check_error(ctx, "the pyramid passes")
-        counts = np.frombuffer(raw, np.uint32).astype(int).tolist()
-        counts[0] = levels[0].size
-        result = PyramidResult(
-            image=image[:, :, : self.sampler.output_channels],
-            level_map=(info & FLAG_ORIGIN).astype(np.uint8),
-            sample_mask=(info & FLAG_OWN) != 0,
-            samples_per_level=counts,
-            width=width,
-            height=height,
-            threshold=threshold,
-            config=cfg,
-            nonfinite=int(np.count_nonzero(info & INFO_BAD)),
-            implementation="glsl",
-            timings_ms={"total": ms},
-        )
-        if keep_levels:
-            result.levels = [self._read_level(lv, keys[lv.index], metrics[lv.index]) for lv in levels]
+        st = self.stepper(width, height, threshold, test_break=test_break)
+        while st.step():
+            pass
+        result = st.result(keep_levels=keep_levels)
+        result.timings_ms["total"] = (time.perf_counter() - t0) * 1000.0
         return result
 
     def count_samples(self, width: int, height: int, threshold: float) -> list[int]:
         """Samples each level would take at ``threshold``, without the output pass or any image readback
         (what the target-spp solver needs)."""
-        levels, _, _, counters = self._levels(width, height, _check_threshold(threshold), None)
-        counts = np.frombuffer(counters.read(4 * len(levels)), np.uint32).astype(int).tolist()
-        counts[0] = levels[0].size
-        return counts
+        st = self.stepper(width, height, threshold)
+        while st.step():
+            pass
+        return st.counts()
 
-    def _levels(self, width, height, threshold, test_break):
-        """Run the coarsest level and every finer level's passes; the level textures stay on the GPU."""
-        cfg = self.config
-        ctx = self.ctx
-        levels = build_levels(width, height, cfg)
-        n_levels = len(levels)
-        counters = self._buffer("counters", 4 * 32)
-        counters.write(np.zeros(32, np.uint32).tobytes())
-        args = self._buffer("args", 12 * 32)
-        sample_list = self._buffer("list", 4 * max(lv.size for lv in levels))
-        keys = [self._level_textures(lv) for lv in levels]
-        metrics = [None] * n_levels
-
-        a = self.apron
-        p = self.p_grid  # the coarsest level: every pixel
-        _set(p, "spacing", float(levels[0].spacing))
-        _set(p, "level_index", 0)
-        self.sampler.bind(ctx, p.program)
-        p.draw(self._fbo(*keys[0]), (a, a, levels[0].width, levels[0].height))
-        self._apron(keys[0], levels[0])
-
-        for k in range(1, n_levels):
-            if test_break is not None and test_break():
-                raise Cancelled("render cancelled")
-            coarse, fine = levels[k - 1], levels[k]
-            csize = (coarse.width, coarse.height)
-            self._use(keys[k - 1][0], "coarse_values")
-            self._use(keys[k - 1][1], "coarse_flags")
-            mkey = ("metric", k)
-            self._texture(mkey, csize, 1, "f4")
-            metrics[k] = mkey
-            p = self.p_metric
-            _set(p, "coarse_size", csize)
-            _set(p, "area_weight", float(area_weight(fine.spacing, cfg)))
-            _set(p, "level_index", coarse.index)
-            p.draw(self._fbo(mkey))
-            self._use(mkey, "metric_in")
-            if self.p_cells is not None:
-                ckey = ("cells", k)
-                self._texture(ckey, csize, 1, "u1")
-                p = self.p_cells
-                _set(p, "coarse_size", csize)
-                _set(p, "threshold", float(threshold))
-                p.draw(self._fbo(ckey))
-                self._use(ckey, "cells_in")
-
-            target = keys[k]
-            counters.bind_to_storage_buffer(0)
-            sample_list.bind_to_storage_buffer(1)
-            p = self.p_select
-            _set(p, "coarse_size", csize)
-            _set(p, "fine_size", (fine.width, fine.height))
-            _set(p, "threshold", float(threshold))
-            _set(p, "level_index", fine.index)
-            extra = 1 if self.p_fill is not None else 0  # nested: the virtual row and column too
-            p.draw(self._fbo(*target), (a, a, fine.width + extra, fine.height + extra))
-            ctx.memory_barrier()
-
-            args.bind_to_storage_buffer(2)
-            _set(self.p_args, "level_index", fine.index)
-            self.p_args.run(1, 1, 1)
-            ctx.memory_barrier()
-
-            prog = self.p_sample
-            self._tex(target[0]).bind_to_image(2, read=False, write=True)
-            self._tex(target[1]).bind_to_image(3, read=False, write=True)
-            _set(prog, "spacing", float(fine.spacing))
-            _set(prog, "level_index", fine.index)
-            self.sampler.bind(ctx, prog)
-            prog.run_indirect(args, 12 * fine.index)
-            ctx.memory_barrier()
-
-            if self.p_fill is not None:
-                self._tex(target[0]).bind_to_image(0, read=True, write=True)
-                self._tex(target[1]).bind_to_image(1, read=True, write=True)
-                _set(self.p_fill, "fine_size", (fine.width, fine.height))
-                self.p_fill.run(_groups(fine.width // 2, 8), _groups(fine.height // 2, 8), 1)
-                ctx.memory_barrier()
-            self._apron(keys[k], fine)
-        return levels, keys, metrics, counters
+    def stepper(self, width: int, height: int, threshold: float, *, sample_chunk: int | None = None,
+                test_break=None) -> PyramidStepper:
+        """A render done one piece at a time (the viewport draws between pieces); see :class:`PyramidStepper`."""
+        return PyramidStepper(self, width, height, _check_threshold(threshold), sample_chunk, test_break)
 
     def _apron(self, keys, lv: Level):
         """Fill the level's apron with the border rule (pass_apron.glsl)."""
@@ -433,6 +340,208 @@ class GPUPyramid:
         ms = (time.perf_counter() - t0) * 1000.0
         check_error(ctx, "the naive pass")
         return image[:, :, : self.sampler.output_channels], ms
+
+
+LIST_WIDTH = 1 << 12  # texels per row of the sample-list image (common.glsl: LIST_WIDTH_LOG2)
+
+
+class PyramidStepper:
+    """One pyramid render done in pieces, for a viewport that must stay responsive.
+
+    ``step()`` does the next piece: the coarsest level; then, per finer level, the selection, its samples
+    (in chunks of at most ``sample_chunk`` when given, else all in one indirect dispatch), and finishing the
+    level. It returns False once everything is done. ``preview()`` shows the current state at any point;
+    ``result()`` gives the :class:`PyramidResult` at the end. ``test_break`` is checked at every step and
+    raises :class:`Cancelled`.
+    """
+
+    def __init__(self, pyramid: GPUPyramid, width, height, threshold, sample_chunk=None, test_break=None):
+        if sample_chunk is not None and sample_chunk < 1:
+            raise ValueError(f"sample_chunk must be at least 1, got {sample_chunk}")
+        self.p = pyramid
+        self.width, self.height = width, height
+        self.threshold = threshold
+        self.sample_chunk = sample_chunk
+        self.test_break = test_break
+        self.levels = build_levels(width, height, pyramid.config)
+        self.keys = [pyramid._level_textures(lv) for lv in self.levels]
+        self.metrics = [None] * len(self.levels)
+        p = pyramid
+        self.counters = p._buffer("counters", 4 * 32)
+        self.counters.write(np.zeros(32, np.uint32).tobytes())
+        self.args = p._buffer("args", 12 * 32)
+        rows = -(-max(lv.size for lv in self.levels) // LIST_WIDTH)
+        p._texture("sample_list", (LIST_WIDTH, rows), 1, "u4")
+        self.level = -1  # the finest level with any samples so far
+        self.done = False
+        self._work_done = 0
+        self._work_known = self.levels[0].size
+        self._result = None
+        self._gen = self._work()
+
+    @property
+    def progress(self) -> float:
+        """Fraction of the work done, counted in samples (levels not yet selected count as unknown)."""
+        if self.done:
+            return 1.0
+        return self._work_done / max(self._work_known, 1) * (self.level + 1) / len(self.levels)
+
+    def step(self) -> bool:
+        if self.done:
+            return False
+        if self.test_break is not None and self.test_break():
+            raise Cancelled("render cancelled")
+        try:
+            next(self._gen)
+        except StopIteration:
+            self.done = True
+        return not self.done
+
+    def _work(self):
+        p, ctx = self.p, self.p.ctx
+        cfg = p.config
+        a = p.apron
+        levels, keys = self.levels, self.keys
+        list_tex = p._tex("sample_list")
+        g = p.p_grid  # the coarsest level: every pixel
+        _set(g, "spacing", float(levels[0].spacing))
+        _set(g, "level_index", 0)
+        p.sampler.bind(ctx, g.program)
+        g.draw(p._fbo(*keys[0]), (a, a, levels[0].width, levels[0].height))
+        p._apron(keys[0], levels[0])
+        self.level = 0
+        self._work_done = levels[0].size
+        yield
+        for k in range(1, len(levels)):
+            coarse, fine = levels[k - 1], levels[k]
+            csize = (coarse.width, coarse.height)
+            p._use(keys[k - 1][0], "coarse_values")
+            p._use(keys[k - 1][1], "coarse_flags")
+            mkey = ("metric", k)
+            p._texture(mkey, csize, 1, "f4")
+            self.metrics[k] = mkey
+            m = p.p_metric
+            _set(m, "coarse_size", csize)
+            _set(m, "area_weight", float(area_weight(fine.spacing, cfg)))
+            _set(m, "level_index", coarse.index)
+            m.draw(p._fbo(mkey))
+            p._use(mkey, "metric_in")
+            if p.p_cells is not None:
+                ckey = ("cells", k)
+                p._texture(ckey, csize, 1, "u1")
+                c = p.p_cells
+                _set(c, "coarse_size", csize)
+                _set(c, "threshold", float(self.threshold))
+                c.draw(p._fbo(ckey))
+                p._use(ckey, "cells_in")
+            self.counters.bind_to_storage_buffer(0)
+            list_tex.bind_to_image(5, read=False, write=True)
+            sel = p.p_select
+            _set(sel, "coarse_size", csize)
+            _set(sel, "fine_size", (fine.width, fine.height))
+            _set(sel, "threshold", float(self.threshold))
+            _set(sel, "level_index", fine.index)
+            extra = 1 if p.p_fill is not None else 0  # nested: the virtual row and column too
+            sel.draw(p._fbo(*keys[k]), (a, a, fine.width + extra, fine.height + extra))
+            ctx.memory_barrier()
+            self.level = k
+            prog = p.p_sample
+            p._tex(keys[k][0]).bind_to_image(2, read=False, write=True)
+            p._tex(keys[k][1]).bind_to_image(3, read=False, write=True)
+            list_tex.bind_to_image(5, read=True, write=False)
+            _set(prog, "spacing", float(fine.spacing))
+            _set(prog, "level_index", fine.index)
+            p.sampler.bind(ctx, prog)
+            if self.sample_chunk is None:
+                self.args.bind_to_storage_buffer(2)
+                _set(p.p_args, "level_index", fine.index)
+                p.p_args.run(1, 1, 1)
+                ctx.memory_barrier()
+                _set(prog, "list_offset", 0)
+                _set(prog, "list_end", 0xFFFFFFFF)
+                prog.run_indirect(self.args, 12 * fine.index)
+                ctx.memory_barrier()
+            else:
+                count = int(np.frombuffer(self.counters.read(4, offset=4 * fine.index), np.uint32)[0])
+                self._work_done, self._work_known = 0, count
+                for start in range(0, count, self.sample_chunk):
+                    end = min(count, start + self.sample_chunk)
+                    p._tex(keys[k][0]).bind_to_image(2, read=False, write=True)
+                    p._tex(keys[k][1]).bind_to_image(3, read=False, write=True)
+                    list_tex.bind_to_image(5, read=True, write=False)
+                    self.counters.bind_to_storage_buffer(0)
+                    p.sampler.bind(ctx, prog)
+                    _set(prog, "list_offset", start)
+                    _set(prog, "list_end", end)
+                    prog.run(_groups(end - start, 64), 1, 1)
+                    ctx.memory_barrier()
+                    self._work_done = end
+                    if end < count:
+                        yield
+            if p.p_fill is not None:
+                p._tex(keys[k][0]).bind_to_image(0, read=True, write=True)
+                p._tex(keys[k][1]).bind_to_image(1, read=True, write=True)
+                _set(p.p_fill, "fine_size", (fine.width, fine.height))
+                p.p_fill.run(_groups(fine.width // 2, 8), _groups(fine.height // 2, 8), 1)
+                ctx.memory_barrier()
+            p._apron(keys[k], fine)
+            if k < len(levels) - 1:
+                yield
+
+    def counts(self) -> list[int]:
+        """Samples taken per level so far (the coarsest level counts all its pixels)."""
+        counts = np.frombuffer(self.counters.read(4 * len(self.levels)), np.uint32).astype(int).tolist()
+        counts[0] = self.levels[0].size if self.level >= 0 else 0
+        return counts
+
+    def preview(self) -> np.ndarray:
+        """(H, W, output_channels) float32: the finest level so far, upsampled, after the final pass; the
+        finished output once done."""
+        if self.done:
+            return self.result().image
+        p = self.p
+        out = np.zeros((self.height, self.width, p.sampler.output_channels), np.float32)
+        if self.level < 0:
+            return out
+        lv = self.levels[self.level]
+        p._use(self.keys[self.level][0], "level_values")
+        p._texture("preview", (self.width, self.height), 4, "f4")
+        pv = p.p_preview
+        _set(pv, "level_size", (lv.width, lv.height))
+        _set(pv, "spacing", float(lv.spacing))
+        p.sampler.bind(p.ctx, pv.program)
+        pv.draw(p._fbo("preview"))
+        image = np.empty((self.height, self.width, 4), np.float32)
+        p._tex("preview").read_into(image)
+        return image[:, :, : p.sampler.output_channels]
+
+    def result(self, keep_levels: bool = False) -> PyramidResult:
+        """The finished render (runs the output pass once)."""
+        if not self.done:
+            raise RuntimeError("the pyramid has not finished: call step() until it returns False")
+        if self._result is None:
+            p = self.p
+            cfg = p.config
+            image, info = p._output(self.keys[-1], self.keys[output_level_index(cfg)][1], self.levels[-1],
+                                    self.width, self.height)
+            check_error(p.ctx, "the pyramid passes")
+            self._result = PyramidResult(
+                image=image[:, :, : p.sampler.output_channels],
+                level_map=(info & FLAG_ORIGIN).astype(np.uint8),
+                sample_mask=(info & FLAG_OWN) != 0,
+                samples_per_level=self.counts(),
+                width=self.width,
+                height=self.height,
+                threshold=self.threshold,
+                config=cfg,
+                nonfinite=int(np.count_nonzero(info & INFO_BAD)),
+                implementation="glsl",
+                timings_ms={},
+            )
+        if keep_levels and self._result.levels is None:
+            self._result.levels = [self.p._read_level(lv, self.keys[lv.index], self.metrics[lv.index])
+                                   for lv in self.levels]
+        return self._result
 
 
 class Cancelled(RuntimeError):

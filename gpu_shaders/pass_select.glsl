@@ -1,14 +1,15 @@
 #version 430
 // One finer level: per fine pixel, interpolate from the coarser level now, or append the pixel to the
 // sample list (core/reference.py: _refine_centre, _refine_nested). A fragment pass over the fine level; a
-// pixel that needs a sample gets a placeholder, which the sample pass overwrites.
+// pixel that needs a sample gets a placeholder (its interpolation; a nested cell centre, the mean of its
+// diagonal), which the sample pass overwrites; a preview of a level still sampling shows the placeholders.
 // Extra defines: FOOTPRINT (centre placement: any coarse pixel of the bilinear footprint refines).
 #include "common.glsl"
 
 layout(location = 0) out vec4 fine_value;
 layout(location = 1) out uint fine_flags;
 layout(std430, binding = 0) buffer Counters { uint counts[]; };
-layout(std430, binding = 1) writeonly buffer SampleList { uint sample_list[]; };
+layout(binding = 5, r32ui) writeonly uniform uimage2D sample_list;
 uniform sampler2D metric_in;    // centre placement: the coarse metric
 uniform usampler2D cells_in;    // nested placement: 1 where a cell refines (pass_cells)
 uniform float threshold;
@@ -84,6 +85,6 @@ void main() {
     fine_flags = flags;
     if (need) {
         uint slot = atomicAdd(counts[level_index], 1u);
-        sample_list[slot] = pack_pixel(p);
+        imageStore(sample_list, list_texel(slot), uvec4(pack_pixel(p), 0u, 0u, 0u));
     }
 }

@@ -163,3 +163,49 @@ def test_gpu_matches_reference_on_the_shared_images(gl, paper_images, spec):
         g.release()
         s.gl_release()
     assert total <= 1e-4 * 1024 * 768 * len(paper_images)
+
+
+@pytest.mark.parametrize("cfg", [PAPER, DEFAULT], ids=["paper", "default"])
+def test_stepper_in_chunks_gives_the_same_render(gl, cfg):
+    """Stepping with small sample chunks (what the viewport does) ends in exactly the one-go render; the
+    preview is usable at every step, coarse first, and equals the result at the end."""
+    s = ImageSampler(zoneplate_source(), 160, 120)
+    g = GPUPyramid(s, cfg)
+    whole = g.render(160, 120, 0.2)
+    st = g.stepper(160, 120, 0.2, sample_chunk=500)
+    levels, progress, previews = [], [], 0
+    while st.step():
+        levels.append(st.level)
+        progress.append(st.progress)
+        pv = st.preview()
+        assert pv.shape == (120, 160, 3) and np.isfinite(pv).all()
+        previews += 1
+    r = st.result()
+    assert levels[0] == 0 and levels == sorted(levels) and previews > cfg.levels
+    assert all(0 <= p <= 1 for p in progress)
+    assert r.samples_per_level == whole.samples_per_level
+    np.testing.assert_array_equal(r.image, whole.image)
+    np.testing.assert_array_equal(st.preview(), r.image)
+
+
+def test_stepper_preview_of_the_coarse_level_resembles_the_image(gl):
+    s = ImageSampler(zoneplate_source(), 160, 120)
+    st = GPUPyramid(s, DEFAULT).stepper(160, 120, 0.2)
+    st.step()  # the coarsest level only
+    coarse = st.preview()
+    truth = render_naive(s, 160, 120)
+    assert st.level == 0 and np.abs(coarse - truth).mean() < 0.1
+
+
+def test_stepper_honours_test_break(gl):
+    from pyramid.gpu.pyramid import Cancelled
+
+    s = ImageSampler(zoneplate_source(), 64, 48)
+    calls = []
+    st = GPUPyramid(s, DEFAULT).stepper(64, 48, 0.1, test_break=lambda: len(calls) > 1)
+    with pytest.raises(Cancelled):
+        while True:
+            calls.append(1)
+            st.step()
+    with pytest.raises(RuntimeError, match="not finished"):
+        st.result()
