@@ -545,22 +545,12 @@ def _figure2(path, shot):
 
 def _save_png(path, img):
     """The image itself as an 8-bit PNG (OpenImageIO), written atomically."""
-    import os
-    import tempfile
-
     import OpenImageIO as oiio
 
     data = np.ascontiguousarray(np.rint(np.clip(img, 0, 1) * 255).astype(np.uint8))
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, oiio.ImageSpec(data.shape[1], data.shape[0], 3, "uint8")):
+    with common.atomic_path(path) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), oiio.ImageSpec(data.shape[1], data.shape[0], 3, "uint8")):
             raise OSError(f"cannot write {path}: {oiio.geterror()}")
         out.write_image(data)
         out.close()
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

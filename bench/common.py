@@ -11,6 +11,7 @@ import os
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -19,19 +20,37 @@ def add_output_arguments(parser):
     parser.add_argument("--report", metavar="DIR", help="write a Markdown report with CSV tables and PNG plots")
 
 
-def atomic_write(path, data: bytes | str):
-    """Write a file so that it appears whole or not at all (no half-written results)."""
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextmanager
+def atomic_path(path):
+    """A temporary path beside ``path`` to write to; it replaces ``path`` when the block ends without an
+    error (so a result appears whole or not at all) and is removed otherwise. The file gets the usual
+    permissions (mkstemp alone would leave it readable by its owner only)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix or ".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode) as f:
-            f.write(data)
+        yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def atomic_write(path, data: bytes | str):
+    """Write a file so that it appears whole or not at all (no half-written results)."""
+    with atomic_path(path) as tmp:
+        if isinstance(data, bytes):
+            tmp.write_bytes(data)
+        else:
+            tmp.write_text(data)
 
 
 def _clean(obj):

@@ -65,11 +65,14 @@ def run(args) -> int:
         renders = [{"name": "passes", "settings": {}}]
         if args.report:
             # Compile first (small warm-up renders), so the timings compare rendering, not shader compiles.
+            # The main render goes last, so that every timed render is warm (first full-size renders pay for
+            # allocations and caches that the small warm-ups do not touch).
             renders = [{"name": "warmup_naive", "settings": {"naive": True}, "percentage": 10},
-                       {"name": "warmup_pyramid", "settings": {}, "percentage": 10}, *renders]
-            renders.append({"name": "naive", "settings": {"naive": True}})
-            renders += [{"name": f"sweep_{t:g}", "settings": {"naive": False, "mode": "threshold", "threshold": t}}
-                        for t in REPORT_THRESHOLDS]
+                       {"name": "warmup_pyramid", "settings": {}, "percentage": 10},
+                       {"name": "naive", "settings": {"naive": True}},
+                       *({"name": f"sweep_{t:g}", "settings": {"naive": False, "mode": "threshold", "threshold": t}}
+                         for t in REPORT_THRESHOLDS),
+                       *renders]
         with tempfile.TemporaryDirectory(prefix=".render-", dir=out) as tmp:
             job = run_blender_job(args.scene, settings, renders, Path(tmp), home, width=args.width,
                                   height=args.height, timeout=args.timeout)
