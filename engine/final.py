@@ -138,7 +138,9 @@ def _set_pass(passes, name, array):
             a = np.ascontiguousarray(a[:, :, : p.channels])
         else:
             a = np.concatenate([a, np.ones((h, w, p.channels - c), np.float32)], axis=2)
-    p.rect = a.reshape(-1, p.channels)
+    # foreach_set takes the flat buffer as one copy; assigning ``p.rect`` goes through Python floats
+    # (about 3 s per 10 million values: minutes for the passes of an 8K frame).
+    p.rect.foreach_set(np.ascontiguousarray(a).reshape(-1))
 
 
 MAX_SIDE = 16384

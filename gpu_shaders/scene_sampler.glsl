@@ -10,8 +10,8 @@
 #include "scene_surface.glsl"
 #include "scene_lighting.glsl"
 
-layout(std430, binding = 16) writeonly restrict buffer SceneAux { vec4 scene_aux[]; };  // albedo, depth
-uniform int aux_width;
+// Albedo rgb and depth per output pixel (an image: it holds 8K frames, a storage buffer would not).
+layout(rgba32f, binding = SCENE_AUX_UNIT) writeonly restrict uniform image2D scene_aux;
 uniform int film_transparent;
 
 const float SCENE_NO_DEPTH = 1e10;  // Blender's depth of the background
@@ -51,6 +51,6 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
     } else {
         colour = film_transparent != 0 ? vec4(0.0) : vec4(world_color, 1.0);
     }
-    scene_aux[pixel.y * aux_width + pixel.x] = aux;
+    imageStore(scene_aux, pixel, aux);
     return colour;
 }

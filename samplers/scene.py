@@ -3,7 +3,7 @@ diffuse bounce (``gpu_shaders/scene_sampler.glsl`` and the files it includes).
 
 The pyramid carries the light (4 channels: diffuse light D rgb and specular light S), which needs rays and
 is smooth; ``pyramid_final`` applies albedo, textures, metallic and emission per output pixel (paper
-section "Channel Demultiplexing") and writes the Albedo and Depth passes into a buffer read by
+section "Channel Demultiplexing") and writes the Albedo and Depth passes into an rgba32f image read by
 :meth:`SceneSampler.read_aux`. Only the features the scene uses are compiled in (``gl_defines``).
 ``samplers/scene_reference.py`` is the numpy twin used by the tests.
 """
@@ -22,7 +22,10 @@ from ..scene.data import (
 
 INDIRECT_MODES = {"none": 0, "ao": 1, "diffuse": 2}
 PATTERNS = ("shared", "per_pixel")
-AUX_BINDING = 16
+# Image unit of the Albedo/Depth image (the pyramid takes units 0-7, the BVH records 8). An image, not a
+# storage buffer: a buffer holds at most GL_MAX_SHADER_STORAGE_BLOCK_SIZE (128 MiB on llvmpipe, 8.4 million
+# pixels at 16 bytes), an image 16384 pixels per side, so 8K frames (7680x4320) fit in one piece.
+AUX_IMAGE_UNIT = 9
 BINDINGS = {"attributes": 10, "materials": 11, "lights": 12, "texels": 13, "texture_headers": 14,
             "normal_matrices": 15}
 
@@ -109,6 +112,7 @@ class SceneSampler:
         self._ctx = ctx
         self._tracer = None
         self._buffers: dict = {}
+        self._aux = None
 
     # -- GPU --------------------------------------------------------------------------------------
     @property
@@ -118,19 +122,8 @@ class SceneSampler:
             from ..gpu.tracer import GPUTracer
 
             self._ctx = self._ctx or get_context()
-            self._check_size(self._ctx)
             self._tracer = GPUTracer(self.bvh, self._ctx)
         return self._tracer
-
-    def _check_size(self, ctx):
-        """The Albedo/Depth buffer holds 16 bytes per pixel in one SSBO; say so before rendering anything."""
-        limit = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
-        need = 16 * self.width * self.height
-        if need > limit:
-            most = limit // 16
-            raise ValueError(f"{self.width}x{self.height} pixels is more than this GL can render in one piece "
-                             f"(its storage buffers hold {limit // 2**20} MiB, {most / 1e6:.1f} million pixels "
-                             "for the Albedo and Depth passes); lower the resolution or render a border region")
 
     @property
     def gl_defines(self) -> dict:
@@ -139,6 +132,7 @@ class SceneSampler:
         return {
             **self.tracer.glsl_defines,
             "PYRAMID_HAS_FINAL": 1,
+            "SCENE_AUX_UNIT": AUX_IMAGE_UNIT,
             "SCENE_HAS_POINT": int(f["point"]),
             "SCENE_HAS_SUN": int(f["sun"]),
             "SCENE_HAS_SPOT": int(f["spot"]),
@@ -172,7 +166,7 @@ class SceneSampler:
                 raise ValueError(f"the scene's {name.replace('_', ' ')} take {a.nbytes / 2**20:.0f} MiB, more than "
                                  f"the {limit / 2**20:.0f} MiB one GPU buffer may hold here")
             self._buffers[name] = ctx.buffer(np.ascontiguousarray(a).tobytes())
-        self._buffers["aux"] = ctx.buffer(reserve=max(16, 16 * self.width * self.height))
+        self._aux = ctx.texture((self.width, self.height), 4, dtype="f4")
 
     def gl_bind(self, ctx, program):
         """Upload the scene once; bind the BVH and scene buffers and set the uniforms on ``program``."""
@@ -181,7 +175,7 @@ class SceneSampler:
         self.tracer.bind()
         for name, binding in BINDINGS.items():
             self._buffers[name].bind_to_storage_buffer(binding)
-        self._buffers["aux"].bind_to_storage_buffer(AUX_BINDING)
+        self._aux.bind_to_image(AUX_IMAGE_UNIT, read=False, write=True)
         cam = self.camera
         values = {
             "camera_matrix": tuple(cam.ray_matrix(self.origin).T.ravel().tolist()),
@@ -192,7 +186,6 @@ class SceneSampler:
             "light_count": len(self.scene.lights),
             "ao_distance": self.ao_distance,
             "pattern_seed": self.seed,
-            "aux_width": self.width,
             "film_transparent": int(self.scene.film_transparent),
         }
         for name, value in values.items():
@@ -202,10 +195,10 @@ class SceneSampler:
 
     def read_aux(self) -> tuple[np.ndarray, np.ndarray]:
         """Albedo (h, w, 3) and depth (h, w) written by the last final pass (rows bottom to top)."""
-        if "aux" not in self._buffers:
+        if self._aux is None:
             raise RuntimeError("no render has run with this sampler yet")
-        raw = np.frombuffer(self._buffers["aux"].read(size=16 * self.width * self.height), np.float32)
-        aux = raw.reshape(self.height, self.width, 4)
+        aux = np.empty((self.height, self.width, 4), np.float32)
+        self._aux.read_into(aux)
         return aux[:, :, :3].copy(), aux[:, :, 3].copy()
 
     def update_camera(self, camera):
@@ -217,6 +210,9 @@ class SceneSampler:
         for b in self._buffers.values():
             b.release()
         self._buffers.clear()
+        if self._aux is not None:
+            self._aux.release()
+            self._aux = None
         if self._tracer is not None:
             self._tracer.release()
             self._tracer = None

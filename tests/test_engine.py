@@ -190,11 +190,34 @@ def test_image_texture_reaches_the_albedo_pass(tmp_path):
     assert seen <= {tuple(c) for c in colours.tolist()} and len(seen) == 4
 
 
-def test_8k_output_is_reported_not_crashed(tmp_path):
-    result, out = render(tmp_path, size=[7680, 4320])
-    assert result["returncode"] == 0
-    assert "more than this GL can render in one piece" in result["error"]
-    assert not out.exists()
+def test_8k_output_renders(tmp_path):
+    """7680x4320 through the engine at a cheap setting (no shadows or indirect light, coarse start, high
+    threshold): the Albedo/Depth image holds more than one storage buffer could (128 MiB on llvmpipe). An
+    8-bit PNG keeps the file small; its pixels are checked against the scene's layout (sky above, lit
+    ground below) and the engine's stamp."""
+    import OpenImageIO as oiio
+
+    settings = {"indirect": "none", "shadows": False, "start": "16", "threshold": 4.0, "light_samples": 1}
+    result, out = render(tmp_path, "out.png", size=[7680, 4320], settings=settings,
+                         image_settings={"file_format": "PNG", "color_depth": "8", "color_mode": "RGB",
+                                         "compression": 10})
+    assert result["error"] is None and result["operator"] == ["FINISHED"], result["output"]
+    inp = oiio.ImageInput.open(str(out))
+    spec = inp.spec()
+    img = np.asarray(inp.read_image(0, 0, 0, 3, "uint8"))
+    meta = {a.name: a.value for a in spec.extra_attribs}
+    inp.close()
+    assert img.shape == (4320, 7680, 3)
+    spp = float(meta["Pyramid spp"])
+    assert 0.0 < spp < 0.5  # the pyramid, not one sample per pixel
+    # The sky above the cube (top right): the world colour (0.05, 0.06, 0.08) through the view transform,
+    # one dark blue-grey throughout (8-bit rounding aside).
+    sky = img[:400, 5600:].reshape(-1, 3).astype(int)
+    assert np.ptp(sky, axis=0).max() <= 2 and sky[0, 2] > sky[0, 0]
+    assert img[-200:].mean() > sky.mean() + 40  # the sunlit ground
+    r, g, b = (img[..., k].astype(int) for k in range(3))
+    assert ((r > g + 50) & (r > b + 50)).mean() > 0.1  # the red sphere
+    assert ((b > r + 50) & (b > g + 50)).mean() > 0.05  # the blue cube
 
 
 def test_settings_are_saved_in_the_blend(tmp_path):

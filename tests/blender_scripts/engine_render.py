@@ -2,7 +2,8 @@
 
 argv[1]: a JSON spec: {"scene": builder in _scenes (default "basic"), "size": [w, h], "settings":
 {scene.pyramid...}, "render": {scene.render...}, "out": path, "animation": bool, "frames": [start, end],
-"gl": "bundled" | "missing" (hide moderngl) | "venv", "cancel_after": N (a subclass engine whose test_break
+"gl": "bundled" | "missing" (hide moderngl) | "venv", "image_settings": {scene.render.image_settings...}
+(after the EXR default), "cancel_after": N (a subclass engine whose test_break
 turns true after N calls), "edit": name of an edit below}. Reports the operator result or the error
 message, the files written, and a fingerprint of the scene before and after (it must not change).
 """
@@ -118,6 +119,8 @@ before = fingerprint()
 out = spec.get("out")
 if out:
     _scenes.exr_output(scene, out)
+    for key, value in spec.get("image_settings", {}).items():
+        setattr(scene.render.image_settings, key, value)
 if "frames" in spec:
     scene.frame_start, scene.frame_end = spec["frames"]
 result = {"error": None}
