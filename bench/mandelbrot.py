@@ -39,6 +39,7 @@ from ..samplers.mandelbrot import (
     MandelbrotSampler,
     fma_is_fused,
     frame_fov,
+    frame_zoom,
     has_fp64,
 )
 from . import common
@@ -171,7 +172,8 @@ def run(args):
             for t in thresholds:
                 res, ms = _best(lambda g=g, t=t: _timed_render(g, w, h, t), args.repeats)
                 frame_rows.append({
-                    "frame": f, "fov": frame_fov(f), "config": cname, "threshold": t, "spp": res.spp,
+                    "frame": f, "zoom": frame_zoom(f), "fov": frame_fov(f, w, h), "config": cname, "threshold": t,
+                    "spp": res.spp,
                     "error": error_e(res.image, naive_img), "psnr": psnr(res.image, naive_img), "ms": ms,
                     "precision": args.precision, "samples_per_level": list(res.samples_per_level),
                 })
@@ -495,8 +497,9 @@ def _write_report(out_dir: Path, p, figure, extra):
     md = [f"# Mandelbrot zoom: naive versus pyramid ({cfg['precision']})", "",
           f"`{cfg['command']}` on `{p['gl_renderer']}` (code {cfg['code_version']}), {p['seconds']:.0f} s. "
           f"Output {cfg['width']}x{cfg['height']},"
-          f" {len(cfg['frames'])} frames of the zoom (centre {CENTRE[0]!r} + {CENTRE[1]!r}i, field of view "
-          f"{FOV_START} x {FOV_RATIO}^frame, down to {frame_fov(cfg['frames'][-1]):.3g}), iteration limit "
+          f" {len(cfg['frames'])} frames of the zoom (centre {CENTRE[0]!r} + {CENTRE[1]!r}i, zoom "
+          f"{FOV_START} x {FOV_RATIO}^frame down to {frame_zoom(cfg['frames'][-1]):.3g}; the image spans "
+          f"4 x zoom vertically, as in the authors' released renderer), iteration limit "
           f"{cfg['iter_limit']}, interior check {'on' if cfg['interior_check'] else 'off'}. Load average "
           f"{cfg['load_average']['start']} at the start, {cfg['load_average']['end']} at the end, on "
           f"{cfg['load_average']['cpus']} CPUs (other work on the machine slows the many short pyramid passes "

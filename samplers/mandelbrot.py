@@ -28,8 +28,11 @@ The numpy ``sample`` does the arithmetic of the selected mode, so the numpy refe
 GLSL agree; ``precision="f64"`` is the float64 reference the other modes are checked against.
 
 The view: complex coordinate of output position (x, y) is ``centre + ((x - W/2) - i (y - H/2)) * fov / W``
-(row 0 at the top). The benchmark path (benchmarks.md section 2): centre ``CENTRE``, ``fov`` 1.0 at frame
-0, times 0.8 per frame, 62 frames (frame 61 has fov 1.2e-6).
+(row 0 at the top), ``fov`` being complex units across the width. The benchmark path (benchmarks.md
+section 2): centre ``CENTRE``, field of view 1.0 at frame 0 shrinking by 0.8 per frame for 62 frames, with
+"field of view" read as the authors' released renderer (the one the benchmark's anchor was measured with)
+reads its ``zoom``: the image spans 4·zoom vertically (±2·zoom), so zoom 1.0 shows the whole set and
+frame 61 (zoom 1.2e-6) spans 4.9e-6 vertically.
 """
 
 from __future__ import annotations
@@ -46,8 +49,9 @@ F64 = np.float64
 CENTRE = (-0.7451580638016240, 0.1125749162054177)
 ITER_LIMIT = 255
 INSIDE = 255  # the count of a point that did not escape within the limit (the colour table's black entry)
-FOV_START = 1.0
-FOV_RATIO = 0.8
+FOV_START = 1.0  # the zoom of frame 0
+FOV_RATIO = 0.8  # zoom per frame
+SPAN_PER_ZOOM = 4.0  # complex units across the image height per unit of zoom (the released renderer's ±2·zoom)
 ZOOM_FRAMES = 62
 PRECISIONS = {"f32": 0, "ds": 1, "f64": 2}
 VALUE_SCALE = F32(1) / F32(255)  # count -> stored value (the GLSL's MANDEL_VALUE_SCALE)
@@ -55,10 +59,16 @@ PALETTE_SIZE = 256
 FP64_EXTENSION = "GL_ARB_gpu_shader_fp64"
 
 
-def frame_fov(frame: int) -> float:
-    """Field of view (complex units across the image width) of zoom frame ``frame``: 1.0 * 0.8^frame."""
+def frame_zoom(frame: int) -> float:
+    """The zoom of path frame ``frame``: 1.0 * 0.8^frame."""
     frame = _check_frame(frame)
     return FOV_START * FOV_RATIO**frame
+
+
+def frame_fov(frame: int, width: int = 1024, height: int = 768) -> float:
+    """Complex units across the width of path frame ``frame`` at ``width`` x ``height``: the image spans
+    4·zoom vertically (as in the authors' released renderer), so 4·zoom·width/height across."""
+    return SPAN_PER_ZOOM * frame_zoom(frame) * width / height
 
 
 def _check_frame(frame) -> int:
@@ -364,7 +374,7 @@ class MandelbrotSampler:
 
     def set_frame(self, frame: int) -> MandelbrotSampler:
         """The view of zoom frame ``frame`` (centre ``CENTRE``, fov 0.8^frame); returns the sampler."""
-        self.set_view(centre=CENTRE, fov=frame_fov(frame))
+        self.set_view(centre=CENTRE, fov=frame_fov(frame, self.width, self.height))
         self.frame = int(frame)
         return self
 

@@ -127,20 +127,20 @@ def test_deep_zoom_glsl_ds_matches_float64(gl):
 
 
 def test_deep_zoom_float32_fails_visibly(gl):
-    """float32 cannot resolve 1.2e-9 pixels near 0.75 (its spacing there is 6e-8): most counts are wrong and
-    the picture is made of constant blocks, on the GPU exactly as in numpy."""
+    """float32 cannot resolve 6.4e-9 pixels near 0.75 (its spacing there is 6e-8): a third of the counts are
+    wrong and the picture is made of constant blocks about ten pixels wide, on the GPU exactly as in numpy."""
     ref = [s.count_image() for s in deep_crops("f64")]
     f32 = [s.gpu_count_image() for s in deep_crops("f32")]
     for g, s in zip(f32, deep_crops("f32"), strict=True):
         assert np.array_equal(g, s.count_image())
     wrong = np.mean(np.concatenate([(g != r).ravel() for g, r in zip(f32, ref, strict=True)]))
-    assert wrong > 0.5
+    assert wrong > 0.25
 
     def edges(c):  # pixels whose count differs from the right neighbour's
         return np.count_nonzero(c[:, 1:] != c[:, :-1])
 
-    # Blocks: one float32 complex number spans ~50 pixels, so count changes along a row are > 8x rarer.
-    assert sum(map(edges, f32)) < 0.12 * sum(map(edges, ref))
+    # Blocks: one float32 complex number spans ~10 pixels, so count changes along a row are > 2.5x rarer.
+    assert sum(map(edges, f32)) < 0.4 * sum(map(edges, ref))
 
 
 def test_glsl_f64_matches_numpy_float64(gl):
@@ -179,8 +179,8 @@ def test_low_iteration_limit_glsl_equals_numpy(gl):
 # -- the sampler ------------------------------------------------------------------------------------------
 
 def test_interior_check_changes_time_not_counts(gl):
-    """Frame 0 holds much of the main cardioid and the period-2 bulb: the check skips them and every count
-    stays what the loop gives (numpy and GLSL)."""
+    """Frame 0 shows the whole set, the main cardioid and the period-2 bulb among it: the check skips them and
+    every count stays what the loop gives (numpy and GLSL)."""
     plain = MandelbrotSampler.at_frame(0, 128, 96, precision="ds")
     checked = MandelbrotSampler.at_frame(0, 128, 96, precision="ds", interior_check=True)
     counts = plain.count_image()
@@ -191,7 +191,7 @@ def test_interior_check_changes_time_not_counts(gl):
     cr = F32(checked.centre[0]) + F32(checked.pixel_size) * dx
     ci = F32(checked.centre[1]) + F32(checked.pixel_size) * dy
     inside = checked._interior(cr, ci)
-    assert inside.mean() > 0.2
+    assert inside.mean() > 0.05
     assert np.all(counts.ravel()[inside] == mb.INSIDE)
 
 
@@ -210,8 +210,9 @@ def test_cost_repeat_keeps_the_counts(gl):
 
 def test_view_api_and_validation():
     s = MandelbrotSampler.at_frame(10, 64, 48)
-    assert s.frame == 10 and s.fov == pytest.approx(0.8**10) and s.centre == mb.CENTRE
-    assert mb.frame_fov(61) == pytest.approx(1.2259964326927117e-06)
+    assert s.frame == 10 and s.fov == pytest.approx(4 * 0.8**10 * 64 / 48) and s.centre == mb.CENTRE
+    assert mb.frame_zoom(61) == pytest.approx(1.2259964326927117e-06)
+    assert mb.frame_fov(61, 1024, 768) == pytest.approx(4 * 1.2259964326927117e-06 * 1024 / 768)
     s.set_view(fov=0.5, centre=(-0.5, 0.0))
     assert s.frame is None and s.pixel_size == pytest.approx(0.5 / 64)
     assert s.describe()["precision"] == "ds"
@@ -226,7 +227,7 @@ def test_view_api_and_validation():
     low = MandelbrotSampler.at_frame(0, 32, 24, iter_limit=20, precision="f64").count_image()
     assert set(np.unique(low)) <= set(range(1, 20)) | {mb.INSIDE}  # inside stays black at any limit
     with pytest.raises(ValueError, match="frame"):
-        mb.frame_fov(-1)
+        mb.frame_zoom(-1)
     with pytest.raises(ValueError, match="palette"):
         MandelbrotSampler(8, 8, palette=np.zeros((10, 3)))
 
