@@ -24,7 +24,8 @@ _EXTRA_PANELS = {
 
 
 class PyramidRenderEngine(bpy.types.RenderEngine):
-    """Adaptive pyramidal rendering of the scene's camera view (final and animation renders)."""
+    """Adaptive pyramidal rendering: final and animation renders of the scene camera, and the viewport's
+    Rendered shading (a progressive preview of the viewport's own view)."""
 
     bl_idname = "PYRAMID"
     bl_label = "Pyramid"
@@ -41,6 +42,22 @@ class PyramidRenderEngine(bpy.types.RenderEngine):
         from . import passes
 
         passes.register_passes(self, scene, renderlayer)
+
+    def view_update(self, context, depsgraph):
+        from . import viewport
+
+        viewport.view_update(self, context, depsgraph)
+
+    def view_draw(self, context, depsgraph):
+        from . import viewport
+
+        viewport.view_draw(self, context, depsgraph)
+
+    def __del__(self):
+        # Blender drops the engine when the viewport leaves Rendered shading; its GL objects go with it.
+        from . import viewport
+
+        viewport.free(self)
 
 
 def get_panels():

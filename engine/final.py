@@ -20,7 +20,9 @@ def free_cache():
     global _renderer, _export_cache
     if _renderer is not None:
         try:
-            _renderer.free()
+            from .glthread import run_gl
+
+            run_gl(_renderer.free)
         except Exception:  # noqa: BLE001 - freeing GL objects of a lost context must not block unregister
             traceback.print_exc()
     _renderer = None
@@ -93,7 +95,12 @@ def _render(engine, depsgraph):
         raise RenderCancelled("render cancelled")
     if _renderer is None:
         _renderer = FrameRenderer()
-    frame = _renderer.render(data, options, test_break=test_break, progress=progress)
+    # GL work runs in the one thread the GL context lives in (engine/glthread.py); Blender renders from a
+    # new render thread each time, and the viewport and operators use the context too.
+    from .glthread import run_gl
+
+    renderer = _renderer
+    frame = run_gl(lambda: renderer.render(data, options, test_break=test_break, progress=progress))
     if test_break():
         raise RenderCancelled("render cancelled")
 

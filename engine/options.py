@@ -24,6 +24,7 @@ class RenderOptions:
     ao_distance: float = 2.0
     pattern: str = "shared"
     shadows: bool = True
+    demultiplex: bool = True
     error_pass: bool = False
 
     @classmethod
@@ -40,10 +41,10 @@ class RenderOptions:
             naive=bool(s.naive), config=config, mode=s.mode, threshold=float(s.threshold),
             target_spp=float(s.target_spp), indirect=s.indirect, indirect_samples=int(s.indirect_samples),
             light_samples=int(s.light_samples), ao_distance=float(s.ao_distance), pattern=s.sample_pattern,
-            shadows=bool(s.shadows), error_pass=bool(s.error_pass),
+            shadows=bool(s.shadows), demultiplex=bool(s.demultiplex), error_pass=bool(s.error_pass),
         )
 
     def sampler_options(self) -> dict:
         return {"indirect": self.indirect, "indirect_samples": self.indirect_samples,
                 "light_samples": self.light_samples, "ao_distance": self.ao_distance,
-                "pattern": self.pattern, "shadows": self.shadows}
+                "pattern": self.pattern, "shadows": self.shadows, "demultiplex": self.demultiplex}

@@ -6,6 +6,8 @@
 // traces the pixel's camera ray again, reads the surface's albedo, texture, metallic and emission there
 // and composites colour = albedo * D + F0 * S + emission (paper section "Channel Demultiplexing": texture
 // detail stays sharp however coarse the light was). It also writes the Albedo and Depth passes.
+// With SCENE_DEMULTIPLEX 0 the sample is the composited colour itself (the comparison the paper's section
+// makes): the pyramid interpolates colour, and the final pass only writes the Albedo and Depth passes.
 #include "bvh_traverse.glsl"
 #include "scene_surface.glsl"
 #include "scene_lighting.glsl"
@@ -16,18 +18,41 @@ uniform int film_transparent;
 
 const float SCENE_NO_DEPTH = 1e10;  // Blender's depth of the background
 
+vec4 scene_background() {
+    return film_transparent != 0 ? vec4(0.0) : vec4(world_color, 1.0);
+}
+
+// colour = albedo * D + F0 * S + emission at surface s (base colour base) lit by light (D rgb, S a).
+vec4 scene_composite(Surface s, vec4 base, vec4 light) {
+    float metallic = material_vec(s.material, 2).x;
+    vec3 f0 = mix(vec3(0.04), base.rgb, metallic);
+    vec3 c = base.rgb * (1.0 - metallic) * light.rgb + f0 * light.a;
+#if SCENE_HAS_EMISSION
+    c += material_vec(s.material, 1).rgb;
+#endif
+    return vec4(c, 1.0);
+}
+
 vec4 pyramid_sample(vec2 pos) {
     vec3 o, d;
     float tmax;
     camera_ray(pos, o, d, tmax);
     Surface s;
+#if SCENE_DEMULTIPLEX
     if (!scene_trace(o, d, 0.0, tmax, s)) return vec4(0.0);
+#else
+    if (!scene_trace(o, d, 0.0, tmax, s)) return scene_background();
+#endif
     float roughness = material_vec(s.material, 2).y;
     vec3 D;
     float S;
     direct_light(s, -d, roughness, pos, -1, D, S);
     D += indirect_light(s, pos);
+#if SCENE_DEMULTIPLEX
     return vec4(D, S);
+#else
+    return scene_composite(s, material_base(s.material, s.uv), vec4(D, S));
+#endif
 }
 
 vec4 pyramid_final(ivec2 pixel, vec4 value) {
@@ -39,18 +64,14 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
     if (scene_trace(o, d, 0.0, tmax, s)) {
         vec4 base = material_base(s.material, s.uv);
-        vec4 m2 = material_vec(s.material, 2);
-        float metallic = m2.x;
-        vec3 f0 = mix(vec3(0.04), base.rgb, metallic);
-        vec3 c = base.rgb * (1.0 - metallic) * value.rgb + f0 * value.a;
-#if SCENE_HAS_EMISSION
-        c += material_vec(s.material, 1).rgb;
-#endif
-        colour = vec4(c, 1.0);
+        colour = scene_composite(s, base, value);
         aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
     } else {
-        colour = film_transparent != 0 ? vec4(0.0) : vec4(world_color, 1.0);
+        colour = scene_background();
     }
+#if !SCENE_DEMULTIPLEX
+    colour = value;  // the pyramid carried the colour itself
+#endif
     imageStore(scene_aux, pixel, aux);
     return colour;
 }

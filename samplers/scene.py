@@ -75,6 +75,9 @@ class SceneSampler:
         ``"shared"``: every pixel uses the same stratified directions (no noise; a fixed pattern whose error
         the pyramid interpolates smoothly); ``"per_pixel"``: rotated by a hash of the sample position.
     shadows : bool
+    demultiplex : bool
+        True: the pyramid carries the light and albedo is applied per output pixel (paper section "Channel
+        Demultiplexing"); False: the sample is the finished colour and the pyramid interpolates that.
     seed : int
         Rotation of the shared pattern (a new seed is a new, equally valid pattern).
     bvh : SceneBVH, optional
@@ -87,19 +90,19 @@ class SceneSampler:
 
     def __init__(self, scene: SceneData, *, indirect: str = "ao", indirect_samples: int = 16,
                  light_samples: int = 8, ao_distance: float = 1.0, pattern: str = "shared",
-                 shadows: bool = True, seed: int = 0, bvh=None, ctx=None):
+                 shadows: bool = True, demultiplex: bool = True, seed: int = 0, bvh=None, ctx=None):
         _check_options(indirect, indirect_samples, light_samples, ao_distance, pattern)
         if scene.camera is None:
             raise ValueError("the scene has no camera to render from")
         self.scene = scene
         self.camera = scene.camera
-        self.origin = self.camera.position
         self.indirect = indirect
         self.indirect_samples = int(indirect_samples)
         self.light_samples = int(light_samples)
         self.ao_distance = float(ao_distance)
         self.pattern = pattern
         self.shadows = bool(shadows)
+        self.demultiplex = bool(demultiplex)
         self.seed = int(seed) & 0xFFFFFFFF
         self.width, self.height = int(self.camera.window[2]), int(self.camera.window[3])
         if self.width < 1 or self.height < 1:
@@ -107,8 +110,10 @@ class SceneSampler:
         if bvh is None:
             from ..core.bvh import build_scene_bvh
 
-            bvh = build_scene_bvh(scene.geometry(), origin=self.origin)
+            bvh = build_scene_bvh(scene.geometry(), origin=self.camera.position)
         self.bvh = bvh
+        # Rays, lights and hits are relative to the BVH's origin (the camera position it was built for).
+        self.origin = np.asarray(bvh.origin, np.float64).copy()
         self._ctx = ctx
         self._tracer = None
         self._buffers: dict = {}
@@ -147,6 +152,7 @@ class SceneSampler:
             "SCENE_INDIRECT": INDIRECT_MODES[self.indirect] if not empty else 0,
             "SCENE_INDIRECT_SAMPLES": self.indirect_samples,
             "SCENE_PATTERN_PER_PIXEL": int(self.pattern == "per_pixel"),
+            "SCENE_DEMULTIPLEX": int(self.demultiplex),
         }
 
     def _upload(self, ctx):
@@ -166,12 +172,13 @@ class SceneSampler:
                 raise ValueError(f"the scene's {name.replace('_', ' ')} take {a.nbytes / 2**20:.0f} MiB, more than "
                                  f"the {limit / 2**20:.0f} MiB one GPU buffer may hold here")
             self._buffers[name] = ctx.buffer(np.ascontiguousarray(a).tobytes())
-        self._aux = ctx.texture((self.width, self.height), 4, dtype="f4")
 
     def gl_bind(self, ctx, program):
         """Upload the scene once; bind the BVH and scene buffers and set the uniforms on ``program``."""
         if not self._buffers:
             self._upload(ctx)
+        if self._aux is None:
+            self._aux = ctx.texture((self.width, self.height), 4, dtype="f4")
         self.tracer.bind()
         for name, binding in BINDINGS.items():
             self._buffers[name].bind_to_storage_buffer(binding)
@@ -202,9 +209,18 @@ class SceneSampler:
         return aux[:, :, :3].copy(), aux[:, :, 3].copy()
 
     def update_camera(self, camera):
-        """A new camera for the same geometry (the BVH origin stays; rays are relative to it)."""
+        """A new camera for the same geometry (the BVH origin stays; rays are relative to it). A new window
+        size (the viewport was resized) takes effect at the next bind."""
+        w, h = int(camera.window[2]), int(camera.window[3])
+        if w < 1 or h < 1:
+            raise ValueError(f"the render window is {w}x{h} pixels; it needs at least 1x1")
         self.camera = camera
         self.scene.camera = camera
+        if (w, h) != (self.width, self.height):
+            self.width, self.height = w, h
+            if self._aux is not None:
+                self._aux.release()
+                self._aux = None
 
     def release(self):
         for b in self._buffers.values():

@@ -276,18 +276,37 @@ class SceneReferenceSampler:
         hit = self._trace(o, d, 0.0, tmax)
         return o, d, hit
 
+    def _background(self, out, miss):
+        if not self.scene.film_transparent:
+            out[miss] = (*self.world, 1.0)
+
+    @staticmethod
+    def _composite(m, light):
+        """colour = albedo * D + F0 * S + emission (scene_sampler.glsl: scene_composite)."""
+        base = m[:, 0, :3]
+        metallic = m[:, 2, 0]
+        f0 = F32(0.04) * (1 - metallic[:, None]) + base * metallic[:, None]
+        return base * (1 - metallic)[:, None] * light[:, :3] + f0 * light[:, 3:4] + m[:, 1, :3]
+
     def sample(self, x, y):
         o, d, hit = self._primary(x, y)
         out = np.zeros((len(o), 4), F32)
-        h = np.flatnonzero(hit["instance"] >= 0)
+        hitm = hit["instance"] >= 0
+        if not self.s.demultiplex:
+            self._background(out, ~hitm)
+        h = np.flatnonzero(hitm)
         if len(h) == 0:
             return out
         s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
         roughness = self.mats[s["material"], 2, 1]
         D, S = self._direct(s, -d[h], roughness)
         D = D + self._indirect(s)
-        out[h, :3] = D
-        out[h, 3] = S
+        if self.s.demultiplex:
+            out[h, :3] = D
+            out[h, 3] = S
+        else:
+            out[h, :3] = self._composite(self.mats[s["material"]], np.concatenate([D, S[:, None]], axis=1))
+            out[h, 3] = 1.0
         return out
 
     def final(self, image):
@@ -297,18 +316,14 @@ class SceneReferenceSampler:
         ys = (y.ravel() + 0.5).astype(F32)
         o, d, hit = self._primary(xs, ys)
         value = image.reshape(-1, 4)
+        if not self.s.demultiplex:
+            return image.copy()  # the pyramid carried the colour itself
         out = np.zeros_like(value)
         hitm = hit["instance"] >= 0
-        if not self.scene.film_transparent:
-            out[~hitm] = (*self.world, 1.0)
+        self._background(out, ~hitm)
         h = np.flatnonzero(hitm)
         if len(h):
             s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
-            m = self.mats[s["material"]]
-            base = m[:, 0, :3]
-            metallic = m[:, 2, 0]
-            f0 = F32(0.04) * (1 - metallic[:, None]) + base * metallic[:, None]
-            c = base * (1 - metallic)[:, None] * value[h, :3] + f0 * value[h, 3:4] + m[:, 1, :3]
-            out[h, :3] = c
+            out[h, :3] = self._composite(self.mats[s["material"]], value[h])
             out[h, 3] = 1.0
         return out.reshape(hgt, wid, 4)

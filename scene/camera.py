@@ -66,3 +66,45 @@ def export_camera(depsgraph, width: int, height: int, window=None) -> Camera:
         raise CameraError(f"camera {cam.name!r} is degenerate (zero scale or zero clipping range)")
     return Camera(world, proj, data.type == "ORTHO", float(data.clip_start), float(data.clip_end),
                   (int(width), int(height)), tuple(window or (0, 0, width, height)))
+
+
+def viewport_camera(view_matrix, window_matrix, width: int, height: int) -> Camera:
+    """The camera of a 3D viewport region (bpy-free: plain 4x4 matrices in, :class:`Camera` out).
+
+    Parameters
+    ----------
+    view_matrix, window_matrix : array-like (4, 4)
+        ``RegionView3D.view_matrix`` (world to view) and ``RegionView3D.window_matrix`` (view to clip).
+        Blender's window matrix already covers the three kinds of viewport view: perspective, orthographic
+        (its clipping range is centred on the view, so geometry behind the pivot shows), and looking through
+        the scene camera (camera zoom and offset included, the frame around the camera border too).
+    width, height : int
+        Pixels of the image rendered for the region (the region size divided by the viewport pixel size:
+        the projection covers the whole region whatever the resolution).
+
+    Returns
+    -------
+    Camera
+        ``ortho`` and the clipping distances are read back from the window matrix.
+    """
+    view = np.array(view_matrix, dtype=np.float64)
+    proj = np.array(window_matrix, dtype=np.float64)
+    if view.shape != (4, 4) or proj.shape != (4, 4):
+        raise CameraError(f"viewport matrices must be 4x4, got {view.shape} and {proj.shape}")
+    if width < 1 or height < 1:
+        raise CameraError(f"the viewport image is {width}x{height} pixels; it needs at least 1x1")
+    if not (np.isfinite(view).all() and np.isfinite(proj).all()):
+        raise CameraError("the viewport has a non-finite view or projection matrix")
+    if abs(np.linalg.det(view[:3, :3])) < 1e-300 or abs(np.linalg.det(proj)) < 1e-300:
+        raise CameraError("the viewport's view or projection is degenerate")
+    world = np.linalg.inv(view)
+    norms = np.linalg.norm(world[:3, :3], axis=0)
+    world[:3, :3] /= norms  # as for scene cameras: rays come from the unscaled view
+    ortho = abs(proj[3, 3] - 1.0) < 1e-9 and abs(proj[3, 2]) < 1e-12
+    a, b = proj[2, 2], proj[2, 3]
+    if ortho:
+        clip_start, clip_end = (b + 1.0) / a, (b - 1.0) / a
+    else:
+        clip_start, clip_end = b / (a - 1.0), b / (a + 1.0)
+    return Camera(world, proj, bool(ortho), float(clip_start), float(clip_end), (int(width), int(height)),
+                  (0, 0, int(width), int(height)))

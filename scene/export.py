@@ -171,7 +171,7 @@ def _same(a, b) -> bool:
 
 
 def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None,
-                 size: tuple[int, int] | None = None) -> SceneData:
+                 size: tuple[int, int] | None = None, changed=None, with_camera: bool = True) -> SceneData:
     """Read the evaluated scene of ``depsgraph`` (a render depsgraph inside the engine).
 
     Parameters
@@ -183,6 +183,12 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
         Checked every few hundred instances; when it returns True, :class:`ExportCancelled` is raised.
     size : (int, int), optional
         Frame size for the camera (default: the scene's resolution times percentage).
+    changed : set of str, optional
+        With ``cache``: names of the objects the depsgraph reported as changed in geometry since the export
+        that filled the cache (the viewport's ``view_update``). Meshes of other objects are taken from the
+        cache without being read or compared; None compares every mesh.
+    with_camera : bool
+        Export the scene camera (the viewport renders from its own view and skips it).
 
     Returns
     -------
@@ -244,13 +250,17 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
             n = stable_count.get(base, 0)
             stable_count[base] = n + 1
             stable = (*base, n)
-            fp = _fingerprint(data, slots)
             old = cache.meshes.get(stable) if cache is not None else None
-            if old is not None and _same(old[0], fp):
-                md = old[1]
+            if old is not None and changed is not None and base[0] not in changed:
+                fp, md = old  # the depsgraph says this object's geometry is as it was
                 reused += 1
             else:
-                md = read_mesh(data, slots)
+                fp = _fingerprint(data, slots)
+                if old is not None and _same(old[0], fp):
+                    md = old[1]
+                    reused += 1
+                else:
+                    md = read_mesh(data, slots)
             new_cache[stable] = (fp, md)
             idx = len(meshes)
             meshes.append(md)
@@ -270,7 +280,7 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
         matrices = [matrices[i] for i in keep]
     width, height = size or frame_size(scene.render)
     camera = None
-    if scene.camera is not None:
+    if with_camera and scene.camera is not None:
         camera = export_camera(depsgraph, width, height, border_window(scene.render, width, height))
     warnings.extend(textures.warnings)
     data = SceneData(

@@ -143,3 +143,30 @@ def test_aux_passes_are_albedo_and_camera_depth(gl):
     assert np.allclose(depth[hitm], p @ sc.camera.forward, rtol=1e-4)
     ground = albedo[hitm & (np.abs(albedo - 0.6).max(-1) < 1e-6)]
     assert len(ground) > 100
+
+
+def test_without_demultiplexing_the_sample_is_the_colour(gl):
+    """SCENE_DEMULTIPLEX 0: the sample is the composited colour (world where nothing is hit) and the final
+    pass passes it through; GLSL against numpy with the tolerances of the shading test."""
+    sc = scene(lights=("point", "sun"))
+    sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=2, ao_distance=1.5,
+                           demultiplex=False)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    image, _ = pyr.render_naive(40, 30)
+    pyr.release()
+    ref_s = SceneReferenceSampler(sampler)
+    y, x = np.mgrid[0:30, 0:40]
+    values = ref_s.sample((x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32))
+    ref = ref_s.final(values.reshape(30, 40, 4))
+    assert np.array_equal(ref, values.reshape(30, 40, 4))
+    frac, mean = compare(image, ref)
+    # The same scene demultiplexed gives the same naive image (one sample per pixel either way).
+    demux = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=2, ao_distance=1.5, bvh=sampler.bvh)
+    pyr = GPUPyramid(demux, DEFAULT)
+    image_demux, _ = pyr.render_naive(40, 30)
+    pyr.release()
+    sampler.release()
+    demux.release()
+    assert frac >= 0.98 and mean < 1e-3, (frac, mean)
+    assert np.abs(image - image_demux).max() < 1e-4
+    assert (ref[..., 3] == 1.0).all() and ref[..., :3].std() > 0.02

@@ -27,6 +27,8 @@ STENCIL_ITEMS = tuple((str(n), str(n), f"Compare the fit against {n} neighbours"
 MODE_ITEMS = (
     ("threshold", "Threshold", "Refine where the area-weighted error metric exceeds the threshold"),
     ("target_spp", "Target Samples", "Search the threshold that takes the given samples per pixel"),
+    ("time_budget", "Time Budget", "Viewport: adapt the threshold frame to frame so each frame takes the target "
+                                   "frame time (final renders use the Threshold)"),
 )
 PRESET_ITEMS = (
     ("default", "Default", "The project's method: nested grids, area-weighted threshold, float levels"),
@@ -36,6 +38,18 @@ INDIRECT_ITEMS = (
     ("none", "None", "Direct light and a constant world term only"),
     ("ao", "Ambient Occlusion", "World light weighted by the unoccluded fraction of the hemisphere"),
     ("diffuse", "Diffuse Bounce", "One bounce of diffuse indirect light (direct light and world at the bounce)"),
+)
+OVERLAY_ITEMS = (
+    ("none", "Image", "The rendered image only"),
+    ("levels", "Levels", "The pyramid level each pixel's value came from: white the coarsest, black the finest "
+                         "(paper Figure 8d)"),
+    ("mask", "Samples", "Pixels whose value is their own sample (paper Figure 8b)"),
+    ("error", "Error x10", "Colour error against a full-sample reference render, times 10 (paper Figure 8c); the "
+                           "reference is rendered when this is shown"),
+)
+OVERLAY_MODE_ITEMS = (
+    ("over", "Over", "Blend the overlay over the image"),
+    ("instead", "Instead", "Show the overlay instead of the image"),
 )
 PATTERN_ITEMS = (
     ("shared", "Shared", "Every pixel uses the same stratified directions: no noise, a smooth image that the "
@@ -100,6 +114,30 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
         description="Also render the naive image and add an Error pass (|pyramid - naive| summed over RGB)",
         default=False,
     )
+    target_ms: FloatProperty(
+        name="Frame Time",
+        description="Time Budget mode: the viewport frame time (milliseconds) the threshold is adapted to hold",
+        default=50.0, min=1.0, soft_max=1000.0, max=60000.0, precision=0, step=500,
+    )
+    demultiplex: BoolProperty(
+        name="Demultiplex",
+        description="Take only the light through the pyramid and apply albedo, textures and emission per output "
+                    "pixel, so texture detail stays sharp (paper section \"Channel Demultiplexing\"); off "
+                    "interpolates the finished colour",
+        default=True,
+    )
+    overlay: EnumProperty(name="Overlay", description="What the viewport shows over or instead of the image "
+                          "(paper Figure 8)", items=OVERLAY_ITEMS, default="none")
+    overlay_mode: EnumProperty(name="Overlay Mode", description="Draw the overlay over the image or instead of it",
+                               items=OVERLAY_MODE_ITEMS, default="over")
+    overlay_opacity: FloatProperty(
+        name="Opacity", description="Opacity of an overlay drawn over the image", default=0.6, min=0.0, max=1.0,
+        subtype="FACTOR",
+    )
+    show_legend: BoolProperty(name="Legend", description="Draw a small legend of the overlay's colours in the "
+                              "viewport", default=True)
+    show_stats: BoolProperty(name="Statistics", description="Draw level, samples per pixel, frame time and "
+                             "threshold in the viewport (they are also in the status bar)", default=True)
 
     @classmethod
     def register(cls):

@@ -1,0 +1,738 @@
+"""The viewport preview of the PYRAMID engine (3D viewport, Rendered shading).
+
+:class:`ViewportSession` holds the logic and imports no ``bpy``: it is driven with plain values (a
+:class:`ViewState` per redraw, :class:`SceneChanges` per depsgraph update, an export callable), so tests
+run it as Blender would. Per redraw it does one time slice of pyramid work and returns a
+:class:`ViewportFrame` (image, overlay, legend, statistics, whether to redraw again):
+
+- a new view (navigation: another view or window matrix) restarts from the coarsest level, which is shown
+  at once; finer levels follow on later redraws (paper section "Pyramidal Rendering": each level refines
+  the previous one, so every intermediate state is a usable image);
+- a new region size waits until the size has held for ``debounce_s`` (a resize sends a burst of sizes),
+  drawing the old image stretched meanwhile;
+- depsgraph updates re-export only the objects reported as changed in geometry (the others come from the
+  export cache), keep the BVH's BLASes when only transforms changed, and restart;
+- Time Budget mode renders whole frames and adapts the threshold frame to frame
+  (:class:`~pyramid.core.budget.BudgetController`) so a frame takes the target time;
+- overlays (paper Figure 8): level map, sample mask, and error x10 against a full-sample reference that
+  is rendered only when that overlay is asked for.
+
+The Blender glue at the end (:func:`view_update`, :func:`view_draw`, :func:`free`) reads the context into
+those plain values, runs the session in the GL thread (``engine/glthread.py``) and draws the frame with
+``ui/draw.py``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..core.budget import BudgetController
+from .options import TARGET_TOLERANCE, RenderOptions
+
+DEBOUNCE_S = 0.2  # a region size must hold this long before the render restarts at it
+PREVIEW_INTERVAL_S = 0.5  # within a level that takes longer than this, show its progress this often
+SETTLE_FRAMES = 4  # Time Budget: frames rendered for a view that holds still while the threshold settles
+FIRST_CHUNK = 1 << 16  # samples per piece before the sample rate is known
+MIN_CHUNK = 1 << 12
+PIXEL_SIZES = {"1": 1, "2": 2, "4": 4, "8": 8}
+
+
+# ------------------------------------------------------------------------------------------------------
+# Plain inputs
+# ------------------------------------------------------------------------------------------------------
+
+
+def _matrix(m) -> tuple:
+    a = np.asarray(m, dtype=np.float64)
+    if a.shape != (4, 4):
+        raise ValueError(f"a view matrix is 4x4, not {a.shape}")
+    return tuple(float(v) for v in a.ravel())
+
+
+@dataclass(frozen=True)
+class ViewState:
+    """What ``view_draw`` sees of the viewport: region size, view and window matrices, pixel size."""
+
+    region_size: tuple
+    view_matrix: tuple  # 16 floats, row-major: RegionView3D.view_matrix (world to view)
+    window_matrix: tuple  # RegionView3D.window_matrix (view to clip)
+    pixel_size: int = 1
+
+    @classmethod
+    def make(cls, region_size, view_matrix, window_matrix, pixel_size: int = 1) -> ViewState:
+        w, h = (int(v) for v in region_size)
+        if w < 1 or h < 1:
+            raise ValueError(f"the viewport region is {w}x{h} pixels; it needs at least 1x1")
+        if int(pixel_size) < 1:
+            raise ValueError(f"the viewport pixel size must be at least 1, not {pixel_size!r}")
+        return cls((w, h), _matrix(view_matrix), _matrix(window_matrix), int(pixel_size))
+
+    @property
+    def render_size(self) -> tuple:
+        """Pixels rendered: the region divided by the pixel size (at least 1x1)."""
+        w, h = self.region_size
+        return max(1, w // self.pixel_size), max(1, h // self.pixel_size)
+
+    def same_view(self, other: ViewState | None) -> bool:
+        return (other is not None and self.view_matrix == other.view_matrix
+                and self.window_matrix == other.window_matrix)
+
+    def camera(self):
+        from ..scene.camera import viewport_camera
+
+        return viewport_camera(np.reshape(self.view_matrix, (4, 4)), np.reshape(self.window_matrix, (4, 4)),
+                               *self.render_size)
+
+
+@dataclass(frozen=True)
+class ViewportSettings:
+    """The settings the viewport uses (from ``scene.pyramid``); see ``ui/properties.py``."""
+
+    options: RenderOptions = field(default_factory=RenderOptions)
+    target_ms: float = 50.0
+    overlay: str = "none"
+    overlay_mode: str = "over"
+    overlay_opacity: float = 0.6
+    show_legend: bool = True
+    show_stats: bool = True
+    film_transparent: bool = False
+
+    @classmethod
+    def from_scene(cls, scene) -> ViewportSettings:
+        s = scene.pyramid
+        return cls(RenderOptions.from_settings(s), float(s.target_ms), s.overlay, s.overlay_mode,
+                   float(s.overlay_opacity), bool(s.show_legend), bool(s.show_stats),
+                   bool(scene.render.film_transparent))
+
+    def render_key(self) -> tuple:
+        """What changes the rendered image (overlays and the final-render Error pass do not)."""
+        o = self.options
+        return (o.naive, o.config, o.mode, o.threshold, o.target_spp, o.indirect, o.indirect_samples,
+                o.light_samples, o.ao_distance, o.pattern, o.shadows, o.demultiplex,
+                self.target_ms if o.mode == "time_budget" else None)
+
+    def sampler_key(self) -> tuple:
+        return tuple(sorted(self.options.sampler_options().items()))
+
+
+@dataclass(frozen=True)
+class SceneChanges:
+    """What a depsgraph update changed, as far as the export cares."""
+
+    full: bool = False  # re-read everything (first update, or something not tracked)
+    geometry: frozenset = frozenset()  # objects whose evaluated geometry changed
+    transform: bool = False  # some object moved (instance matrices are read again)
+    shading: bool = False  # materials, world, lights, images
+    settings: bool = False  # the scene datablock (settings, frame)
+
+    @property
+    def scene_content(self) -> bool:
+        return self.full or bool(self.geometry) or self.transform or self.shading
+
+
+_SHADING_TYPES = {"MATERIAL", "WORLD", "LIGHT", "NODETREE", "IMAGE", "TEXTURE"}
+
+
+def changes_from_updates(updates) -> SceneChanges:
+    """Read ``depsgraph.updates`` (objects with ``id``, ``is_updated_geometry``, ``is_updated_transform``,
+    ``is_updated_shading``) into :class:`SceneChanges`."""
+    geometry, transform, shading, settings = set(), False, False, False
+    for u in updates:
+        ident = u.id
+        kind = getattr(ident, "id_type", None)
+        if kind == "OBJECT":
+            otype = getattr(getattr(ident, "original", None) or ident, "type", None)
+            if otype == "LIGHT":
+                shading = shading or u.is_updated_transform or u.is_updated_geometry or u.is_updated_shading
+                continue
+            if u.is_updated_geometry:
+                original = getattr(ident, "original", None) or ident
+                geometry.add(original.name)
+            if u.is_updated_transform:
+                transform = True
+            if u.is_updated_shading:
+                shading = True
+        elif kind in _SHADING_TYPES:
+            shading = True
+        elif kind == "SCENE":
+            settings = True
+        elif kind == "COLLECTION":
+            transform = True  # objects added, removed or hidden: the instance list is read again
+    return SceneChanges(False, frozenset(geometry), transform, shading, settings)
+
+
+@dataclass
+class ViewportFrame:
+    """What one redraw draws: the image (scene-linear, premultiplied, rows bottom to top, at the render
+    size), an overlay (display-referred, straight alpha) with its legend, and the statistics."""
+
+    image: np.ndarray | None
+    overlay: np.ndarray | None = None
+    overlay_mode: str = "over"
+    overlay_opacity: float = 0.6
+    legend: list | None = None
+    legend_title: str = ""
+    stats: dict = field(default_factory=dict)
+    redraw: bool = False
+    message: str = ""  # an error to show instead of the image
+
+    @property
+    def stats_text(self) -> str:
+        return format_stats(self.stats)
+
+
+def format_stats(st: dict) -> str:
+    """One line for the viewport header and the status bar: level, spp, ms per frame, threshold."""
+    if not st:
+        return "Pyramid"
+    if st.get("naive"):
+        parts = ["Pyramid", "naive (1 spp)", f"{st.get('frame_ms', 0):.0f} ms"]
+        return " | ".join(parts)
+    parts = ["Pyramid", f"level {st['level'] + 1}/{st['levels']}", f"{st['spp']:.3f} spp",
+             f"{st['frame_ms']:.0f} ms/frame", f"threshold {st['threshold']:.4g}"]
+    if st.get("mode") == "time_budget":
+        parts.append(f"target {st['target_ms']:.0f} ms")
+    if st.get("state") == "refining":
+        parts.append(f"refining {100 * st.get('progress', 0):.0f}%")
+    elif st.get("state") == "resizing":
+        parts.append("resizing")
+    elif st.get("total_ms") is not None:
+        parts.append(f"done in {st['total_ms']:.0f} ms")
+    if st.get("error_e") is not None:
+        parts.append(f"E {st['error_e']:.2f}%")
+    return " | ".join(parts)
+
+
+# ------------------------------------------------------------------------------------------------------
+# The session
+# ------------------------------------------------------------------------------------------------------
+
+
+class ViewportSession:
+    """The viewport's render state between redraws (see the module docstring).
+
+    Parameters
+    ----------
+    clock : callable
+        Seconds (``time.perf_counter`` by default; tests pass their own to step through debouncing).
+    debounce_s : float
+        How long a new region size must hold before rendering restarts at it.
+    frame_time : callable, optional
+        ``frame_time(result, measured_ms) -> ms``: the frame time Time Budget mode adapts to (default the
+        measured one; tests and benchmarks script it).
+    ctx
+        moderngl context (the process's headless one by default).
+    """
+
+    def __init__(self, *, clock=time.perf_counter, debounce_s: float = DEBOUNCE_S, frame_time=None, ctx=None):
+        self.clock = clock
+        self.debounce_s = float(debounce_s)
+        self.frame_time = frame_time
+        self.ctx = ctx
+        self.scene = None  # SceneData (its camera is replaced by the view's)
+        self.settings: ViewportSettings | None = None
+        self.scene_version = 0
+        self.exports: list = []  # what each export re-read: None (everything) or the changed objects
+        self.restarts: list = []  # why each render restarted ("scene", "settings", "view", "size")
+        self._bvh = None
+        self._bvh_meshes: tuple = ()
+        self._bvh_instances = None
+        self._bvh_matrices = None
+        self._sampler = None
+        self._sampler_key = None
+        self._pyramid = None
+        self._pyramid_key = None
+        self._view: ViewState | None = None
+        self._pending: ViewState | None = None
+        self._pending_since = 0.0
+        self._dirty = "scene"
+        self._stepper = None
+        self._threshold = 0.5
+        self._image = None
+        self._result = None
+        self._reference = None
+        self._reference_key = None
+        self._error = None
+        self._overlay_cache = (None, None)
+        self._budget: BudgetController | None = None
+        self._spp_key = None
+        self._settle = 0
+        self._ms_per_sample = None
+        self._chunk = FIRST_CHUNK
+        self._render_t0 = 0.0
+        self._render_ms = 0.0
+        self._frame_ms = 0.0
+        self._last_preview = -1.0
+        self._previewed_level = -1
+        self._naive_ms = None
+        self._naive_pending = False
+        self._budget_steady = False
+        self._respun = None
+        self.message = ""
+
+    # -- view_update ------------------------------------------------------------------------------
+    def plan(self, changes: SceneChanges, settings: ViewportSettings) -> tuple:
+        """What a depsgraph update needs: ``("full", None)`` (export everything), ``("partial", names)``
+        (export; re-read only the objects ``names``), ``("settings", None)`` (restart without export) or
+        ``("none", None)`` (overlay or other display settings: nothing to render again)."""
+        if self.scene is None or changes.full:
+            return "full", None
+        old = self.settings
+        if changes.scene_content or (old is not None and old.film_transparent != settings.film_transparent):
+            return "partial", frozenset(changes.geometry)
+        if old is None or old.render_key() != settings.render_key():
+            return "settings", None
+        return "none", None
+
+    def apply(self, kind: str, settings: ViewportSettings, data=None, changed=None):
+        """Carry out a :meth:`plan`: ``data`` is the export it asked for (a
+        :class:`~pyramid.scene.data.SceneData`)."""
+        self.settings = settings
+        if kind in ("full", "partial"):
+            if data is None:
+                raise ValueError(f"a {kind} update needs the exported scene")
+            self.exports.append(None if changed is None else sorted(changed))
+            self.scene = data
+            self.scene_version += 1
+            self._release_sampler()
+            if self._budget is not None:
+                self._budget.reset()  # frame times of the old scene say little about the new one
+            self._spp_key = None
+            self._restart_later("scene")
+        elif kind == "settings":
+            self._restart_later("settings")
+        elif kind != "none":
+            raise ValueError(f"unknown update kind {kind!r}")
+
+    def sync(self, changes: SceneChanges, settings: ViewportSettings, export) -> str:
+        """:meth:`plan` and :meth:`apply` in one: ``export(changed)`` returns the new scene (``changed`` None
+        re-reads every object, a set only those). Returns the kind of update done."""
+        kind, changed = self.plan(changes, settings)
+        data = export(changed) if kind in ("full", "partial") else None
+        self.apply(kind, settings, data, changed)
+        return kind
+
+    def _restart_later(self, reason):
+        self._dirty = reason
+        self._stepper = None
+
+    # -- view_draw --------------------------------------------------------------------------------
+    def draw(self, view: ViewState) -> ViewportFrame:
+        """One redraw: restart if the view changed, do one slice of work, return what to draw."""
+        if self.scene is None or self.settings is None:
+            return ViewportFrame(None, message="Pyramid: waiting for the scene")
+        now = self.clock()
+        frame = None
+        try:
+            frame = self._draw(view, now)
+        except Exception as exc:  # noqa: BLE001 - shown in the viewport; Blender's redraw loop must go on
+            from ..gpu.context import GLUnavailable
+
+            if not isinstance(exc, (ValueError, RuntimeError, GLUnavailable, MemoryError)):
+                traceback.print_exc()
+            self._stepper = None
+            self._dirty = "error"
+            self.message = f"Pyramid: {exc}"
+            return ViewportFrame(None, message=self.message)
+        self.message = ""
+        return frame
+
+    def _draw(self, view: ViewState, now: float) -> ViewportFrame:
+        if self._view is not None and view.render_size != self._view.render_size:
+            if self._pending is None or self._pending.render_size != view.render_size:
+                self._pending, self._pending_since = view, now
+            if now - self._pending_since < self.debounce_s and self._image is not None:
+                return self._frame(state="resizing", redraw=True)
+            self._pending = None
+            self._restart(view, "size")
+        else:
+            self._pending = None
+            if self._dirty is not None or self._view is None:
+                self._restart(view, self._dirty or "view")
+            elif not view.same_view(self._view):
+                self._restart(view, "view")
+        redraw = self._advance()
+        return self._frame(state=None, redraw=redraw)
+
+    # -- rendering --------------------------------------------------------------------------------
+    def _restart(self, view: ViewState, reason: str):
+        self.restarts.append(reason)
+        self._dirty = None
+        if reason in ("size", "scene", "settings", "error"):
+            self._spp_key = None
+            if self._budget is not None:
+                self._budget.reset()
+        self._view = view
+        self._result = None
+        self._reference = None
+        self._settle = 0
+        self._budget_steady = False
+        self._stepper = None
+        self._previewed_level = -1
+        self._prepare(view)
+        opts = self.settings.options
+        self._render_t0 = self.clock()
+        self._render_ms = 0.0
+        self._naive_pending = opts.naive
+        if opts.naive:
+            return
+        w, h = view.render_size
+        self._threshold = self._threshold_for(w, h)
+        if opts.mode != "time_budget":
+            self._stepper = self._pyramid.stepper(w, h, self._threshold, sample_chunk=self._chunk)
+
+    def _prepare(self, view: ViewState):
+        """The BVH, sampler and compiled pyramid for this view (kept while they still apply)."""
+        from ..core.bvh import build_scene_bvh
+        from ..gpu.pyramid import GPUPyramid
+        from ..samplers.scene import SceneSampler
+
+        cam = view.camera()
+        self.scene.camera = cam
+        meshes = tuple(id(m) for m in self.scene.meshes)
+        same_meshes = (self._bvh is not None and meshes == self._bvh_meshes
+                       and np.array_equal(self.scene.instance_mesh, self._bvh_instances))
+        if self._sampler is None:
+            # A new sampler takes the BVH's origin; put it at the camera (float32 precision near the rays).
+            if same_meshes:
+                self._bvh.update_instances(self.scene.instance_matrix, cam.position)
+            else:
+                self._bvh = build_scene_bvh(self.scene.geometry(), origin=cam.position)
+                self._bvh_meshes = meshes
+                self._bvh_instances = self.scene.instance_mesh.copy()
+            self._sampler = SceneSampler(self.scene, bvh=self._bvh, ctx=self.ctx,
+                                         **self.settings.options.sampler_options())
+            self._sampler_key = (self.scene_version, self.settings.sampler_key())
+        elif self._sampler_key != (self.scene_version, self.settings.sampler_key()):
+            self._release_sampler()
+            return self._prepare(view)
+        else:
+            self._sampler.update_camera(cam)
+        key = (id(self._sampler), self.settings.options.config)
+        if self._pyramid is None or self._pyramid_key != key:
+            if self._pyramid is not None:
+                self._pyramid.release()
+            self._pyramid = GPUPyramid(self._sampler, self.settings.options.config, ctx=self.ctx)
+            self._pyramid_key = key
+        return None
+
+    def _threshold_for(self, w, h) -> float:
+        opts = self.settings.options
+        if opts.mode == "time_budget":
+            target = self.settings.target_ms
+            if self._budget is None or self._budget.target_ms != target:
+                self._budget = BudgetController(target_ms=target, threshold=min(max(opts.threshold, 1e-3), 1e3),
+                                                min_threshold=1e-3, max_threshold=1e3)
+            return self._budget.threshold
+        if opts.mode == "target_spp":
+            key = (self.scene_version, w, h, opts.target_spp, opts.config)
+            if self._spp_key != key:
+                self._spp_key = key
+                self._threshold = self._solve(w, h)
+            return self._threshold
+        return opts.threshold
+
+    def _solve(self, w, h) -> float:
+        from ..core.solve import solve_threshold
+
+        opts = self.settings.options
+        pyr = self._pyramid
+
+        class _Count:
+            def __init__(self, t):
+                self.spp = sum(pyr.count_samples(w, h, t)) / float(w * h)
+
+        sol = solve_threshold(_Count, opts.target_spp, tolerance=TARGET_TOLERANCE,
+                              guess=max(self._threshold, 1e-4), max_evaluations=16)
+        return sol.threshold
+
+    def _advance(self) -> bool:
+        """Do this redraw's work; True when another redraw should follow."""
+        opts = self.settings.options
+        if opts.naive:
+            if self._naive_pending:
+                w, h = self._view.render_size
+                self._image, ms = self._pyramid.render_naive(w, h)
+                self._frame_ms = self._render_ms = ms
+                self._naive_pending = False
+            return False
+        if opts.mode == "time_budget":
+            return self._budget_frame()
+        st = self._stepper
+        if st is None:
+            return False
+        if st.done:
+            return self._finish_extras()
+        t0 = self.clock()
+        slice_s = self.settings.target_ms / 1000.0
+        first = st.level < 0
+        # The coarsest level alone on the first redraw after a restart: it shows at once.
+        while st.step() and not first and self.clock() - t0 < slice_s:
+            pass
+        if st.done:
+            self._result = st.result()
+            self._image = self._result.image
+            self._render_ms = (self.clock() - self._render_t0) * 1000.0
+            self._learn_rate(self._result, self._render_ms)
+            self._frame_ms = (self.clock() - t0) * 1000.0
+            return self._respin_spp() or self._needs_reference()
+        now = self.clock()
+        # A preview runs the sampler's final pass over the whole image, so it is made when a level was
+        # added, or now and then while a long level is sampled, not after every slice.
+        if st.level != self._previewed_level or now - self._last_preview >= PREVIEW_INTERVAL_S:
+            self._image = st.preview()
+            self._previewed_level = st.level
+            self._last_preview = self.clock()
+        self._frame_ms = (self.clock() - t0) * 1000.0
+        return True
+
+    def _budget_frame(self) -> bool:
+        """Time Budget: one whole frame at the controller's threshold, timed, and the controller told."""
+        if self._result is not None and (self._budget_steady or self._settle >= SETTLE_FRAMES):
+            return self._finish_extras()
+        w, h = self._view.render_size
+        threshold = self._budget.threshold
+        t0 = self.clock()
+        st = self._pyramid.stepper(w, h, threshold)
+        while st.step():
+            pass
+        result = st.result()
+        measured = (self.clock() - t0) * 1000.0
+        ms = self.frame_time(result, measured) if self.frame_time is not None else measured
+        self._threshold = threshold
+        self._result = result
+        self._image = result.image
+        self._frame_ms = self._render_ms = ms
+        self._learn_rate(result, measured)
+        nxt = self._budget.update(ms)
+        self._settle += 1
+        self._budget_steady = nxt == threshold
+        # While the view holds still, a few more frames let the threshold settle for the next navigation.
+        return not self._budget_steady and self._settle < SETTLE_FRAMES or self._needs_reference()
+
+    def _respin_spp(self) -> bool:
+        """Target Samples: the threshold was solved for an earlier view; solve again when this view missed
+        the target by more than twice the tolerance (once per view)."""
+        opts = self.settings.options
+        if opts.mode != "target_spp" or self._result is None or self._respun is self._view:
+            return False
+        if abs(self._result.spp - opts.target_spp) <= 2 * TARGET_TOLERANCE:
+            return False
+        self._respun = self._view
+        self._spp_key = None
+        self._restart(self._view, "target")
+        return True
+
+    def _learn_rate(self, result, ms):
+        samples = max(result.samples, 1)
+        rate = ms / samples
+        self._ms_per_sample = rate if self._ms_per_sample is None else 0.5 * (self._ms_per_sample + rate)
+        slice_ms = self.settings.target_ms
+        self._chunk = int(max(MIN_CHUNK, slice_ms / max(self._ms_per_sample, 1e-9)))
+
+    def _needs_reference(self) -> bool:
+        return self.settings.overlay == "error" and self._result is not None and self._reference is None
+
+    def _finish_extras(self) -> bool:
+        """After the render: the full-sample reference of the error overlay, only when that is shown."""
+        if self._needs_reference():
+            w, h = self._view.render_size
+            self._reference, self._naive_ms = self._pyramid.render_naive(w, h)
+        return False
+
+    # -- frames -----------------------------------------------------------------------------------
+    def _frame(self, *, state, redraw) -> ViewportFrame:
+        s = self.settings
+        st = self._stepper
+        opts = s.options
+        levels = opts.config.levels
+        stats = {"naive": opts.naive, "mode": opts.mode, "target_ms": s.target_ms, "threshold": self._threshold,
+                 "levels": levels, "frame_ms": self._frame_ms}
+        if opts.naive:
+            stats.update(level=levels - 1, spp=1.0, state="done", total_ms=self._render_ms)
+        elif self._result is not None:
+            stats.update(level=levels - 1, spp=self._result.spp, state="done", total_ms=self._render_ms,
+                         samples_per_level=list(self._result.samples_per_level))
+        elif st is not None:
+            counts = st.counts()
+            w, h = st.width, st.height
+            stats.update(level=max(st.level, 0), spp=sum(counts) / float(w * h), state="refining",
+                         progress=st.progress, total_ms=None)
+        else:
+            stats.update(level=0, spp=0.0, state="starting", total_ms=None)
+        if state is not None:
+            stats["state"] = state
+        overlay, legend, title = self._overlay(stats)
+        return ViewportFrame(self._image, overlay, s.overlay_mode, s.overlay_opacity,
+                             legend if s.show_legend else None, title, stats, redraw)
+
+    def _overlay(self, stats):
+        from ..core import overlays
+        from ..core.errors import error_e, error_map
+
+        kind = self.settings.overlay
+        if kind == "none" or self._result is None:
+            return None, None, ""
+        levels = self.settings.options.config.levels
+        key = (id(self._result), id(self._reference), kind)
+        if self._overlay_cache[0] == key:
+            rgba = self._overlay_cache[1]
+        elif kind == "levels":
+            rgba = overlays.level_map_rgba(self._result.level_map, levels)
+        elif kind == "mask":
+            rgba = overlays.sample_mask_rgba(self._result.sample_mask)
+        elif self._reference is None:
+            return None, None, ""
+        else:
+            rgba = overlays.error_rgba(error_map(self._result.image, self._reference))
+        self._overlay_cache = (key, rgba)
+        if kind == "error" and self._reference is not None:
+            stats["error_e"] = error_e(self._result.image, self._reference)
+        if kind == "levels":
+            names = [f"level {k} (1/{2 ** (levels - 1 - k)})" if k < levels - 1 else f"level {k} (1:1)"
+                     for k in range(levels)]
+            return rgba, overlays.legend("levels", levels, names), "Pyramid level"
+        if kind == "mask":
+            return rgba, overlays.legend("mask"), f"Samples ({stats['spp']:.3f} spp)"
+        return rgba, overlays.legend("error"), "Error x10"
+
+    # -- state for tests and the UI ---------------------------------------------------------------
+    @property
+    def view(self) -> ViewState | None:
+        return self._view
+
+    @property
+    def result(self):
+        """The finished render of the current view (PyramidResult), or None while refining."""
+        return self._result
+
+    @property
+    def reference(self):
+        return self._reference
+
+    @property
+    def threshold(self) -> float:
+        return self._threshold
+
+    @property
+    def budget(self) -> BudgetController | None:
+        return self._budget
+
+    @property
+    def bvh(self):
+        return self._bvh
+
+    def _release_sampler(self):
+        if self._pyramid is not None:
+            self._pyramid.release()
+            self._pyramid = None
+        if self._sampler is not None:
+            self._sampler.release()
+            self._sampler = None
+        self._pyramid_key = self._sampler_key = None
+        self._stepper = None
+
+    def free(self):
+        """Release the GL objects (the viewport left Rendered shading)."""
+        self._release_sampler()
+        self._image = self._result = self._reference = None
+
+
+# ------------------------------------------------------------------------------------------------------
+# Blender glue (thin: reads the context, runs the session in the GL thread, draws)
+# ------------------------------------------------------------------------------------------------------
+
+
+def pixel_size(context) -> int:
+    """The viewport's pixel size: Render Properties > Performance > Viewport > Pixel Size (as Cycles)."""
+    value = getattr(context.scene.render, "preview_pixel_size", "AUTO")
+    if value in PIXEL_SIZES:
+        return PIXEL_SIZES[value]
+    return max(1, int(round(getattr(context.preferences.system, "pixel_size", 1.0))))
+
+
+def view_state(context) -> ViewState:
+    region, rv3d = context.region, context.region_data
+    return ViewState.make((region.width, region.height), rv3d.view_matrix, rv3d.window_matrix, pixel_size(context))
+
+
+def _session(engine) -> ViewportSession:
+    session = getattr(engine, "_pyramid_session", None)
+    if session is None:
+        session = ViewportSession()
+        engine._pyramid_session = session
+        engine._pyramid_export_cache = None
+        engine._pyramid_textures = None
+    return session
+
+
+def view_update(engine, context, depsgraph):
+    """``RenderEngine.view_update``: the scene or its settings changed. The export reads Blender data here,
+    in Blender's thread; the session's GL work runs in the GL thread."""
+    from ..gpu.context import GLUnavailable
+    from ..scene.export import ExportCache, export_scene
+    from .glthread import run_gl
+
+    session = _session(engine)
+    if engine._pyramid_export_cache is None:
+        engine._pyramid_export_cache = ExportCache()
+    try:
+        settings = ViewportSettings.from_scene(depsgraph.scene_eval)
+        kind, changed = session.plan(changes_from_updates(depsgraph.updates), settings)
+        data = None
+        if kind in ("full", "partial"):
+            data = export_scene(depsgraph, cache=engine._pyramid_export_cache, changed=changed, with_camera=False,
+                                size=(1, 1))
+            for w in data.warnings:
+                engine.report({"WARNING"}, f"Pyramid: {w}")
+        run_gl(lambda: session.apply(kind, settings, data, changed))
+    except (ValueError, RuntimeError, GLUnavailable, MemoryError) as exc:
+        session.message = f"Pyramid: {exc}"
+    except Exception as exc:  # noqa: BLE001 - a bug must reach the user as a message, not break the viewport
+        traceback.print_exc()
+        session.message = f"Pyramid: internal error ({type(exc).__name__}: {exc})"
+    engine.tag_redraw()
+
+
+def view_draw(engine, context, depsgraph):
+    """``RenderEngine.view_draw``: one slice of work, then draw the image, overlay, legend and stats."""
+    from ..ui import draw
+    from .glthread import run_gl
+
+    session = _session(engine)
+    scene = depsgraph.scene_eval
+    try:
+        view = view_state(context)
+    except ValueError as exc:
+        session.message = f"Pyramid: {exc}"
+        return
+    frame = run_gl(lambda: session.draw(view)) if session.scene is not None else ViewportFrame(
+        None, message=session.message or "Pyramid: waiting for the scene")
+    if engine._pyramid_textures is None:
+        engine._pyramid_textures = draw.TextureCache()
+    text = draw.draw_frame(frame, view.region_size, engine._pyramid_textures, pixel_size=view.pixel_size,
+                           scene_linear=True, bind_display=lambda: engine.bind_display_space_shader(scene),
+                           unbind_display=engine.unbind_display_space_shader,
+                           ui_scale=float(getattr(context.preferences.system, "ui_scale", 1.0)),
+                           show_stats=bool(scene.pyramid.show_stats))
+    engine.update_stats("", text)
+    if frame.redraw:
+        engine.tag_redraw()
+
+
+def free(engine):
+    """The engine instance goes away (the viewport left Rendered shading): release its GL objects."""
+    from .glthread import run_gl
+
+    session = getattr(engine, "_pyramid_session", None)
+    if session is not None:
+        engine._pyramid_session = None
+        # RuntimeError: the GL thread stopped, the process is exiting and the context goes with it
+        with contextlib.suppress(RuntimeError):
+            run_gl(session.free)
+
