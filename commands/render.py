@@ -37,7 +37,10 @@ SETTABLE = ("start", "metric", "stencil")  # the config fields stored as scene s
 
 def add_arguments(parser):
     parser.add_argument("--scene", default="interior",
-                        help="a built-in demo scene (interior, outdoor, highpoly) or a .blend file")
+                        help="a built-in demo scene (interior, outdoor, highpoly), a .blend file, or one of the "
+                             "paper's renderers (mandelbrot, aurora)")
+    parser.add_argument("--frame", type=int, default=30,
+                        help="mandelbrot / aurora: the frame of the benchmark path (default 30)")
     parser.add_argument("--out", default=str(ROOT / "out" / "render"), help="output folder (default out/render)")
     parser.add_argument("--config", default=None,
                         help="pyramid configuration: default | paper, then start=, metric=, stencil= changes")
@@ -57,6 +60,10 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
+    from ..samplers.procedural import SCENES
+
+    if args.scene in SCENES:
+        return _run_procedural(args)
     try:
         settings = _settings(args)
         out = Path(args.out)
@@ -87,6 +94,85 @@ def run(args) -> int:
 
 def _log(msg):
     print(msg, file=sys.stderr, flush=True)
+
+
+def _run_procedural(args) -> int:
+    """The Mandelbrot zoom or the aurora: rendered in this process (no Blender scene to load), written like a
+    scene render. ``--frame`` picks the frame of the benchmark path."""
+    from ..core.config import parse_config
+    from ..gpu.context import GLUnavailable
+    from ..samplers import procedural
+
+    name = args.scene
+    w, h = args.width or 1024, args.height or 768
+    out = Path(args.out)
+    try:
+        cfg = parse_config(args.config) if args.config else procedural.DEFAULT_CONFIG[name]
+        threshold = procedural.DEFAULT_THRESHOLD[name] if args.threshold is None else args.threshold
+        out.mkdir(parents=True, exist_ok=True)
+
+        def passes(frame, kind):
+            meta = {"Pyramid ms": frame.ms, "Pyramid mode": kind, "Pyramid config": cfg.spec(),
+                    "Pyramid export ms": 0.0, "Pyramid bvh ms": 0.0, "Pyramid triangles": 0}
+            rgba = np.concatenate([frame.image, np.ones(frame.image.shape[:2] + (1,), np.float32)], axis=2)
+            if frame.result is None:
+                meta.update({"Pyramid spp": 1.0, "Pyramid threshold": float("nan")})
+                levels = np.zeros(frame.image.shape[:2], np.float32)
+                mask = np.ones(frame.image.shape[:2], np.float32)
+            else:
+                meta.update({"Pyramid spp": frame.result.spp, "Pyramid threshold": frame.result.threshold})
+                levels = frame.result.level_map.astype(np.float32)
+                mask = frame.result.sample_mask.astype(np.float32)
+            return {"Combined": rgba, "Pyramid Level": levels[..., None], "Sample Mask": mask[..., None],
+                    "_meta": meta}
+
+        def render(naive=False, t=threshold):
+            return procedural.render_frame(name, args.frame, w, h, config=cfg, threshold=t, naive=naive)
+
+        render()  # compile and warm up, so the timed renders compare rendering
+        render(naive=True)
+        naive = passes(render(naive=True), "naive") if args.report else None
+        sweep = [(f"sweep_{t:g}", passes(render(t=t), "threshold")) for t in
+                 (procedural.DEFAULT_THRESHOLD[name] * k for k in (0.25, 1.0, 4.0))] if args.report else []
+        main = passes(render(naive=args.naive), "naive" if args.naive else "threshold")
+        write_multilayer_exr(out / "passes.exr", main)
+        if args.report:
+            sweep.append(("passes", main))
+        write_products(main, naive, sweep, out, scene=name, display=True)
+    except (GLUnavailable, RuntimeError, ValueError, OSError) as exc:
+        print(f"render failed: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote {out}/image.png, levels.png, mask.png, passes.exr, summary.json"
+          + (", error.png, report.md, sweep.csv, speed_error.png" if args.report else ""))
+    return 0
+
+
+def write_multilayer_exr(path: Path, passes: dict):
+    """A multilayer EXR (float, one layer per pass, Blender's ``View Layer.<pass>.<channel>`` names)."""
+    import OpenImageIO as oiio
+
+    from ..bench.common import atomic_path
+
+    names, planes = [], []
+    for name, data in passes.items():
+        if name.startswith("_"):
+            continue
+        chans = "RGBA" if data.shape[2] == 4 else ("RGB" if data.shape[2] == 3 else "X")
+        for k in range(data.shape[2]):
+            names.append(f"ViewLayer.{name}.{chans[k] if len(chans) > 1 else 'X'}")
+            planes.append(data[..., k])
+    pixels = np.ascontiguousarray(np.stack(planes, axis=-1), dtype=np.float32)
+    h, w = pixels.shape[:2]
+    spec = oiio.ImageSpec(w, h, len(names), oiio.FLOAT)
+    spec.channelnames = tuple(names)
+    for key, value in passes.get("_meta", {}).items():
+        spec.attribute(key, str(value))
+    with atomic_path(path) as tmp:
+        o = oiio.ImageOutput.create(str(tmp))
+        if o is None or not o.open(str(tmp), spec):
+            raise OSError(f"cannot write {path}: {oiio.geterror()}")
+        o.write_image(pixels)
+        o.close()
 
 
 def _settings(args) -> dict:
@@ -251,23 +337,35 @@ def _stats(passes: dict) -> dict:
 
 def write_outputs(job: dict, tmp: Path, out: Path, *, scene: str, report: bool):
     """Turn the job's EXRs into the PNGs, summary and (optionally) the report in ``out``."""
+    main = read_passes(tmp / "passes.exr")
+    shutil.copyfile(tmp / "passes.exr", tmp / "passes.partial")
+    os.replace(tmp / "passes.partial", out / "passes.exr")
+    naive = read_passes(tmp / "naive.exr") if report else None
+    sweep = [(r["name"], read_passes(Path(r["file"]))) for r in job["renders"]
+             if report and r["name"].startswith(("sweep_", "passes"))]
+    return write_products(main, naive, sweep, out, scene=scene)
+
+
+def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, scene: str, display: bool = False):
+    """The PNGs, summary and (when ``naive`` is given) the report from renders already read as passes
+    (``{pass: (h, w, c) float32, "_meta": {...}}``, see :func:`read_passes`). ``display``: the Combined pass
+    holds display-referred colours (written as they are) rather than scene-linear ones (sRGB-encoded)."""
     from ..bench.common import atomic_write, markdown_table, pyplot, save_figure, write_csv, write_json
     from ..core.errors import error_e
 
-    main = read_passes(tmp / "passes.exr")
+    def to8(rgb):
+        return (np.clip(np.nan_to_num(rgb), 0, 1) * 255 + 0.5).astype(np.uint8) if display else _srgb8(rgb)
+
     combined = main["Combined"]
     h, w = combined.shape[:2]
-    _write_png(out / "image.png", np.concatenate([_srgb8(combined[..., :3]),
+    _write_png(out / "image.png", np.concatenate([to8(combined[..., :3]),
                                                   (np.clip(combined[..., 3:], 0, 1) * 255 + 0.5).astype(np.uint8)],
                                                  axis=2))
     levels = main["Pyramid Level"][..., 0].astype(int)
     _write_png(out / "levels.png", LEVEL_COLOURS[np.clip(levels, 0, len(LEVEL_COLOURS) - 1)])
     _write_png(out / "mask.png", np.where(main["Sample Mask"][..., 0] > 0.5, 255, 0).astype(np.uint8))
-    shutil.copyfile(tmp / "passes.exr", tmp / "passes.partial")
-    os.replace(tmp / "passes.partial", out / "passes.exr")
     summary = {"scene": scene, "resolution": [w, h], **_stats(main)}
-    if report:
-        naive = read_passes(tmp / "naive.exr")
+    if naive is not None:
         ref = naive["Combined"][..., :3]
         naive_ms = _float(naive["_meta"], "Pyramid ms")
         err = np.abs(combined[..., :3] - ref).sum(-1)
@@ -278,13 +376,10 @@ def write_outputs(job: dict, tmp: Path, out: Path, *, scene: str, report: bool):
         _write_png(out / "error.png", (cmap(np.clip(err / scale, 0, 1))[..., :3] * 255 + 0.5).astype(np.uint8))
         summary.update(naive_ms=naive_ms, error_e=error_e(combined[..., :3], ref), speedup=naive_ms / summary["ms"])
         rows = []
-        for r in job["renders"]:
-            if not r["name"].startswith(("sweep_", "passes")):
-                continue
-            p = read_passes(Path(r["file"]))
+        for name, p in sweep:
             st = _stats(p)
             e = error_e(p["Combined"][..., :3], ref)
-            rows.append({"render": r["name"], "threshold": st["threshold"], "spp": st["spp"], "ms": st["ms"],
+            rows.append({"render": name, "threshold": st["threshold"], "spp": st["spp"], "ms": st["ms"],
                          "error": e, "naive_ms": naive_ms, "speedup": naive_ms / st["ms"],
                          "overhead": st["ms"] / (st["spp"] * naive_ms)})
         rows.sort(key=lambda r: r["spp"])
@@ -303,7 +398,7 @@ def write_outputs(job: dict, tmp: Path, out: Path, *, scene: str, report: bool):
                                       ("spp", "spp", ".3f"), ("ms", "ms", ".0f"), ("error", "E (%)", ".3f"),
                                       ("speedup", "speedup", ".2f"), ("overhead", "pyramid/(spp x naive)", ".2f")])
         text = (f"# {Path(scene).stem}: pyramid versus naive\n\n"
-                f"{w}x{h}, naive {naive_ms:.0f} ms (same Blender process). E is the paper's error (mean of "
+                f"{w}x{h}, naive {naive_ms:.0f} ms (same process, renders warm). E is the paper's error (mean of "
                 "|dR|+|dG|+|dB|, percent) against the naive render.\n\n"
                 f"{table}\n\n![speed versus error](speed_error.png)\n\n"
                 "Images: image.png (the `passes` render), levels.png, mask.png, error.png "
