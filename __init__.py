@@ -4,7 +4,7 @@ This module only registers the Blender-facing submodules; everything else (core/
 without ``bpy``.
 """
 
-_SUBMODULES = ("ui.properties", "engine", "ui.panels")
+_SUBMODULES = ("ui.properties", "engine", "ui.presets", "operators", "ui.panels")
 
 
 def register():

@@ -87,7 +87,8 @@ def unregister():
     for panel in _added_to:
         panel.COMPAT_ENGINES.discard(PyramidRenderEngine.bl_idname)
     _added_to.clear()
-    from . import final
+    from . import final, viewport
 
     final.free_cache()
+    viewport.free_all()
     bpy.utils.unregister_class(PyramidRenderEngine)

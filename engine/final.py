@@ -18,11 +18,11 @@ _export_cache = None
 def free_cache():
     """Drop what is kept between frames (on unregister)."""
     global _renderer, _export_cache
-    if _renderer is not None:
-        try:
-            from .glthread import run_gl
+    from . import glthread
 
-            run_gl(_renderer.free)
+    if _renderer is not None and not glthread.stopped():
+        try:
+            glthread.run_gl(_renderer.free)
         except Exception:  # noqa: BLE001 - freeing GL objects of a lost context must not block unregister
             traceback.print_exc()
     _renderer = None

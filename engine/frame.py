@@ -31,6 +31,7 @@ class FrameResult:
     depth: np.ndarray  # (h, w)
     error: np.ndarray | None = None  # (h, w): |combined - naive| summed over RGB
     stats: dict = field(default_factory=dict)
+    reference: np.ndarray | None = None  # (h, w, 4): the naive (full-sample) image, when it was rendered
 
 
 class FrameRenderer:
@@ -147,7 +148,7 @@ class FrameRenderer:
                      config=options.config.spec(), indirect=options.indirect,
                      indirect_samples=options.indirect_samples)
         return FrameResult(np.ascontiguousarray(image, np.float32), level_map.astype(np.uint8), mask, albedo,
-                           depth, error, stats)
+                           depth, error, stats, naive_image)
 
 
 class _Count:

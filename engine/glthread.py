@@ -45,6 +45,11 @@ def in_gl_thread() -> bool:
     return threading.current_thread() is _thread
 
 
+def stopped() -> bool:
+    """True once the thread has stopped (Blender is exiting: GL objects go with the process)."""
+    return _thread is not None and not _thread.is_alive()
+
+
 def run_gl(fn):
     """Run ``fn()`` in the GL thread and return its result (exceptions are re-raised here)."""
     global _thread

@@ -24,7 +24,6 @@ those plain values, runs the session in the GL thread (``engine/glthread.py``) a
 
 from __future__ import annotations
 
-import contextlib
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -661,14 +660,25 @@ def view_state(context) -> ViewState:
     return ViewState.make((region.width, region.height), rv3d.view_matrix, rv3d.window_matrix, pixel_size(context))
 
 
-def _session(engine) -> ViewportSession:
-    session = getattr(engine, "_pyramid_session", None)
-    if session is None:
-        session = ViewportSession()
-        engine._pyramid_session = session
-        engine._pyramid_export_cache = None
-        engine._pyramid_textures = None
-    return session
+class _EngineState:
+    """What one viewport engine instance keeps between callbacks."""
+
+    def __init__(self):
+        self.session = ViewportSession()
+        self.export_cache = None
+        self.textures = None
+
+
+# Per engine instance, by id(): in ``__del__`` Blender has already removed the engine's RNA, so nothing can
+# be read from the instance itself any more.
+_states: dict = {}
+
+
+def _state(engine) -> _EngineState:
+    state = _states.get(id(engine))
+    if state is None:
+        state = _states[id(engine)] = _EngineState()
+    return state
 
 
 def view_update(engine, context, depsgraph):
@@ -678,16 +688,16 @@ def view_update(engine, context, depsgraph):
     from ..scene.export import ExportCache, export_scene
     from .glthread import run_gl
 
-    session = _session(engine)
-    if engine._pyramid_export_cache is None:
-        engine._pyramid_export_cache = ExportCache()
+    state = _state(engine)
+    session = state.session
+    if state.export_cache is None:
+        state.export_cache = ExportCache()
     try:
         settings = ViewportSettings.from_scene(depsgraph.scene_eval)
         kind, changed = session.plan(changes_from_updates(depsgraph.updates), settings)
         data = None
         if kind in ("full", "partial"):
-            data = export_scene(depsgraph, cache=engine._pyramid_export_cache, changed=changed, with_camera=False,
-                                size=(1, 1))
+            data = export_scene(depsgraph, cache=state.export_cache, changed=changed, with_camera=False, size=(1, 1))
             for w in data.warnings:
                 engine.report({"WARNING"}, f"Pyramid: {w}")
         run_gl(lambda: session.apply(kind, settings, data, changed))
@@ -704,7 +714,8 @@ def view_draw(engine, context, depsgraph):
     from ..ui import draw
     from .glthread import run_gl
 
-    session = _session(engine)
+    state = _state(engine)
+    session = state.session
     scene = depsgraph.scene_eval
     try:
         view = view_state(context)
@@ -713,9 +724,9 @@ def view_draw(engine, context, depsgraph):
         return
     frame = run_gl(lambda: session.draw(view)) if session.scene is not None else ViewportFrame(
         None, message=session.message or "Pyramid: waiting for the scene")
-    if engine._pyramid_textures is None:
-        engine._pyramid_textures = draw.TextureCache()
-    text = draw.draw_frame(frame, view.region_size, engine._pyramid_textures, pixel_size=view.pixel_size,
+    if state.textures is None:
+        state.textures = draw.TextureCache()
+    text = draw.draw_frame(frame, view.region_size, state.textures, pixel_size=view.pixel_size,
                            scene_linear=True, bind_display=lambda: engine.bind_display_space_shader(scene),
                            unbind_display=engine.unbind_display_space_shader,
                            ui_scale=float(getattr(context.preferences.system, "ui_scale", 1.0)),
@@ -727,12 +738,18 @@ def view_draw(engine, context, depsgraph):
 
 def free(engine):
     """The engine instance goes away (the viewport left Rendered shading): release its GL objects."""
-    from .glthread import run_gl
+    from . import glthread
 
-    session = getattr(engine, "_pyramid_session", None)
-    if session is not None:
-        engine._pyramid_session = None
-        # RuntimeError: the GL thread stopped, the process is exiting and the context goes with it
-        with contextlib.suppress(RuntimeError):
-            run_gl(session.free)
+    state = _states.pop(id(engine), None)
+    if state is not None and not glthread.stopped():
+        glthread.run_gl(state.session.free)
 
+
+def free_all():
+    """Release every viewport session (on unregister)."""
+    from . import glthread
+
+    while _states:
+        _id, state = _states.popitem()
+        if not glthread.stopped():
+            glthread.run_gl(state.session.free)

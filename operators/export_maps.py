@@ -1,0 +1,85 @@
+"""Export Maps: one multilayer EXR (OpenImageIO) with the pyramid's image and the maps of paper Figure 8:
+Combined (RGBA), Pyramid Level (0 = coarsest), Sample Mask (1 = own sample), Error (|pyramid - reference|
+summed over RGB) and the Reference (full-sample) image."""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+from bpy.props import StringProperty
+from bpy_extras.io_utils import ExportHelper
+
+from . import _common
+
+# (layer, channels) in the file, in this order; names as the engine's render passes.
+LAYERS = (("Combined", "RGBA"), ("Pyramid Level", "X"), ("Sample Mask", "X"), ("Error", "X"),
+          ("Reference", "RGBA"))
+
+
+def write_maps(path: str, frame, metadata: dict):
+    """Write the maps of a :class:`~pyramid.engine.frame.FrameResult` (with a reference) as a float32 EXR,
+    rows top to bottom as image files keep them."""
+    try:
+        import OpenImageIO as oiio
+    except ImportError as exc:
+        raise RuntimeError(f"writing EXR maps needs the OpenImageIO Python module ({exc})") from exc
+    planes = {"Combined": frame.combined, "Pyramid Level": frame.level_map[..., None].astype(np.float32),
+              "Sample Mask": frame.sample_mask[..., None].astype(np.float32), "Error": frame.error[..., None],
+              "Reference": frame.reference}
+    names, arrays = [], []
+    for layer, chans in LAYERS:
+        a = np.asarray(planes[layer], np.float32)
+        names += [f"{layer}.{c}" for c in chans]
+        arrays.append(a[..., : len(chans)])
+    data = np.ascontiguousarray(np.concatenate(arrays, axis=-1)[::-1])
+    h, w, n = data.shape
+    spec = oiio.ImageSpec(w, h, n, "float")
+    spec.channelnames = tuple(names)
+    spec.attribute("compression", "zip")
+    for key, value in metadata.items():
+        spec.attribute(key, str(value))
+    out = oiio.ImageOutput.create(path)
+    if out is None:
+        raise OSError(f"cannot write {path}: {oiio.geterror()}")
+    try:
+        if not out.open(path, spec) or not out.write_image(data):
+            raise OSError(f"cannot write {path}: {out.geterror()}")
+    finally:
+        out.close()
+
+
+class PYRAMID_OT_export_maps(bpy.types.Operator, ExportHelper):  # noqa: N801
+    """Render the current view (in a 3D viewport) or the scene camera with its full-sample reference and write
+    the image, level map, sample mask and error into one multilayer EXR"""
+
+    bl_idname = "pyramid.export_maps"
+    bl_label = "Export Maps"
+    bl_options = {"REGISTER"}
+
+    filename_ext = ".exr"
+    filter_glob: StringProperty(default="*.exr", options={"HIDDEN"})
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and hasattr(context.scene, "pyramid")
+
+    def execute(self, context):
+        if not self.filepath:
+            return _common.fail(self, ValueError("no file to write: give a filepath"))
+        path = bpy.path.abspath(self.filepath)
+        try:
+            data = _common.export_for(context, view=_common.use_view(context))
+            frame = _common.render_with_reference(data, _common.options_of(context.scene))
+            m = _common.measures(frame.combined, frame.reference)
+            st = frame.stats
+            write_maps(path, frame, {"Pyramid spp": f"{st['spp']:.4f}", "Pyramid threshold": f"{st['threshold']:.6g}",
+                                     "Pyramid config": st["config"], "Pyramid error E": f"{m['E']:.4f}",
+                                     "Pyramid PSNR": f"{m['PSNR']:.3f}"})
+        except (ValueError, RuntimeError, OSError, MemoryError) as exc:
+            return _common.fail(self, exc)
+        self.report({"INFO"}, f"Pyramid: maps written to {path} ({_common.format_measures(m)})")
+        return {"FINISHED"}
+
+
+classes = (PYRAMID_OT_export_maps,)
+register, unregister = bpy.utils.register_classes_factory(classes)
