@@ -117,3 +117,4 @@ def test_depsgraph_edits_re_export_only_what_changed(drawn):
     assert (kind, changed, reused, meshes, same_bvh) == ("partial", [], 3, 3, True)
     kind, changed, reused, meshes, same_bvh = drawn["edited"]
     assert (kind, changed, reused, meshes, same_bvh) == ("partial", ["Sphere"], 2, 3, False)
+    assert drawn["blind"] == [True, False]  # unnamed objects are not even compared; named ones are re-read

@@ -184,6 +184,16 @@ try:
     glthread.run_gl(lambda: session.apply(kind, settings(), data, changed))
     finish(view())
     result["edited"] = [kind, sorted(changed), data.reused_meshes, len(data.meshes), session.bvh is bvh]
+    # Objects not named as changed are taken from the cache without being read or compared: an edit the
+    # export is not told about stays unseen, and naming the object brings it in.
+    before = {m.name: m for m in data.meshes}
+    mesh.vertices[0].co.z += 0.5
+    mesh.update()
+    bpy.context.view_layer.update()
+    blind = export_fn(frozenset())
+    told = export_fn(frozenset({"Sphere"}))
+    result["blind"] = [all(m is before[m.name] for m in blind.meshes),
+                       any(m is before[m.name] for m in told.meshes if m.name == "Sphere")]
 finally:
     bpy.app.handlers.depsgraph_update_post.remove(on_update)
 result["restarts"] = session.restarts
