@@ -667,6 +667,7 @@ class _EngineState:
         self.session = ViewportSession()
         self.export_cache = None
         self.textures = None
+        self.update_error = ""  # the last view_update's failure, shown until an update succeeds
 
 
 # Per engine instance, by id(): in ``__del__`` Blender has already removed the engine's RNA, so nothing can
@@ -701,11 +702,12 @@ def view_update(engine, context, depsgraph):
             for w in data.warnings:
                 engine.report({"WARNING"}, f"Pyramid: {w}")
         run_gl(lambda: session.apply(kind, settings, data, changed))
+        state.update_error = ""
     except (ValueError, RuntimeError, GLUnavailable, MemoryError) as exc:
-        session.message = f"Pyramid: {exc}"
+        state.update_error = f"Pyramid: {exc}"
     except Exception as exc:  # noqa: BLE001 - a bug must reach the user as a message, not break the viewport
         traceback.print_exc()
-        session.message = f"Pyramid: internal error ({type(exc).__name__}: {exc})"
+        state.update_error = f"Pyramid: internal error ({type(exc).__name__}: {exc})"
     engine.tag_redraw()
 
 
@@ -720,10 +722,12 @@ def view_draw(engine, context, depsgraph):
     try:
         view = view_state(context)
     except ValueError as exc:
-        session.message = f"Pyramid: {exc}"
+        engine.update_stats("", f"Pyramid: {exc}")
         return
-    frame = run_gl(lambda: session.draw(view)) if session.scene is not None else ViewportFrame(
-        None, message=session.message or "Pyramid: waiting for the scene")
+    if state.update_error:
+        frame = ViewportFrame(None, message=state.update_error)
+    else:
+        frame = run_gl(lambda: session.draw(view))
     if state.textures is None:
         state.textures = draw.TextureCache()
     text = draw.draw_frame(frame, view.region_size, state.textures, pixel_size=view.pixel_size,
