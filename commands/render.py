@@ -114,6 +114,8 @@ def _run_procedural(args) -> int:
         def passes(frame, kind):
             meta = {"Pyramid ms": frame.ms, "Pyramid mode": kind, "Pyramid config": cfg.spec(),
                     "Pyramid export ms": 0.0, "Pyramid bvh ms": 0.0, "Pyramid triangles": 0}
+            if "precision" in frame.info:
+                meta["Pyramid precision"] = frame.info["precision"]
             rgba = np.concatenate([frame.image, np.ones(frame.image.shape[:2] + (1,), np.float32)], axis=2)
             if frame.result is None:
                 meta.update({"Pyramid spp": 1.0, "Pyramid threshold": float("nan")})
@@ -332,7 +334,8 @@ def _stats(passes: dict) -> dict:
     return {"spp": _float(m, "Pyramid spp"), "ms": _float(m, "Pyramid ms"),
             "threshold": _float(m, "Pyramid threshold"), "mode": m.get("Pyramid mode"),
             "config": m.get("Pyramid config"), "export_ms": _float(m, "Pyramid export ms"),
-            "bvh_ms": _float(m, "Pyramid bvh ms"), "triangles": int(_float(m, "Pyramid triangles"))}
+            "bvh_ms": _float(m, "Pyramid bvh ms"), "triangles": int(_float(m, "Pyramid triangles")),
+            **({"precision": m["Pyramid precision"]} if "Pyramid precision" in m else {})}
 
 
 def write_outputs(job: dict, tmp: Path, out: Path, *, scene: str, report: bool):

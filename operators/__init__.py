@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-MODULES = ("error_map", "sweep", "export_maps")
+MODULES = ("error_map", "sweep", "export_maps", "procedural")
 
 
 def _modules():

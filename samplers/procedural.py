@@ -25,12 +25,14 @@ FRAMES = {"mandelbrot": 62, "aurora": 60}
 
 @dataclass
 class Frame:
-    """A rendered frame: display-referred RGB (H, W, 3) float32 in 0..1, the pyramid's result (None for a
-    naive render) and the wall time in ms."""
+    """A rendered frame: display-referred RGB (H, W, 3) float32 in 0..1, top row first, the pyramid's result
+    (None for a naive render), the wall time in ms, and what was rendered (``info``: the Mandelbrot view and
+    its precision mode, or the aurora's data source)."""
 
     image: np.ndarray
     result: object
     ms: float
+    info: dict
 
 
 _cache: dict = {}
@@ -86,14 +88,18 @@ def render_frame(name: str, frame: int, width: int, height: int, *, config: Pyra
     threshold = DEFAULT_THRESHOLD[name] if threshold is None else float(threshold)
     sampler, pyramid = _renderer(name, width, height, config)
     if name == "mandelbrot":
-        sampler.set_frame(int(frame))
+        info = sampler.set_frame(int(frame)).describe()
     else:
-        sampler.at_frame(int(frame))
+        info = {"frame": int(frame), "source": sampler.at_frame(int(frame)).scene.source}
     if naive:
         image, ms = pyramid.render_naive(width, height)
-        return Frame(np.clip(image, 0.0, 1.0), None, ms)
+        return Frame(np.clip(image, 0.0, 1.0), None, ms, info)
     result = pyramid.render(width, height, threshold)
-    return Frame(np.clip(result.image, 0.0, 1.0), result, result.timings_ms["total"])
+    return Frame(np.clip(result.image, 0.0, 1.0), result, result.timings_ms["total"], info)
+
+
+def has_renderers() -> bool:
+    return bool(_cache)
 
 
 def release():

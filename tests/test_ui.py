@@ -37,7 +37,7 @@ def test_presets_differ_and_a_wrong_name_is_refused(ui):
 
 def test_panels_and_the_built_in_panels_for_the_engine(ui):
     mine = {"RENDER_PT_pyramid", "RENDER_PT_pyramid_sampling", "RENDER_PT_pyramid_channels",
-            "RENDER_PT_pyramid_overlays", "RENDER_PT_pyramid_film"}
+            "RENDER_PT_pyramid_overlays", "RENDER_PT_pyramid_paper_scenes", "RENDER_PT_pyramid_film"}
     assert set(ui["pyramid_panels"]) == mine
     assert set(ui["panel_parents"].values()) == {"RENDER_PT_pyramid"}
     panels = set(ui["panels"])

@@ -111,6 +111,18 @@ class RENDER_PT_pyramid_overlays(PyramidButtonsPanel, bpy.types.Panel):  # noqa:
         col.operator("pyramid.export_maps", icon="EXPORT")
 
 
+class RENDER_PT_pyramid_paper_scenes(PyramidButtonsPanel, bpy.types.Panel):  # noqa: N801
+    bl_label = "Paper Scenes"
+    bl_parent_id = "RENDER_PT_pyramid"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        col = self.split_layout().column(align=True)
+        for key, label, icon in (("mandelbrot", "Render Mandelbrot Zoom", "SEQ_CHROMA_SCOPE"),
+                                 ("aurora", "Render Aurora", "LIGHT_SUN")):
+            col.operator("pyramid.render_paper_scene", text=label, icon=icon).scene_name = key
+
+
 class RENDER_PT_pyramid_film(PyramidButtonsPanel, bpy.types.Panel):  # noqa: N801
     bl_label = "Film"
     bl_parent_id = "RENDER_PT_pyramid"
@@ -122,5 +134,5 @@ class RENDER_PT_pyramid_film(PyramidButtonsPanel, bpy.types.Panel):  # noqa: N80
 
 
 classes = (RENDER_PT_pyramid, RENDER_PT_pyramid_sampling, RENDER_PT_pyramid_channels, RENDER_PT_pyramid_overlays,
-           RENDER_PT_pyramid_film)
+           RENDER_PT_pyramid_paper_scenes, RENDER_PT_pyramid_film)
 register, unregister = bpy.utils.register_classes_factory(classes)

@@ -42,7 +42,7 @@ def unnamed(rna):
 result["settings_undocumented"] = undocumented(scene.pyramid.bl_rna)
 result["settings_unnamed"] = unnamed(scene.pyramid.bl_rna)
 result["operators"] = {}
-for op in ("preset", "error_map", "sweep", "export_maps"):
+for op in ("preset", "error_map", "sweep", "export_maps", "render_paper_scene"):
     rna = getattr(bpy.ops.pyramid, op).get_rna_type()
     result["operators"][op] = {"description": rna.description, "undocumented": [
         p for p in undocumented(rna) if p not in ("filepath", "filter_glob", "filter_folder", "check_existing")]}
