@@ -5,7 +5,8 @@ shader, split so that pixels that interpolate cost nothing):
 
 1. ``pass_metric`` (fragment, coarse grid): the area-weighted error metric of every coarse pixel;
    ``pass_cells`` (nested placement): which cells refine;
-2. ``pass_select`` (fragment, fine grid): interpolate now, or append the pixel to a compacted sample list;
+2. ``pass_select`` (fragment, fine grid): interpolate now, or mark the pixel for sampling; ``pass_compact``
+   (compute, 8x8 tiles): the marked pixels as a compacted sample list, in tile order;
 3. ``pass_args`` + ``pass_sample`` (compute): an indirect dispatch running the sampler only on the listed
    pixels (on a CPU rasterizer such as llvmpipe a pixel that interpolates would otherwise still pay for a
    neighbour in its SIMD lane that samples); the list is an r32ui image (an SSBO caps at 128 MiB there);
@@ -35,6 +36,7 @@ from .sampler import GLSampler
 from .shaders import compute_program, render_program
 
 FLAG_ORIGIN, FLAG_OWN, FLAG_SAMPLED, FLAG_BAD = 31, 32, 64, 128
+COMPACT_TILE = 4  # pixels per side of pass_compact's blocks (its TILE)
 INFO_BAD = 64  # pass_output's info byte: origin | own << 5 | non-finite << 6
 MAX_CHANNELS = 4
 # Texture units of the pyramid's own passes; samplers use units 0-7 for theirs. Image units: 0-3 levels,
@@ -170,6 +172,7 @@ class GPUPyramid:
         self.p_metric = _Pass(ctx, "pass_metric.glsl", {**common, **metric_defs}, {})
         self.p_cells = _Pass(ctx, "pass_cells.glsl", common, {}) if nested else None
         self.p_select = _Pass(ctx, "pass_select.glsl", {**common, "FOOTPRINT": config.footprint}, {})
+        self.p_compact = _compute(ctx, "pass_compact.glsl", common, {})
         self.p_args = _compute(ctx, "pass_args.glsl", {}, {})
         self.p_sample = _compute(ctx, "pass_sample.glsl", common, virtual)
         self.p_fill = _compute(ctx, "pass_fill.glsl", common, {}) if nested else None
@@ -434,8 +437,6 @@ class PyramidStepper:
                 _set(c, "threshold", float(self.threshold))
                 c.draw(p._fbo(ckey))
                 p._use(ckey, "cells_in")
-            self.counters.bind_to_storage_buffer(0)
-            list_tex.bind_to_image(5, read=False, write=True)
             sel = p.p_select
             _set(sel, "coarse_size", csize)
             _set(sel, "fine_size", (fine.width, fine.height))
@@ -443,6 +444,13 @@ class PyramidStepper:
             _set(sel, "level_index", fine.index)
             extra = 1 if p.p_fill is not None else 0  # nested: the virtual row and column too
             sel.draw(p._fbo(*keys[k]), (a, a, fine.width + extra, fine.height + extra))
+            ctx.memory_barrier()
+            self.counters.bind_to_storage_buffer(0)
+            list_tex.bind_to_image(5, read=False, write=True)
+            p._tex(keys[k][1]).bind_to_image(3, read=True, write=False)
+            _set(p.p_compact, "fine_size", (fine.width, fine.height))
+            _set(p.p_compact, "level_index", fine.index)
+            p.p_compact.run(_groups(fine.width, 8 * COMPACT_TILE), _groups(fine.height, 8 * COMPACT_TILE), 1)
             ctx.memory_barrier()
             self.level = k
             prog = p.p_sample

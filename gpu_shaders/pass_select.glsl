@@ -1,15 +1,13 @@
 #version 430
-// One finer level: per fine pixel, interpolate from the coarser level now, or append the pixel to the
-// sample list (core/reference.py: _refine_centre, _refine_nested). A fragment pass over the fine level; a
-// pixel that needs a sample gets a placeholder (its interpolation; a nested cell centre, the mean of its
+// One finer level: per fine pixel, interpolate from the coarser level now, or mark the pixel for the sample
+// list that pass_compact builds (core/reference.py: _refine_centre, _refine_nested). A fragment pass over the
+// fine level; a pixel that needs a sample gets a placeholder (its interpolation; a nested cell centre, the mean of its
 // diagonal), which the sample pass overwrites; a preview of a level still sampling shows the placeholders.
 // Extra defines: FOOTPRINT (centre placement: any coarse pixel of the bilinear footprint refines).
 #include "common.glsl"
 
 layout(location = 0) out vec4 fine_value;
 layout(location = 1) out uint fine_flags;
-layout(std430, binding = 0) buffer Counters { uint counts[]; };
-layout(binding = 5, r32ui) writeonly uniform uimage2D sample_list;
 uniform sampler2D metric_in;    // centre placement: the coarse metric
 uniform usampler2D cells_in;    // nested placement: 1 where a cell refines (pass_cells)
 uniform float threshold;
@@ -82,9 +80,7 @@ void main() {
     flags = coarse_flag(parent) & FLAG_ORIGIN;
 #endif
     fine_value = quantize(value);
-    fine_flags = flags;
-    if (need) {
-        uint slot = atomicAdd(counts[level_index], 1u);
-        imageStore(sample_list, list_texel(slot), uvec4(pack_pixel(p), 0u, 0u, 0u));
-    }
+    // A pixel to sample is marked FLAG_SAMPLED (nothing else carries it before the sample pass, which
+    // writes its final flags); pass_compact lists the marked pixels.
+    fine_flags = need ? FLAG_SAMPLED : flags;
 }
