@@ -97,27 +97,8 @@ def _tail(text, n: int = 6000) -> str:
 
 
 def read_exr(path) -> dict:
-    """A multilayer EXR written by Blender as {pass name: (h, w, channels) float32}, rows top to bottom.
+    """A multilayer EXR written by Blender as {pass name: (h, w, channels) float32}, rows top to bottom, with
+    its metadata under ``"_meta"`` (the product's reader, ``bin/pyramid render`` reads the same way)."""
+    from pyramid.commands.render import read_passes
 
-    Channel names are ``<layer>.<pass>.<channel>``; the layer prefix is dropped. Metadata (the engine's
-    stamp fields among them) comes back under ``"_meta"``.
-    """
-    import numpy as np
-    import OpenImageIO as oiio
-
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise OSError(f"cannot open {path}: {oiio.geterror()}")
-    try:
-        spec = inp.spec()
-        data = np.asarray(inp.read_image(0, 0, 0, spec.nchannels, "float"))
-    finally:
-        inp.close()
-    groups: dict = {}
-    for k, name in enumerate(spec.channelnames):
-        parts = name.split(".")
-        pass_name = parts[-2] if len(parts) >= 2 else name
-        groups.setdefault(pass_name, []).append(data[:, :, k])
-    out = {name: np.stack(chans, axis=-1) for name, chans in groups.items()}
-    out["_meta"] = {a.name: a.value for a in spec.extra_attribs}
-    return out
+    return read_passes(Path(path))
