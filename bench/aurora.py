@@ -447,8 +447,9 @@ def _breakdown_md(breakdown, cost):
           "Each pass of a few frames timed separately (`ctx.finish()` before and after each draw or dispatch, "
           "so these totals are a little above the timed rows). *Sample* passes run the sampler's ray march "
           "(the coarsest grid, the compacted sample lists of the finer levels; the naive renderer's one "
-          "pass); *overhead* is the pyramid's own work (metric, selection, indirect arguments, cell flags, "
-          "fill); *output* is the final pass (box filter / correction, stars, readback of the image).", ""]
+          "pass); *overhead* is the pyramid's own work (metric, selection, list compaction, indirect "
+          "arguments, cell flags, fill); *output* is the final pass (box filter / correction, stars, "
+          "readback of the image).", ""]
     rows = []
     for r in breakdown:
         rows.append({"frame": r["frame"], "config": r["config"],
