@@ -431,7 +431,7 @@ class PyramidStepper:
             p._use(mkey, "metric_in")
             if p.p_cells is not None:
                 ckey = ("cells", k)
-                p._texture(ckey, csize, 1, "u1")
+                p._texture(ckey, (csize[0] + 1, csize[1] + 1), 1, "u1")  # fine pixels reach one past
                 c = p.p_cells
                 _set(c, "coarse_size", csize)
                 _set(c, "threshold", float(self.threshold))

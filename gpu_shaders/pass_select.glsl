@@ -9,7 +9,7 @@
 layout(location = 0) out vec4 fine_value;
 layout(location = 1) out uint fine_flags;
 uniform sampler2D metric_in;    // centre placement: the coarse metric
-uniform usampler2D cells_in;    // nested placement: 1 where a cell refines (pass_cells)
+uniform usampler2D cells_in;    // nested placement: the cells that refine around each coarse pixel (pass_cells)
 uniform float threshold;
 uniform int level_index;        // of the fine level
 uniform ivec2 fine_size;
@@ -18,11 +18,6 @@ uniform ivec2 fine_size;
 
 bool exceeds(float m) { return m > threshold || !finite_f(m); }
 uint origin_at(ivec2 q) { return coarse_flag(clamp(q, ivec2(0), coarse_size - 1)) & FLAG_ORIGIN; }
-
-bool cell_refines(int ca, int cb) {
-    bool inside = ca >= 0 && ca < coarse_size.y && cb >= 0 && cb < coarse_size.x;
-    return inside && texelFetch(cells_in, clamp(ivec2(cb, ca), ivec2(0), coarse_size - 1), 0).r != 0u;
-}
 
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy) - APRON;
@@ -40,9 +35,13 @@ void main() {
     vec4 v1 = coarse_fetch(q1, false, b1);
     uint f0 = coarse_flag(q0), f1 = coarse_flag(q1);
     bool carried = ox == 0 && oy == 0, centre = ox == 1 && oy == 1;
-    bool here = cell_refines(a, b), across = cell_refines(a - (1 - oy), b - (1 - ox));
+    // The four cells meeting at coarse pixel (a, b), one byte (pass_cells): bit 0 cell (a, b), bit 1 (a-1, b),
+    // bit 2 (a, b-1), bit 3 (a-1, b-1). An edge pixel's other cell is (a - (1 - oy), b - (1 - ox)).
+    uint cells = texelFetch(cells_in, ivec2(b, a), 0).r;
+    bool here = (cells & 1u) != 0u;
+    bool across = ((cells >> uint((1 - oy) + 2 * (1 - ox))) & 1u) != 0u;
     // A carried pixel shows the refinement around it: the fine level when any of its four cells refined.
-    bool around = here || across || cell_refines(a - 1, b) || cell_refines(a, b - 1);
+    bool around = cells != 0u;
     precise vec4 mid = 0.5 * (v0 + v1);
     value = carried ? v0 : mid;
     uint edge_flags = max(f0 & FLAG_ORIGIN, f1 & FLAG_ORIGIN) | ((b0 || b1) ? FLAG_BAD : 0u);
