@@ -32,8 +32,9 @@ class PYRAMID_OT_render_paper_scene(bpy.types.Operator):  # noqa: N801 - Blender
                        description="Frame of the renderer's benchmark path (zoom depth or camera position)")
     use_scene_settings: BoolProperty(
         name="Use Scene Settings", default=True,
-        description="Sample with the scene's pyramid settings (method, start level, metric, stencil, threshold, "
-                    "naive); off: the configuration and threshold this renderer's benchmark measured best")
+        description="Sample with the scene's pyramid settings (method, start level, metric, stencil, threshold "
+                    "or target spp, naive); off: the configuration and threshold this renderer's benchmark "
+                    "measured best")
     show: BoolProperty(name="Show", default=True, description="Show the image in open Image Editors")
 
     @classmethod
@@ -50,14 +51,15 @@ class PYRAMID_OT_render_paper_scene(bpy.types.Operator):  # noqa: N801 - Blender
         w = max(1, int(scene.render.resolution_x * pct))
         h = max(1, int(scene.render.resolution_y * pct))
         name = self.scene_name
+        config, threshold, target, naive = None, None, None, False
         if self.use_scene_settings:
             options = _common.options_of(scene)
             config, threshold, naive = options.config, options.threshold, options.naive
-        else:
-            config, threshold, naive = None, None, False
+            if options.mode == "target_spp":
+                target = options.target_spp  # the Time Budget mode is the viewport's; here it is the threshold
         try:
             frame = run_gl(lambda: procedural.render_frame(name, self.frame, w, h, config=config,
-                                                           threshold=threshold, naive=naive))
+                                                           threshold=threshold, target_spp=target, naive=naive))
         except (GLUnavailable, ValueError, RuntimeError, OSError, MemoryError) as exc:
             return _common.fail(self, exc)
         rgba = np.concatenate([frame.image, np.ones(frame.image.shape[:2] + (1,), np.float32)], axis=2)

@@ -21,6 +21,7 @@ DEFAULT_CONFIG = {
 }
 DEFAULT_THRESHOLD = {"mandelbrot": 0.03, "aurora": 0.1}
 FRAMES = {"mandelbrot": 62, "aurora": 60}
+TARGET_TOLERANCE = 0.01  # spp, as the engine's target-spp mode
 
 
 @dataclass
@@ -36,6 +37,11 @@ class Frame:
 
 
 _cache: dict = {}
+
+
+@dataclass
+class _Spp:
+    spp: float
 
 
 def check_scene(name: str) -> str:
@@ -64,7 +70,7 @@ def _renderer(name, width, height, config: PyramidConfig):
 
 
 def render_frame(name: str, frame: int, width: int, height: int, *, config: PyramidConfig | None = None,
-                 threshold: float | None = None, naive: bool = False) -> Frame:
+                 threshold: float | None = None, target_spp: float | None = None, naive: bool = False) -> Frame:
     """Render frame ``frame`` of the scene's benchmark path (zoom or camera flight).
 
     Parameters
@@ -78,6 +84,9 @@ def render_frame(name: str, frame: int, width: int, height: int, *, config: Pyra
         Default: the configuration its benchmark reports (:data:`DEFAULT_CONFIG`).
     threshold : float, optional
         Default: :data:`DEFAULT_THRESHOLD`.
+    target_spp : float, optional
+        Solve the threshold for this spp instead (within :data:`TARGET_TOLERANCE`; ``threshold`` is the
+        solver's first guess). ``info["solver_evaluations"]`` says how many sample counts it took.
     naive : bool
         One sample per output pixel instead of the pyramid.
     """
@@ -94,6 +103,14 @@ def render_frame(name: str, frame: int, width: int, height: int, *, config: Pyra
     if naive:
         image, ms = pyramid.render_naive(width, height)
         return Frame(np.clip(image, 0.0, 1.0), None, ms, info)
+    if target_spp is not None:
+        from ..core.solve import solve_threshold
+
+        npx = float(width * height)
+        sol = solve_threshold(lambda t: _Spp(sum(pyramid.count_samples(width, height, t)) / npx), float(target_spp),
+                              tolerance=TARGET_TOLERANCE, guess=max(threshold, 1e-4), max_evaluations=24)
+        threshold = sol.threshold
+        info["solver_evaluations"] = sol.evaluations
     result = pyramid.render(width, height, threshold)
     return Frame(np.clip(result.image, 0.0, 1.0), result, result.timings_ms["total"], info)
 

@@ -54,3 +54,9 @@ def test_aurora_uses_the_scene_threshold(ops):
     assert p["pyramid_threshold"] == pytest.approx(ops["threshold"]) and 0 < p["pyramid_spp"] < 1
     assert p["pyramid_source"] in ("data", "procedural")
     assert img.std() > 0.01  # curtains and sky, not a blank image
+
+
+def test_the_scene_target_spp_mode_is_solved(ops):
+    r = ops["mandelbrot_target"]
+    _image(r)
+    assert abs(r["props"]["pyramid_spp"] - ops["target_spp"]) <= procedural.TARGET_TOLERANCE

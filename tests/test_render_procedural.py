@@ -38,3 +38,11 @@ def test_unknown_scene_and_bad_frame():
         procedural.render_frame("teapot", 0, 8, 8)
     with pytest.raises(ValueError, match="frame"):
         procedural.render_frame("aurora", -1, 8, 8)
+
+
+def test_target_spp_is_solved_within_the_tolerance(gl):
+    f = procedural.render_frame("aurora", 10, 128, 72, target_spp=0.2)
+    assert abs(f.result.spp - 0.2) <= procedural.TARGET_TOLERANCE
+    assert f.info["solver_evaluations"] >= 1
+    with pytest.raises(ValueError, match="target spp"):
+        procedural.render_frame("aurora", 10, 128, 72, target_spp=0.0)

@@ -33,4 +33,8 @@ scene.pyramid.naive = False
 scene.pyramid.threshold = 0.25
 run("aurora_scene", scene_name="aurora", frame=20)
 result["threshold"] = scene.pyramid.threshold
+scene.pyramid.mode = "target_spp"
+scene.pyramid.target_spp = 0.3
+run("mandelbrot_target", scene_name="mandelbrot", frame=30)
+result["target_spp"] = scene.pyramid.target_spp
 _common.report(result)
