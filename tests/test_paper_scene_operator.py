@@ -60,3 +60,9 @@ def test_the_scene_target_spp_mode_is_solved(ops):
     r = ops["mandelbrot_target"]
     _image(r)
     assert abs(r["props"]["pyramid_spp"] - ops["target_spp"]) <= procedural.TARGET_TOLERANCE
+
+
+def test_a_one_pixel_output_renders(ops):
+    r = ops["one_pixel"]
+    assert r["ret"] == ["FINISHED"], r["error"]
+    assert r["size"] == [1, 1] and np.isfinite(np.array(r["pixels"])).all()

@@ -37,4 +37,7 @@ scene.pyramid.mode = "target_spp"
 scene.pyramid.target_spp = 0.3
 run("mandelbrot_target", scene_name="mandelbrot", frame=30)
 result["target_spp"] = scene.pyramid.target_spp
+scene.pyramid.mode = "threshold"
+scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 100, 100, 1
+run("one_pixel", scene_name="aurora", frame=0)
 _common.report(result)
