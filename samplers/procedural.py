@@ -51,11 +51,15 @@ def check_scene(name: str) -> str:
 
 
 def _renderer(name, width, height, config: PyramidConfig):
-    """(sampler, GPUPyramid), kept per scene, size and configuration."""
+    """(sampler, GPUPyramid), kept for the last size and configuration of each scene (an older one's GPU
+    textures are freed: a user trying sizes up to 8K must not keep them all)."""
     key = (name, int(width), int(height), config)
     hit = _cache.get(key)
     if hit is None:
         from ..gpu.pyramid import GPUPyramid
+
+        for old in [k for k in _cache if k[0] == name]:
+            _free(*_cache.pop(old))
 
         if name == "mandelbrot":
             from .mandelbrot import MandelbrotSampler
@@ -120,8 +124,17 @@ def has_renderers() -> bool:
 
 
 def release():
-    """Free the kept renderers (their GPU textures)."""
+    """Free the kept renderers (their GPU textures, and the aurora's shared scene tables)."""
     for sampler, pyramid in _cache.values():
-        pyramid.release()
-        sampler.gl_release()
+        _free(sampler, pyramid, tables=True)
     _cache.clear()
+
+
+def _free(sampler, pyramid, *, tables=False):
+    """The renderer's GPU objects: the pyramid's, the Mandelbrot's palette; ``tables``: also the aurora scene
+    tables (shared by every aurora sampler of the process, uploaded again when next used)."""
+    pyramid.release()
+    if hasattr(sampler, "gl_release"):
+        sampler.gl_release()
+    elif tables:
+        sampler.scene.gl_release()

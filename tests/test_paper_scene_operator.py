@@ -66,3 +66,9 @@ def test_a_one_pixel_output_renders(ops):
     r = ops["one_pixel"]
     assert r["ret"] == ["FINISHED"], r["error"]
     assert r["size"] == [1, 1] and np.isfinite(np.array(r["pixels"])).all()
+
+
+def test_renderers_are_kept_per_scene_and_freed_on_disable(ops):
+    # one renderer per paper scene (the last size and configuration), none after the extension is disabled
+    assert ops["kept_before_disable"] == 2 and ops["kept_after_disable"] == 0
+    assert "Traceback" not in ops["output"]

@@ -46,3 +46,13 @@ def test_target_spp_is_solved_within_the_tolerance(gl):
     assert f.info["solver_evaluations"] >= 1
     with pytest.raises(ValueError, match="target spp"):
         procedural.render_frame("aurora", 10, 128, 72, target_spp=0.0)
+
+
+def test_released_renderers_render_again_the_same(gl):
+    first = procedural.render_frame("aurora", 3, 64, 40)
+    procedural.render_frame("aurora", 3, 48, 30)  # another size replaces the kept renderer
+    assert procedural.has_renderers()
+    procedural.release()
+    assert not procedural.has_renderers()
+    again = procedural.render_frame("aurora", 3, 64, 40)
+    assert np.array_equal(first.image, again.image)

@@ -40,4 +40,11 @@ result["target_spp"] = scene.pyramid.target_spp
 scene.pyramid.mode = "threshold"
 scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 100, 100, 1
 run("one_pixel", scene_name="aurora", frame=0)
+# Disabling the extension frees the kept renderers in the GL thread (an error there would show in the log).
+import sys  # noqa: E402
+
+kept = sys.modules[_common.EXTENSION_MODULE + ".samplers.procedural"]._cache
+result["kept_before_disable"] = len(kept)
+bpy.ops.preferences.addon_disable(module=_common.EXTENSION_MODULE)
+result["kept_after_disable"] = len(kept)
 _common.report(result)
