@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.bvh import trace_reference
+from ..core.bvh import offset_ray_origin, trace_reference
 from ..core.metrics import hash_u32
 from ..scene.data import (
     LIGHT_AREA_DISK,
@@ -181,13 +181,6 @@ class SceneReferenceSampler:
         return {"p": p, "ng": ng, "n": n, "uv": uv, "material": material, "t": t}
 
     # -- shading ----------------------------------------------------------------------------------
-    def _offset(self, p, n):
-        """offset_ray_origin (Waechter & Binder), on float32 bit patterns as the GLSL."""
-        of = (F32(256) * n).astype(np.int32)
-        bits = p.view(np.int32)
-        pi = np.where(p < 0, bits - of, bits + of).astype(np.int32).view(F32)
-        return np.where(np.abs(p) < F32(1 / 32), p + F32(1 / 65536) * n, pi).astype(F32)
-
     def _light_sample(self, i, p, u):
         a, b, c, ax, ay = self.lights[i]
         kind = int(a[3])
@@ -245,7 +238,7 @@ class SceneReferenceSampler:
                 ok = ok & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
                 if self.s.shadows:
                     idx = np.flatnonzero(ok)
-                    o = self._offset(s["p"][idx], s["ng"][idx])
+                    o = offset_ray_origin(s["p"][idx], s["ng"][idx])
                     occ = self._occluded(o, lv[idx], (dist[idx] * F32(0.9999)).astype(F32))
                     ok[idx[occ]] = False
                 ei = e * cos_s[:, None]
@@ -261,7 +254,7 @@ class SceneReferenceSampler:
             return np.broadcast_to(self.world, (n, 3)).astype(F32)
         rot = pattern_rotation(self.s.seed, 1)
         acc = np.zeros((n, 3), F32)
-        o = self._offset(s["p"], s["ng"])
+        o = offset_ray_origin(s["p"], s["ng"])
         N = self.s.indirect_samples
         for k in range(N):
             d = cosine_direction(s["n"], np.broadcast_to(pattern_point(k, N, rot), (n, 2)).astype(F32))
@@ -310,14 +303,14 @@ class SceneReferenceSampler:
         return out
 
     def final(self, image):
+        if not self.s.demultiplex:
+            return image.copy()  # the pyramid carried the colour itself
         hgt, wid = image.shape[:2]
         y, x = np.mgrid[0:hgt, 0:wid]
         xs = (x.ravel() + 0.5).astype(F32)
         ys = (y.ravel() + 0.5).astype(F32)
         o, d, hit = self._primary(xs, ys)
         value = image.reshape(-1, 4)
-        if not self.s.demultiplex:
-            return image.copy()  # the pyramid carried the colour itself
         out = np.zeros_like(value)
         hitm = hit["instance"] >= 0
         self._background(out, ~hitm)
