@@ -12,6 +12,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+# spp: how close the renderers' target-spp modes (engine, viewport, paper scenes) come to the target; the
+# benchmarks ask solve_threshold for 0.001 themselves.
+TARGET_TOLERANCE = 0.01
+
 
 @dataclass
 class Solution:
@@ -111,3 +115,25 @@ def solve_threshold(render, target_spp: float, *, tolerance: float = 1e-3, guess
             side = 1
     t, r = best
     return done(t, r, ok=abs(r.spp - target_spp) <= tolerance)
+
+
+@dataclass
+class _Counted:
+    spp: float
+
+
+def solve_for_counts(count_samples, pixels: int, target_spp: float, *, guess: float, max_evaluations: int,
+                     tolerance: float = TARGET_TOLERANCE, after_count=None) -> Solution:
+    """:func:`solve_threshold` over sample counts alone: ``count_samples(threshold)`` returns the samples
+    each level takes (e.g. ``GPUPyramid.count_samples``), ``pixels`` the output pixel count. ``guess`` is
+    kept above 1e-4 (a threshold of 0 gives no scale to grow from). ``after_count()`` runs after every
+    count (a render checks for cancelling there)."""
+
+    def render(t):
+        counts = count_samples(t)
+        if after_count is not None:
+            after_count()
+        return _Counted(sum(counts) / float(pixels))
+
+    return solve_threshold(render, target_spp, tolerance=tolerance, guess=max(guess, 1e-4),
+                           max_evaluations=max_evaluations)

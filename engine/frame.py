@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.solve import solve_threshold
-from .options import TARGET_TOLERANCE, RenderOptions
+from ..core.solve import solve_for_counts
+from .options import RenderOptions
 
 
 class RenderCancelled(RuntimeError):
@@ -119,10 +119,8 @@ class FrameRenderer:
             else:
                 say(0.4, "pyramid")
                 if options.mode == "target_spp":
-                    sol = solve_threshold(lambda t: _Count(pyramid.count_samples(w, h, t), w, h,
-                                                           test_break),
-                                          options.target_spp, tolerance=TARGET_TOLERANCE,
-                                          guess=max(options.threshold, 1e-4), max_evaluations=24)
+                    sol = solve_for_counts(lambda t: pyramid.count_samples(w, h, t), w * h, options.target_spp,
+                                           guess=options.threshold, max_evaluations=24, after_count=check)
                     threshold = sol.threshold
                     stats["solver_evaluations"] = sol.evaluations
                     check()
@@ -149,12 +147,3 @@ class FrameRenderer:
                      indirect_samples=options.indirect_samples)
         return FrameResult(np.ascontiguousarray(image, np.float32), level_map.astype(np.uint8), mask, albedo,
                            depth, error, stats, naive_image)
-
-
-class _Count:
-    """What the threshold solver needs of a render: its spp (from the sample counts alone)."""
-
-    def __init__(self, counts, w, h, test_break):
-        if test_break is not None and test_break():
-            raise RenderCancelled("render cancelled")
-        self.spp = sum(counts) / float(w * h)

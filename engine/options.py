@@ -6,8 +6,6 @@ from dataclasses import dataclass
 
 from ..core.config import NAMED, PyramidConfig
 
-TARGET_TOLERANCE = 0.01  # spp; the engine's threshold search stops this close to the target
-
 
 @dataclass(frozen=True)
 class RenderOptions:

@@ -31,7 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.budget import BudgetController
-from .options import TARGET_TOLERANCE, RenderOptions
+from ..core.solve import TARGET_TOLERANCE
+from .options import RenderOptions
 
 DEBOUNCE_S = 0.2  # a region size must hold this long before the render restarts at it
 PREVIEW_INTERVAL_S = 0.5  # within a level that takes longer than this, show its progress this often
@@ -437,18 +438,11 @@ class ViewportSession:
         return opts.threshold
 
     def _solve(self, w, h) -> float:
-        from ..core.solve import solve_threshold
+        from ..core.solve import solve_for_counts
 
-        opts = self.settings.options
         pyr = self._pyramid
-
-        class _Count:
-            def __init__(self, t):
-                self.spp = sum(pyr.count_samples(w, h, t)) / float(w * h)
-
-        sol = solve_threshold(_Count, opts.target_spp, tolerance=TARGET_TOLERANCE,
-                              guess=max(self._threshold, 1e-4), max_evaluations=16)
-        return sol.threshold
+        return solve_for_counts(lambda t: pyr.count_samples(w, h, t), w * h, self.settings.options.target_spp,
+                                guess=self._threshold, max_evaluations=16).threshold
 
     def _advance(self) -> bool:
         """Do this redraw's work; True when another redraw should follow."""

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.config import DEFAULT, PyramidConfig
+from ..core.solve import solve_for_counts
 
 SCENES = ("mandelbrot", "aurora")
 # The configurations and thresholds their benchmarks measured best (bench mandelbrot / bench aurora).
@@ -21,7 +22,6 @@ DEFAULT_CONFIG = {
 }
 DEFAULT_THRESHOLD = {"mandelbrot": 0.03, "aurora": 0.1}
 FRAMES = {"mandelbrot": 62, "aurora": 60}
-TARGET_TOLERANCE = 0.01  # spp, as the engine's target-spp mode
 
 
 @dataclass
@@ -37,11 +37,6 @@ class Frame:
 
 
 _cache: dict = {}
-
-
-@dataclass
-class _Spp:
-    spp: float
 
 
 def check_scene(name: str) -> str:
@@ -89,8 +84,8 @@ def render_frame(name: str, frame: int, width: int, height: int, *, config: Pyra
     threshold : float, optional
         Default: :data:`DEFAULT_THRESHOLD`.
     target_spp : float, optional
-        Solve the threshold for this spp instead (within :data:`TARGET_TOLERANCE`; ``threshold`` is the
-        solver's first guess). ``info["solver_evaluations"]`` says how many sample counts it took.
+        Solve the threshold for this spp instead (within ``core.solve.TARGET_TOLERANCE``; ``threshold``
+        is the solver's first guess). ``info["solver_evaluations"]`` says how many sample counts it took.
     naive : bool
         One sample per output pixel instead of the pyramid.
     """
@@ -108,11 +103,8 @@ def render_frame(name: str, frame: int, width: int, height: int, *, config: Pyra
         image, ms = pyramid.render_naive(width, height)
         return Frame(np.clip(image, 0.0, 1.0), None, ms, info)
     if target_spp is not None:
-        from ..core.solve import solve_threshold
-
-        npx = float(width * height)
-        sol = solve_threshold(lambda t: _Spp(sum(pyramid.count_samples(width, height, t)) / npx), float(target_spp),
-                              tolerance=TARGET_TOLERANCE, guess=max(threshold, 1e-4), max_evaluations=24)
+        sol = solve_for_counts(lambda t: pyramid.count_samples(width, height, t), width * height, float(target_spp),
+                               guess=threshold, max_evaluations=24)
         threshold = sol.threshold
         info["solver_evaluations"] = sol.evaluations
     result = pyramid.render(width, height, threshold)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from blender_harness import run_script
 
+from pyramid.core.solve import TARGET_TOLERANCE
 from pyramid.samplers import procedural
 
 pytestmark = pytest.mark.blender
@@ -59,7 +60,7 @@ def test_aurora_uses_the_scene_threshold(ops):
 def test_the_scene_target_spp_mode_is_solved(ops):
     r = ops["mandelbrot_target"]
     _image(r)
-    assert abs(r["props"]["pyramid_spp"] - ops["target_spp"]) <= procedural.TARGET_TOLERANCE
+    assert abs(r["props"]["pyramid_spp"] - ops["target_spp"]) <= TARGET_TOLERANCE
 
 
 def test_a_one_pixel_output_renders(ops):

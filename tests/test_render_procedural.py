@@ -7,6 +7,7 @@ import pytest
 
 from pyramid.cli import main
 from pyramid.commands.render import read_passes
+from pyramid.core.solve import TARGET_TOLERANCE
 from pyramid.samplers import procedural
 
 
@@ -42,7 +43,7 @@ def test_unknown_scene_and_bad_frame():
 
 def test_target_spp_is_solved_within_the_tolerance(gl):
     f = procedural.render_frame("aurora", 10, 128, 72, target_spp=0.2)
-    assert abs(f.result.spp - 0.2) <= procedural.TARGET_TOLERANCE
+    assert abs(f.result.spp - 0.2) <= TARGET_TOLERANCE
     assert f.info["solver_evaluations"] >= 1
     with pytest.raises(ValueError, match="target spp"):
         procedural.render_frame("aurora", 10, 128, 72, target_spp=0.0)
