@@ -175,3 +175,18 @@ def timed(fn, repeats: int = 1):
         out = fn()
         best = min(best, (time.perf_counter() - t0) * 1000.0)
     return out, best
+
+
+def timed_cpu(fn, repeats: int = 1):
+    """(result of the last call, best wall time in ms, CPU ms of this process during that best call). CPU
+    time counts every thread of the process, llvmpipe's too, so it is what the work itself cost whatever
+    other processes on a shared machine were doing, and cpu / wall says how many cores it got."""
+    best, cpu = math.inf, math.inf
+    out = None
+    for _ in range(max(1, repeats)):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = fn()
+        wall = time.perf_counter() - t0
+        if wall < best:
+            best, cpu = wall, time.process_time() - c0
+    return out, best * 1000.0, cpu * 1000.0

@@ -37,6 +37,7 @@ from .common import (
     markdown_table,
     pyplot,
     save_figure,
+    timed_cpu,
     write_csv,
     write_json,
 )
@@ -270,20 +271,6 @@ def _agreement(t_a, p_a, t_b, p_b) -> tuple[float, float]:
     return float(differ.mean()) if len(t_a) else 0.0, float(rel.max()) if rel.size else 0.0
 
 
-def _best(fn, repeats):
-    """(result, best wall ms, CPU ms of that run); CPU time counts every thread of the process (llvmpipe's
-    too), so cpu / wall says how many cores a tracer got on this shared machine."""
-    best, cpu = math.inf, math.inf
-    out = None
-    for _ in range(max(1, repeats)):
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = fn()
-        wall = time.perf_counter() - t0
-        if wall < best:
-            best, cpu = wall, time.process_time() - c0
-    return out, best * 1000.0, cpu * 1000.0
-
-
 def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
     from embreex import mesh_construction, rtcore_scene
 
@@ -306,7 +293,7 @@ def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
     tracer.dispatch(warm, any_hit=True)
     tracer.release_batch(warm)
     batch = tracer.upload_rays(o, d)
-    _, glsl_ms, glsl_cpu = _best(lambda: tracer.dispatch(batch), args.repeats)
+    _, glsl_ms, glsl_cpu = timed_cpu(lambda: tracer.dispatch(batch), args.repeats)
     hits = tracer.read(batch)
     tracer.release_batch(batch)
     progress.step(f"{name}: GLSL primary")
@@ -320,7 +307,7 @@ def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
     t0 = time.perf_counter()
     scene.run(o_rel[:1], d[:1])  # commits (builds) the scene
     embree_build_ms = (time.perf_counter() - t0) * 1000.0
-    _, embree_ms, embree_cpu = _best(lambda: scene.run(o_rel, d), args.repeats)
+    _, embree_ms, embree_cpu = timed_cpu(lambda: scene.run(o_rel, d), args.repeats)
     e = scene.run(o_rel, d, output=1)
     e_prim = np.asarray(e["primID"], np.int64)
     e_t = np.where(e_prim >= 0, np.asarray(e["tfar"], np.float64), np.inf)
@@ -336,14 +323,14 @@ def _scene_rows(name, args, progress) -> tuple[list[dict], dict]:
     ao_o, ao_d = ao_rays(o, d, hits["t"], normals)
     ao_tmax = args.ao_distance * size
     ao_batch = tracer.upload_rays(ao_o, ao_d, 0.0, ao_tmax)
-    _, ao_glsl_ms, ao_glsl_cpu = _best(lambda: tracer.dispatch(ao_batch, any_hit=True), args.repeats)
+    _, ao_glsl_ms, ao_glsl_cpu = timed_cpu(lambda: tracer.dispatch(ao_batch, any_hit=True), args.repeats)
     ao_glsl = tracer.read(ao_batch, any_hit=True)
     tracer.release_batch(ao_batch)
     ao_o_rel = (ao_o - origin).astype(np.float32)
     ao_dist = np.full(len(ao_o), ao_tmax, np.float32)
-    _, ao_embree_ms, ao_embree_cpu = _best(lambda: scene.run(ao_o_rel, ao_d, dists=ao_dist, query="OCCLUDED"),
-                                           args.repeats)
-    ao_embree = np.asarray(scene.run(ao_o_rel, ao_d, dists=ao_dist, query="OCCLUDED")) >= 0
+    occluded, ao_embree_ms, ao_embree_cpu = timed_cpu(
+        lambda: scene.run(ao_o_rel, ao_d, dists=ao_dist, query="OCCLUDED"), args.repeats)
+    ao_embree = np.asarray(occluded) >= 0
     ao_differ = float((ao_glsl != ao_embree).mean()) if len(ao_o) else 0.0
     progress.step(f"{name}: AO rays")
 

@@ -16,7 +16,6 @@ Per scene (``scene/demo.py``, built with ``bpy`` in this process, benchmarks.md 
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,8 @@ from .common import (
     markdown_table,
     pyplot,
     save_figure,
+    timed,
+    timed_cpu,
     write_csv,
     write_json,
 )
@@ -49,23 +50,6 @@ def add_arguments(parser):
     add_output_arguments(parser)
 
 
-def _best(fn, repeats):
-    best, out = float("inf"), None
-    for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, (time.perf_counter() - t0) * 1000.0)
-    return out, best
-
-
-def _timed(fn):
-    """(result, wall ms, CPU ms of this process). llvmpipe renders on this process's threads, so the CPU
-    time is what the render itself cost, whatever other processes on a shared machine were doing."""
-    c0, t0 = time.process_time(), time.perf_counter()
-    out = fn()
-    return out, (time.perf_counter() - t0) * 1000.0, (time.process_time() - c0) * 1000.0
-
-
 def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     import bpy
 
@@ -81,8 +65,8 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     dg = bpy.context.evaluated_depsgraph_get()
     for inst in dg.object_instances:  # make Blender evaluate everything before the export is timed
         _ = inst.object.data
-    data, export_ms = _best(lambda: export_scene(dg), args.repeats)
-    bvh, bvh_ms = _best(lambda: build_scene_bvh(data.geometry(), origin=data.camera.position), args.repeats)
+    data, export_ms = timed(lambda: export_scene(dg), args.repeats)
+    bvh, bvh_ms = timed(lambda: build_scene_bvh(data.geometry(), origin=data.camera.position), args.repeats)
     progress.step(f"{name}: exported in {export_ms:.0f} ms, BVH in {bvh_ms:.0f} ms")
     options = RenderOptions.from_settings(scene.pyramid)
     sampler = SceneSampler(data, bvh=bvh, **options.sampler_options())
@@ -99,11 +83,11 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
         row_naive, row_ms, res = float("inf"), float("inf"), None
         cpu_naive, cpu_ms = float("inf"), float("inf")
         for _ in range(max(1, args.repeats)):
-            (img, _), ms, cpu = _timed(lambda: pyramid.render_naive(w, h))
+            (img, _), ms, cpu = timed_cpu(lambda: pyramid.render_naive(w, h))
             row_naive, cpu_naive = min(row_naive, ms), min(cpu_naive, cpu)
             if naive is None:
                 naive = img
-            res_k, ms, cpu = _timed(lambda t=t: pyramid.render(w, h, t))
+            res_k, ms, cpu = timed_cpu(lambda t=t: pyramid.render(w, h, t))
             cpu_ms = min(cpu_ms, cpu)
             if ms < row_ms:
                 row_ms, res = ms, res_k
@@ -170,7 +154,7 @@ def _ray_rates(data, bvh, sampler, args, progress, name) -> dict:
         es = rtcore_scene.EmbreeScene()
         mesh_construction.TriangleMesh(es, verts, tris)
         es.run(o_rel[:1], d[:1])  # builds
-        _, embree_ms = _best(lambda: es.run(o_rel, d, dists=length), args.repeats)
+        _, embree_ms = timed(lambda: es.run(o_rel, d, dists=length), args.repeats)
         out.update(embree_ms=embree_ms, embree_rays_per_s=len(d) / embree_ms * 1e3)
         if args.bvhtree_rays > 0:
             rng = np.random.default_rng(5)
