@@ -287,18 +287,16 @@ def _srgb8(linear: np.ndarray) -> np.ndarray:
 def _write_png(path: Path, pixels: np.ndarray):
     import OpenImageIO as oiio
 
-    from ..bench.common import atomic_write
+    from ..bench.common import atomic_path
 
     pixels = np.ascontiguousarray(pixels)
     h, w = pixels.shape[:2]
     c = 1 if pixels.ndim == 2 else pixels.shape[2]
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp_path = Path(tmp) / path.name
-        out = oiio.ImageOutput.create(str(tmp_path))
-        out.open(str(tmp_path), oiio.ImageSpec(w, h, c, oiio.UINT8))
+    with atomic_path(path) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        out.open(str(tmp), oiio.ImageSpec(w, h, c, oiio.UINT8))
         out.write_image(pixels)
         out.close()
-        atomic_write(path, tmp_path.read_bytes())
 
 
 def read_passes(path: Path) -> dict:
@@ -341,10 +339,9 @@ def _stats(passes: dict) -> dict:
 def write_outputs(job: dict, tmp: Path, out: Path, *, scene: str, report: bool):
     """Turn the job's EXRs into the PNGs, summary and (optionally) the report in ``out``."""
     main = read_passes(tmp / "passes.exr")
-    shutil.copyfile(tmp / "passes.exr", tmp / "passes.partial")
-    os.replace(tmp / "passes.partial", out / "passes.exr")
+    os.replace(tmp / "passes.exr", out / "passes.exr")  # tmp is a folder inside out: one rename, whole or absent
     naive = read_passes(tmp / "naive.exr") if report else None
-    sweep = [(r["name"], read_passes(Path(r["file"]))) for r in job["renders"]
+    sweep = [(r["name"], main if r["name"] == "passes" else read_passes(Path(r["file"]))) for r in job["renders"]
              if report and r["name"].startswith(("sweep_", "passes"))]
     return write_products(main, naive, sweep, out, scene=scene)
 
