@@ -23,7 +23,6 @@ measurement only, those renders are not in the timed rows).
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -255,44 +254,6 @@ def _shot_info(summary, configs, shots, frame):
 
 
 # -- per-pass breakdown -----------------------------------------------------------------------------------
-class _TimedPass:
-    """A pass of the pyramid that times each of its draws / dispatches (ctx.finish() before and after)."""
-
-    def __init__(self, name, inner, ctx, acc):
-        self._name, self._inner, self._ctx, self._acc = name, inner, ctx, acc
-
-    def _timed(self, fn, *a, **k):
-        self._ctx.finish()
-        t0 = time.perf_counter()
-        out = fn(*a, **k)
-        self._ctx.finish()
-        self._acc[self._name] = self._acc.get(self._name, 0.0) + (time.perf_counter() - t0) * 1000.0
-        return out
-
-    def __getattr__(self, key):
-        value = getattr(self._inner, key)
-        if key in ("run", "run_indirect", "draw", "render"):
-            return lambda *a, **k: self._timed(value, *a, **k)
-        return value
-
-    def __getitem__(self, key):
-        return self._inner[key]
-
-
-def _instrument(pyr, acc):
-    """Wrap every compiled pass of ``pyr`` (attributes ``p_*``); returns a function that restores them."""
-    saved = {}
-    for key, value in list(vars(pyr).items()):
-        if key.startswith("p_") and value is not None:
-            saved[key] = value
-            setattr(pyr, key, _TimedPass(key[2:], value, pyr.ctx, acc))
-
-    def restore():
-        for key, value in saved.items():
-            setattr(pyr, key, value)
-    return restore
-
-
 # Passes that take samples (the sampler's ray march runs in them); the rest is the pyramid's overhead.
 SAMPLE_PASSES = {"grid", "sample", "sample_grid", "sample_list", "naive"}
 OUTPUT_PASSES = {"output", "naive_out"}
@@ -301,27 +262,17 @@ OUTPUT_PASSES = {"output", "naive_out"}
 def _pass_breakdown(pyramids, naive_pyr, sampler, configs, w, h, frame, progress):
     sampler.at_frame(frame)
     out = []
-    acc = {}
-    restore = _instrument(naive_pyr, acc)
-    try:
-        _, total = naive_pyr.render_naive(w, h)
-    finally:
-        restore()
+    (_, total), acc = common.pass_times(naive_pyr, lambda: naive_pyr.render_naive(w, h))
     out.append({"frame": frame, "config": "naive", "threshold": None, "spp": 1.0, "total_ms": total,
-                "passes": dict(acc), "other_ms": total - sum(acc.values())})
+                "passes": acc, "other_ms": total - sum(acc.values())})
     progress.step(f"breakdown frame {frame} naive")
     for name, _, ths in configs:
         pyr = pyramids[name]
         for t in ths:
-            acc = {}
-            restore = _instrument(pyr, acc)
-            try:
-                res = pyr.render(w, h, t)
-            finally:
-                restore()
+            res, acc = common.pass_times(pyr, lambda pyr=pyr, t=t: pyr.render(w, h, t))
             total = res.timings_ms["total"]
             out.append({"frame": frame, "config": name, "threshold": t, "spp": res.spp, "total_ms": total,
-                        "samples_per_level": list(res.samples_per_level), "passes": dict(acc),
+                        "samples_per_level": list(res.samples_per_level), "passes": acc,
                         "other_ms": total - sum(acc.values())})
             progress.step(f"breakdown frame {frame} {name} t={_fmt_t(t)}")
     for r in out:

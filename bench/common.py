@@ -190,3 +190,43 @@ def timed_cpu(fn, repeats: int = 1):
         if wall < best:
             best, cpu = wall, time.process_time() - c0
     return out, best * 1000.0, cpu * 1000.0
+
+
+class _TimedPass:
+    """A compiled pass of a GPU pyramid that times each of its draws / dispatches (ctx.finish() before and
+    after: measurement only, it serialises the GL work)."""
+
+    def __init__(self, name, inner, ctx, acc):
+        self._name, self._inner, self._ctx, self._acc = name, inner, ctx, acc
+
+    def _timed(self, fn, *a, **k):
+        self._ctx.finish()
+        t0 = time.perf_counter()
+        out = fn(*a, **k)
+        self._ctx.finish()
+        self._acc[self._name] = self._acc.get(self._name, 0.0) + (time.perf_counter() - t0) * 1000.0
+        return out
+
+    def __getattr__(self, key):
+        value = getattr(self._inner, key)
+        if key in ("run", "run_indirect", "draw"):
+            return lambda *a, **k: self._timed(value, *a, **k)
+        return value
+
+    def __getitem__(self, key):
+        return self._inner[key]
+
+
+def pass_times(pyramid, render):
+    """Run ``render()`` with every compiled pass of ``pyramid`` (a ``GPUPyramid``: its attributes ``p_*``)
+    timed alone: (what ``render`` returned, {pass name: ms summed over its draws and dispatches})."""
+    acc: dict = {}
+    saved = {key: value for key, value in vars(pyramid).items() if key.startswith("p_") and value is not None}
+    for key, value in saved.items():
+        setattr(pyramid, key, _TimedPass(key[2:], value, pyramid.ctx, acc))
+    try:
+        out = render()
+    finally:
+        for key, value in saved.items():
+            setattr(pyramid, key, value)
+    return out, acc

@@ -22,7 +22,6 @@ import math
 import os
 import sys
 import time
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -318,50 +317,9 @@ def _headline(summary, cname):
 # decisions) costs T2 = passes + 2 x sampling, against T1 = passes + sampling. (2) Each of the core's
 # passes (its attributes ``p_*`` with ``run``, ``run_indirect`` or ``draw``) timed alone.
 
-class _TimedProgram:
-    """A compiled pass that times each dispatch or draw (finish before and after; measurement only)."""
-
-    def __init__(self, prog, name, ctx, acc):
-        self.prog, self.name, self.ctx, self.acc = prog, name, ctx, acc
-
-    def __getattr__(self, attr):
-        return getattr(self.prog, attr)
-
-    def __getitem__(self, key):
-        return self.prog[key]
-
-    def _timed(self, fn):
-        self.ctx.finish()
-        t0 = time.perf_counter()
-        fn()
-        self.ctx.finish()
-        self.acc[self.name] += (time.perf_counter() - t0) * 1000.0
-
-    def run(self, *a, **k):
-        self._timed(lambda: self.prog.run(*a, **k))
-
-    def run_indirect(self, *a, **k):
-        self._timed(lambda: self.prog.run_indirect(*a, **k))
-
-    def draw(self, *a, **k):
-        self._timed(lambda: self.prog.draw(*a, **k))
-
-
 def _per_pass(g, render):
-    """Milliseconds per pass of ``render()`` on pyramid ``g``; {} when the core has no recognisable passes."""
-    acc = defaultdict(float)
-    saved = {}
-    for name, prog in list(vars(g).items()):
-        if name.startswith("p_") and prog is not None and any(hasattr(prog, m) for m in ("run", "draw")):
-            saved[name] = prog
-            setattr(g, name, _TimedProgram(prog, name[2:], g.ctx, acc))
-    try:
-        if saved:
-            render()
-    finally:
-        for name, prog in saved.items():
-            setattr(g, name, prog)
-    return {k: round(v, 2) for k, v in acc.items()}
+    """Milliseconds per pass of ``render()`` on pyramid ``g`` (``bench.common.pass_times``), to 0.01 ms."""
+    return {k: round(v, 2) for k, v in common.pass_times(g, render)[1].items()}
 
 
 def _profile_frames(frames):
