@@ -36,7 +36,10 @@ from .sampler import GLSampler
 from .shaders import compute_program, render_program
 
 FLAG_ORIGIN, FLAG_OWN, FLAG_SAMPLED, FLAG_BAD = 31, 32, 64, 128
-COMPACT_TILE = 4  # pixels per side of pass_compact's blocks (its TILE)
+COMPACT_TILE = 4  # pixels per side of the blocks pass_compact lists in order (define COMPACT_TILE)
+COMPACT_GROUP = 8  # pass_compact's work groups: COMPACT_GROUP x COMPACT_GROUP blocks
+LIST_WIDTH_LOG2 = 12  # the sample-list image is 1 << LIST_WIDTH_LOG2 texels wide (common.glsl: list_texel)
+LIST_WIDTH = 1 << LIST_WIDTH_LOG2
 INFO_BAD = 64  # pass_output's info byte: origin | own << 5 | non-finite << 6
 MAX_CHANNELS = 4
 # Texture units of the pyramid's own passes; samplers use units 0-7 for theirs. Image units: 0-3 levels,
@@ -142,6 +145,9 @@ class GPUPyramid:
         self.apron = stencil_radius(config)
         common = {
             "APRON": self.apron,
+            "LIST_WIDTH_LOG2": LIST_WIDTH_LOG2,
+            "COMPACT_TILE": COMPACT_TILE,
+            "COMPACT_GROUP": COMPACT_GROUP,
             "PYRAMID_CHANNELS": ch,
             "STORAGE_FORMAT": f"{suffix}8" if config.storage == "u8" else f"{suffix}32f",
             "STORAGE_U8": config.storage == "u8",
@@ -345,9 +351,6 @@ class GPUPyramid:
         return image[:, :, : self.sampler.output_channels], ms
 
 
-LIST_WIDTH = 1 << 12  # texels per row of the sample-list image (common.glsl: LIST_WIDTH_LOG2)
-
-
 class PyramidStepper:
     """One pyramid render done in pieces, for a viewport that must stay responsive.
 
@@ -450,17 +453,24 @@ class PyramidStepper:
             p._tex(keys[k][1]).bind_to_image(3, read=True, write=False)
             _set(p.p_compact, "fine_size", (fine.width, fine.height))
             _set(p.p_compact, "level_index", fine.index)
-            p.p_compact.run(_groups(fine.width, 8 * COMPACT_TILE), _groups(fine.height, 8 * COMPACT_TILE), 1)
+            side = COMPACT_GROUP * COMPACT_TILE
+            p.p_compact.run(_groups(fine.width, side), _groups(fine.height, side), 1)
             ctx.memory_barrier()
             self.level = k
             prog = p.p_sample
-            p._tex(keys[k][0]).bind_to_image(2, read=False, write=True)
-            p._tex(keys[k][1]).bind_to_image(3, read=False, write=True)
-            list_tex.bind_to_image(5, read=True, write=False)
+
+            def bind_sample(k=k, prog=prog):
+                # before every dispatch: a viewport may have drawn (and bound other things) since a yield
+                p._tex(keys[k][0]).bind_to_image(2, read=False, write=True)
+                p._tex(keys[k][1]).bind_to_image(3, read=False, write=True)
+                list_tex.bind_to_image(5, read=True, write=False)
+                self.counters.bind_to_storage_buffer(0)
+                p.sampler.bind(ctx, prog)
+
             _set(prog, "spacing", float(fine.spacing))
             _set(prog, "level_index", fine.index)
-            p.sampler.bind(ctx, prog)
             if self.sample_chunk is None:
+                bind_sample()
                 self.args.bind_to_storage_buffer(2)
                 _set(p.p_args, "level_index", fine.index)
                 p.p_args.run(1, 1, 1)
@@ -474,11 +484,7 @@ class PyramidStepper:
                 self._work_done, self._work_known = 0, count
                 for start in range(0, count, self.sample_chunk):
                     end = min(count, start + self.sample_chunk)
-                    p._tex(keys[k][0]).bind_to_image(2, read=False, write=True)
-                    p._tex(keys[k][1]).bind_to_image(3, read=False, write=True)
-                    list_tex.bind_to_image(5, read=True, write=False)
-                    self.counters.bind_to_storage_buffer(0)
-                    p.sampler.bind(ctx, prog)
+                    bind_sample()
                     _set(prog, "list_offset", start)
                     _set(prog, "list_end", end)
                     prog.run(_groups(end - start, 64), 1, 1)

@@ -92,9 +92,11 @@ vec2 level_position(ivec2 p, float spacing) {
 uint pack_pixel(ivec2 p) { return uint(p.x) | (uint(p.y) << 16); }
 ivec2 unpack_pixel(uint v) { return ivec2(int(v & 0xffffu), int(v >> 16)); }
 
-// The sample list lives in an r32ui image LIST_WIDTH texels wide (an SSBO would cap it at 128 MiB here).
-const uint LIST_WIDTH_LOG2 = 12u;
-ivec2 list_texel(uint slot) { return ivec2(int(slot & ((1u << LIST_WIDTH_LOG2) - 1u)), int(slot >> LIST_WIDTH_LOG2)); }
+// The sample list lives in an r32ui image 1 << LIST_WIDTH_LOG2 texels wide (a define, gpu/pyramid.py; an SSBO
+// would cap it at 128 MiB here).
+ivec2 list_texel(uint slot) {
+    return ivec2(int(slot & ((1u << uint(LIST_WIDTH_LOG2)) - 1u)), int(slot >> uint(LIST_WIDTH_LOG2)));
+}
 
 // Border taps along one axis (core/metrics.py: pad_level): an index past the edge is made of two
 // in-range pixels, (1+k)*v[edge] + (-k)*v[edge-1] for extrapolation, or the edge pixel for clamping.

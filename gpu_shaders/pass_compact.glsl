@@ -1,13 +1,14 @@
 #version 430
 // The compacted sample list of one level: every fine pixel pass_select marked (FLAG_SAMPLED before the
-// sample pass). One invocation per TILE x TILE block of pixels (no barriers, one global atomic per block):
+// sample pass). One invocation per COMPACT_TILE x COMPACT_TILE block of pixels (defines, gpu/pyramid.py;
+// no barriers, one global atomic per block):
 // the block's marked pixels get consecutive slots in row order within the block, so the sample pass's SIMD
 // lanes hold neighbouring pixels whose sampler costs are alike (on llvmpipe a vector of lanes runs until
 // its slowest lane is done), as a fragment pass's 4x4 blocks would.
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = COMPACT_GROUP, local_size_y = COMPACT_GROUP) in;
 #include "common.glsl"
 
-const int TILE = 4;  // 16 pixels: the marks fit one 32-bit word
+const int TILE = COMPACT_TILE;  // TILE * TILE <= 32: the marks fit one 32-bit word
 
 layout(binding = 3, r8ui) readonly uniform uimage2D fine_flags;
 layout(std430, binding = 0) buffer Counters { uint counts[]; };
