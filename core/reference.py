@@ -202,7 +202,7 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
     bad[0::2, 0::2] = cb
     # A carried coarse pixel shows the refinement around it: the fine level when any of its four cells
     # refined (else the level map of a refined region would be a checkerboard of old corners).
-    rp = np.zeros((hc + 2, wc + 2), dtype=bool)
+    rp = np.zeros((hc + 2, wc + 2), dtype=bool)  # the cells that refine, with a ring of cells that do not
     rp[1:-1, 1:-1] = refine
     around = rp[:-1, :-1] | rp[:-1, 1:] | rp[1:, :-1] | rp[1:, 1:]  # cells (a-1|a, b-1|b) of pixel (a, b)
     origin[0::2, 0::2] = np.where(around, np.uint8(fine.index), co)
@@ -210,17 +210,13 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
     with np.errstate(invalid="ignore", over="ignore"):
         # Horizontal edge midpoints (2a, 2b+1), between coarse (a, b) and (a, b+1); cells (a-1, b), (a, b).
         values[0::2, 1::2] = F32(0.5) * (cv[:, :-1] + cv[:, 1:])
-        rz = np.zeros((hc + 2, wc), dtype=bool)
-        rz[1:-1] = refine
         bad[0::2, 1::2] = cb[:, :-1] | cb[:, 1:]  # an interpolated (virtual) edge of a bad pair is bad
-        want[0::2, 1::2] = rz[:-1] | rz[1:] | bad[0::2, 1::2]
+        want[0::2, 1::2] = rp[:-1, 1:-1] | rp[1:, 1:-1] | bad[0::2, 1::2]
         origin[0::2, 1::2] = np.maximum(co[:, :-1], co[:, 1:])
         # Vertical edge midpoints (2a+1, 2b), between coarse (a, b) and (a+1, b); cells (a, b-1), (a, b).
         values[1::2, 0::2] = F32(0.5) * (cv[:-1] + cv[1:])
-        rz = np.zeros((hc, wc + 2), dtype=bool)
-        rz[:, 1:-1] = refine
         bad[1::2, 0::2] = cb[:-1] | cb[1:]
-        want[1::2, 0::2] = rz[:, :-1] | rz[:, 1:] | bad[1::2, 0::2]
+        want[1::2, 0::2] = rp[1:-1, :-1] | rp[1:-1, 1:] | bad[1::2, 0::2]
         origin[1::2, 0::2] = np.maximum(co[:-1], co[1:])
         # Cell centres (2a+1, 2b+1): sampled where the cell refines, else filled after sampling.
         want[1::2, 1::2] = refine
