@@ -373,8 +373,6 @@ def _sah_top(B: np.ndarray, ids: np.ndarray, box: np.ndarray, left: np.ndarray, 
     seg_start, seg_end = np.array([0]), np.array([m])
     seg_parent = np.array([-1])  # index into the node list of the parent, -1 for the root
     seg_side = np.array([0])
-    node_parent, node_side = [], []  # per internal node, in creation (top-down) order
-    node_first_leaf = []
     # child references per internal node: internal node index (>= 0) or ~cluster position
     child = []
     while len(seg_start):
@@ -390,8 +388,6 @@ def _sah_top(B: np.ndarray, ids: np.ndarray, box: np.ndarray, left: np.ndarray, 
         first_node = len(child)
         for j, k in enumerate(multi):
             child.append([0, 0])
-            node_parent.append(int(seg_parent[k]))
-            node_side.append(int(seg_side[k]))
             if seg_parent[k] >= 0:
                 child[seg_parent[k]][seg_side[k]] = first_node + j
         starts, ends = seg_start[multi], seg_end[multi]
@@ -454,7 +450,6 @@ def _sah_top(B: np.ndarray, ids: np.ndarray, box: np.ndarray, left: np.ndarray, 
         parents = first_node + np.arange(nseg)
         seg_parent = np.concatenate([parents, parents])
         seg_side = np.concatenate([np.zeros(nseg, np.int64), np.ones(nseg, np.int64)])
-    del node_parent, node_side, node_first_leaf
     # Heights bottom-up, then ids by height so children come before parents.
     t = len(child)
     ch = np.array(child, np.int64).reshape(t, 2)
@@ -683,7 +678,6 @@ class _BLAS:
     centre: np.ndarray  # (3,) float64: local = object - centre
     dropped_nonfinite: int
     dropped_degenerate: int
-    baked_instance: int = -1  # instance index for a baked (singular-matrix) instance
     record_base: int = 0
     index_base: int = 0
 
@@ -896,7 +890,6 @@ class SceneBVH:
         for i in baked_ids:
             b = _build_blas(int(geometry.instance_mesh[i]), geometry.meshes[geometry.instance_mesh[i]],
                             max_leaf=self.max_leaf, matrix=rel[i])
-            b.baked_instance = int(i)
             baked.append(b)
         first = not self._blas_list
         if baked or self._baked or first:
@@ -1011,7 +1004,6 @@ class SceneBVH:
             records[capacity + inst] = ir
         table[:, 3] = info.view(np.float32)
         self.instances = table
-        self.to_world = to_world
         blas_need = max([b.wide.stack_need for b in blas_list if b.wide is not None], default=0)
         self.stack_size = int(tlas_need + blas_need + 1)
 
@@ -1044,10 +1036,6 @@ class SceneBVH:
         are absent); ``triangle_index`` is the inverse map into the packed leaf slots."""
         blas = self._mesh_blas[mesh]
         return np.zeros(0, np.int32) if blas is None else blas.original
-
-    def mesh_triangle_base(self, mesh: int) -> int:
-        """First attribute index of ``mesh`` (its triangles in original order after all earlier meshes')."""
-        return int(self.meshes[mesh, 0])
 
     def stats(self) -> dict:
         """Sizes and SAH costs for reports."""

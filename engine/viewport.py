@@ -242,7 +242,6 @@ class ViewportSession:
         self._bvh = None
         self._bvh_meshes: tuple = ()
         self._bvh_instances = None
-        self._bvh_matrices = None
         self._sampler = None
         self._sampler_key = None
         self._pyramid = None
@@ -256,8 +255,6 @@ class ViewportSession:
         self._image = None
         self._result = None
         self._reference = None
-        self._reference_key = None
-        self._error = None
         self._overlay_cache = (None, None)
         self._budget: BudgetController | None = None
         self._spp_key = None
@@ -269,7 +266,6 @@ class ViewportSession:
         self._frame_ms = 0.0
         self._last_preview = -1.0
         self._previewed_level = -1
-        self._naive_ms = None
         self._naive_pending = False
         self._budget_steady = False
         self._respun = None
@@ -535,7 +531,7 @@ class ViewportSession:
         """After the render: the full-sample reference of the error overlay, only when that is shown."""
         if self._needs_reference():
             w, h = self._view.render_size
-            self._reference, self._naive_ms = self._pyramid.render_naive(w, h)
+            self._reference = self._pyramid.render_naive(w, h)[0]
         return False
 
     # -- frames -----------------------------------------------------------------------------------

@@ -20,7 +20,6 @@ const int LIGHT_SUN = 1;
 const int LIGHT_SPOT = 2;
 const int LIGHT_AREA_RECT = 3;
 const int LIGHT_AREA_DISK = 4;
-const float GOLDEN = 0.61803398875;
 
 // A point of the 2D stratified pattern: Hammersley point k of n, Cranley-Patterson rotated by r.
 vec2 pattern_point(int k, int n, vec2 r) {

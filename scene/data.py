@@ -13,10 +13,8 @@ import numpy as np
 
 F32 = np.float32
 
-# Light types (the same constants appear in gpu_shaders/scene_lights.glsl).
+# Light types (the same constants appear in gpu_shaders/scene_lighting.glsl).
 LIGHT_POINT, LIGHT_SUN, LIGHT_SPOT, LIGHT_AREA_RECT, LIGHT_AREA_DISK = 0, 1, 2, 3, 4
-LIGHT_TYPE_NAMES = {LIGHT_POINT: "point", LIGHT_SUN: "sun", LIGHT_SPOT: "spot",
-                    LIGHT_AREA_RECT: "area", LIGHT_AREA_DISK: "area"}
 LIGHT_VEC4 = 5
 MATERIAL_VEC4 = 3
 TRIANGLE_ATTR_VEC4 = 4

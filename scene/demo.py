@@ -98,8 +98,6 @@ def interior(width=640, height=400):
     _add(bpy.ops.mesh.primitive_plane_add, wall, size=8, location=(-4, 0, 2), rotation=(0, math.pi / 2, 0))
     side = _add(bpy.ops.mesh.primitive_plane_add, wall, size=8, location=(4, 0, 2), rotation=(0, -math.pi / 2, 0))
     # A window in the right wall: the sky comes in there.
-    side.data.materials.clear()
-    side.data.materials.append(wall)
     bpy.ops.object.select_all(action="DESELECT")
     hole = _add(bpy.ops.mesh.primitive_cube_add, None, size=1.0, location=(4, 1, 2.2))
     hole.scale = (1.0, 1.2, 0.8)
@@ -186,7 +184,6 @@ def outdoor(width=640, height=400, *, instances=12000):
     # Two plant meshes in a collection that geometry nodes picks from.
     plants = bpy.data.collections.new("Plants")
     green = _material("Leaves", (0.12, 0.35, 0.08), Roughness=0.7)
-    bark = _material("Bark", (0.35, 0.22, 0.12))
     flower = _material("Flower", (0.8, 0.7, 0.1), Roughness=0.4)
     for name, mat, op, kwargs in (("Bush", green, bpy.ops.mesh.primitive_ico_sphere_add,
                                    {"subdivisions": 2, "radius": 0.2}),
@@ -196,7 +193,6 @@ def outdoor(width=640, height=400, *, instances=12000):
         obj.name = name
         bpy.context.scene.collection.objects.unlink(obj)
         plants.objects.link(obj)
-    del bark
     tree = bpy.data.node_groups.new("Scatter", "GeometryNodeTree")
     tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
     tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")

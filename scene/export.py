@@ -25,10 +25,6 @@ class ExportCache:
 
     def __init__(self):
         self.meshes: dict = {}  # stable key -> (fingerprint, MeshData)
-        self.scene_key = None
-
-    def clear(self):
-        self.meshes.clear()
 
 
 def _attribute(mesh, name, field, dtype, count, width=1):

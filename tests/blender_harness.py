@@ -21,7 +21,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = Path(__file__).resolve().parent / "blender_scripts"
-EXTENSION_MODULE = "bl_ext.user_default.pyramid"
 DEFAULT_TIMEOUT = 240  # seconds; every Blender-running test has a timeout
 
 

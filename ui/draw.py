@@ -98,9 +98,6 @@ class TextureCache:
             self._items[name] = item
         return item[1]
 
-    def clear(self):
-        self._items.clear()
-
 
 def _pixel_projection(target_size):
     """Projection matrix mapping framebuffer pixels (0..w, 0..h) to clip space."""
