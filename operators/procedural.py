@@ -45,11 +45,10 @@ class PYRAMID_OT_render_paper_scene(bpy.types.Operator):  # noqa: N801 - Blender
         from ..engine.glthread import run_gl
         from ..gpu.context import GLUnavailable
         from ..samplers import procedural
+        from ..scene.camera import frame_size
 
         scene = context.scene
-        pct = scene.render.resolution_percentage / 100.0
-        w = max(1, int(scene.render.resolution_x * pct))
-        h = max(1, int(scene.render.resolution_y * pct))
+        w, h = frame_size(scene.render)  # the output size an F12 render of this scene has
         name = self.scene_name
         config, threshold, target, naive = None, None, None, False
         if self.use_scene_settings:
