@@ -255,7 +255,7 @@ class ViewportSession:
         self._image = None
         self._result = None
         self._reference = None
-        self._overlay_cache = (None, None)
+        self._overlay_cache = (None, None, None, None, None)  # result, reference, kind, RGBA, E
         self._budget: BudgetController | None = None
         self._spp_key = None
         self._settle = 0
@@ -487,10 +487,7 @@ class ViewportSession:
         w, h = self._view.render_size
         threshold = self._budget.threshold
         t0 = self.clock()
-        st = self._pyramid.stepper(w, h, threshold)
-        while st.step():
-            pass
-        result = st.result()
+        result = self._pyramid.render(w, h, threshold)
         measured = (self.clock() - t0) * 1000.0
         ms = self.frame_time(result, measured) if self.frame_time is not None else measured
         self._threshold = threshold
@@ -568,20 +565,22 @@ class ViewportSession:
         if kind == "none" or self._result is None:
             return None, None, ""
         levels = self.settings.options.config.levels
-        key = (id(self._result), id(self._reference), kind)
-        if self._overlay_cache[0] == key:
-            rgba = self._overlay_cache[1]
-        elif kind == "levels":
-            rgba = overlays.level_map_rgba(self._result.level_map, levels)
-        elif kind == "mask":
-            rgba = overlays.sample_mask_rgba(self._result.sample_mask)
-        elif self._reference is None:
-            return None, None, ""
-        else:
-            rgba = overlays.error_rgba(error_map(self._result.image, self._reference))
-        self._overlay_cache = (key, rgba)
-        if kind == "error" and self._reference is not None:
-            stats["error_e"] = error_e(self._result.image, self._reference)
+        cached_result, cached_reference, cached_kind, rgba, e = self._overlay_cache
+        if not (cached_result is self._result and cached_reference is self._reference and cached_kind == kind):
+            e = None
+            if kind == "levels":
+                rgba = overlays.level_map_rgba(self._result.level_map, levels)
+            elif kind == "mask":
+                rgba = overlays.sample_mask_rgba(self._result.sample_mask)
+            elif self._reference is None:
+                return None, None, ""
+            else:
+                rgba = overlays.error_rgba(error_map(self._result.image, self._reference))
+                e = error_e(self._result.image, self._reference)
+            # by identity (an id() of a freed result may come back); redraws reuse the map and its E
+            self._overlay_cache = (self._result, self._reference, kind, rgba, e)
+        if e is not None:
+            stats["error_e"] = e
         if kind == "levels":
             names = [f"level {k} (1/{2 ** (levels - 1 - k)})" if k < levels - 1 else f"level {k} (1:1)"
                      for k in range(levels)]
