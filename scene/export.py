@@ -250,6 +250,8 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
             if old is not None and changed is not None and base[0] not in changed:
                 fp, md = old  # the depsgraph says this object's geometry is as it was
                 reused += 1
+            elif cache is None:
+                fp, md = None, read_mesh(data, slots)  # nothing to compare with or to keep for later
             else:
                 fp = _fingerprint(data, slots)
                 if old is not None and _same(old[0], fp):
