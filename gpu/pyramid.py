@@ -22,7 +22,6 @@ that way than through compute image stores; the same float32 operations run eith
 from __future__ import annotations
 
 import time
-import weakref
 
 import numpy as np
 
@@ -33,7 +32,7 @@ from ..core.reference import BOX_WEIGHT, _check_threshold
 from ..core.result import LevelState, PyramidResult
 from .context import check_error, get_context, parking_framebuffer
 from .sampler import GLSampler
-from .shaders import compute_program, render_program
+from .shaders import cached_compute, cached_program, render_program
 
 FLAG_ORIGIN, FLAG_OWN, FLAG_SAMPLED, FLAG_BAD = 31, 32, 64, 128
 COMPACT_TILE = 4  # pixels per side of the blocks pass_compact lists in order (define COMPACT_TILE)
@@ -46,28 +45,12 @@ MAX_CHANNELS = 4
 # 5 the sample list (the scene tracer takes 8).
 UNIT = {"coarse_values": 8, "coarse_flags": 9, "metric_in": 10, "cells_in": 11, "level_values": 12,
         "level_flags": 13, "base_flags": 14}
-_programs = weakref.WeakKeyDictionary()  # ctx -> {key: program}
-
-
-def _cached(ctx, key, build):
-    cache = _programs.setdefault(ctx, {})
-    prog = cache.get(key)
-    if prog is None:
-        prog = cache[key] = build()
-    return prog
-
-
-def _compute(ctx, name, defines, virtual):
-    key = ("compute", name, tuple(sorted(defines.items())), tuple(sorted(virtual.items())))
-    return _cached(ctx, key, lambda: compute_program(ctx, name, defines, virtual))
-
-
 class _Pass:
     """A fragment pass: its program and an attribute-less vertex array drawing one covering triangle."""
 
     def __init__(self, ctx, name, defines, virtual):
         key = ("render", name, tuple(sorted(defines.items())), tuple(sorted(virtual.items())))
-        self.program = _cached(ctx, key, lambda: render_program(ctx, "fullscreen_vertex.glsl", name, defines,
+        self.program = cached_program(ctx, key, lambda: render_program(ctx, "fullscreen_vertex.glsl", name, defines,
                                                                 virtual))
         self.vao = ctx.vertex_array(self.program, [])
         for name_, unit in UNIT.items():
@@ -178,11 +161,11 @@ class GPUPyramid:
         self.p_metric = _Pass(ctx, "pass_metric.glsl", {**common, **metric_defs}, {})
         self.p_cells = _Pass(ctx, "pass_cells.glsl", common, {}) if nested else None
         self.p_select = _Pass(ctx, "pass_select.glsl", {**common, "FOOTPRINT": config.footprint}, {})
-        self.p_compact = _compute(ctx, "pass_compact.glsl", common, {})
-        self.p_args = _compute(ctx, "pass_args.glsl", {}, {})
-        self.p_sample = _compute(ctx, "pass_sample.glsl", common, virtual)
-        self.p_fill = _compute(ctx, "pass_fill.glsl", common, {}) if nested else None
-        self.p_apron = _compute(ctx, "pass_apron.glsl", common, {})
+        self.p_compact = cached_compute(ctx, "pass_compact.glsl", common, {})
+        self.p_args = cached_compute(ctx, "pass_args.glsl", {}, {})
+        self.p_sample = cached_compute(ctx, "pass_sample.glsl", common, virtual)
+        self.p_fill = cached_compute(ctx, "pass_fill.glsl", common, {}) if nested else None
+        self.p_apron = cached_compute(ctx, "pass_apron.glsl", common, {})
         self.p_output = _Pass(ctx, "pass_output.glsl", {**common, **out_defs}, virtual)
         self.p_naive = _Pass(ctx, "pass_naive.glsl", {**common, "STORAGE_U8": False}, virtual)
         self.p_preview = _Pass(ctx, "pass_preview.glsl", common, virtual)

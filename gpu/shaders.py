@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+import weakref
 from pathlib import Path
 
 SHADER_DIR = Path(__file__).resolve().parent.parent / "gpu_shaders"
@@ -108,3 +109,22 @@ def render_program(ctx, vertex: str, fragment: str, defines: dict | None = None,
         msg = str(exc)
         explain = fs.explain(msg) if "fragment" in msg.lower() else vs.explain(msg)
         raise ShaderError(f"compiling {vertex} + {fragment}:\n{explain}") from exc
+
+
+_programs = weakref.WeakKeyDictionary()  # ctx -> {key: program}; a context's programs go with it
+
+
+def cached_program(ctx, key, build):
+    """The program ``build()`` makes, compiled once per context and ``key``."""
+    cache = _programs.setdefault(ctx, {})
+    prog = cache.get(key)
+    if prog is None:
+        prog = cache[key] = build()
+    return prog
+
+
+def cached_compute(ctx, name: str, defines: dict | None = None, virtual: dict | None = None):
+    """:func:`compute_program`, compiled once per context, file, defines and virtual files."""
+    defines, virtual = defines or {}, virtual or {}
+    key = ("compute", name, tuple(sorted(defines.items())), tuple(sorted(virtual.items())))
+    return cached_program(ctx, key, lambda: compute_program(ctx, name, defines, virtual))

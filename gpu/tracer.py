@@ -24,13 +24,12 @@ The records (nodes, leaves, instances) are an image rather than an SSBO because 
 from __future__ import annotations
 
 import time
-import weakref
 
 import numpy as np
 
 from ..core.bvh import RECORD_VEC4, RECORDS_PER_ROW, RECORDS_PER_ROW_LOG2, ROBUST_SCALE, SceneBVH
 from .context import check_error, get_context
-from .shaders import compute_program
+from .shaders import cached_compute
 
 BINDINGS = {"instances": 4, "meshes": 5, "triangle_index": 6}
 RECORD_IMAGE_UNIT = 8
@@ -39,19 +38,6 @@ MODE_CLOSEST, MODE_ANY, MODE_SURFACE, MODE_OFFSET = 0, 1, 2, 3
 """trace_rays.glsl TRACE_MODE values."""
 OUT_BYTES = {MODE_CLOSEST: 32, MODE_ANY: 4, MODE_SURFACE: 48, MODE_OFFSET: 16}
 MAX_GROUPS = 65535
-_programs = weakref.WeakKeyDictionary()  # ctx -> {defines key: program}
-
-
-def _program(ctx, defines: dict):
-    cache = _programs.setdefault(ctx, {})
-    key = tuple(sorted(defines.items()))
-    prog = cache.get(key)
-    if prog is None:
-        prog = compute_program(ctx, "trace_rays.glsl", defines)
-        cache[key] = prog
-    return prog
-
-
 def _as_bytes(a: np.ndarray) -> bytes:
     b = np.ascontiguousarray(a).tobytes()
     return b if b else bytes(16)  # GL buffers cannot be empty
@@ -179,7 +165,7 @@ class GPUTracer:
         out = batch["out"].get(mode)
         if out is None:
             out = batch["out"][mode] = self.ctx.buffer(reserve=max(16, n * OUT_BYTES[mode]))
-        prog = _program(self.ctx, {**self.glsl_defines, "TRACE_MODE": mode})
+        prog = cached_compute(self.ctx, "trace_rays.glsl", {**self.glsl_defines, "TRACE_MODE": mode})
         self.bind()
         batch["rays"].bind_to_storage_buffer(0)
         out.bind_to_storage_buffer(1)
