@@ -24,6 +24,7 @@ those plain values, runs the session in the GL thread (``engine/glthread.py``) a
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -111,10 +112,9 @@ class ViewportSettings:
 
     def render_key(self) -> tuple:
         """What changes the rendered image (overlays and the final-render Error pass do not)."""
-        o = self.options
-        return (o.naive, o.config, o.mode, o.threshold, o.target_spp, o.indirect, o.indirect_samples,
-                o.light_samples, o.ao_distance, o.pattern, o.shadows, o.demultiplex,
-                self.target_ms if o.mode == "time_budget" else None)
+        # every render option but the Error pass, so an option added later restarts the view too
+        return (dataclasses.replace(self.options, error_pass=False),
+                self.target_ms if self.options.mode == "time_budget" else None)
 
     def sampler_key(self) -> tuple:
         return tuple(sorted(self.options.sampler_options().items()))
