@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.colour import srgb8
+
 COMMAND_NAME = "render"
 ROOT = Path(__file__).resolve().parents[1]
 HOME = ROOT / ".cache" / "blender-home"
@@ -233,17 +235,24 @@ def ensure_installed(*, home: Path = HOME, log=None) -> Path:
         log(f"installing {zip_path.name} into {home}")
     shutil.rmtree(home, ignore_errors=True)
     home.mkdir(parents=True)
+    install_zip(zip_path, home)
+    stamp.write_text(json.dumps(want))
+    return home
+
+
+def install_zip(zip_path: Path, home: Path):
+    """Install the extension zip into the user repository of ``home`` (an isolated Blender user folder) with
+    ``bpy.ops.extensions.package_install_files``, enable it and save the preferences, as a user would."""
     script = ("import sys, bpy\n"
               "op = bpy.ops.extensions.package_install_files(filepath=sys.argv[1], repo='user_default', "
               "enable_on_install=True)\n"
+              "assert op == {'FINISHED'}, f'the install operator returned {op}'\n"
               f"assert {EXTENSION!r} in bpy.context.preferences.addons, 'the extension did not enable'\n"
               "bpy.ops.wm.save_userpref()\n")
     res = subprocess.run([sys.executable, "-c", script, str(zip_path)], env=_env(home), capture_output=True,
                          text=True, timeout=300, check=False)
     if res.returncode != 0:
         raise RuntimeError(f"installing the extension failed:\n{(res.stdout + res.stderr)[-3000:]}")
-    stamp.write_text(json.dumps(want))
-    return home
 
 
 def _env(home: Path) -> dict:
@@ -276,12 +285,6 @@ def run_blender_job(scene: str, settings: dict, renders: list, out: Path, home: 
     if failed:
         raise RuntimeError(f"render {failed[0]['name']!r} failed: {failed[0]['error']}")
     return report
-
-
-def _srgb8(linear: np.ndarray) -> np.ndarray:
-    c = np.clip(np.nan_to_num(linear, nan=0.0), 0.0, 1.0)
-    s = np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(c, 1 / 2.4) - 0.055)
-    return (s * 255.0 + 0.5).astype(np.uint8)
 
 
 def _write_png(path: Path, pixels: np.ndarray):
@@ -354,7 +357,7 @@ def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, sc
     from ..core.errors import error_e
 
     def to8(rgb):
-        return (np.clip(np.nan_to_num(rgb), 0, 1) * 255 + 0.5).astype(np.uint8) if display else _srgb8(rgb)
+        return (np.clip(np.nan_to_num(rgb), 0, 1) * 255 + 0.5).astype(np.uint8) if display else srgb8(rgb)
 
     combined = main["Combined"]
     h, w = combined.shape[:2]

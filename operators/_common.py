@@ -21,7 +21,7 @@ def use_view(context) -> bool:
 def export_for(context, *, view: bool):
     """The scene (evaluated depsgraph) with the camera to render: the viewport's view, or the scene camera at
     the render resolution (percentage and border included)."""
-    from ..scene.camera import viewport_camera
+    from ..scene.camera import NO_CAMERA, viewport_camera
     from ..scene.export import export_scene
 
     depsgraph = context.evaluated_depsgraph_get()
@@ -33,8 +33,7 @@ def export_for(context, *, view: bool):
     else:
         data = export_scene(depsgraph)
         if data.camera is None:
-            raise ValueError("the scene has no active camera: add a camera and make it the scene camera "
-                             "(Scene Properties > Camera), or run this from a 3D viewport")
+            raise ValueError(f"{NO_CAMERA}, or run this from a 3D viewport")
     return data
 
 
@@ -63,8 +62,8 @@ def render_with_reference(data, options):
 def measures(image, reference) -> dict:
     """E (%), PSNR (dB) of the scene-linear images, and FLIP of their sRGB display encodings (FLIP compares
     what is seen); FLIP is None, with the reason, when the flip-evaluator package is missing."""
+    from ..core.colour import linear_to_srgb
     from ..core.errors import error_e, psnr
-    from ..ui.draw import linear_to_srgb
 
     out = {"E": error_e(image, reference), "PSNR": psnr(image, reference), "FLIP": None, "flip_note": ""}
     try:

@@ -10,15 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.colour import srgb_to_linear
 from .data import NO_TEXTURE, Material, Texture
 
 MAX_TEXTURE_SIZE = 4096  # larger images are decimated to this (texture memory on the GPU is one buffer)
-
-
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """The sRGB transfer function inverted (IEC 61966-2-1), what Blender applies to sRGB byte images."""
-    c = np.asarray(c, np.float32)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 class TextureTable:

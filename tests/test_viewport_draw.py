@@ -16,7 +16,7 @@ import pytest
 from blender_harness import run_script
 
 from pyramid.core import overlays
-from pyramid.ui.draw import linear_to_srgb, srgb_to_linear
+from pyramid.core.colour import linear_to_srgb, srgb_to_linear
 
 pytestmark = pytest.mark.blender
 

@@ -20,22 +20,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.colour import srgb_to_linear
+
 F32 = np.float32
 LEGEND_FONT_SIZE = 12  # pixels at UI scale 1
 LEGEND_SWATCH = 12
 LEGEND_PAD = 6
-
-
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """The sRGB transfer function inverted (IEC 61966-2-1), per channel."""
-    c = np.asarray(c, F32)
-    return np.where(c <= F32(0.04045), c / F32(12.92), ((c + F32(0.055)) / F32(1.055)) ** F32(2.4)).astype(F32)
-
-
-def linear_to_srgb(c: np.ndarray) -> np.ndarray:
-    """The sRGB transfer function (what the Standard view transform applies), per channel."""
-    c = np.clip(np.asarray(c, F32), 0, None)
-    return np.where(c <= F32(0.0031308), c * F32(12.92), F32(1.055) * c ** F32(1 / 2.4) - F32(0.055)).astype(F32)
 
 
 def display_to_target(rgba: np.ndarray, scene_linear: bool) -> np.ndarray:
