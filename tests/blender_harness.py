@@ -53,10 +53,10 @@ def new_home(name: str) -> Path:
 @functools.cache
 def installed_home() -> Path:
     """A HOME in which the built zip is installed and enabled (preferences saved), shared by the session."""
+    from pyramid.commands.render import install_zip
+
     home = new_home("home")
-    result = run_script("install.py", str(built_zip()), home=home)
-    if result.get("operator") != ["FINISHED"]:
-        raise BlenderScriptError(f"installing the extension failed: {result}")
+    install_zip(built_zip(), home)
     return home
 
 
