@@ -150,11 +150,12 @@ class GPUTracer:
             raise ValueError("ray origins and directions must be finite")
         return rays, n
 
-    def upload_rays(self, origins, directions, tmin=0.0, tmax=np.inf) -> dict:
+    def upload_rays(self, origins, directions, tmin=0.0, tmax=np.inf, relative=False) -> dict:
         """Rays into a GPU buffer for :meth:`dispatch` (benchmarks time the dispatch alone).
 
-        ``origins`` are world positions (float64 is fine: they are made camera-relative first)."""
-        rays, n = self._rays(origins, directions, tmin, tmax)
+        ``origins`` are world positions (float64 is fine: they are made camera-relative first), or already
+        camera-relative with ``relative``."""
+        rays, n = self._rays(origins, directions, tmin, tmax, relative)
         return {"rays": self.ctx.buffer(_as_bytes(rays)), "count": n, "out": {}}
 
     def dispatch(self, batch: dict, *, any_hit: bool = False, mode: int | None = None) -> float:
@@ -212,8 +213,7 @@ class GPUTracer:
         batch["out"] = {}
 
     def _run(self, origins, directions, tmin, tmax, mode, relative=False):
-        rays, n = self._rays(origins, directions, tmin, tmax, relative)
-        batch = {"rays": self.ctx.buffer(_as_bytes(rays)), "count": n, "out": {}}
+        batch = self.upload_rays(origins, directions, tmin, tmax, relative)
         try:
             if batch["count"] == 0:
                 return None
