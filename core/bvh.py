@@ -1091,6 +1091,36 @@ def build_scene_bvh(geometry: SceneGeometry, origin=(0.0, 0.0, 0.0), *,
 # --------------------------------------------------------------------------------------------------
 
 
+
+class BVHCache:
+    """The scene BVH kept between renders (frames of an animation, viewport redraws): rebuilt when the meshes
+    or which instance uses which mesh changed, else only its top level is refitted to the new instance
+    matrices and origin. Meshes are matched by identity: an export cache hands back the same object for a
+    mesh that did not change."""
+
+    def __init__(self):
+        self.bvh: SceneBVH | None = None
+        self._meshes: tuple = ()
+        self._instance_mesh = None
+
+    def get(self, scene, origin) -> tuple[SceneBVH, str]:
+        """The BVH of ``scene`` (a ``SceneData``: meshes, instance_mesh, instance_matrix, geometry()) with
+        ``origin``; and how it was obtained, ``"tlas"`` (refitted) or ``"full"`` (built)."""
+        meshes = tuple(id(m) for m in scene.meshes)
+        if (self.bvh is not None and meshes == self._meshes
+                and np.array_equal(scene.instance_mesh, self._instance_mesh)):
+            self.bvh.update_instances(scene.instance_matrix, origin)
+            return self.bvh, "tlas"
+        self.bvh = build_scene_bvh(scene.geometry(), origin=origin)
+        self._meshes = meshes
+        self._instance_mesh = np.array(scene.instance_mesh, copy=True)
+        return self.bvh, "full"
+
+    def clear(self):
+        self.bvh = None
+        self._meshes = ()
+        self._instance_mesh = None
+
 def ray_shear(directions: np.ndarray):
     """Per-ray constants of the watertight test: axis permutation (kx, ky, kz) and shear (Sx, Sy, Sz).
 

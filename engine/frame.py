@@ -38,36 +38,23 @@ class FrameRenderer:
     """Renders exported scenes; keeps the BVH between frames whose meshes did not change."""
 
     def __init__(self):
-        self._bvh = None
-        self._bvh_meshes: tuple = ()
-        self._bvh_instances = None
+        from ..core.bvh import BVHCache
+
+        self._bvh = BVHCache()
         self.last_sampler = None
 
     def free(self):
         if self.last_sampler is not None:
             self.last_sampler.release()
             self.last_sampler = None
-        self._bvh = None
-        self._bvh_meshes = ()
+        self._bvh.clear()
 
     def _scene_bvh(self, scene, origin, stats):
-        from ..core.bvh import build_scene_bvh
-
         t0 = time.perf_counter()
-        meshes = tuple(id(m) for m in scene.meshes)
-        same = (self._bvh is not None and meshes == self._bvh_meshes
-                and np.array_equal(scene.instance_mesh, self._bvh_instances))
-        if same:
-            self._bvh.update_instances(scene.instance_matrix, origin)
-            stats["bvh"] = "tlas"
-        else:
-            self._bvh = build_scene_bvh(scene.geometry(), origin=origin)
-            self._bvh_meshes = meshes
-            self._bvh_instances = scene.instance_mesh.copy()
-            stats["bvh"] = "full"
+        bvh, stats["bvh"] = self._bvh.get(scene, origin)
         stats["bvh_ms"] = (time.perf_counter() - t0) * 1000.0
-        stats["dropped_triangles"] = int(self._bvh.dropped_nonfinite)
-        return self._bvh
+        stats["dropped_triangles"] = int(bvh.dropped_nonfinite)
+        return bvh
 
     def render(self, scene, options: RenderOptions, *, test_break=None, progress=None) -> FrameResult:
         """Render ``scene`` (a :class:`~pyramid.scene.data.SceneData` with a camera).

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.budget import BudgetController
+from ..core.bvh import BVHCache
 from ..core.solve import TARGET_TOLERANCE
 from .options import RenderOptions
 
@@ -239,9 +240,7 @@ class ViewportSession:
         self.scene_version = 0
         self.exports: list = []  # what each export re-read: None (everything) or the changed objects
         self.restarts: list = []  # why each render restarted ("scene", "settings", "view", "size")
-        self._bvh = None
-        self._bvh_meshes: tuple = ()
-        self._bvh_instances = None
+        self._bvh = BVHCache()
         self._sampler = None
         self._sampler_key = None
         self._pyramid = None
@@ -384,24 +383,15 @@ class ViewportSession:
 
     def _prepare(self, view: ViewState):
         """The BVH, sampler and compiled pyramid for this view (kept while they still apply)."""
-        from ..core.bvh import build_scene_bvh
         from ..gpu.pyramid import GPUPyramid
         from ..samplers.scene import SceneSampler
 
         cam = view.camera()
         self.scene.camera = cam
-        meshes = tuple(id(m) for m in self.scene.meshes)
-        same_meshes = (self._bvh is not None and meshes == self._bvh_meshes
-                       and np.array_equal(self.scene.instance_mesh, self._bvh_instances))
         if self._sampler is None:
             # A new sampler takes the BVH's origin; put it at the camera (float32 precision near the rays).
-            if same_meshes:
-                self._bvh.update_instances(self.scene.instance_matrix, cam.position)
-            else:
-                self._bvh = build_scene_bvh(self.scene.geometry(), origin=cam.position)
-                self._bvh_meshes = meshes
-                self._bvh_instances = self.scene.instance_mesh.copy()
-            self._sampler = SceneSampler(self.scene, bvh=self._bvh, ctx=self.ctx,
+            bvh, _ = self._bvh.get(self.scene, cam.position)
+            self._sampler = SceneSampler(self.scene, bvh=bvh, ctx=self.ctx,
                                          **self.settings.options.sampler_options())
             self._sampler_key = (self.scene_version, self.settings.sampler_key())
         elif self._sampler_key != (self.scene_version, self.settings.sampler_key()):
@@ -613,7 +603,7 @@ class ViewportSession:
 
     @property
     def bvh(self):
-        return self._bvh
+        return self._bvh.bvh
 
     def _release_sampler(self):
         if self._pyramid is not None:
