@@ -60,6 +60,7 @@ def render(engine, depsgraph):
 
 def _render(engine, depsgraph):
     global _renderer, _export_cache
+    from ..scene.camera import NO_CAMERA
     from ..scene.export import ExportCache, export_scene
     from .frame import FrameRenderer, RenderCancelled
     from .options import RenderOptions
@@ -87,8 +88,7 @@ def _render(engine, depsgraph):
     for w in data.warnings:
         engine.report({"WARNING"}, f"Pyramid: {w}")
     if data.camera is None:
-        raise ValueError("the scene has no active camera: add a camera and make it the scene camera "
-                         "(Scene Properties > Camera)")
+        raise ValueError(NO_CAMERA)
     if not data.meshes:
         engine.report({"WARNING"}, "Pyramid: the scene has no visible geometry; only the world is rendered")
     if test_break():

@@ -36,13 +36,16 @@ def border_window(render, width: int, height: int) -> tuple[int, int, int, int]:
     return x0, y0, x1 - x0, y1 - y0
 
 
+NO_CAMERA = ("the scene has no active camera: add a camera and make it the scene camera "
+             "(Scene Properties > Camera)")
+
+
 def export_camera(depsgraph, width: int, height: int, window=None) -> Camera:
     """The scene camera of ``depsgraph`` for a ``width`` x ``height`` frame."""
     scene = depsgraph.scene_eval
     cam = scene.camera
     if cam is None:
-        raise CameraError("the scene has no active camera: add a camera and make it the scene camera "
-                          "(Scene Properties > Camera)")
+        raise CameraError(NO_CAMERA)
     cam_eval = cam.evaluated_get(depsgraph) if not cam.is_evaluated else cam
     if cam_eval.type != "CAMERA":
         raise CameraError(f"the scene camera {cam.name!r} is a {cam_eval.type.lower()} object, not a camera; "
