@@ -45,11 +45,11 @@ def camera(location=(0.0, -6.0, 2.0), rotation=DEFAULT_ROTATION, *, ortho=False,
     return cam
 
 
-def basic(width=64, height=48, *, ortho=False, camera_data=None):
+def basic(width=64, height=48):
     """A ground plane, a smooth sphere, a cube, a sun: what most engine tests render."""
     scene = bpy.context.scene
     world()
-    camera(ortho=ortho, **(camera_data or {}))
+    camera()
     bpy.ops.mesh.primitive_plane_add(size=12)
     bpy.context.object.data.materials.append(principled("Ground", (0.8, 0.8, 0.8)))
     bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0, location=(-0.8, 0.0, 1.0))
