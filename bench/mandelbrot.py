@@ -18,6 +18,7 @@ rows. ``--frames N`` (N < 62) takes N frames spread evenly over the same path (q
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
@@ -161,8 +162,7 @@ def run(args):
     for f in frames:
         sampler.set_frame(f)
         if args.work:
-            reference = MandelbrotSampler.at_frame(f, w, h, precision="f64")
-            count_image = reference.count_image()
+            reference, count_image = _f64_counts(f, w, h)
             naive_work = _lane_work(count_image.ravel())
         naive_img, naive_ms = _best(lambda: naive_pyr.render_naive(w, h), args.repeats)
         progress.step(f"frame {f} naive {naive_ms:.0f} ms")
@@ -339,6 +339,13 @@ def _fastest(fn, repeats=3):
 SIMD_LANES = 8  # llvmpipe, 256-bit vectors of float32: a vector runs until its slowest lane is done
 
 
+@functools.lru_cache(maxsize=4)  # the profiled frames' counts serve the --work rows and the breakdown
+def _f64_counts(frame, w, h):
+    """The float64 reference sampler of a frame and its count image (slow: numpy)."""
+    reference = MandelbrotSampler.at_frame(frame, w, h, precision="f64")
+    return reference, reference.count_image()
+
+
 def _lane_work(counts: np.ndarray) -> float:
     """Iterations a SIMD machine spends on samples taken in this order: groups of SIMD_LANES consecutive
     samples each cost their largest count (the loop runs count + 1 tests, at most the limit)."""
@@ -372,8 +379,7 @@ def _breakdown(setups, w, h, frame, thresholds, progress):
     (s1, p1), (s2, p2) = setups
     s1.set_frame(frame)
     s2.set_frame(frame)
-    reference = MandelbrotSampler.at_frame(frame, w, h, precision="f64")
-    count_image = reference.count_image()
+    reference, count_image = _f64_counts(frame, w, h)
     naive_work = _lane_work(count_image.ravel())
     n1 = next(iter(p1.values()))
     n2 = next(iter(p2.values()))
