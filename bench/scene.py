@@ -45,6 +45,9 @@ def add_arguments(parser):
     parser.add_argument("--thresholds", default=",".join(str(t) for t in DEFAULT_THRESHOLDS),
                         help="comma-separated pyramid thresholds")
     parser.add_argument("--repeats", type=int, default=2, help="timed repeats per measurement (best is kept)")
+    parser.add_argument("--work", action="store_true",
+                        help="also count the BVH traversal steps of the samples each pyramid render takes, over "
+                             "those of the naive render (a load-independent cost model; nested placement)")
     parser.add_argument("--bvhtree-rays", type=int, default=20000,
                         help="rays for the BVHTree.ray_cast Python loop (0 skips it)")
     add_output_arguments(parser)
@@ -99,6 +102,8 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
                      "cpu_ms": cpu_ms, "naive_cpu_ms": cpu_naive, "speedup_cpu": cpu_naive / cpu_ms,
                      "overhead_cpu": cpu_ms / (res.spp * cpu_naive)})
         progress.step(f"{name}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {row_naive / row_ms:.2f}x")
+    if args.work:
+        _step_work(rows, data, bvh, options, pyramid, thresholds, w, h)
     progress.step(f"{name}: naive {naive_ms:.0f} ms")
     pyramid.release()
     rays = _ray_rates(data, bvh, sampler, args, progress, name)
@@ -125,6 +130,35 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
         info.update(cpu_speedup_at_e1_overhead13=top["speedup_cpu"], cpu_threshold_at_e1_overhead13=top["threshold"],
                     cpu_overhead_at_e1_overhead13=top["overhead_cpu"])
     return rows, info
+
+
+def _step_work(rows, data, bvh, options, pyramid, thresholds, w, h):
+    """Per row: ``work`` = the BVH traversal steps of the samples the pyramid took (every level) over the
+    naive render's, and ``hardness`` = work / spp: how much costlier than the average pixel the pixels the
+    pyramid samples are (the overhead ratio a pyramid whose passes were free would have, if time went as
+    traversal steps). Nested placement: every sample sits on an output pixel centre."""
+    from ..gpu.pyramid import GPUPyramid
+    from ..samplers.scene import SceneSampler
+
+    if options.config.placement != "nested":
+        return
+    counter = SceneSampler(data, bvh=bvh, count_steps=True, **options.sampler_options())
+    cp = GPUPyramid(counter, options.config)
+    try:
+        steps = cp.render_naive(w, h)[0][..., 0].astype(np.float64)
+    finally:
+        cp.release()
+        counter.release()
+    total = float(steps.sum())
+    for row, t in zip(rows, thresholds, strict=True):
+        res = pyramid.render(w, h, t, keep_levels=True)
+        work = 0.0
+        for lv in res.levels:
+            ii, jj = np.nonzero(lv.sampled)
+            k = int(lv.level.spacing)
+            work += float(steps[ii * k, jj * k].sum())
+        row["work"] = work / total
+        row["hardness"] = row["work"] / res.spp
 
 
 def _ray_rates(data, bvh, sampler, args, progress, name) -> dict:
@@ -202,7 +236,8 @@ def run(args) -> int:
 _COLUMNS = [("scene", "scene", ""), ("threshold", "threshold", ".3g"), ("spp", "spp", ".3f"),
             ("ms", "ms", ".0f"), ("naive_ms", "naive ms", ".0f"), ("error", "E (%)", ".3f"),
             ("psnr", "PSNR", ".1f"), ("speedup", "speedup", ".2f"), ("overhead", "ms/(spp x naive)", ".2f"),
-            ("speedup_cpu", "speedup (CPU time)", ".2f"), ("overhead_cpu", "overhead (CPU time)", ".2f")]
+            ("speedup_cpu", "speedup (CPU time)", ".2f"), ("overhead_cpu", "overhead (CPU time)", ".2f"),
+            ("work", "step work", ".3f"), ("hardness", "work / spp", ".2f")]
 
 
 def _report(folder: Path, payload: dict):
@@ -238,6 +273,13 @@ def _report(folder: Path, payload: dict):
                     ("overhead_at_best", "overhead there", ".2f"),
                     ("speedup_at_e1_overhead13", "best speedup at E<=1%, overhead<=1.3", ".2f"),
                     ("cpu_speedup_at_e1_overhead13", "same, CPU time", ".2f")]
-    lines += [markdown_table(payload["scenes"], summary_cols), "", markdown_table(payload["rows"], _COLUMNS), "",
-              "![ms versus E](scene_ms_vs_error.png)", ""]
+    lines += [markdown_table(payload["scenes"], summary_cols), "", markdown_table(payload["rows"], _COLUMNS), ""]
+    if any("work" in r for r in payload["rows"]):
+        lines += ["`step work` (`--work`): the BVH traversal steps of every ray of the samples the pyramid took, "
+                  "over those of the naive render (counted by the same shaders compiled with BVH_COUNT_STEPS). "
+                  "`work / spp`: how much costlier than the average pixel the pixels the pyramid samples are "
+                  "(edges and shadow boundaries); it is the overhead ratio a pyramid whose own passes cost "
+                  "nothing would have if time went as traversal steps, so the measured overhead ratio cannot "
+                  "be expected below it.", ""]
+    lines += ["![ms versus E](scene_ms_vs_error.png)", ""]
     atomic_write(folder / "scene.md", "\n".join(lines))

@@ -6,6 +6,8 @@
 //   BVH_INSTANCE_BINDING, BVH_MESH_BINDING, BVH_TRIANGLE_INDEX_BINDING   SSBO bindings
 //   BVH_ROBUST_SCALE            1 + 2 gamma(3) in float32
 //   BVH_SINGLE_INSTANCE         1 when the scene has one instance: traversal starts in its BLAS
+//   BVH_COUNT_STEPS             1: count the loop steps of every traversal in bvh_steps (a cost model for
+//                               benchmarks: bench scene --work)
 //
 // Coordinates are camera-relative (world minus SceneBVH.origin). t is measured in units of the ray's
 // direction vector (which need not be normalised) and is the same in world and local space.
@@ -45,6 +47,12 @@
 #endif
 #ifndef BVH_SINGLE_INSTANCE
 #define BVH_SINGLE_INSTANCE 0
+#endif
+#ifndef BVH_COUNT_STEPS
+#define BVH_COUNT_STEPS 0
+#endif
+#if BVH_COUNT_STEPS
+uint bvh_steps = 0u;  // loop steps of this invocation's traversals so far
 #endif
 #ifndef BVH_ROBUST_SCALE
 #define BVH_ROBUST_SCALE 1.0000003576278687
@@ -252,6 +260,9 @@ bool bvh_traverse(vec3 origin, vec3 dir, float tmin, float tmax, const bool any_
 #if !BVH_SINGLE_INSTANCE
         // TLAS nodes until this ray reaches an instance (or runs out).
         while (ref >= 0 && (ref & 3) == 0) {
+#if BVH_COUNT_STEPS
+            bvh_steps++;
+#endif
             BVH_LOAD_RECORD(ref)
             int hits = bvh_node_children(world, r0, r1, r2, r3, r4, r5, r6, tmin, hit.t, k0, c0, k1, c1, k2, c2, k3, c3);
             BVH_PUSH_FAR(hits)
@@ -277,6 +288,9 @@ bool bvh_traverse(vec3 origin, vec3 dir, float tmin, float tmax, const bool any_
         }
         int blas_sp = sp;
         while (ref >= 0) {
+#if BVH_COUNT_STEPS
+            bvh_steps++;
+#endif
             BVH_LOAD_RECORD(ref)
             // As a node: the four child boxes (empty slots are inverted boxes and never hit).
             int hits = bvh_node_children(ray, r0, r1, r2, r3, r4, r5, r6, tmin, hit.t, k0, c0, k1, c1, k2, c2, k3, c3);

@@ -33,7 +33,18 @@ vec4 scene_composite(Surface s, vec4 base, vec4 light) {
     return vec4(c, 1.0);
 }
 
+vec4 scene_sample(vec2 pos);
+
 vec4 pyramid_sample(vec2 pos) {
+#if BVH_COUNT_STEPS
+    scene_sample(pos);
+    return vec4(float(bvh_steps), 0.0, 0.0, 0.0);  // the sample's traversal steps, not its light
+#else
+    return scene_sample(pos);
+#endif
+}
+
+vec4 scene_sample(vec2 pos) {
     vec3 o, d;
     float tmax;
     camera_ray(pos, o, d, tmax);
@@ -56,6 +67,9 @@ vec4 pyramid_sample(vec2 pos) {
 }
 
 vec4 pyramid_final(ivec2 pixel, vec4 value) {
+#if BVH_COUNT_STEPS
+    return value;  // the count passes through; no Albedo/Depth
+#else
     vec3 o, d;
     float tmax;
     camera_ray(vec2(pixel) + 0.5, o, d, tmax);
@@ -74,4 +88,5 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #endif
     imageStore(scene_aux, pixel, aux);
     return colour;
+#endif
 }

@@ -82,6 +82,9 @@ class SceneSampler:
         Rotation of the shared pattern (a new seed is a new, equally valid pattern).
     bvh : SceneBVH, optional
         A BVH already built for ``scene`` with the camera position as origin (frames of an animation).
+    count_steps : bool
+        A cost model instead of an image (benchmarks): each sample's value is the number of BVH traversal
+        steps its rays took (channel 0), and the final pass passes it through.
     """
 
     glsl_file = "scene_sampler.glsl"
@@ -90,7 +93,8 @@ class SceneSampler:
 
     def __init__(self, scene: SceneData, *, indirect: str = "ao", indirect_samples: int = 16,
                  light_samples: int = 8, ao_distance: float = 1.0, pattern: str = "shared",
-                 shadows: bool = True, demultiplex: bool = True, seed: int = 0, bvh=None, ctx=None):
+                 shadows: bool = True, demultiplex: bool = True, seed: int = 0, bvh=None, ctx=None,
+                 count_steps: bool = False):
         _check_options(indirect, indirect_samples, light_samples, ao_distance, pattern)
         if scene.camera is None:
             raise ValueError("the scene has no camera to render from")
@@ -104,6 +108,7 @@ class SceneSampler:
         self.shadows = bool(shadows)
         self.demultiplex = bool(demultiplex)
         self.seed = int(seed) & 0xFFFFFFFF
+        self.count_steps = bool(count_steps)
         self.width, self.height = int(self.camera.window[2]), int(self.camera.window[3])
         if self.width < 1 or self.height < 1:
             raise ValueError(f"the render window is {self.width}x{self.height} pixels; it needs at least 1x1")
@@ -153,6 +158,7 @@ class SceneSampler:
             "SCENE_INDIRECT_SAMPLES": self.indirect_samples,
             "SCENE_PATTERN_PER_PIXEL": int(self.pattern == "per_pixel"),
             "SCENE_DEMULTIPLEX": int(self.demultiplex),
+            "BVH_COUNT_STEPS": int(self.count_steps),
         }
 
     def _upload(self, ctx):

@@ -170,3 +170,26 @@ def test_without_demultiplexing_the_sample_is_the_colour(gl):
     assert frac >= 0.98 and mean < 1e-3, (frac, mean)
     assert np.abs(image - image_demux).max() < 1e-4
     assert (ref[..., 3] == 1.0).all() and ref[..., :3].std() > 0.02
+
+
+def test_step_count_mode_counts_every_ray(gl):
+    """count_steps (bench scene --work): each pixel's value is the BVH loop steps of all its rays, a whole
+    number; a pixel whose camera ray hits something takes more with AO rays added, one that sees only the
+    world takes the same (it casts no secondary rays)."""
+    sc = scene(lights=("sun",))
+    counts = {}
+    for indirect in ("none", "ao"):
+        sampler = SceneSampler(sc, indirect=indirect, indirect_samples=6, light_samples=1, count_steps=True)
+        pyr = GPUPyramid(sampler, DEFAULT)
+        counts[indirect] = pyr.render_naive(40, 30)[0][..., 0]
+        pyr.release()
+        sampler.release()
+    base, ao = counts["none"], counts["ao"]
+    assert np.array_equal(base, np.round(base)) and base.min() >= 1
+    ref_s = SceneReferenceSampler(SceneSampler(sc, indirect="none"))
+    y, x = np.mgrid[0:30, 0:40]
+    _, _, hit = ref_s._primary((x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32))
+    hitm = (hit["instance"] >= 0).reshape(30, 40)
+    assert 0 < hitm.sum() < hitm.size
+    assert np.all(ao[hitm] >= base[hitm] + 6)  # six AO rays, at least one step each
+    assert np.array_equal(ao[~hitm], base[~hitm])
