@@ -307,6 +307,9 @@ def _headline(summary, cname):
         "best_threshold_e_le_1": best["threshold"] if best else None,
         "best_speedup_e_le_1": best["speedup"] if best else None,
         "best_error": best["error"] if best else None,
+        # --work: the most any pyramid with free passes could reach with these decisions
+        "work_bound_threshold0": zero.get("work_speedup") if zero else None,
+        "work_bound_e_le_1": max((s["work_speedup"] for s in ok if "work_speedup" in s), default=None),
         "targets": {"threshold0": 2.5, "e_le_1": 3.5},
     }
 
@@ -482,6 +485,11 @@ def _write_report(out_dir: Path, p, figure, extra):
            f"**{_fmt(s0, '.2f')}x** (target 2.5x); best speedup with mean E <= 1%: **{_fmt(sb, '.2f')}x** at "
            f"threshold {_fmt(hd['best_threshold_e_le_1'], 'g')} (mean E {_fmt(hd['best_error'], '.3f')}%; target "
            "3.5x).", ""]
+    if hd.get("work_bound_threshold0") is not None or hd.get("work_bound_e_le_1") is not None:
+        md += [f"Work bound (`--work`, below): a pyramid whose own passes cost nothing could reach at most "
+               f"**{_fmt(hd.get('work_bound_threshold0'), '.2f')}x** at threshold 0 and "
+               f"**{_fmt(hd.get('work_bound_e_le_1'), '.2f')}x** at the thresholds measured with mean E <= 1%, "
+               "with the samples these decisions take.", ""]
     md += ["## Summary per threshold", ""]
     md.append(common.markdown_table(p["summary"], [
         ("config", "config", ""), ("threshold", "threshold", "g"), ("speedup", "speedup", ".2f"),
