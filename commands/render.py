@@ -336,6 +336,7 @@ def _stats(passes: dict) -> dict:
             "threshold": _float(m, "Pyramid threshold"), "mode": m.get("Pyramid mode"),
             "config": m.get("Pyramid config"), "export_ms": _float(m, "Pyramid export ms"),
             "bvh_ms": _float(m, "Pyramid bvh ms"), "triangles": int(_float(m, "Pyramid triangles")),
+            **({"primary": m["Pyramid primary"]} if "Pyramid primary" in m else {}),
             **({"precision": m["Pyramid precision"]} if "Pyramid precision" in m else {})}
 
 

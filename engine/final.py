@@ -172,7 +172,8 @@ def _stamp(engine, st: dict):
                        ("Pyramid threshold", f"{st['threshold']:.6g}"), ("Pyramid mode", st["mode"]),
                        ("Pyramid config", st["config"]), ("Pyramid triangles", str(st["triangles"])),
                        ("Pyramid export ms", f"{st['export_ms']:.1f}"), ("Pyramid bvh ms", f"{st['bvh_ms']:.1f}"),
-                       ("Pyramid bvh", st["bvh"]), ("Pyramid naive ms", f"{st.get('naive_ms', nan):.1f}"),
+                       ("Pyramid bvh", st["bvh"]), ("Pyramid primary", st["primary"]),
+                       ("Pyramid naive ms", f"{st.get('naive_ms', nan):.1f}"),
                        ("Pyramid error E", f"{st.get('error_e', nan):.4f}"),
                        ("Pyramid reused meshes", str(st["reused_meshes"]))):
         full.stamp_data_add_field(key, value)

@@ -85,6 +85,7 @@ class FrameRenderer:
         check()
         sampler = SceneSampler(scene, bvh=bvh, **options.sampler_options())
         self.last_sampler = sampler
+        stats["primary"] = "raster" if sampler.raster_primary else "trace"  # how the final pass finds surfaces
         w, h = sampler.width, sampler.height
         say(0.15, "compiling shaders")
         t0 = time.perf_counter()

@@ -284,7 +284,7 @@ class GPUPyramid:
         p = self.p_output
         _set(p, "out_size", (width, height))
         _set(p, "level_size", (finest.width, finest.height))
-        self.sampler.bind(self.ctx, p.program)
+        self.sampler.bind_final(self.ctx, p.program)
         p.draw(self._fbo("out_image", "out_info"))
         image = np.empty((height, width, 4), np.float32)  # fresh each time: results never alias
         self._tex("out_image").read_into(image)
@@ -325,7 +325,7 @@ class GPUPyramid:
         ctx.finish()
         t0 = time.perf_counter()
         p = self.p_naive
-        self.sampler.bind(ctx, p.program)
+        self.sampler.bind_final(ctx, p.program)
         p.draw(self._fbo("naive_image"))
         image = np.empty((height, width, 4), np.float32)
         self._tex("naive_image").read_into(image)
@@ -506,7 +506,7 @@ class PyramidStepper:
         pv = p.p_preview
         _set(pv, "level_size", (lv.width, lv.height))
         _set(pv, "spacing", float(lv.spacing))
-        p.sampler.bind(p.ctx, pv.program)
+        p.sampler.bind_final(p.ctx, pv.program)
         pv.draw(p._fbo("preview"))
         image = np.empty((self.height, self.width, 4), np.float32)
         p._tex("preview").read_into(image)

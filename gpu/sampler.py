@@ -7,7 +7,9 @@ A sampler that runs on the GPU also has
 - optionally ``gl_defines``: a dict of extra ``#define`` s (``PYRAMID_HAS_FINAL`` when the source also
   defines ``vec4 pyramid_final(ivec2 pixel, vec4 value)``, run once per output pixel after the pyramid);
 - optionally ``gl_bind(ctx, program)``: upload its textures (once) and set its uniforms on ``program``
-  before each pass that samples. Texture units are the sampler's own (the pyramid uses image units).
+  before each pass that samples. Texture units are the sampler's own (the pyramid uses image units);
+- optionally ``gl_before_final(ctx)``: GL work of its own before each pass that runs ``pyramid_final``
+  (the scene sampler rasterises the primary visibility there), done before ``gl_bind``.
 """
 
 from __future__ import annotations
@@ -39,3 +41,10 @@ class GLSampler:
         bind = getattr(self.sampler, "gl_bind", None)
         if bind is not None:
             bind(ctx, program)
+
+    def bind_final(self, ctx, program):
+        """:meth:`bind` for a pass that runs ``pyramid_final`` (the sampler's own work for it first)."""
+        before = getattr(self.sampler, "gl_before_final", None)
+        if before is not None:
+            before(ctx)
+        self.bind(ctx, program)

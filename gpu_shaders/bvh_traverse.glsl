@@ -340,6 +340,38 @@ bool trace_any(vec3 origin, vec3 dir, float tmin, float tmax) {
     return bvh_traverse(origin, dir, tmin, tmax, true, hit);
 }
 
+// The ray against one given triangle (the original triangle `primitive` of `instance`), with the same
+// float32 records, world -> local rows and watertight test as a traversal, so a hit is exactly what
+// trace_closest reports when that triangle is the closest (gpu/raster.py finds which one it is). False for
+// a miss, or a triangle the BVH dropped (non-finite or degenerate).
+bool hit_instance_triangle(vec3 origin, vec3 dir, int instance, int primitive, float tmax, out Hit hit) {
+    hit.t = tmax;
+    hit.instance = -1;
+    hit.primitive = -1;
+    hit.uv = vec2(0.0);
+    ivec4 info = floatBitsToInt(bvh_instances[4 * instance + 3]);
+    if (info.w < 0) return false;  // an instance without triangles in the TLAS
+    int slot = bvh_triangle_index[info.z + primitive];
+    if (slot < 0) return false;
+    ivec2 px = bvh_texel(slot >> 1) + ivec2(3 * (slot & 1), 0);
+    vec4 r0 = bvh_instances[4 * instance];
+    vec4 r1 = bvh_instances[4 * instance + 1];
+    vec4 r2 = bvh_instances[4 * instance + 2];
+    BvhRay ray = bvh_make_ray(bvh_affine(r0, r1, r2, origin, 1.0), bvh_affine(r0, r1, r2, dir, 0.0));
+    float t;
+    vec3 vwd;
+    if (!bvh_intersect_triangle(ray, imageLoad(bvh_records, px).xyz, imageLoad(bvh_records, px + ivec2(1, 0)).xyz,
+                                imageLoad(bvh_records, px + ivec2(2, 0)).xyz, 0.0, tmax, t, vwd)) {
+        return false;
+    }
+    hit.t = t;
+    hit.instance = instance;
+    hit.primitive = primitive;
+    precise vec2 uv = vec2(vwd.x / vwd.z, vwd.y / vwd.z);
+    hit.uv = uv;
+    return true;
+}
+
 int instance_mesh(int instance) {
     return floatBitsToInt(bvh_instances[4 * instance + 3]).y;
 }

@@ -66,6 +66,35 @@ vec4 scene_sample(vec2 pos) {
 #endif
 }
 
+#if SCENE_RASTER_PRIMARY
+// (instance + 1, triangle) nearest at each output pixel, rasterised just before this pass (gpu/raster.py).
+uniform sampler2D scene_visibility;
+
+// The surface under the pixel: the rasterised triangle, hit by the pixel's own ray with the tracer's test.
+// Traced instead at an object's outline (a 4-neighbour shows another instance or nothing: there the
+// rasteriser's edge rule and the ray's watertight test may pick different sides of an edge), and where the
+// test misses the rasterised triangle; so it is what scene_trace would find.
+float visible_instance(ivec2 q) {
+    return texelFetch(scene_visibility, clamp(q, ivec2(0), textureSize(scene_visibility, 0) - 1), 0).x;
+}
+
+bool primary_surface(ivec2 pixel, vec3 o, vec3 d, float tmax, out Surface s) {
+    vec2 vis = texelFetch(scene_visibility, pixel, 0).xy;
+    bool outline = visible_instance(pixel + ivec2(1, 0)) != vis.x || visible_instance(pixel - ivec2(1, 0)) != vis.x
+                || visible_instance(pixel + ivec2(0, 1)) != vis.x || visible_instance(pixel - ivec2(0, 1)) != vis.x;
+    Hit h;
+    if (!outline && vis.x > 0.0 && hit_instance_triangle(o, d, int(vis.x) - 1, int(vis.y), tmax, h)) {
+        s = surface_at(o, d, h);
+        return true;
+    }
+    return (outline || vis.x > 0.0) && scene_trace(o, d, 0.0, tmax, s);
+}
+#else
+bool primary_surface(ivec2 pixel, vec3 o, vec3 d, float tmax, out Surface s) {
+    return scene_trace(o, d, 0.0, tmax, s);
+}
+#endif
+
 vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #if BVH_COUNT_STEPS
     return value;  // the count passes through; no Albedo/Depth
@@ -76,7 +105,7 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
     Surface s;
     vec4 colour;
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
-    if (scene_trace(o, d, 0.0, tmax, s)) {
+    if (primary_surface(pixel, o, d, tmax, s)) {
         vec4 base = material_base(s.material, s.uv);
         colour = scene_composite(s, base, value);
         aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..gpu.raster import raster_suitable
 from ..scene.data import (
     SceneData,
     pack_lights,
@@ -22,6 +23,8 @@ from ..scene.data import (
 
 INDIRECT_MODES = {"none": 0, "ao": 1, "diffuse": 2}
 PATTERNS = ("shared", "per_pixel")
+PRIMARY_MODES = ("auto", "trace", "raster")
+VISIBILITY_UNIT = 7  # texture unit of the rasterised visibility in the final pass (samplers own 0-7)
 # Image unit of the Albedo/Depth image (the pyramid takes units 0-7, the BVH records 8). An image, not a
 # storage buffer: a buffer holds at most GL_MAX_SHADER_STORAGE_BLOCK_SIZE (128 MiB on llvmpipe, 8.4 million
 # pixels at 16 bytes), an image 16384 pixels per side, so 8K frames (7680x4320) fit in one piece.
@@ -85,6 +88,11 @@ class SceneSampler:
     count_steps : bool
         A cost model instead of an image (benchmarks): each sample's value is the number of BVH traversal
         steps its rays took (channel 0), and the final pass passes it through.
+    primary : str
+        How the final pass finds the surface under each output pixel: ``"trace"`` (a camera ray through
+        the BVH), ``"raster"`` (``gpu/raster.py``: rasterised, then that one triangle hit by the pixel's
+        ray) or ``"auto"``: raster where it pays and is exact (at most a few triangles per pixel, modest
+        coordinates, no alpha-clipped materials, which let rays through), else trace.
     """
 
     glsl_file = "scene_sampler.glsl"
@@ -94,7 +102,7 @@ class SceneSampler:
     def __init__(self, scene: SceneData, *, indirect: str = "ao", indirect_samples: int = 16,
                  light_samples: int = 8, ao_distance: float = 1.0, pattern: str = "shared",
                  shadows: bool = True, demultiplex: bool = True, seed: int = 0, bvh=None, ctx=None,
-                 count_steps: bool = False):
+                 count_steps: bool = False, primary: str = "auto"):
         _check_options(indirect, indirect_samples, light_samples, ao_distance, pattern)
         if scene.camera is None:
             raise ValueError("the scene has no camera to render from")
@@ -109,6 +117,8 @@ class SceneSampler:
         self.demultiplex = bool(demultiplex)
         self.seed = int(seed) & 0xFFFFFFFF
         self.count_steps = bool(count_steps)
+        if primary not in PRIMARY_MODES:
+            raise ValueError(f"primary must be one of {PRIMARY_MODES}, not {primary!r}")
         self.width, self.height = int(self.camera.window[2]), int(self.camera.window[3])
         if self.width < 1 or self.height < 1:
             raise ValueError(f"the render window is {self.width}x{self.height} pixels; it needs at least 1x1")
@@ -119,6 +129,12 @@ class SceneSampler:
         self.bvh = bvh
         # Rays, lights and hits are relative to the BVH's origin (the camera position it was built for).
         self.origin = np.asarray(bvh.origin, np.float64).copy()
+        self.raster_primary = primary == "raster" or (
+            primary == "auto" and not bvh.empty and not scene.features()["alpha"] and not self.count_steps
+            and raster_suitable(scene, self.origin, self.width, self.height))
+        if self.raster_primary and scene.features()["alpha"]:
+            raise ValueError("primary='raster' cannot show alpha-clipped materials (rays pass through them)")
+        self._visibility = None
         self._ctx = ctx
         self._tracer = None
         self._buffers: dict = {}
@@ -159,6 +175,7 @@ class SceneSampler:
             "SCENE_PATTERN_PER_PIXEL": int(self.pattern == "per_pixel"),
             "SCENE_DEMULTIPLEX": int(self.demultiplex),
             "BVH_COUNT_STEPS": int(self.count_steps),
+            "SCENE_RASTER_PRIMARY": int(self.raster_primary),
         }
 
     def _upload(self, ctx):
@@ -200,11 +217,23 @@ class SceneSampler:
             "ao_distance": self.ao_distance,
             "pattern_seed": self.seed,
             "film_transparent": int(self.scene.film_transparent),
+            "scene_visibility": VISIBILITY_UNIT,
         }
         for name, value in values.items():
             u = program.get(name, None)
             if u is not None:
                 u.value = value
+
+    def gl_before_final(self, ctx):
+        """Before a pass that runs pyramid_final: rasterise the primary visibility for the current camera
+        (when ``raster_primary``) and leave it on its texture unit."""
+        if not self.raster_primary:
+            return
+        if self._visibility is None:
+            from ..gpu.raster import PrimaryVisibility
+
+            self._visibility = PrimaryVisibility(ctx, self.scene, self.origin)
+        self._visibility.draw(self.camera).use(VISIBILITY_UNIT)
 
     def read_aux(self) -> tuple[np.ndarray, np.ndarray]:
         """Albedo (h, w, 3) and depth (h, w) written by the last final pass (rows bottom to top)."""
@@ -238,3 +267,6 @@ class SceneSampler:
         if self._tracer is not None:
             self._tracer.release()
             self._tracer = None
+        if self._visibility is not None:
+            self._visibility.release()
+            self._visibility = None

@@ -95,6 +95,7 @@ def test_animation_writes_each_frame_and_keeps_unchanged_meshes(tmp_path):
     frames = [read_exr(tmp_path / f) for f in files]
     assert not np.array_equal(frames[0]["Combined"], frames[2]["Combined"])  # the cube moved
     assert frames[0]["_meta"]["Pyramid bvh"] == "full"
+    assert frames[0]["_meta"]["Pyramid primary"] == "raster"  # ~1000 triangles for 3072 pixels
     for f in frames[1:]:
         # Every mesh is the same as last frame: nothing re-exported, only the BVH's top level rebuilt.
         assert int(f["_meta"]["Pyramid reused meshes"]) == 3

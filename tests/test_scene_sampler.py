@@ -193,3 +193,60 @@ def test_step_count_mode_counts_every_ray(gl):
     assert 0 < hitm.sum() < hitm.size
     assert np.all(ao[hitm] >= base[hitm] + 6)  # six AO rays, at least one step each
     assert np.array_equal(ao[~hitm], base[~hitm])
+
+
+def orthographic(half_h, aspect, near, far):
+    return np.array([[1 / (half_h * aspect), 0, 0, 0], [0, 1 / half_h, 0, 0],
+                     [0, 0, -2 / (far - near), -(far + near) / (far - near)], [0, 0, 0, 1]])
+
+
+@pytest.mark.parametrize("camera", ["perspective", "orthographic", "border"])
+def test_rasterised_primary_visibility_gives_the_traced_image(gl, camera):
+    """primary='raster' (gpu/raster.py) finds the surface under each pixel by rasterising, then hits that
+    triangle with the pixel's own ray; the naive image, the Albedo and Depth passes and a pyramid render
+    are then bit for bit those of primary='trace', also for an orthographic camera and a border window."""
+    sc = scene(48, 36)
+    if camera == "orthographic":
+        sc.camera.projection = orthographic(2.5, 48 / 36, 0.1, 100.0)
+        sc.camera.ortho = True
+    if camera == "border":
+        sc.camera.window = (7, 5, 30, 22)
+    w, h = sc.camera.window[2], sc.camera.window[3]
+    out = {}
+    for mode in ("trace", "raster"):
+        sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=2, primary=mode)
+        pyr = GPUPyramid(sampler, DEFAULT)
+        naive, _ = pyr.render_naive(w, h)
+        albedo, depth = sampler.read_aux()
+        image = pyr.render(w, h, 0.05).image
+        pyr.release()
+        sampler.release()
+        assert sampler.raster_primary == (mode == "raster")
+        out[mode] = (naive, albedo, depth, image)
+    for a, b in zip(out["trace"], out["raster"], strict=True):
+        assert np.array_equal(a, b, equal_nan=True)
+    depth = out["raster"][2]
+    assert 0.05 < (depth < 1e10).mean() < 0.95  # objects and background both in view
+
+
+def test_primary_mode_choice():
+    """'auto' rasterises only what it can show exactly and cheaply."""
+    sc = scene(40, 30)
+    assert SceneSampler(sc).raster_primary  # ~700 triangles for 1200 pixels
+    assert not SceneSampler(scene(8, 6)).raster_primary  # more triangles than pixels are worth it
+    sc.materials[0].alpha = 0.4  # alpha-clipped: rays pass through, a raster would not
+    assert not SceneSampler(sc).raster_primary
+    with pytest.raises(ValueError, match="alpha"):
+        SceneSampler(sc, primary="raster")
+    moved = scene(40, 30)  # far from the origin, camera too: camera-relative coordinates stay small
+    moved.instance_matrix = moved.instance_matrix.copy()
+    moved.instance_matrix[:, :3, 3] += 1e9
+    moved.camera.world_from_camera = moved.camera.world_from_camera.copy()
+    moved.camera.world_from_camera[:3, 3] += 1e9
+    assert SceneSampler(moved).raster_primary
+    far = scene(40, 30)  # one object 1e9 from the camera: float32 clip coordinates would lose the pixel
+    far.instance_matrix = far.instance_matrix.copy()
+    far.instance_matrix[0, :3, 3] += 1e9
+    assert not SceneSampler(far).raster_primary
+    with pytest.raises(ValueError, match="primary"):
+        SceneSampler(scene(40, 30), primary="gbuffer")
