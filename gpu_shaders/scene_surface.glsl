@@ -7,15 +7,16 @@
 //   SCENE_HAS_ALPHA      materials with alpha < 0.5 are holes for every ray (alpha-clip)
 //   SCENE_HAS_EMISSION   emissive materials
 //   SCENE_EMPTY          no triangle at all: every ray misses, nothing is traced
+// and the SSBO bindings SCENE_*_BINDING (samplers/scene.py BINDINGS).
 
-layout(std430, binding = 10) readonly restrict buffer SceneTriangleAttributes { vec4 scene_tri[]; };
-layout(std430, binding = 11) readonly restrict buffer SceneMaterials { vec4 scene_mat[]; };
-layout(std430, binding = 12) readonly restrict buffer SceneLights { vec4 scene_light[]; };
+layout(std430, binding = SCENE_ATTRIBUTES_BINDING) readonly restrict buffer SceneTriangleAttributes { vec4 scene_tri[]; };
+layout(std430, binding = SCENE_MATERIALS_BINDING) readonly restrict buffer SceneMaterials { vec4 scene_mat[]; };
+layout(std430, binding = SCENE_LIGHTS_BINDING) readonly restrict buffer SceneLights { vec4 scene_light[]; };
 #if SCENE_HAS_TEXTURES
-layout(std430, binding = 13) readonly restrict buffer SceneTexels { vec4 scene_texel[]; };
-layout(std430, binding = 14) readonly restrict buffer SceneTextureHeaders { ivec4 scene_texture[]; };
+layout(std430, binding = SCENE_TEXELS_BINDING) readonly restrict buffer SceneTexels { vec4 scene_texel[]; };
+layout(std430, binding = SCENE_TEXTURE_HEADERS_BINDING) readonly restrict buffer SceneTextureHeaders { ivec4 scene_texture[]; };
 #endif
-layout(std430, binding = 15) readonly restrict buffer SceneNormalMatrices { vec4 scene_normal_matrix[]; };
+layout(std430, binding = SCENE_NORMAL_MATRICES_BINDING) readonly restrict buffer SceneNormalMatrices { vec4 scene_normal_matrix[]; };
 
 uniform mat4 camera_matrix;     // homogeneous NDC -> camera-relative world (scene/data.py Camera.ray_matrix)
 uniform vec2 frame_size;        // the whole frame in pixels

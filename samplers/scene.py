@@ -159,6 +159,7 @@ class SceneSampler:
             **self.tracer.glsl_defines,
             "PYRAMID_HAS_FINAL": 1,
             "SCENE_AUX_UNIT": AUX_IMAGE_UNIT,
+            **{f"SCENE_{name.upper()}_BINDING": binding for name, binding in BINDINGS.items()},
             "SCENE_HAS_POINT": int(f["point"]),
             "SCENE_HAS_SUN": int(f["sun"]),
             "SCENE_HAS_SPOT": int(f["spot"]),
