@@ -207,16 +207,11 @@ vec3 indirect_light(Surface s, vec2 pos) {
             acc += world_color;
             continue;
         }
-        vec4 base = material_base(b.material, b.uv);
-        float metallic = material_vec(b.material, 2).x;
         vec3 Db;
         float Sb;
         direct_light(b, -dir, 1.0, pos, k, Db, Sb);
-        vec3 lb = base.rgb * (1.0 - metallic) * Db;
-#if SCENE_HAS_EMISSION
-        lb += material_vec(b.material, 1).rgb;
-#endif
-        acc += lb;
+        // what the bounce point sends back: its diffuse colour (no specular at a bounce) and emission
+        acc += scene_composite(b, material_base(b.material, b.uv), vec4(Db, 0.0)).rgb;
 #endif
     }
     return acc / float(SCENE_INDIRECT_SAMPLES);

@@ -22,17 +22,6 @@ vec4 scene_background() {
     return film_transparent != 0 ? vec4(0.0) : vec4(world_color, 1.0);
 }
 
-// colour = albedo * D + F0 * S + emission at surface s (base colour base) lit by light (D rgb, S a).
-vec4 scene_composite(Surface s, vec4 base, vec4 light) {
-    float metallic = material_vec(s.material, 2).x;
-    vec3 f0 = mix(vec3(0.04), base.rgb, metallic);
-    vec3 c = base.rgb * (1.0 - metallic) * light.rgb + f0 * light.a;
-#if SCENE_HAS_EMISSION
-    c += material_vec(s.material, 1).rgb;
-#endif
-    return vec4(c, 1.0);
-}
-
 vec4 scene_sample(vec2 pos);
 
 vec4 pyramid_sample(vec2 pos) {

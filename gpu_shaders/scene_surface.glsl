@@ -97,6 +97,17 @@ vec4 material_base(int m, vec2 uv) {
     return base;
 }
 
+// colour = albedo * D + F0 * S + emission at surface s (base colour base) lit by light (D rgb, S a).
+vec4 scene_composite(Surface s, vec4 base, vec4 light) {
+    float metallic = material_vec(s.material, 2).x;
+    vec3 f0 = mix(vec3(0.04), base.rgb, metallic);
+    vec3 c = base.rgb * (1.0 - metallic) * light.rgb + f0 * light.a;
+#if SCENE_HAS_EMISSION
+    c += material_vec(s.material, 1).rgb;
+#endif
+    return vec4(c, 1.0);
+}
+
 Surface surface_at(vec3 o, vec3 d, Hit h) {
     Surface s;
     s.t = h.t;
