@@ -392,8 +392,11 @@ def _sah_top(B: np.ndarray, ids: np.ndarray, box: np.ndarray, left: np.ndarray, 
                 child[seg_parent[k]][seg_side[k]] = first_node + j
         starts, ends = seg_start[multi], seg_end[multi]
         nseg = len(multi)
-        seg_of = np.repeat(np.arange(nseg), ends - starts)
-        members = perm[np.concatenate([np.arange(a, b) for a, b in zip(starts, ends, strict=True)])]
+        sizes = ends - starts
+        seg_of = np.repeat(np.arange(nseg), sizes)
+        rank = np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes, sizes)  # place in its segment
+        where = starts[seg_of] + rank  # the segments' positions in perm, concatenated
+        members = perm[where]
         c = cent[:, members]
         cmin = np.full((3, nseg), np.inf, np.float32)
         cmax = np.full((3, nseg), -np.inf, np.float32)
@@ -436,13 +439,11 @@ def _sah_top(B: np.ndarray, ids: np.ndarray, box: np.ndarray, left: np.ndarray, 
         # Partition every segment: left of the split, right of it; no valid split (all centroids in
         # one bin): halve in the current order.
         side = bins_of[best_axis[seg_of], np.arange(len(members))] > best_split[seg_of]
-        sizes = ends - starts
-        rank = np.arange(len(members)) - np.repeat(np.cumsum(sizes) - sizes, sizes)
         nosplit = ~np.isfinite(best_cost)
         half = np.repeat(sizes // 2, sizes)
         side = np.where(nosplit[seg_of], rank >= half, side)
         order = np.lexsort((side, seg_of))
-        perm[np.concatenate([np.arange(a, b) for a, b in zip(starts, ends, strict=True)])] = members[order]
+        perm[where] = members[order]
         nleft = np.bincount(seg_of, weights=~side, minlength=nseg).astype(np.int64)
         mids = starts + nleft
         seg_start = np.concatenate([starts, mids])
