@@ -45,7 +45,7 @@ Bad input is handled explicitly, never silently:
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -832,7 +832,7 @@ class SceneBVH:
         ``blas``, ``tlas``, ``pack`` and ``total`` build times.
     """
 
-    def __init__(self, geometry: SceneGeometry, origin, *, max_leaf: int):
+    def __init__(self, geometry: SceneGeometry, origin, *, max_leaf: int, reuse=None):
         import time
 
         self.geometry = geometry
@@ -842,8 +842,12 @@ class SceneBVH:
         t0 = time.perf_counter()
         used = np.zeros(len(geometry.meshes), bool)
         used[geometry.instance_mesh] = True
+        reuse = reuse if reuse is not None else [None] * len(geometry.meshes)
         self._mesh_blas: list[_BLAS | None] = [
-            _build_blas(i, m, max_leaf=max_leaf) if used[i] else None for i, m in enumerate(geometry.meshes)]
+            None if not used[i] else
+            _build_blas(i, m, max_leaf=max_leaf) if reuse[i] is None else replace(reuse[i], mesh=i)
+            for i, m in enumerate(geometry.meshes)]
+        self.reused_blas = sum(1 for i in range(len(reuse)) if used[i] and reuse[i] is not None)
         self.timings_ms["blas"] = (time.perf_counter() - t0) * 1000.0
         counts = np.array([m.triangle_count for m in geometry.meshes], np.int64)
         self.meshes = np.zeros((len(counts), 4), np.int32)
@@ -854,6 +858,10 @@ class SceneBVH:
         self._baked: list[_BLAS] = []
         self._blas_list: list[_BLAS] = []
         self.update_instances(geometry.instance_matrix, origin)
+
+    def mesh_blas(self, mesh: int):
+        """The bottom-level BVH built for mesh ``mesh`` (None when no instance uses it), for ``reuse``."""
+        return self._mesh_blas[mesh]
 
     # ------------------------------------------------------------------------------------------
     def update_instances(self, instance_matrix, origin=None):
@@ -1053,7 +1061,7 @@ class SceneBVH:
 
 
 def build_scene_bvh(geometry: SceneGeometry, origin=(0.0, 0.0, 0.0), *,
-                    max_leaf: int = TRIANGLES_PER_LEAF) -> SceneBVH:
+                    max_leaf: int = TRIANGLES_PER_LEAF, reuse=None) -> SceneBVH:
     """Build the two-level BVH of a scene.
 
     Parameters
@@ -1065,6 +1073,9 @@ def build_scene_bvh(geometry: SceneGeometry, origin=(0.0, 0.0, 0.0), *,
         in a renderer, so precision is best where the rays start.
     max_leaf : int
         Most triangles per BVH leaf, 1 or 2 (a leaf record holds two).
+    reuse : list, optional
+        Per mesh of ``geometry``: None (build its BLAS) or ``other.mesh_blas(j)`` of an earlier build with the
+        same ``max_leaf`` whose mesh ``j`` has the same vertices and triangles (taken as it is).
 
     Returns
     -------
@@ -1084,7 +1095,9 @@ def build_scene_bvh(geometry: SceneGeometry, origin=(0.0, 0.0, 0.0), *,
     o = np.asarray(origin, dtype=np.float64).reshape(-1)
     if o.shape != (3,) or not np.isfinite(o).all():
         raise ValueError(f"origin must be 3 finite numbers, not {origin!r}")
-    return SceneBVH(geometry, o, max_leaf=max_leaf)
+    if reuse is not None and len(reuse) != len(geometry.meshes):
+        raise ValueError(f"reuse needs one entry per mesh ({len(geometry.meshes)}), not {len(reuse)}")
+    return SceneBVH(geometry, o, max_leaf=max_leaf, reuse=reuse)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -1094,32 +1107,38 @@ def build_scene_bvh(geometry: SceneGeometry, origin=(0.0, 0.0, 0.0), *,
 
 
 class BVHCache:
-    """The scene BVH kept between renders (frames of an animation, viewport redraws): rebuilt when the meshes
-    or which instance uses which mesh changed, else only its top level is refitted to the new instance
-    matrices and origin. Meshes are matched by identity: an export cache hands back the same object for a
-    mesh that did not change."""
+    """The scene BVH kept between renders (frames of an animation, viewport redraws). When the meshes and which
+    instance uses which mesh are unchanged, only its top level is refitted to the new instance matrices and
+    origin; otherwise it is rebuilt, taking over the bottom-level BVH of every mesh that is still there.
+    Meshes are matched by identity (an export cache hands back the same object for a mesh that did not
+    change); the cache holds them, so an identity cannot be taken over by a new object."""
 
     def __init__(self):
         self.bvh: SceneBVH | None = None
-        self._meshes: tuple = ()
+        self._meshes: list = []
         self._instance_mesh = None
 
     def get(self, scene, origin) -> tuple[SceneBVH, str]:
         """The BVH of ``scene`` (a ``SceneData``: meshes, instance_mesh, instance_matrix, geometry()) with
-        ``origin``; and how it was obtained, ``"tlas"`` (refitted) or ``"full"`` (built)."""
-        meshes = tuple(id(m) for m in scene.meshes)
-        if (self.bvh is not None and meshes == self._meshes
-                and np.array_equal(scene.instance_mesh, self._instance_mesh)):
+        ``origin``; and how it was obtained: ``"tlas"`` (refitted), ``"partial"`` (rebuilt, some meshes'
+        BVHs taken over) or ``"full"`` (built from scratch)."""
+        meshes = list(scene.meshes)
+        same = (len(meshes) == len(self._meshes) and all(a is b for a, b in zip(meshes, self._meshes, strict=True)))
+        if self.bvh is not None and same and np.array_equal(scene.instance_mesh, self._instance_mesh):
             self.bvh.update_instances(scene.instance_matrix, origin)
             return self.bvh, "tlas"
-        self.bvh = build_scene_bvh(scene.geometry(), origin=origin)
+        reuse = None
+        if self.bvh is not None:
+            old = {id(m): j for j, m in enumerate(self._meshes)}
+            reuse = [self.bvh.mesh_blas(old[id(m)]) if id(m) in old else None for m in meshes]
+        self.bvh = build_scene_bvh(scene.geometry(), origin=origin, reuse=reuse)
         self._meshes = meshes
         self._instance_mesh = np.array(scene.instance_mesh, copy=True)
-        return self.bvh, "full"
+        return self.bvh, "partial" if self.bvh.reused_blas else "full"
 
     def clear(self):
         self.bvh = None
-        self._meshes = ()
+        self._meshes = []
         self._instance_mesh = None
 
 def ray_shear(directions: np.ndarray):

@@ -415,3 +415,44 @@ def test_offset_ray_origin_reference():
     assert q[1, 0] == pytest.approx(1e-3 + 1 / 65536, rel=1e-6)  # near zero: absolute offset
     assert np.all(np.sign(q - p)[2] == np.sign(n[2]) * (n[2] != 0))  # moves along the normal
     assert step[0, 0] == 0 and step[0, 1] == 0
+
+
+class _Scene:
+    """The parts of a SceneData that BVHCache reads."""
+
+    def __init__(self, meshes, instance_mesh, instance_matrix):
+        self.meshes, self.instance_mesh, self.instance_matrix = meshes, np.asarray(instance_mesh), instance_matrix
+
+    def geometry(self):
+        return SceneGeometry(self.meshes, self.instance_mesh, self.instance_matrix)
+
+
+def test_bvh_cache_refits_reuses_and_rebuilds():
+    """BVHCache: the same meshes refit the top level; a changed mesh among unchanged ones rebuilds taking
+    over the others' BLASes, with records identical to a build from scratch; nothing shared, a full build."""
+    sphere = MeshGeometry(*octasphere(4))
+    soup = MeshGeometry(*random_triangles(300))
+    cube_v, cube_t = octasphere(1)
+    small = MeshGeometry(cube_v * 0.5, cube_t)
+    mats = instance_grid(5, spacing=3.0)
+    cache = bvh.BVHCache()
+    first = _Scene([sphere, soup, small], [0, 1, 2, 0, 1], mats)
+    _, how = cache.get(first, (0.0, -9.0, 1.0))
+    assert how == "full"
+    moved = mats.copy()
+    moved[:, :3, 3] += 0.25
+    b, how = cache.get(_Scene([sphere, soup, small], [0, 1, 2, 0, 1], moved), (0.0, -9.0, 1.0))
+    assert how == "tlas"
+    # The soup deforms (a new object, as the export gives for a changed mesh); the list order changes too.
+    soup2 = MeshGeometry(soup.vertices * 1.1, soup.triangles)
+    changed = _Scene([small, soup2, sphere], [2, 1, 0, 2, 1], moved)
+    b, how = cache.get(changed, (0.0, -9.0, 1.0))
+    assert how == "partial" and b.reused_blas == 2
+    fresh = build_scene_bvh(changed.geometry(), origin=(0.0, -9.0, 1.0))
+    np.testing.assert_array_equal(b.records, fresh.records)
+    np.testing.assert_array_equal(b.instances, fresh.instances)
+    np.testing.assert_array_equal(b.triangle_index, fresh.triangle_index)
+    _, how = cache.get(_Scene([MeshGeometry(*octasphere(3))], [0, 0], mats[:2]), (0.0, -9.0, 1.0))
+    assert how == "full"
+    with pytest.raises(ValueError, match="one entry per mesh"):
+        build_scene_bvh(changed.geometry(), reuse=[None])
