@@ -21,10 +21,12 @@ from .materials import TextureTable, export_material, export_world
 
 
 class ExportCache:
-    """Meshes of the previous export, by a key that is stable across frames."""
+    """Meshes of the previous export, by a key that is stable across frames, and the pixels of the images
+    it read (see :class:`~pyramid.scene.materials.TextureTable`)."""
 
     def __init__(self):
         self.meshes: dict = {}  # stable key -> (fingerprint, MeshData)
+        self.image_pixels: dict = {}  # image state key -> pixels
 
 
 def _attribute(mesh, name, field, dtype, count, width=1):
@@ -193,7 +195,7 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
     """
     t0 = time.perf_counter()
     scene = depsgraph.scene_eval
-    textures = TextureTable()
+    textures = TextureTable(cache.image_pixels if cache is not None else None)
     materials = []
     material_index: dict = {}
     meshes: list[MeshData] = []

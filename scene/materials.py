@@ -17,9 +17,14 @@ MAX_TEXTURE_SIZE = 4096  # larger images are decimated to this (texture memory o
 
 
 class TextureTable:
-    """Images used by the exported materials, each read once (keyed by the image's name)."""
+    """Images used by the exported materials, each read once (keyed by the image's name).
 
-    def __init__(self):
+    ``pixel_cache`` (a dict kept between exports, ``ExportCache.image_pixels``): pixels of images read by an
+    earlier export, reused while the image's state key is the same (file, size, channels, colour space).
+    Images with unsaved changes (painted), generated images, sequences and movies are read every time."""
+
+    def __init__(self, pixel_cache: dict | None = None):
+        self._pixel_cache = pixel_cache
         self.textures: list[Texture] = []
         self._index: dict = {}
         self.warnings: list[str] = []
@@ -31,7 +36,7 @@ class TextureTable:
         key = (image.name, node.extension, node.interpolation)
         if key in self._index:
             return self._index[key]
-        pixels = image_pixels(image)
+        pixels = self._pixels(image)
         if pixels is None:
             self.warnings.append(f"image {image.name!r} has no pixel data (missing file?); its material uses "
                                  "the base colour value instead")
@@ -41,6 +46,21 @@ class TextureTable:
         self.textures.append(Texture(image.name, pixels, node.extension, interp))
         self._index[key] = len(self.textures) - 1
         return self._index[key]
+
+    def _pixels(self, image):
+        if self._pixel_cache is None or image.is_dirty or image.source != "FILE":
+            return image_pixels(image)  # generated, painted, sequences and movies: read every time
+        key = (image.name, image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
+               bool(image.is_float), image.colorspace_settings.name)
+        if key not in self._pixel_cache:
+            stale = [k for k in self._pixel_cache if k[0] == image.name]
+            for k in stale:  # one entry per image: an edited image does not pile up
+                del self._pixel_cache[k]
+            pixels = image_pixels(image)
+            if pixels is None:
+                return None
+            self._pixel_cache[key] = pixels
+        return self._pixel_cache[key]
 
 
 def image_pixels(image) -> np.ndarray | None:

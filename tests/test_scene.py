@@ -112,3 +112,14 @@ def test_numpy_triangulation_is_blenders(home):
     for name in ("Suzanne", "Circle"):
         assert r[name]["same_triangles"] and r[name]["same_uv"], name
     assert r["Suzanne"]["triangles"] == 968 and r["Circle"]["triangles"] == 5
+
+
+def test_image_pixels_are_read_once_while_the_file_is_unchanged(home):
+    """With an ExportCache (animations, the viewport), a file image's pixels are reused between exports; a
+    resized image is read again, and one with unsaved changes (painted) is read at every export."""
+    r = probe("texture_cache", home)
+    assert r["source"] == "FILE"
+    assert r["same"] == [True, False, False, False]  # again: reused; scaled, painted, painted again: read
+    assert r["equal_again"]
+    assert r["shapes"][0] == [2, 4, 4] and r["shapes"][2] == [4, 8, 4]
+    assert r["dirty"] and r["painted_value"] == pytest.approx(0.5 ** 2.2, abs=0.03)  # sRGB byte, linearised

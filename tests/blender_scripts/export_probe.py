@@ -1,9 +1,10 @@
 """Build a scene with bpy and export it with the repository's scene/export.py (no engine); report numbers.
 
-argv[1]: which scene ("kinds", "instances", "materials", "lights", "camera")."""
+argv[1]: which scene ("kinds", "instances", "materials", "texture_cache", "lights", "camera")."""
 
 import math
 import sys
+from pathlib import Path
 
 import _common
 import numpy as np
@@ -11,7 +12,7 @@ import numpy as np
 bpy = _common.start()
 import _scenes  # noqa: E402
 
-from pyramid.scene.export import export_scene  # noqa: E402
+from pyramid.scene.export import ExportCache, export_scene  # noqa: E402
 
 kind = sys.argv[1]
 scene = bpy.context.scene
@@ -122,6 +123,35 @@ elif kind == "materials":
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out = dump(data)
     out["texture"] = data.textures[0].pixels.tolist() if data.textures else None
+elif kind == "texture_cache":
+    import tempfile
+
+    _scenes.camera()
+    img = bpy.data.images.new("Stone", 4, 2)
+    img.pixels.foreach_set(np.linspace(0, 1, 32, dtype=np.float32))
+    img.filepath_raw = str(Path(tempfile.mkdtemp()) / "stone.png")
+    img.file_format = "PNG"
+    img.save()  # a file image now, as a user's texture is
+    mat = _scenes.principled("Tex", (1, 1, 1))
+    tex = mat.node_tree.nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    mat.node_tree.links.new(tex.outputs["Color"], mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"])
+    bpy.ops.mesh.primitive_cube_add()
+    bpy.context.object.data.materials.append(mat)
+    cache = ExportCache()
+    exports = []
+    for step in ("first", "again", "scaled", "painted", "painted again"):
+        if step == "scaled":
+            img.scale(8, 4)
+            img.save()
+        if step == "painted":
+            img.pixels[0] = 0.5  # unsaved changes
+        exports.append(export_scene(bpy.context.evaluated_depsgraph_get(), cache=cache).textures[0].pixels)
+    out = {"source": img.source, "dirty": img.is_dirty,
+           "same": [exports[i] is exports[i - 1] for i in range(1, len(exports))],
+           "shapes": [list(e.shape) for e in exports],
+           "equal_again": bool(np.array_equal(exports[0], exports[1])),
+           "painted_value": float(exports[3][0, 0, 0])}
 elif kind == "lights":
     _scenes.camera()
     for kind_, energy, extra in (("POINT", 100.0, {"shadow_soft_size": 0.25}), ("SUN", 3.0, {"angle": 0.1}),
