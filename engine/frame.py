@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.errors import error_e, error_map
 from ..core.solve import solve_for_counts
 from .options import RenderOptions
 
@@ -29,7 +30,7 @@ class FrameResult:
     sample_mask: np.ndarray  # (h, w) bool
     albedo: np.ndarray  # (h, w, 3)
     depth: np.ndarray  # (h, w)
-    error: np.ndarray | None = None  # (h, w): |combined - naive| summed over RGB
+    error: np.ndarray | None = None  # (h, w): |combined - naive| summed over RGB (core.errors.error_map)
     stats: dict = field(default_factory=dict)
     reference: np.ndarray | None = None  # (h, w, 4): the naive (full-sample) image, when it was rendered
 
@@ -126,10 +127,9 @@ class FrameRenderer:
         say(0.95, "passes")
         albedo, depth = sampler.read_aux()
         error = None
-        if options.error_pass:
-            with np.errstate(invalid="ignore"):
-                error = np.abs(image[:, :, :3] - naive_image[:, :, :3]).sum(-1)
-            stats["error_e"] = float(np.nanmean(error) * 100.0)
+        if options.error_pass:  # the benchmarks' measures: non-finite pixels are NaN and left out of E
+            error = error_map(image, naive_image)
+            stats["error_e"] = error_e(image, naive_image)
         stats.update(width=w, height=h, frame=list(scene.camera.full_size), window=list(scene.camera.window),
                      config=options.config.spec(), indirect=options.indirect,
                      indirect_samples=options.indirect_samples)
