@@ -828,6 +828,8 @@ class SceneBVH:
         Per BLAS and original triangle: its packed slot ``2 * leaf_record + slot`` (-1 if dropped).
     stack_size : int
         Traversal stack entries the GLSL needs (TLAS plus deepest BLAS, plus one).
+    reach : float
+        The largest camera-relative coordinate of any instance's (padded) bounds; 0 without instances.
     timings_ms : dict
         ``blas``, ``tlas``, ``pack`` and ``total`` build times.
     """
@@ -928,6 +930,7 @@ class SceneBVH:
         # rounding of the world -> local ray transform, rounded outwards.
         inst = np.flatnonzero(has)
         tlas = None
+        self.reach = 0.0
         if len(inst):
             bounds = np.array([blas_list[j].wide.bounds for j in blas_of[inst]], np.float64)
             a3 = to_world[inst, :3, :3]
@@ -935,7 +938,7 @@ class SceneBVH:
             h = np.einsum("kij,kj->ki", np.abs(a3), (bounds[:, 1] - bounds[:, 0]) * 0.5)
             pad = 1e-6 * (np.abs(c) + h).max(axis=1, keepdims=True) + 1e-30
             w_lo, w_hi = _round_out(c - h - pad, c + h + pad)
-            reach = float(max(np.abs(w_lo).max(), np.abs(w_hi).max()))
+            self.reach = reach = float(max(np.abs(w_lo).max(), np.abs(w_hi).max()))
             if reach > MAX_COORDINATE:
                 raise ValueError(f"an instance's bounds reach {reach:.3g} from the origin, "
                                  f"beyond +-{MAX_COORDINATE:.0e}")

@@ -30,8 +30,9 @@ COORDINATE_LIMIT = 1e7
 FLOAT_EXACT = 1 << 24  # integers a float32 holds exactly
 
 
-def raster_suitable(scene, origin, width: int, height: int) -> bool:
-    """Whether rasterising the primary visibility of ``scene`` (SceneData) pays and is exact enough."""
+def raster_suitable(scene, bvh, width: int, height: int) -> bool:
+    """Whether rasterising the primary visibility of ``scene`` (SceneData) pays and is exact enough; ``bvh``:
+    its SceneBVH, whose instance bounds (``reach``) and dropped triangles say what float32 would lose."""
     if not scene.meshes or len(scene.instance_mesh) == 0:
         return False
     counts = np.array([m.triangle_count for m in scene.meshes], np.int64)
@@ -39,17 +40,8 @@ def raster_suitable(scene, origin, width: int, height: int) -> bool:
         return False
     if counts.max() >= FLOAT_EXACT or len(scene.instance_mesh) >= FLOAT_EXACT:
         return False  # the target stores indices as floats
-    # Camera-relative bounding-box corners of every instance (vectorised: scenes have 10,000s of instances).
-    corners = np.zeros((len(scene.meshes), 8, 3))
-    for i, mesh in enumerate(scene.meshes):
-        v = np.asarray(mesh.vertices, np.float64)
-        if len(v):
-            lo, hi = v.min(0), v.max(0)
-            corners[i] = [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    m = np.asarray(scene.instance_matrix, np.float64)
-    c = corners[np.asarray(scene.instance_mesh)]
-    world = np.einsum("kij,kcj->kci", m[:, :3, :3], c) + (m[:, None, :3, 3] - np.asarray(origin, np.float64))
-    return bool(np.isfinite(world).all() and np.abs(world).max() <= COORDINATE_LIMIT)
+    # Non-finite vertices would be drawn (the BVH drops their triangles); far geometry loses its pixel.
+    return bvh.dropped_nonfinite == 0 and bvh.reach <= COORDINATE_LIMIT
 
 
 class PrimaryVisibility:
@@ -98,7 +90,7 @@ class PrimaryVisibility:
             self._target.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self._depth = ctx.depth_renderbuffer((w, h))
             self._fbo = ctx.framebuffer(color_attachments=[self._target], depth_attachment=self._depth)
-        clip_from_rel = np.linalg.inv(_ray_matrix64(camera, self.origin))
+        clip_from_rel = np.linalg.inv(camera.ray_matrix(self.origin, dtype=np.float64))
         for _, (_, _, inst), which in self._draws:
             inst.write(self._instance_rows(clip_from_rel, which))
         self._fbo.use()
@@ -133,9 +125,3 @@ class PrimaryVisibility:
                 b.release()
         self._draws = []
 
-
-def _ray_matrix64(camera, origin) -> np.ndarray:
-    """Camera.ray_matrix in float64 (homogeneous NDC to origin-relative world)."""
-    m = np.array(camera.world_from_camera, np.float64)
-    m[:3, 3] -= np.asarray(origin, np.float64)
-    return m @ np.linalg.inv(np.asarray(camera.projection, np.float64))

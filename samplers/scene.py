@@ -129,11 +129,12 @@ class SceneSampler:
         self.bvh = bvh
         # Rays, lights and hits are relative to the BVH's origin (the camera position it was built for).
         self.origin = np.asarray(bvh.origin, np.float64).copy()
-        self.raster_primary = primary == "raster" or (
-            primary == "auto" and not bvh.empty and not scene.features()["alpha"] and not self.count_steps
-            and raster_suitable(scene, self.origin, self.width, self.height))
-        if self.raster_primary and scene.features()["alpha"]:
+        alpha = scene.features()["alpha"]
+        if primary == "raster" and alpha:
             raise ValueError("primary='raster' cannot show alpha-clipped materials (rays pass through them)")
+        self.raster_primary = primary == "raster" or (
+            primary == "auto" and not bvh.empty and not alpha and not self.count_steps
+            and raster_suitable(scene, bvh, self.width, self.height))
         self._visibility = None
         self._ctx = ctx
         self._tracer = None

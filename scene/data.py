@@ -114,11 +114,12 @@ class Camera:
         f = -np.asarray(self.world_from_camera, np.float64)[:3, 2]
         return f / np.linalg.norm(f)
 
-    def ray_matrix(self, origin) -> np.ndarray:
-        """(4, 4) float32: homogeneous NDC (x, y, z, 1) to origin-relative world (divide by w)."""
+    def ray_matrix(self, origin, dtype=F32) -> np.ndarray:
+        """(4, 4): homogeneous NDC (x, y, z, 1) to origin-relative world (divide by w); composed in float64,
+        returned as ``dtype`` (float32 for the shaders)."""
         m = np.array(self.world_from_camera, np.float64)
         m[:3, 3] -= np.asarray(origin, np.float64)
-        return (m @ np.linalg.inv(np.asarray(self.projection, np.float64))).astype(F32)
+        return (m @ np.linalg.inv(np.asarray(self.projection, np.float64))).astype(dtype)
 
     def rays(self, x, y, origin):
         """Primary rays through output positions (x, y) of the window (pixel units, float32 arrays).
