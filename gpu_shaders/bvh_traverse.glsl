@@ -85,6 +85,29 @@ ivec2 bvh_texel(int record) {
     return ivec2((record & ((1 << BVH_RECORDS_PER_ROW_LOG2) - 1)) * 7, record >> BVH_RECORDS_PER_ROW_LOG2);
 }
 
+// The world -> local rows of an instance (camera-relative world, as the traversal uses them).
+void bvh_instance_rows(int instance, out vec4 r0, out vec4 r1, out vec4 r2) {
+    r0 = bvh_instances[4 * instance];
+    r1 = bvh_instances[4 * instance + 1];
+    r2 = bvh_instances[4 * instance + 2];
+}
+
+// The record texel of triangle `primitive` (original index) of `instance`; its v0, v1, v2 are there and at
+// +1, +2 in x. ivec2(-1) when the BVH dropped the triangle or the instance has none in the TLAS.
+ivec2 bvh_triangle_texel(int instance, int primitive) {
+    ivec4 info = floatBitsToInt(bvh_instances[4 * instance + 3]);
+    if (info.w < 0) return ivec2(-1);
+    int slot = bvh_triangle_index[info.z + primitive];
+    if (slot < 0) return ivec2(-1);
+    return bvh_texel(slot >> 1) + ivec2(3 * (slot & 1), 0);
+}
+
+// The barycentrics of v1 and v2 from the watertight test's (V, W, det).
+vec2 bvh_barycentrics(vec3 vwd) {
+    precise vec2 uv = vec2(vwd.x / vwd.z, vwd.y / vwd.z);
+    return uv;
+}
+
 float bvh_pick(vec3 a, int i) {
     return i == 0 ? a.x : (i == 1 ? a.y : a.z);
 }
@@ -325,8 +348,7 @@ bool bvh_traverse(vec3 origin, vec3 dir, float tmin, float tmax, const bool any_
         BVH_POP(ref, 0)
 #endif
     }
-    precise vec2 uv = vec2(vwd.x / vwd.z, vwd.y / vwd.z);
-    hit.uv = found ? uv : vec2(0.0);
+    hit.uv = found ? bvh_barycentrics(vwd) : vec2(0.0);
     return found;
 }
 
@@ -349,14 +371,10 @@ bool hit_instance_triangle(vec3 origin, vec3 dir, int instance, int primitive, f
     hit.instance = -1;
     hit.primitive = -1;
     hit.uv = vec2(0.0);
-    ivec4 info = floatBitsToInt(bvh_instances[4 * instance + 3]);
-    if (info.w < 0) return false;  // an instance without triangles in the TLAS
-    int slot = bvh_triangle_index[info.z + primitive];
-    if (slot < 0) return false;
-    ivec2 px = bvh_texel(slot >> 1) + ivec2(3 * (slot & 1), 0);
-    vec4 r0 = bvh_instances[4 * instance];
-    vec4 r1 = bvh_instances[4 * instance + 1];
-    vec4 r2 = bvh_instances[4 * instance + 2];
+    ivec2 px = bvh_triangle_texel(instance, primitive);
+    if (px.x < 0) return false;
+    vec4 r0, r1, r2;
+    bvh_instance_rows(instance, r0, r1, r2);
     BvhRay ray = bvh_make_ray(bvh_affine(r0, r1, r2, origin, 1.0), bvh_affine(r0, r1, r2, dir, 0.0));
     float t;
     vec3 vwd;
@@ -367,8 +385,7 @@ bool hit_instance_triangle(vec3 origin, vec3 dir, int instance, int primitive, f
     hit.t = t;
     hit.instance = instance;
     hit.primitive = primitive;
-    precise vec2 uv = vec2(vwd.x / vwd.z, vwd.y / vwd.z);
-    hit.uv = uv;
+    hit.uv = bvh_barycentrics(vwd);
     return true;
 }
 
@@ -383,16 +400,13 @@ int mesh_triangle_base(int mesh) {
 // World-space (camera-relative frame) geometric normal of a hit, normalised. It follows the mesh's
 // winding (counter-clockwise v0, v1, v2 seen from the front), not the ray.
 vec3 hit_geometric_normal(Hit hit) {
-    ivec4 info = floatBitsToInt(bvh_instances[4 * hit.instance + 3]);
-    int slot = bvh_triangle_index[info.z + hit.primitive];
-    ivec2 px = bvh_texel(slot >> 1) + ivec2(3 * (slot & 1), 0);
+    ivec2 px = bvh_triangle_texel(hit.instance, hit.primitive);
     vec3 p0 = imageLoad(bvh_records, px).xyz;
     vec3 n = cross(imageLoad(bvh_records, px + ivec2(1, 0)).xyz - p0, imageLoad(bvh_records, px + ivec2(2, 0)).xyz - p0);
     // Normals transform with the inverse transpose of local -> world: the transpose of the stored
     // world -> local rows.
-    vec4 r0 = bvh_instances[4 * hit.instance];
-    vec4 r1 = bvh_instances[4 * hit.instance + 1];
-    vec4 r2 = bvh_instances[4 * hit.instance + 2];
+    vec4 r0, r1, r2;
+    bvh_instance_rows(hit.instance, r0, r1, r2);
     return normalize(n.x * r0.xyz + n.y * r1.xyz + n.z * r2.xyz);
 }
 
