@@ -26,7 +26,7 @@ class ExportCache:
 
     def __init__(self):
         self.meshes: dict = {}  # stable key -> (fingerprint, MeshData)
-        self.image_pixels: dict = {}  # image state key -> pixels
+        self.image_pixels: dict = {}  # image name -> (state, pixels) of the file images it used
 
 
 def _attribute(mesh, name, field, dtype, count, width=1):
@@ -270,6 +270,7 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
 
     if cache is not None:
         cache.meshes = new_cache
+        cache.image_pixels = textures.kept
     if not materials:
         material_id(None)
     bad = [i for i, m in enumerate(matrices) if not np.isfinite(m).all()]

@@ -19,12 +19,14 @@ MAX_TEXTURE_SIZE = 4096  # larger images are decimated to this (texture memory o
 class TextureTable:
     """Images used by the exported materials, each read once (keyed by the image's name).
 
-    ``pixel_cache`` (a dict kept between exports, ``ExportCache.image_pixels``): pixels of images read by an
-    earlier export, reused while the image's state key is the same (file, size, channels, colour space).
-    Images with unsaved changes (painted), generated images, sequences and movies are read every time."""
+    ``pixel_cache`` (``ExportCache.image_pixels`` of the previous export: image name -> (state, pixels)):
+    pixels reused while the image's state (file, size, channels, colour space) is the same. Images with
+    unsaved changes (painted), generated images, sequences and movies are read every time. ``kept`` is
+    the cache for the next export: the file images this one used, so removed ones do not stay in memory."""
 
     def __init__(self, pixel_cache: dict | None = None):
         self._pixel_cache = pixel_cache
+        self.kept: dict = {}
         self.textures: list[Texture] = []
         self._index: dict = {}
         self.warnings: list[str] = []
@@ -50,17 +52,16 @@ class TextureTable:
     def _pixels(self, image):
         if self._pixel_cache is None or image.is_dirty or image.source != "FILE":
             return image_pixels(image)  # generated, painted, sequences and movies: read every time
-        key = (image.name, image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
-               bool(image.is_float), image.colorspace_settings.name)
-        if key not in self._pixel_cache:
-            stale = [k for k in self._pixel_cache if k[0] == image.name]
-            for k in stale:  # one entry per image: an edited image does not pile up
-                del self._pixel_cache[k]
+        state = (image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
+                 bool(image.is_float), image.colorspace_settings.name)
+        hit = self._pixel_cache.get(image.name)
+        if hit is None or hit[0] != state:
             pixels = image_pixels(image)
             if pixels is None:
                 return None
-            self._pixel_cache[key] = pixels
-        return self._pixel_cache[key]
+            hit = (state, pixels)
+        self.kept[image.name] = hit
+        return hit[1]
 
 
 def image_pixels(image) -> np.ndarray | None:

@@ -123,3 +123,5 @@ def test_image_pixels_are_read_once_while_the_file_is_unchanged(home):
     assert r["equal_again"]
     assert r["shapes"][0] == [2, 4, 4] and r["shapes"][2] == [4, 8, 4]
     assert r["dirty"] and r["painted_value"] == pytest.approx(0.5 ** 2.2, abs=0.03)  # sRGB byte, linearised
+    # The cache holds the file images the last export used, no more: a painted image is not kept.
+    assert r["cached_after_again"] == ["Stone"] and r["cached_at_end"] == []

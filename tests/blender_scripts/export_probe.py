@@ -147,7 +147,10 @@ elif kind == "texture_cache":
         if step == "painted":
             img.pixels[0] = 0.5  # unsaved changes
         exports.append(export_scene(bpy.context.evaluated_depsgraph_get(), cache=cache).textures[0].pixels)
-    out = {"source": img.source, "dirty": img.is_dirty,
+        if step == "again":
+            cached_after_again = sorted(cache.image_pixels)
+    out = {"source": img.source, "dirty": img.is_dirty, "cached_after_again": cached_after_again,
+           "cached_at_end": sorted(cache.image_pixels),
            "same": [exports[i] is exports[i - 1] for i in range(1, len(exports))],
            "shapes": [list(e.shape) for e in exports],
            "equal_again": bool(np.array_equal(exports[0], exports[1])),
