@@ -1103,12 +1103,6 @@ def build_scene_bvh(geometry: SceneGeometry, origin=(0.0, 0.0, 0.0), *,
     return SceneBVH(geometry, o, max_leaf=max_leaf, reuse=reuse)
 
 
-# --------------------------------------------------------------------------------------------------
-# numpy reference of the GLSL ray/triangle arithmetic
-# --------------------------------------------------------------------------------------------------
-
-
-
 class BVHCache:
     """The scene BVH kept between renders (frames of an animation, viewport redraws). When the meshes and which
     instance uses which mesh are unchanged, only its top level is refitted to the new instance matrices and
@@ -1143,6 +1137,12 @@ class BVHCache:
         self.bvh = None
         self._meshes = []
         self._instance_mesh = None
+
+
+# --------------------------------------------------------------------------------------------------
+# numpy reference of the GLSL ray/triangle arithmetic
+# --------------------------------------------------------------------------------------------------
+
 
 def ray_shear(directions: np.ndarray):
     """Per-ray constants of the watertight test: axis permutation (kx, ky, kz) and shear (Sx, Sy, Sz).

@@ -6,7 +6,7 @@ shader, split so that pixels that interpolate cost nothing):
 1. ``pass_metric`` (fragment, coarse grid): the area-weighted error metric of every coarse pixel;
    ``pass_cells`` (nested placement): which cells refine;
 2. ``pass_select`` (fragment, fine grid): interpolate now, or mark the pixel for sampling; ``pass_compact``
-   (compute, 8x8 tiles): the marked pixels as a compacted sample list, in tile order;
+   (compute, one invocation per 4x4 block): the marked pixels as a compacted sample list, in block order;
 3. ``pass_args`` + ``pass_sample`` (compute): an indirect dispatch running the sampler only on the listed
    pixels (on a CPU rasterizer such as llvmpipe a pixel that interpolates would otherwise still pay for a
    neighbour in its SIMD lane that samples); the list is an r32ui image (an SSBO caps at 128 MiB there);
@@ -32,7 +32,7 @@ from ..core.reference import BOX_WEIGHT, _check_threshold
 from ..core.result import LevelState, PyramidResult
 from .context import check_error, get_context, parking_framebuffer
 from .sampler import GLSampler
-from .shaders import cached_compute, cached_program, render_program
+from .shaders import cached_compute, cached_render
 
 FLAG_ORIGIN, FLAG_OWN, FLAG_SAMPLED, FLAG_BAD = 31, 32, 64, 128
 COMPACT_TILE = 4  # pixels per side of the blocks pass_compact lists in order (define COMPACT_TILE)
@@ -45,13 +45,13 @@ MAX_CHANNELS = 4
 # 5 the sample list (the scene tracer takes 8).
 UNIT = {"coarse_values": 8, "coarse_flags": 9, "metric_in": 10, "cells_in": 11, "level_values": 12,
         "level_flags": 13, "base_flags": 14}
+
+
 class _Pass:
     """A fragment pass: its program and an attribute-less vertex array drawing one covering triangle."""
 
     def __init__(self, ctx, name, defines, virtual):
-        key = ("render", name, tuple(sorted(defines.items())), tuple(sorted(virtual.items())))
-        self.program = cached_program(ctx, key, lambda: render_program(ctx, "fullscreen_vertex.glsl", name, defines,
-                                                                virtual))
+        self.program = cached_render(ctx, "fullscreen_vertex.glsl", name, defines, virtual)
         self.vao = ctx.vertex_array(self.program, [])
         for name_, unit in UNIT.items():
             _set(self.program, name_, unit)

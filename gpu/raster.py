@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .shaders import cached_program, render_program
+from .shaders import cached_render
 
 # Raster a scene only when it has at most this many triangles (counted per instance) per output pixel: the
 # rasteriser's cost grows with triangles, a traced primary ray's only with their logarithm.
@@ -53,8 +53,7 @@ class PrimaryVisibility:
         self.ctx = ctx
         self.scene = scene
         self.origin = np.asarray(origin, np.float64)
-        self.program = cached_program(ctx, ("render", "visibility"), lambda: render_program(
-            ctx, "visibility_vertex.glsl", "visibility_fragment.glsl", {}, {}))
+        self.program = cached_render(ctx, "visibility_vertex.glsl", "visibility_fragment.glsl")
         self._draws = []  # (vao, buffers, instance indices) per mesh that has instances and triangles
         inst_mesh = np.asarray(scene.instance_mesh)
         for mi, mesh in enumerate(scene.meshes):

@@ -123,6 +123,13 @@ def cached_program(ctx, key, build):
     return prog
 
 
+def cached_render(ctx, vertex: str, fragment: str, defines: dict | None = None, virtual: dict | None = None):
+    """:func:`render_program`, compiled once per context, files, defines and virtual files."""
+    defines, virtual = defines or {}, virtual or {}
+    key = ("render", vertex, fragment, tuple(sorted(defines.items())), tuple(sorted(virtual.items())))
+    return cached_program(ctx, key, lambda: render_program(ctx, vertex, fragment, defines, virtual))
+
+
 def cached_compute(ctx, name: str, defines: dict | None = None, virtual: dict | None = None):
     """:func:`compute_program`, compiled once per context, file, defines and virtual files."""
     defines, virtual = defines or {}, virtual or {}

@@ -38,6 +38,8 @@ MODE_CLOSEST, MODE_ANY, MODE_SURFACE, MODE_OFFSET = 0, 1, 2, 3
 """trace_rays.glsl TRACE_MODE values."""
 OUT_BYTES = {MODE_CLOSEST: 32, MODE_ANY: 4, MODE_SURFACE: 48, MODE_OFFSET: 16}
 MAX_GROUPS = 65535
+
+
 def _as_bytes(a: np.ndarray) -> bytes:
     b = np.ascontiguousarray(a).tobytes()
     return b if b else bytes(16)  # GL buffers cannot be empty
