@@ -18,7 +18,6 @@ rows. ``--frames N`` (N < 62) takes N frames spread evenly over the same path (q
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import sys
@@ -152,6 +151,7 @@ def run(args):
 
     want_profile = bool(args.profile or args.report)
     profile_frames = _profile_frames(frames) if want_profile else []
+    kept_counts: dict = {}  # float64 counts of the profiled frames, computed once for --work and the breakdown
     steps = len(frames) * (1 + len(configs) * len(thresholds)) + len(profile_frames) * (1 + 2 * len(configs))
     progress = common.Progress(steps, "bench mandelbrot")
     rows = []
@@ -162,7 +162,7 @@ def run(args):
     for f in frames:
         sampler.set_frame(f)
         if args.work:
-            reference, count_image = _f64_counts(f, w, h)
+            reference, count_image = _f64_counts(f, w, h, kept_counts if f in profile_frames else None)
             naive_work = _lane_work(count_image.ravel())
         naive_img, naive_ms = _best(lambda: naive_pyr.render_naive(w, h), args.repeats)
         progress.step(f"frame {f} naive {naive_ms:.0f} ms")
@@ -202,7 +202,7 @@ def run(args):
                 g.render(min(w, 64), min(h, 48), 0.0)
                 g.render_naive(min(w, 64), min(h, 48))
         for f in profile_frames:
-            breakdown += _breakdown(setups, w, h, f, _profile_thresholds(thresholds), progress)
+            breakdown += _breakdown(setups, w, h, f, _profile_thresholds(thresholds), progress, kept_counts)
     payload = {
         "bench": BENCH_NAME,
         "gl_renderer": common.gl_renderer(),
@@ -342,11 +342,16 @@ def _fastest(fn, repeats=3):
 SIMD_LANES = 8  # llvmpipe, 256-bit vectors of float32: a vector runs until its slowest lane is done
 
 
-@functools.lru_cache(maxsize=4)  # the profiled frames' counts serve the --work rows and the breakdown
-def _f64_counts(frame, w, h):
-    """The float64 reference sampler of a frame and its count image (slow: numpy)."""
+def _f64_counts(frame, w, h, keep: dict | None = None):
+    """The float64 reference sampler of a frame and its count image (slow: numpy). ``keep``: a dict that
+    holds them by frame (the profiled frames' counts serve both the --work rows and the breakdown)."""
+    if keep is not None and frame in keep:
+        return keep[frame]
     reference = MandelbrotSampler.at_frame(frame, w, h, precision="f64")
-    return reference, reference.count_image()
+    out = reference, reference.count_image()
+    if keep is not None:
+        keep[frame] = out
+    return out
 
 
 def _lane_work(counts: np.ndarray) -> float:
@@ -376,13 +381,13 @@ def _work_ratio(levels, reference, count_image=None) -> float:
     return total
 
 
-def _breakdown(setups, w, h, frame, thresholds, progress):
+def _breakdown(setups, w, h, frame, thresholds, progress, kept_counts=None):
     """Sampling versus passes on one frame (see above). ``setups``: (sampler, {name: pyramid}) with
     cost_repeat 1 and 2."""
     (s1, p1), (s2, p2) = setups
     s1.set_frame(frame)
     s2.set_frame(frame)
-    reference, count_image = _f64_counts(frame, w, h)
+    reference, count_image = _f64_counts(frame, w, h, kept_counts)
     naive_work = _lane_work(count_image.ravel())
     n1 = next(iter(p1.values()))
     n2 = next(iter(p2.values()))
