@@ -654,6 +654,9 @@ RECORD_VEC4 = 7
 """vec4 per record. A node: lo_x, hi_x, lo_y, hi_y, lo_z, hi_z of its 4 children, then their refs. A
 leaf: two triangles (v0, v1, v2 each; the w of the first vertex holds the original triangle index, -1
 for an unused slot). An instance: world -> local rows, then (BLAS root ref, instance) as ints."""
+INSTANCE_VEC4 = 4
+"""vec4 per entry of ``SceneBVH.instances``: world -> local rows, then (BLAS root ref, mesh, triangle index base,
+BLAS number) as ints."""
 TRIANGLES_PER_LEAF = 2
 RECORDS_PER_ROW_LOG2 = 11
 RECORDS_PER_ROW = 1 << RECORDS_PER_ROW_LOG2
@@ -819,7 +822,7 @@ class SceneBVH:
         Nodes, leaves and instances (see :data:`RECORD_VEC4`). Record 0 is the TLAS root; the first
         ``tlas_capacity`` records are TLAS nodes, the next ``instance_count`` the instance records, then
         the BLASes.
-    instances : (K, 4, 4) float32
+    instances : (K, INSTANCE_VEC4, 4) float32
         Per instance: rows 0-2 the camera-relative world -> local 3x4 matrix; row 3 (int32 bits): BLAS
         root ref, mesh, base of its ``triangle_index`` range, BLAS number (-1: not in the TLAS).
     meshes : (M, 4) int32
@@ -995,7 +998,7 @@ class SceneBVH:
                                                       leaf_target=inst_records[tlas.order[tlas.leaf_first]])
             tlas_need = tlas.stack_need
         # Instance records and the instance table.
-        table = np.zeros((k, 4, 4), np.float32)
+        table = np.zeros((k, INSTANCE_VEC4, 4), np.float32)
         info = np.full((k, 4), -1, np.int32)
         if k:
             info[:, 1] = self.geometry.instance_mesh

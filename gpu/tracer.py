@@ -9,7 +9,7 @@ before dispatching. :meth:`GPUTracer.trace` and :meth:`GPUTracer.occluded` run
 Bindings (the pyramid owns SSBOs 0-2 and image units 0-7; SSBO 3 stays free):
 
 =============  ====================  =================================================
-SSBO 4         instances             ``SceneBVH.instances`` (4 vec4 per instance)
+SSBO 4         instances             ``SceneBVH.instances`` (INSTANCE_VEC4 vec4 per instance)
 SSBO 5         meshes                ``SceneBVH.meshes`` (ivec4 per mesh)
 SSBO 6         triangle index        ``SceneBVH.triangle_index`` (int per triangle)
 SSBO 7-9       (reserved)
@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from ..core.bvh import RECORD_VEC4, RECORDS_PER_ROW, RECORDS_PER_ROW_LOG2, ROBUST_SCALE, SceneBVH
+from ..core.bvh import INSTANCE_VEC4, RECORD_VEC4, RECORDS_PER_ROW, RECORDS_PER_ROW_LOG2, ROBUST_SCALE, SceneBVH
 from .context import check_error, get_context
 from .shaders import cached_compute
 
@@ -94,6 +94,8 @@ class GPUTracer:
         """``#define`` s for a shader that includes ``bvh_traverse.glsl``."""
         return {
             "BVH_STACK_SIZE": self._stack_size,
+            "BVH_RECORD_VEC4": RECORD_VEC4,
+            "BVH_INSTANCE_VEC4": INSTANCE_VEC4,
             "BVH_RECORD_IMAGE_UNIT": RECORD_IMAGE_UNIT,
             "BVH_RECORDS_PER_ROW_LOG2": RECORDS_PER_ROW_LOG2,
             "BVH_INSTANCE_BINDING": BINDINGS["instances"],

@@ -1,7 +1,9 @@
 // Ray casting through the two-level 4-wide scene BVH of core/bvh.py (uploaded by gpu/tracer.py).
 // Include after #version (430 or later) in a compute shader. Defines (GPUTracer.glsl_defines):
 //   BVH_STACK_SIZE              traversal stack entries (computed from the built trees)
-//   BVH_RECORD_IMAGE_UNIT       image unit of the records (rgba32f image2D, 7 texels per record)
+//   BVH_RECORD_VEC4             vec4 (texels) per record (core/bvh.py RECORD_VEC4)
+//   BVH_INSTANCE_VEC4           vec4 per entry of the instance table (core/bvh.py INSTANCE_VEC4)
+//   BVH_RECORD_IMAGE_UNIT       image unit of the records (rgba32f image2D, BVH_RECORD_VEC4 texels per record)
 //   BVH_RECORDS_PER_ROW_LOG2    log2 of the records per image row
 //   BVH_INSTANCE_BINDING, BVH_MESH_BINDING, BVH_TRIANGLE_INDEX_BINDING   SSBO bindings
 //   BVH_ROBUST_SCALE            1 + 2 gamma(3) in float32
@@ -29,6 +31,9 @@
 
 #ifndef BVH_STACK_SIZE
 #define BVH_STACK_SIZE 64
+#endif
+#if !defined(BVH_RECORD_VEC4) || !defined(BVH_INSTANCE_VEC4)
+#error "BVH_RECORD_VEC4 and BVH_INSTANCE_VEC4 come from GPUTracer.glsl_defines (the layouts of core/bvh.py)"
 #endif
 #ifndef BVH_RECORD_IMAGE_UNIT
 #define BVH_RECORD_IMAGE_UNIT 8
@@ -82,20 +87,20 @@ struct BvhRay {
 };
 
 ivec2 bvh_texel(int record) {
-    return ivec2((record & ((1 << BVH_RECORDS_PER_ROW_LOG2) - 1)) * 7, record >> BVH_RECORDS_PER_ROW_LOG2);
+    return ivec2((record & ((1 << BVH_RECORDS_PER_ROW_LOG2) - 1)) * BVH_RECORD_VEC4, record >> BVH_RECORDS_PER_ROW_LOG2);
 }
 
 // The world -> local rows of an instance (camera-relative world, as the traversal uses them).
 void bvh_instance_rows(int instance, out vec4 r0, out vec4 r1, out vec4 r2) {
-    r0 = bvh_instances[4 * instance];
-    r1 = bvh_instances[4 * instance + 1];
-    r2 = bvh_instances[4 * instance + 2];
+    r0 = bvh_instances[BVH_INSTANCE_VEC4 * instance];
+    r1 = bvh_instances[BVH_INSTANCE_VEC4 * instance + 1];
+    r2 = bvh_instances[BVH_INSTANCE_VEC4 * instance + 2];
 }
 
 // The record texel of triangle `primitive` (original index) of `instance`; its v0, v1, v2 are there and at
 // +1, +2 in x. ivec2(-1) when the BVH dropped the triangle or the instance has none in the TLAS.
 ivec2 bvh_triangle_texel(int instance, int primitive) {
-    ivec4 info = floatBitsToInt(bvh_instances[4 * instance + 3]);
+    ivec4 info = floatBitsToInt(bvh_instances[BVH_INSTANCE_VEC4 * instance + 3]);
     if (info.w < 0) return ivec2(-1);
     int slot = bvh_triangle_index[info.z + primitive];
     if (slot < 0) return ivec2(-1);
@@ -390,7 +395,7 @@ bool hit_instance_triangle(vec3 origin, vec3 dir, int instance, int primitive, f
 }
 
 int instance_mesh(int instance) {
-    return floatBitsToInt(bvh_instances[4 * instance + 3]).y;
+    return floatBitsToInt(bvh_instances[BVH_INSTANCE_VEC4 * instance + 3]).y;
 }
 
 int mesh_triangle_base(int mesh) {

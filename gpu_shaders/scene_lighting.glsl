@@ -91,11 +91,11 @@ bool shadowed(vec3 p, vec3 ng, vec3 dir, float dist) {
 // Light sample j of light i seen from p: direction to the light, distance, and the irradiance it
 // delivers on a surface facing it (before the cosine at the receiver). False when it delivers nothing.
 bool light_sample(int i, vec3 p, vec2 u, out vec3 l, out float dist, out vec3 e) {
-    vec4 a = scene_light[5 * i];
-    vec4 b = scene_light[5 * i + 1];
-    vec4 c = scene_light[5 * i + 2];
-    vec4 ax = scene_light[5 * i + 3];
-    vec4 ay = scene_light[5 * i + 4];
+    vec4 a = scene_light[SCENE_LIGHT_VEC4 * i];
+    vec4 b = scene_light[SCENE_LIGHT_VEC4 * i + 1];
+    vec4 c = scene_light[SCENE_LIGHT_VEC4 * i + 2];
+    vec4 ax = scene_light[SCENE_LIGHT_VEC4 * i + 3];
+    vec4 ay = scene_light[SCENE_LIGHT_VEC4 * i + 4];
     int type = int(a.w);
     e = vec3(0.0);
 #if SCENE_HAS_SUN
@@ -153,9 +153,9 @@ bool light_sample(int i, vec3 p, vec2 u, out vec3 l, out float dist, out vec3 e)
 }
 
 int light_samples(int i) {
-    vec4 a = scene_light[5 * i];
+    vec4 a = scene_light[SCENE_LIGHT_VEC4 * i];
     int type = int(a.w);
-    bool soft = type >= LIGHT_AREA_RECT || scene_light[5 * i + 2].w > 0.0;
+    bool soft = type >= LIGHT_AREA_RECT || scene_light[SCENE_LIGHT_VEC4 * i + 2].w > 0.0;
     return soft ? SCENE_LIGHT_SAMPLES : 1;
 }
 

@@ -7,7 +7,9 @@
 //   SCENE_HAS_ALPHA      materials with alpha < 0.5 are holes for every ray (alpha-clip)
 //   SCENE_HAS_EMISSION   emissive materials
 //   SCENE_EMPTY          no triangle at all: every ray misses, nothing is traced
-// and the SSBO bindings SCENE_*_BINDING (samplers/scene.py BINDINGS).
+// the SSBO bindings SCENE_*_BINDING (samplers/scene.py BINDINGS) and the vec4 per entry of each packed
+// array: SCENE_TRIANGLE_VEC4, SCENE_MATERIAL_VEC4, SCENE_LIGHT_VEC4 (scene/data.py) and
+// SCENE_NORMAL_MATRIX_VEC4 (samplers/scene.py).
 
 layout(std430, binding = SCENE_ATTRIBUTES_BINDING) readonly restrict buffer SceneTriangleAttributes { vec4 scene_tri[]; };
 layout(std430, binding = SCENE_MATERIALS_BINDING) readonly restrict buffer SceneMaterials { vec4 scene_mat[]; };
@@ -51,7 +53,7 @@ void camera_ray(vec2 pos, out vec3 origin, out vec3 dir, out float tmax) {
     dir = d / tmax;
 }
 
-vec4 material_vec(int m, int k) { return scene_mat[3 * m + k]; }
+vec4 material_vec(int m, int k) { return scene_mat[SCENE_MATERIAL_VEC4 * m + k]; }
 
 // Texture lookup with the image node's extension and interpolation (rows bottom to top, as Blender's).
 #if SCENE_HAS_TEXTURES
@@ -114,10 +116,10 @@ Surface surface_at(vec3 o, vec3 d, Hit h) {
     s.p = o + h.t * d;
     vec3 ng = hit_geometric_normal(h);
     int tri = mesh_triangle_base(instance_mesh(h.instance)) + h.primitive;
-    vec4 a0 = scene_tri[4 * tri];
-    vec4 a1 = scene_tri[4 * tri + 1];
-    vec4 a2 = scene_tri[4 * tri + 2];
-    vec4 a3 = scene_tri[4 * tri + 3];
+    vec4 a0 = scene_tri[SCENE_TRIANGLE_VEC4 * tri];
+    vec4 a1 = scene_tri[SCENE_TRIANGLE_VEC4 * tri + 1];
+    vec4 a2 = scene_tri[SCENE_TRIANGLE_VEC4 * tri + 2];
+    vec4 a3 = scene_tri[SCENE_TRIANGLE_VEC4 * tri + 3];
     vec3 w = vec3(1.0 - h.uv.x - h.uv.y, h.uv.x, h.uv.y);
     s.uv = w.x * vec2(a0.w, a3.x) + w.y * vec2(a1.w, a3.y) + w.z * vec2(a2.w, a3.z);
     s.material = floatBitsToInt(a3.w);
@@ -125,9 +127,9 @@ Surface surface_at(vec3 o, vec3 d, Hit h) {
 #if SCENE_HAS_SMOOTH
     vec3 nl = w.x * a0.xyz + w.y * a1.xyz + w.z * a2.xyz;
     if (dot(nl, nl) > 0.0) {
-        vec3 r0 = scene_normal_matrix[3 * h.instance].xyz;
-        vec3 r1 = scene_normal_matrix[3 * h.instance + 1].xyz;
-        vec3 r2 = scene_normal_matrix[3 * h.instance + 2].xyz;
+        vec3 r0 = scene_normal_matrix[SCENE_NORMAL_MATRIX_VEC4 * h.instance].xyz;
+        vec3 r1 = scene_normal_matrix[SCENE_NORMAL_MATRIX_VEC4 * h.instance + 1].xyz;
+        vec3 r2 = scene_normal_matrix[SCENE_NORMAL_MATRIX_VEC4 * h.instance + 2].xyz;
         vec3 nw = vec3(dot(r0, nl), dot(r1, nl), dot(r2, nl));
         if (dot(nw, nw) > 0.0) n = normalize(nw);
         if (dot(n, ng) < 0.0) n = -n;  // mirrored instances: keep the interpolated normal on ng's side

@@ -14,6 +14,9 @@ import numpy as np
 
 from ..gpu.raster import raster_suitable
 from ..scene.data import (
+    LIGHT_VEC4,
+    MATERIAL_VEC4,
+    TRIANGLE_ATTR_VEC4,
     SceneData,
     pack_lights,
     pack_materials,
@@ -31,6 +34,7 @@ VISIBILITY_UNIT = 7  # texture unit of the rasterised visibility in the final pa
 AUX_IMAGE_UNIT = 9
 BINDINGS = {"attributes": 10, "materials": 11, "lights": 12, "texels": 13, "texture_headers": 14,
             "normal_matrices": 15}
+NORMAL_MATRIX_VEC4 = 3  # vec4 per instance in the normal-matrix buffer (normal_matrices)
 
 
 def normal_matrices(instance_matrix: np.ndarray) -> np.ndarray:
@@ -42,7 +46,7 @@ def normal_matrices(instance_matrix: np.ndarray) -> np.ndarray:
     cof[:, 1] = np.cross(m[:, :, 2], m[:, :, 0])
     cof[:, 2] = np.cross(m[:, :, 0], m[:, :, 1])
     # cof[:, i] = det * (row i of the inverse), so its transpose is det * the inverse transpose.
-    out = np.zeros((max(len(m), 1), 3, 4), np.float32)
+    out = np.zeros((max(len(m), 1), NORMAL_MATRIX_VEC4, 4), np.float32)
     out[: len(m), :, :3] = np.transpose(cof, (0, 2, 1))
     return out
 
@@ -161,6 +165,10 @@ class SceneSampler:
             "PYRAMID_HAS_FINAL": 1,
             "SCENE_AUX_UNIT": AUX_IMAGE_UNIT,
             **{f"SCENE_{name.upper()}_BINDING": binding for name, binding in BINDINGS.items()},
+            "SCENE_TRIANGLE_VEC4": TRIANGLE_ATTR_VEC4,
+            "SCENE_MATERIAL_VEC4": MATERIAL_VEC4,
+            "SCENE_LIGHT_VEC4": LIGHT_VEC4,
+            "SCENE_NORMAL_MATRIX_VEC4": NORMAL_MATRIX_VEC4,
             "SCENE_HAS_POINT": int(f["point"]),
             "SCENE_HAS_SUN": int(f["sun"]),
             "SCENE_HAS_SPOT": int(f["spot"]),
