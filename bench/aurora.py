@@ -496,13 +496,5 @@ def _figure2(path, shot):
 
 
 def _save_png(path, img):
-    """The image itself as an 8-bit PNG (OpenImageIO), written atomically."""
-    import OpenImageIO as oiio
-
-    data = np.ascontiguousarray(np.rint(np.clip(img, 0, 1) * 255).astype(np.uint8))
-    with common.atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), oiio.ImageSpec(data.shape[1], data.shape[0], 3, "uint8")):
-            raise OSError(f"cannot write {path}: {oiio.geterror()}")
-        out.write_image(data)
-        out.close()
+    """The image itself as an 8-bit PNG."""
+    common.write_png(path, np.rint(np.clip(img, 0, 1) * 255).astype(np.uint8))

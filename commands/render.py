@@ -287,21 +287,6 @@ def run_blender_job(scene: str, settings: dict, renders: list, out: Path, home: 
     return report
 
 
-def _write_png(path: Path, pixels: np.ndarray):
-    import OpenImageIO as oiio
-
-    from ..bench.common import atomic_path
-
-    pixels = np.ascontiguousarray(pixels)
-    h, w = pixels.shape[:2]
-    c = 1 if pixels.ndim == 2 else pixels.shape[2]
-    with atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
-        out.open(str(tmp), oiio.ImageSpec(w, h, c, oiio.UINT8))
-        out.write_image(pixels)
-        out.close()
-
-
 def read_passes(path: Path) -> dict:
     """A multilayer EXR from Blender as {pass: (h, w, c) float32 top row first} plus ``_meta``."""
     import OpenImageIO as oiio
@@ -354,7 +339,7 @@ def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, sc
     """The PNGs, summary and (when ``naive`` is given) the report from renders already read as passes
     (``{pass: (h, w, c) float32, "_meta": {...}}``, see :func:`read_passes`). ``display``: the Combined pass
     holds display-referred colours (written as they are) rather than scene-linear ones (sRGB-encoded)."""
-    from ..bench.common import atomic_write, markdown_table, pyplot, save_figure, write_csv, write_json
+    from ..bench.common import atomic_write, markdown_table, pyplot, save_figure, write_csv, write_json, write_png
     from ..core.errors import error_e
 
     def to8(rgb):
@@ -362,12 +347,14 @@ def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, sc
 
     combined = main["Combined"]
     h, w = combined.shape[:2]
-    _write_png(out / "image.png", np.concatenate([to8(combined[..., :3]),
-                                                  (np.clip(combined[..., 3:], 0, 1) * 255 + 0.5).astype(np.uint8)],
-                                                 axis=2))
+    # Combined is premultiplied by alpha (film transparent); a PNG holds straight colours, divided before
+    # the sRGB encoding.
+    alpha = np.clip(np.nan_to_num(combined[..., 3:4]), 0, 1)
+    straight = np.where(alpha > 0, combined[..., :3] / np.where(alpha > 0, alpha, 1), 0)
+    write_png(out / "image.png", np.concatenate([to8(straight), (alpha * 255 + 0.5).astype(np.uint8)], axis=2))
     levels = main["Pyramid Level"][..., 0].astype(int)
-    _write_png(out / "levels.png", LEVEL_COLOURS[np.clip(levels, 0, len(LEVEL_COLOURS) - 1)])
-    _write_png(out / "mask.png", np.where(main["Sample Mask"][..., 0] > 0.5, 255, 0).astype(np.uint8))
+    write_png(out / "levels.png", LEVEL_COLOURS[np.clip(levels, 0, len(LEVEL_COLOURS) - 1)])
+    write_png(out / "mask.png", np.where(main["Sample Mask"][..., 0] > 0.5, 255, 0).astype(np.uint8))
     summary = {"scene": scene, "resolution": [w, h], **_stats(main)}
     if naive is not None:
         ref = naive["Combined"][..., :3]
@@ -377,7 +364,7 @@ def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, sc
 
         cmap = matplotlib.colormaps["inferno"]
         scale = 0.1  # the colour map spans |dR|+|dG|+|dB| from 0 to 0.1
-        _write_png(out / "error.png", (cmap(np.clip(err / scale, 0, 1))[..., :3] * 255 + 0.5).astype(np.uint8))
+        write_png(out / "error.png", (cmap(np.clip(err / scale, 0, 1))[..., :3] * 255 + 0.5).astype(np.uint8))
         summary.update(naive_ms=naive_ms, error_e=error_e(combined[..., :3], ref), speedup=naive_ms / summary["ms"])
         rows = []
         for name, p in sweep:

@@ -12,6 +12,8 @@ import OpenImageIO as oiio
 import pytest
 from blender_harness import ROOT
 
+from pyramid.commands.render import LEVEL_COLOURS, read_passes
+
 pytestmark = pytest.mark.blender
 
 
@@ -32,6 +34,14 @@ def test_render_command_writes_image_maps_passes_and_report(tmp_path):
     assert (image.spec().width, image.spec().height, image.spec().nchannels) == (64, 40, 4)
     pixels = np.asarray(image.get_pixels(oiio.FLOAT))
     assert pixels[..., :3].std() > 0.05  # a lit room, not a blank frame
+    # The maps are the EXR's passes, pixel for pixel (a non-square frame: a swapped axis or stride shows).
+    passes = read_passes(out / "passes.exr")
+    mask = np.asarray(oiio.ImageBuf(str(out / "mask.png")).get_pixels(oiio.UINT8))
+    assert mask.shape == (40, 64, 1)
+    np.testing.assert_array_equal(mask[..., 0] > 127, passes["Sample Mask"][..., 0] > 0.5)
+    assert 0 < (mask > 127).mean() < 1
+    levels = np.asarray(oiio.ImageBuf(str(out / "levels.png")).get_pixels(oiio.UINT8))
+    np.testing.assert_array_equal(levels, LEVEL_COLOURS[passes["Pyramid Level"][..., 0].astype(int)])
     assert "| sweep_" in (out / "report.md").read_text()
     assert not list(out.glob(".render-*"))  # the scratch folder is gone
 
