@@ -11,7 +11,7 @@ def test_bench_images_json(tmp_path):
     out = tmp_path / "b.json"
     assert main(["bench", "images", "--limit", "2", "--size", "256x192", "--json", str(out)]) == 0
     d = json.loads(out.read_text())
-    assert d["bench"] == "images" and d["config_name"] == "default" and "llvmpipe" in d["gl_renderer"].lower() or d
+    assert d["bench"] == "images" and d["config_name"] == "default" and d["gl_renderer"]
     assert [i["name"] for i in d["images"]] == ["photographs/astronaut", "photographs/chelsea"]
     for img in d["images"]:
         assert abs(img["spp"] - 0.33) <= 1e-3 and 0 < img["error"] < 20 and 0 < img["ssim"] <= 1
