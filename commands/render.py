@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.colour import srgb8
+from ..core.colour import srgb8, unorm8
 
 COMMAND_NAME = "render"
 ROOT = Path(__file__).resolve().parents[1]
@@ -343,7 +343,7 @@ def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, sc
     from ..core.errors import error_e
 
     def to8(rgb):
-        return (np.clip(np.nan_to_num(rgb), 0, 1) * 255 + 0.5).astype(np.uint8) if display else srgb8(rgb)
+        return unorm8(rgb) if display else srgb8(rgb)
 
     combined = main["Combined"]
     h, w = combined.shape[:2]
@@ -351,7 +351,7 @@ def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, sc
     # the sRGB encoding.
     alpha = np.clip(np.nan_to_num(combined[..., 3:4]), 0, 1)
     straight = np.where(alpha > 0, combined[..., :3] / np.where(alpha > 0, alpha, 1), 0)
-    write_png(out / "image.png", np.concatenate([to8(straight), (alpha * 255 + 0.5).astype(np.uint8)], axis=2))
+    write_png(out / "image.png", np.concatenate([to8(straight), unorm8(alpha)], axis=2))
     levels = main["Pyramid Level"][..., 0].astype(int)
     write_png(out / "levels.png", LEVEL_COLOURS[np.clip(levels, 0, len(LEVEL_COLOURS) - 1)])
     write_png(out / "mask.png", np.where(main["Sample Mask"][..., 0] > 0.5, 255, 0).astype(np.uint8))
@@ -364,7 +364,7 @@ def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, sc
 
         cmap = matplotlib.colormaps["inferno"]
         scale = 0.1  # the colour map spans |dR|+|dG|+|dB| from 0 to 0.1
-        write_png(out / "error.png", (cmap(np.clip(err / scale, 0, 1))[..., :3] * 255 + 0.5).astype(np.uint8))
+        write_png(out / "error.png", unorm8(cmap(np.clip(err / scale, 0, 1))[..., :3]))
         summary.update(naive_ms=naive_ms, error_e=error_e(combined[..., :3], ref), speedup=naive_ms / summary["ms"])
         rows = []
         for name, p in sweep:

@@ -60,3 +60,14 @@ def test_render_products_write_straight_colours_from_a_premultiplied_combined_pa
     np.testing.assert_array_equal(got_mask, np.where(mask[..., 0] > 0.5, 255, 0))
     got_levels = np.asarray(oiio.ImageBuf(str(tmp_path / "levels.png")).get_pixels(oiio.UINT8))
     np.testing.assert_array_equal(got_levels, LEVEL_COLOURS[levels[..., 0].astype(int)])
+
+
+def test_unorm8_rounds_to_nearest_and_takes_nan_and_out_of_range_values():
+    from pyramid.core.colour import srgb8, unorm8
+
+    v = np.array([np.nan, -1.0, 0.0, 0.5 / 255 - 1e-6, 0.5 / 255 + 1e-6, 0.5, 1.0, 7.0, np.inf], np.float32)
+    np.testing.assert_array_equal(unorm8(v), [0, 0, 0, 0, 1, 128, 255, 255, 255])
+    assert unorm8(v.astype(np.float64)).dtype == np.uint8
+    np.testing.assert_array_equal(unorm8(np.array([0, 1, 3])), [0, 255, 255])  # integers: as 0 and 1 and above
+    # sRGB: 0.0031308 (the linear segment's end) encodes to 0.04045 -> 10.3 -> 10; 0.5 -> 0.7354 -> 188
+    np.testing.assert_array_equal(srgb8(np.array([0.0031308, 0.5, 1.0], np.float32)), [10, 188, 255])
