@@ -48,6 +48,7 @@ class PrimaryVisibility:
     """The visibility target of one scene (meshes uploaded once), drawn for a camera on demand."""
 
     INSTANCE_LAYOUT = ("4f 4f 4f 4f 1i /i", "clip_row0", "clip_row1", "clip_row2", "clip_row3", "instance_index")
+    INSTANCE_WORDS = 17  # 4-byte words per instance in that layout: the 16 matrix entries, then the index
 
     def __init__(self, ctx, scene, origin):
         self.ctx = ctx
@@ -62,7 +63,7 @@ class PrimaryVisibility:
                 continue
             vbo = ctx.buffer(np.ascontiguousarray(mesh.vertices, np.float32).tobytes())
             ibo = ctx.buffer(np.ascontiguousarray(mesh.triangles, np.int32).tobytes())
-            inst = ctx.buffer(reserve=len(which) * 68)
+            inst = ctx.buffer(reserve=len(which) * 4 * self.INSTANCE_WORDS)
             vao = ctx.vertex_array(self.program, [(vbo, "3f", "position"), (inst, *self.INSTANCE_LAYOUT)],
                                    index_buffer=ibo, index_element_size=4)
             self._draws.append((vao, (vbo, ibo, inst), which))
@@ -72,7 +73,7 @@ class PrimaryVisibility:
         """Per instance: clip_from_local (4 rows, composed in float64) and its index (int bits)."""
         m = np.asarray(self.scene.instance_matrix, np.float64)[which].copy()
         m[:, :3, 3] -= self.origin
-        rows = np.zeros((len(which), 17), np.float32)
+        rows = np.zeros((len(which), self.INSTANCE_WORDS), np.float32)
         rows[:, :16] = (clip_from_rel @ m).reshape(-1, 16).astype(np.float32)
         rows[:, 16] = np.asarray(which, np.int32).view(np.float32)
         return rows.tobytes()
