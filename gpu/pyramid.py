@@ -324,6 +324,7 @@ class GPUPyramid:
         self._texture("naive_image", (width, height), 4, "f4")
         ctx.finish()
         t0 = time.perf_counter()
+        self.sampler.begin_frame()
         p = self.p_naive
         self.sampler.bind_final(ctx, p.program)
         p.draw(self._fbo("naive_image"))
@@ -348,6 +349,7 @@ class PyramidStepper:
         if sample_chunk is not None and sample_chunk < 1:
             raise ValueError(f"sample_chunk must be at least 1, got {sample_chunk}")
         self.p = pyramid
+        pyramid.sampler.begin_frame()  # the previews and the output of this render share its per-view work
         self.width, self.height = width, height
         self.threshold = threshold
         self.sample_chunk = sample_chunk

@@ -68,6 +68,7 @@ class PrimaryVisibility:
                                    index_buffer=ibo, index_element_size=4)
             self._draws.append((vao, (vbo, ibo, inst), which))
         self._target = self._depth = self._fbo = None
+        self.draws = 0  # how many times the scene was rasterised (once per render: SceneSampler.gl_before_final)
 
     def _instance_rows(self, clip_from_rel, which) -> bytes:
         """Per instance: clip_from_local (4 rows, composed in float64) and its index (int bits)."""
@@ -83,6 +84,7 @@ class PrimaryVisibility:
         import moderngl
 
         ctx = self.ctx
+        self.draws += 1
         x0, y0, w, h = (int(v) for v in camera.window)
         if self._target is None or self._target.size != (w, h):
             self.release_target()

@@ -8,13 +8,19 @@ A sampler that runs on the GPU also has
   defines ``vec4 pyramid_final(ivec2 pixel, vec4 value)``, run once per output pixel after the pyramid);
 - optionally ``gl_bind(ctx, program)``: upload its textures (once) and set its uniforms on ``program``
   before each pass that samples. Texture units are the sampler's own (the pyramid uses image units);
-- optionally ``gl_before_final(ctx)``: GL work of its own before each pass that runs ``pyramid_final``
-  (the scene sampler rasterises the primary visibility there), done before ``gl_bind``.
+- optionally ``gl_before_final(ctx, frame)``: GL work of its own before each pass that runs ``pyramid_final``
+  (the scene sampler rasterises the primary visibility there), done before ``gl_bind``. ``frame`` is a number
+  unique to the render the pass belongs to (a pyramid render with its previews, or a naive render), so work
+  that depends only on the view can be done once per render.
 """
 
 from __future__ import annotations
 
+import itertools
+
 from .shaders import SHADER_DIR
+
+_frames = itertools.count(1)  # render numbers, unique in the process (samplers may serve several pyramids)
 
 
 class GLSampler:
@@ -36,6 +42,11 @@ class GLSampler:
                             "it can only run on the numpy reference")
         defines = getattr(sampler, "gl_defines", None) or {}
         self.defines = dict(defines() if callable(defines) else defines)
+        self.frame = 0
+
+    def begin_frame(self):
+        """A new render starts: the next final passes belong to it (see ``gl_before_final``)."""
+        self.frame = next(_frames)
 
     def bind(self, ctx, program):
         bind = getattr(self.sampler, "gl_bind", None)
@@ -46,5 +57,5 @@ class GLSampler:
         """:meth:`bind` for a pass that runs ``pyramid_final`` (the sampler's own work for it first)."""
         before = getattr(self.sampler, "gl_before_final", None)
         if before is not None:
-            before(ctx)
+            before(ctx, self.frame)
         self.bind(ctx, program)

@@ -140,6 +140,8 @@ class SceneSampler:
             primary == "auto" and not bvh.empty and not alpha and not self.count_steps
             and raster_suitable(scene, bvh, self.width, self.height))
         self._visibility = None
+        self._visibility_for = None  # (render number, camera) the visibility target was drawn for
+        self._visibility_texture = None
         self._ctx = ctx
         self._tracer = None
         self._buffers: dict = {}
@@ -234,16 +236,22 @@ class SceneSampler:
             if u is not None:
                 u.value = value
 
-    def gl_before_final(self, ctx):
+    def gl_before_final(self, ctx, frame):
         """Before a pass that runs pyramid_final: rasterise the primary visibility for the current camera
-        (when ``raster_primary``) and leave it on its texture unit."""
+        (when ``raster_primary``) and leave it on its texture unit. Once per render (``frame``) and camera:
+        a viewport's previews and the output of one render share it, while every new render (a frame of an
+        animation, a benchmark's repeat) draws it again."""
         if not self.raster_primary:
             return
         if self._visibility is None:
             from ..gpu.raster import PrimaryVisibility
 
             self._visibility = PrimaryVisibility(ctx, self.scene, self.origin)
-        self._visibility.draw(self.camera).use(VISIBILITY_UNIT)
+        drawn = self._visibility_for
+        if frame == 0 or drawn is None or drawn[0] != frame or drawn[1] is not self.camera:
+            self._visibility_texture = self._visibility.draw(self.camera)
+            self._visibility_for = (frame, self.camera)
+        self._visibility_texture.use(VISIBILITY_UNIT)
 
     def read_aux(self) -> tuple[np.ndarray, np.ndarray]:
         """Albedo (h, w, 3) and depth (h, w) written by the last final pass (rows bottom to top)."""
@@ -280,3 +288,4 @@ class SceneSampler:
         if self._visibility is not None:
             self._visibility.release()
             self._visibility = None
+            self._visibility_for = self._visibility_texture = None

@@ -9,6 +9,7 @@ absolute difference is below 1e-3."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -250,3 +251,36 @@ def test_primary_mode_choice():
     assert not SceneSampler(far).raster_primary
     with pytest.raises(ValueError, match="primary"):
         SceneSampler(scene(40, 30), primary="gbuffer")
+
+
+def test_visibility_raster_runs_once_per_render(gl):
+    """A render's previews (the viewport's progress) and its output share one visibility raster, with the
+    same image as a render without previews; every new render (pyramid or naive) rasterises again."""
+    sc = scene(40, 30)
+    sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=2, primary="raster")
+    pyr = GPUPyramid(sampler, DEFAULT)
+    try:
+        plain = pyr.render(40, 30, 0.05).image
+        vis = sampler._visibility
+        assert vis.draws == 1
+        st = pyr.stepper(40, 30, 0.05)
+        previews = 0
+        while st.step():
+            st.preview()
+            previews += 1
+        assert previews >= 2 and np.array_equal(st.result().image, plain, equal_nan=True)
+        assert vis.draws == 2
+        pyr.render_naive(40, 30)
+        assert vis.draws == 3
+        sampler.update_camera(replace(sc.camera))  # a new camera object: drawn again even within a render
+        st = pyr.stepper(40, 30, 0.05)
+        st.step()
+        st.preview()
+        sampler.update_camera(replace(sc.camera))
+        while st.step():
+            pass
+        st.result()  # the output pass
+        assert vis.draws == 5
+    finally:
+        pyr.release()
+        sampler.release()
