@@ -27,6 +27,7 @@ def test_silhouette_matches_cycles(tmp_path, name):
     pyr = read_exr(tmp_path / "pyramid.exr")["Combined"][..., 3] > 0.5
     assert cyc.any()
     value = iou(cyc, pyr)
+    print(f"\n{name}: IoU {value:.4f} against Cycles' alpha ({cyc.sum()} of {cyc.size} pixels covered)")
     if value < 0.99:
         import numpy as np
         import OpenImageIO as oiio
