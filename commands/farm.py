@@ -42,6 +42,8 @@ _FRAMES = re.compile(r"^\s*(\d+)\s*(?:-\s*(\d+)\s*)?$")
 
 
 def add_arguments(parser):
+    from .render import add_settings_arguments
+
     sub = parser.add_subparsers(dest="farm_command", required=True)
     b = sub.add_parser("bundle", help="write an Open Job Description job bundle that renders a .blend's frames")
     b.add_argument("blend", metavar="FILE.blend", help="the scene to render (referenced, not copied)")
@@ -57,24 +59,17 @@ def add_arguments(parser):
     b.add_argument("--name", default=None, help="the job's name (default: Pyramid: FILE FRAMES)")
     b.add_argument("--blender", default=None,
                    help="the Blender command on the workers (default: blender, found on PATH)")
-    b.add_argument("--config", default=None,
-                   help="pyramid configuration: default | paper, then start=, metric=, stencil= changes")
-    b.add_argument("--naive", action="store_true", help="one sample per output pixel instead")
-    b.add_argument("--threshold", type=float, default=None, help="refinement threshold (default: the scene's)")
-    b.add_argument("--target-spp", type=float, default=None, help="search the threshold for this spp")
-    b.add_argument("--indirect", choices=("none", "ao", "diffuse"), default=None,
-                   help="the expensive channel (default: the scene's)")
-    b.add_argument("--samples", type=int, default=None, help="indirect rays per sample (default: the scene's)")
+    add_settings_arguments(b)
     b.add_argument("--offline", action="store_true",
                    help="build the extension zip without downloading: fail if a wheel is missing from .cache/wheels/")
 
 
 def run(args) -> int:
-    from .render import _settings
+    from .render import settings_from_args
 
     try:
         frames = parse_frames(args.frames)
-        settings = _settings(args)
+        settings = settings_from_args(args)
         bundle = write_bundle(Path(args.blend), Path(args.out), frames=frames, chunk=args.chunk,
                               settings=settings, output=Path(args.output) if args.output else None,
                               pattern=args.pattern, name=args.name, blender=args.blender, offline=args.offline)

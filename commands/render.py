@@ -44,21 +44,27 @@ def add_arguments(parser):
     parser.add_argument("--frame", type=int, default=30,
                         help="mandelbrot / aurora: the frame of the benchmark path (default 30)")
     parser.add_argument("--out", default=str(ROOT / "out" / "render"), help="output folder (default out/render)")
-    parser.add_argument("--config", default=None,
-                        help="pyramid configuration: default | paper, then start=, metric=, stencil= changes")
-    parser.add_argument("--naive", action="store_true", help="one sample per output pixel instead")
-    parser.add_argument("--threshold", type=float, default=None, help="refinement threshold (default: the scene's)")
-    parser.add_argument("--target-spp", type=float, default=None, help="search the threshold for this spp")
+    add_settings_arguments(parser)
     parser.add_argument("--width", type=int, default=None, help="output width (demo scenes: 640)")
     parser.add_argument("--height", type=int, default=None, help="output height (demo scenes: 400)")
-    parser.add_argument("--indirect", choices=("none", "ao", "diffuse"), default=None,
-                        help="the expensive channel (default: the scene's)")
-    parser.add_argument("--samples", type=int, default=None, help="indirect rays per sample (default: the scene's)")
     parser.add_argument("--report", action="store_true",
                         help="also render the naive image and a threshold sweep (error map, speed-versus-error report)")
     parser.add_argument("--timeout", type=float, default=1800, help="seconds Blender may take (default 1800)")
     parser.add_argument("--blender-home", default=str(HOME),
                         help="isolated Blender user folder to install the extension into (default .cache/blender-home)")
+
+
+def add_settings_arguments(parser):
+    """The Pyramid settings a command line may give (read by :func:`settings_from_args`): ``render`` and
+    ``farm bundle`` take the same ones."""
+    parser.add_argument("--config", default=None,
+                        help="pyramid configuration: default | paper, then start=, metric=, stencil= changes")
+    parser.add_argument("--naive", action="store_true", help="one sample per output pixel instead")
+    parser.add_argument("--threshold", type=float, default=None, help="refinement threshold (default: the scene's)")
+    parser.add_argument("--target-spp", type=float, default=None, help="search the threshold for this spp")
+    parser.add_argument("--indirect", choices=("none", "ao", "diffuse"), default=None,
+                        help="the expensive channel (default: the scene's)")
+    parser.add_argument("--samples", type=int, default=None, help="indirect rays per sample (default: the scene's)")
 
 
 def run(args) -> int:
@@ -67,7 +73,7 @@ def run(args) -> int:
     if args.scene in SCENES:
         return _run_procedural(args)
     try:
-        settings = _settings(args)
+        settings = settings_from_args(args)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         home = ensure_installed(home=Path(args.blender_home), log=_log)
@@ -179,7 +185,7 @@ def write_multilayer_exr(path: Path, passes: dict):
         o.close()
 
 
-def _settings(args) -> dict:
+def settings_from_args(args) -> dict:
     s: dict = {}
     if args.config:
         from ..core.config import NAMED, parse_config

@@ -11,15 +11,22 @@ from __future__ import annotations
 import bpy
 
 
-class PyramidButtonsPanel:
-    bl_space_type = "PROPERTIES"
-    bl_region_type = "WINDOW"
-    bl_context = "render"
+class PyramidPanel:
+    """Shown while the scene renders with Pyramid."""
+
     COMPAT_ENGINES = {"PYRAMID"}
 
     @classmethod
     def poll(cls, context):
         return context.engine in cls.COMPAT_ENGINES
+
+
+class PyramidButtonsPanel(PyramidPanel):
+    """Render Properties > Pyramid and its subpanels."""
+
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "render"
 
     def split_layout(self):
         layout = self.layout
@@ -178,18 +185,13 @@ def draw_preview(layout, context):
     draw_analysis(layout)
 
 
-class VIEW3D_PT_pyramid(bpy.types.Panel):  # noqa: N801
+class VIEW3D_PT_pyramid(PyramidPanel, bpy.types.Panel):  # noqa: N801
     """The Pyramid tab of the 3D View's sidebar (N): the viewport preview's settings and statistics."""
 
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "Pyramid"
     bl_label = "Pyramid Preview"
-    COMPAT_ENGINES = {"PYRAMID"}
-
-    @classmethod
-    def poll(cls, context):
-        return context.engine in cls.COMPAT_ENGINES
 
     def draw(self, context):
         draw_preview(self.layout, context)
