@@ -48,6 +48,24 @@ MIN_CHUNK = 1 << 10
 # are drawn in bands and the samples dispatched in chunks of about this long.
 GL_SLICE_MS = 30.0
 PIXEL_SIZES = {"1": 1, "2": 2, "4": 4, "8": 8}
+# The first look: the first redraw after a restart samples the coarsest level only on a lattice of at most
+# this many points (PyramidStepper's first_look: the smallest power-of-two stride that fits) and shows it,
+# so a new view appears after a time that does not grow with the viewport's size (about 30x17 blocks at
+# 16:9, as Cycles' viewport starts with blocks of 64 pixels); the rest of the coarsest level follows, and
+# the render is the same as without it.
+FIRST_LOOK_SAMPLES = 1024
+
+
+def first_look_stride(width: int, height: int, config) -> int:
+    """The smallest power-of-two stride whose lattice over the coarsest level has at most
+    ``FIRST_LOOK_SAMPLES`` points (1: the coarsest level is that small already)."""
+    from ..core.levels import build_levels
+
+    top = build_levels(width, height, config)[0]
+    k = 1
+    while -(-top.width // k) * -(-top.height // k) > FIRST_LOOK_SAMPLES:
+        k *= 2
+    return k
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -273,7 +291,7 @@ class ViewportSession:
         self._render_ms = 0.0
         self._frame_ms = 0.0
         self._last_preview = -1.0
-        self._previewed_level = -1
+        self._previewed_level = None
         self._naive_pending = False
         self._reference_announced = False
         self._budget_steady = False
@@ -378,7 +396,7 @@ class ViewportSession:
         self._settle = 0
         self._budget_steady = False
         self._stepper = None
-        self._previewed_level = -1
+        self._previewed_level = None
         self._reference_announced = False
         self._prepare(view)
         opts = self.settings.options
@@ -390,7 +408,8 @@ class ViewportSession:
         w, h = view.render_size
         self._threshold = self._threshold_for(w, h)
         if opts.mode != "time_budget":
-            self._stepper = self._pyramid.stepper(w, h, self._threshold, sample_chunk=self._chunk)
+            self._stepper = self._pyramid.stepper(w, h, self._threshold, sample_chunk=self._chunk,
+                                                  first_look=first_look_stride(w, h, opts.config))
 
     def _prepare(self, view: ViewState):
         """The BVH, sampler and compiled pyramid for this view (kept while they still apply)."""
@@ -462,8 +481,8 @@ class ViewportSession:
             return self._finish_extras()
         t0 = self.clock()
         slice_s = self.settings.target_ms / 1000.0
-        first = st.level < 0
-        # The coarsest level alone on the first redraw after a restart: it shows at once.
+        first = st.level < 0 or st.looking
+        # The first look, then the rest of the coarsest level, each alone on a redraw: each shows at once.
         while st.step() and not first and self.clock() - t0 < slice_s:
             pass
         if st.done:
@@ -476,9 +495,9 @@ class ViewportSession:
         now = self.clock()
         # A preview runs the sampler's final pass over the whole image, so it is made when a level was
         # added, or now and then while a long level is sampled, not after every slice.
-        if st.level != self._previewed_level or now - self._last_preview >= PREVIEW_INTERVAL_S:
+        if (st.level, st.looking) != self._previewed_level or now - self._last_preview >= PREVIEW_INTERVAL_S:
             self._image = st.preview()
-            self._previewed_level = st.level
+            self._previewed_level = (st.level, st.looking)
             self._last_preview = self.clock()
         self._frame_ms = (self.clock() - t0) * 1000.0
         return True

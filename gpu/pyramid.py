@@ -21,6 +21,7 @@ that way than through compute image stores; the same float32 operations run eith
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -339,9 +340,10 @@ class GPUPyramid:
         return st.counts()
 
     def stepper(self, width: int, height: int, threshold: float, *, sample_chunk: int | None = None,
-                test_break=None) -> PyramidStepper:
+                test_break=None, first_look: int = 1) -> PyramidStepper:
         """A render done one piece at a time (the viewport draws between pieces); see :class:`PyramidStepper`."""
-        return PyramidStepper(self, width, height, _check_threshold(threshold), sample_chunk, test_break)
+        return PyramidStepper(self, width, height, _check_threshold(threshold), sample_chunk, test_break,
+                              first_look)
 
     def _apron(self, keys, lv: Level):
         """Fill the level's apron with the border rule (pass_apron.glsl)."""
@@ -423,11 +425,20 @@ class PyramidStepper:
     level. It returns False once everything is done. ``preview()`` shows the current state at any point;
     ``result()`` gives the :class:`PyramidResult` at the end. ``test_break`` is checked at every step and
     raises :class:`Cancelled`.
+
+    ``first_look`` > 1 splits the coarsest level in two steps: first its pixels on a lattice of that stride
+    (both coordinates multiples of it), then the others, so that a preview exists after a fraction of the
+    coarsest level's samples (while :attr:`looking`, ``preview()`` shows that lattice in a smaller
+    image: one pixel per quarter of the lattice's spacing in output pixels). The samples, and so
+    the render, are the same as in one step.
     """
 
-    def __init__(self, pyramid: GPUPyramid, width, height, threshold, sample_chunk=None, test_break=None):
+    def __init__(self, pyramid: GPUPyramid, width, height, threshold, sample_chunk=None, test_break=None,
+                 first_look: int = 1):
         if sample_chunk is not None and sample_chunk < 1:
             raise ValueError(f"sample_chunk must be at least 1, got {sample_chunk}")
+        if int(first_look) < 1:
+            raise ValueError(f"first_look must be at least 1, got {first_look}")
         self.p = pyramid
         pyramid.sampler.begin_frame()  # the previews and the output of this render share its per-view work
         self.width, self.height = width, height
@@ -444,6 +455,14 @@ class PyramidStepper:
         rows = -(-max(lv.size for lv in self.levels) // LIST_WIDTH)
         p._texture("sample_list", (LIST_WIDTH, rows), 1, "u4")
         self.level = -1  # the finest level with any samples so far
+        self.first_look = k = int(first_look)
+        self.looking = False  # only the first look's lattice of the coarsest level is sampled yet
+        self.look = self.look_keys = None  # the lattice as a level of its own (spacing k times the coarsest's)
+        top = self.levels[0]
+        if k > 1:
+            self.look = dataclasses.replace(top, width=-(-top.width // k), height=-(-top.height // k),
+                                            spacing=top.spacing * k)
+            self.look_keys = pyramid._level_textures(self.look, prefix="look")
         self.done = False
         self._work_done = 0
         self._work_known = self.levels[0].size
@@ -477,6 +496,20 @@ class PyramidStepper:
         g = p.p_grid  # the coarsest level: every pixel
         _set(g, "spacing", float(levels[0].spacing))
         _set(g, "level_index", 0)
+        k = self.first_look
+        _set(g, "grid_stride", k)
+        if self.look is not None:
+            look = self.look
+            _set(g, "grid_part", 1)
+            p.sampler.bind(ctx, g.program)
+            g.draw(p._fbo(*self.look_keys), (a, a, look.width, look.height), p.pace)
+            self.looking = True
+            self._work_done = look.size
+            yield
+            self.looking = False
+            p._use(self.look_keys[0], "coarse_values")
+            p._use(self.look_keys[1], "coarse_flags")
+        _set(g, "grid_part", 0 if self.look is None else 2)
         p.sampler.bind(ctx, g.program)
         g.draw(p._fbo(*keys[0]), (a, a, levels[0].width, levels[0].height), p.pace)
         p._apron(keys[0], levels[0])
@@ -570,28 +603,33 @@ class PyramidStepper:
     def counts(self) -> list[int]:
         """Samples taken per level so far (the coarsest level counts all its pixels)."""
         counts = np.frombuffer(self.counters.read(4 * len(self.levels)), np.uint32).astype(int).tolist()
-        counts[0] = self.levels[0].size if self.level >= 0 else 0
+        counts[0] = self.levels[0].size if self.level >= 0 else (self._work_done if self.looking else 0)
         return counts
 
     def preview(self) -> np.ndarray:
         """(H, W, output_channels) float32: the finest level so far, upsampled, after the final pass; the
-        finished output once done."""
+        finished output once done. While :attr:`looking`, a smaller image of the first look (see the class);
+        before any sample, zeros."""
         if self.done:
             return self.result().image
         p = self.p
-        out = np.zeros((self.height, self.width, p.sampler.output_channels), np.float32)
-        if self.level < 0:
-            return out
-        lv = self.levels[self.level]
-        p._use(self.keys[self.level][0], "level_values")
-        p._texture("preview", (self.width, self.height), 4, "f4")
+        if self.level < 0 and not self.looking:
+            return np.zeros((self.height, self.width, p.sampler.output_channels), np.float32)
+        lv = self.look if self.looking else self.levels[self.level]
+        scale = max(1, int(min(lv.spacing // 4, self.width, self.height))) if self.looking else 1
+        size = (-(-self.width // scale), -(-self.height // scale))
+        p._use(self.look_keys[0] if self.looking else self.keys[self.level][0], "level_values")
+        key = "preview" if scale == 1 else "first_look"
+        p._texture(key, size, 4, "f4")
         pv = p.p_preview
         _set(pv, "level_size", (lv.width, lv.height))
         _set(pv, "spacing", float(lv.spacing))
-        p.sampler.bind_final(p.ctx, pv.program)
-        fbo = p._fbo("preview")
+        _set(pv, "out_scale", scale)
+        _set(pv, "out_size", (self.width, self.height))
+        p.sampler.bind_final(p.ctx, pv.program, every_pixel=scale == 1)
+        fbo = p._fbo(key)
         pv.draw(fbo, pace=p.pace)
-        image = np.empty((self.height, self.width, 4), np.float32)
+        image = np.empty((size[1], size[0], 4), np.float32)
         p.pace.read_into(fbo, image)
         return image[:, :, : p.sampler.output_channels]
 

@@ -8,10 +8,11 @@ A sampler that runs on the GPU also has
   defines ``vec4 pyramid_final(ivec2 pixel, vec4 value)``, run once per output pixel after the pyramid);
 - optionally ``gl_bind(ctx, program)``: upload its textures (once) and set its uniforms on ``program``
   before each pass that samples. Texture units are the sampler's own (the pyramid uses image units);
-- optionally ``gl_before_final(ctx, frame)``: GL work of its own before each pass that runs ``pyramid_final``
-  (the scene sampler rasterises the primary visibility there), done before ``gl_bind``. ``frame`` is a number
-  unique to the render the pass belongs to (a pyramid render with its previews, or a naive render), so work
-  that depends only on the view can be done once per render.
+- optionally ``gl_before_final(ctx, frame, every_pixel)``: GL work of its own before each pass that runs
+  ``pyramid_final`` (the scene sampler rasterises the primary visibility there), done before ``gl_bind``.
+  ``frame`` is a number unique to the render the pass belongs to (a pyramid render with its previews, or a
+  naive render), so work that depends only on the view can be done once per render; ``every_pixel`` is False
+  for a pass that runs ``pyramid_final`` on only some output pixels (the first look's reduced preview).
 """
 
 from __future__ import annotations
@@ -53,9 +54,10 @@ class GLSampler:
         if bind is not None:
             bind(ctx, program)
 
-    def bind_final(self, ctx, program):
-        """:meth:`bind` for a pass that runs ``pyramid_final`` (the sampler's own work for it first)."""
+    def bind_final(self, ctx, program, *, every_pixel: bool = True):
+        """:meth:`bind` for a pass that runs ``pyramid_final`` (the sampler's own work for it first), on every
+        output pixel or (``every_pixel`` False) on some."""
         before = getattr(self.sampler, "gl_before_final", None)
         if before is not None:
-            before(ctx, self.frame)
+            before(ctx, self.frame, every_pixel)
         self.bind(ctx, program)

@@ -1,20 +1,25 @@
 #version 430
 // A preview of a pyramid still refining: the finest level so far, bilinearly upsampled to the output
 // (level coordinate u = x/s - 0.5 for centre placement, (x - 0.5)/s nested; clamped at the edges), then the
-// sampler's final pass. For the 1:1 level this is the level itself. A fragment pass over the output.
+// sampler's final pass. For the 1:1 level this is the level itself. A fragment pass over the output (or
+// a smaller image, for the first look).
 #include "common.glsl"
 
 layout(location = 0) out vec4 out_image;
 uniform sampler2D level_values;
 uniform ivec2 level_size;
 uniform float spacing;
+// The first look (PyramidStepper.first_look) is out_scale times smaller than the output: its pixel q shows
+// output pixel q * out_scale + out_scale / 2 (out_scale 1 otherwise).
+uniform int out_scale;
+uniform ivec2 out_size;
 
 #include "sampler.glsl"
 
 vec4 at(ivec2 q) { return texelFetch(level_values, clamp(q, ivec2(0), level_size - 1) + APRON, 0); }
 
 void main() {
-    ivec2 p = ivec2(gl_FragCoord.xy);
+    ivec2 p = min(ivec2(gl_FragCoord.xy) * out_scale + out_scale / 2, out_size - 1);
     vec2 x = vec2(p) + 0.5;
 #if PLACEMENT_NESTED
     vec2 u = (x - 0.5) / spacing;

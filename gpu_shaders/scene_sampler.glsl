@@ -13,7 +13,17 @@
 #include "scene_lighting.glsl"
 
 // Albedo rgb and depth per output pixel (an image: it holds 8K frames, a storage buffer would not).
-layout(rgba32f, binding = SCENE_AUX_UNIT) writeonly restrict uniform image2D scene_aux;
+layout(rgba32f, binding = SCENE_AUX_UNIT) restrict uniform image2D scene_aux;
+// The material of the surface under each output pixel (-1: none). The first final pass of a render finds
+// the surfaces and writes it and the albedo; the later ones of the same render and camera (a viewport's
+// previews, then the output) composite from the two (surfaces_cached = 1) instead of finding each pixel's
+// surface again, which is most of a final pass's cost.
+layout(r32i, binding = SCENE_MATERIAL_UNIT) restrict uniform iimage2D scene_material;
+uniform int surfaces_cached;
+// The same two images as textures, for the passes that composite from them (a texel fetch costs much less
+// than an image load on llvmpipe).
+uniform sampler2D scene_albedo_in;
+uniform isampler2D scene_material_in;
 uniform int film_transparent;
 
 const float SCENE_NO_DEPTH = 1e10;  // Blender's depth of the background
@@ -88,14 +98,26 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #if BVH_COUNT_STEPS
     return value;  // the count passes through; no Albedo/Depth
 #else
+    if (surfaces_cached != 0) {
+#if SCENE_DEMULTIPLEX
+        int m = texelFetch(scene_material_in, pixel, 0).x;
+        if (m < 0) return scene_background();
+        return scene_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, material_vec(m, 2).x, material_emission(m),
+                             value);
+#else
+        return value;
+#endif
+    }
     vec3 o, d;
     float tmax;
     camera_ray(vec2(pixel) + 0.5, o, d, tmax);
     Surface s;
     vec4 colour;
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
+    int material = -1;
     if (primary_surface(pixel, o, d, tmax, s)) {
         vec4 base = material_base(s.material, s.uv);
+        material = s.material;
         colour = scene_composite(s, base, value);
         aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
     } else {
@@ -105,6 +127,7 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
     colour = value;  // the pyramid carried the colour itself
 #endif
     imageStore(scene_aux, pixel, aux);
+    imageStore(scene_material, pixel, ivec4(material));
     return colour;
 #endif
 }

@@ -99,15 +99,28 @@ vec4 material_base(int m, vec2 uv) {
     return base;
 }
 
-// colour = albedo * D + F0 * S + emission at surface s (base colour base) lit by light (D rgb, S a).
-vec4 scene_composite(Surface s, vec4 base, vec4 light) {
-    float metallic = material_vec(s.material, 2).x;
-    vec3 f0 = mix(vec3(0.04), base.rgb, metallic);
-    vec3 c = base.rgb * (1.0 - metallic) * light.rgb + f0 * light.a;
+// colour = albedo * D + F0 * S + emission of a surface with base colour base, metallic and emission, lit by
+// light (D rgb, S a).
+vec4 scene_compose(vec3 base, float metallic, vec3 emission, vec4 light) {
+    vec3 f0 = mix(vec3(0.04), base, metallic);
+    vec3 c = base * (1.0 - metallic) * light.rgb + f0 * light.a;
 #if SCENE_HAS_EMISSION
-    c += material_vec(s.material, 1).rgb;
+    c += emission;
 #endif
     return vec4(c, 1.0);
+}
+
+vec3 material_emission(int m) {
+#if SCENE_HAS_EMISSION
+    return material_vec(m, 1).rgb;
+#else
+    return vec3(0.0);
+#endif
+}
+
+// scene_compose at surface s.
+vec4 scene_composite(Surface s, vec4 base, vec4 light) {
+    return scene_compose(base.rgb, material_vec(s.material, 2).x, material_emission(s.material), light);
 }
 
 Surface surface_at(vec3 o, vec3 d, Hit h) {

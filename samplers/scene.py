@@ -28,10 +28,13 @@ INDIRECT_MODES = {"none": 0, "ao": 1, "diffuse": 2}
 PATTERNS = ("shared", "per_pixel")
 PRIMARY_MODES = ("auto", "trace", "raster")
 VISIBILITY_UNIT = 7  # texture unit of the rasterised visibility in the final pass (samplers own 0-7)
+ALBEDO_UNIT, MATERIAL_UNIT = 5, 6  # texture units of the Albedo/Depth and material images, read back
 # Image unit of the Albedo/Depth image (the pyramid takes units 0-7, the BVH records 8). An image, not a
 # storage buffer: a buffer holds at most GL_MAX_SHADER_STORAGE_BLOCK_SIZE (128 MiB on llvmpipe, 8.4 million
 # pixels at 16 bytes), an image 16384 pixels per side, so 8K frames (7680x4320) fit in one piece.
 AUX_IMAGE_UNIT = 9
+MATERIAL_IMAGE_UNIT = 10  # the material under each output pixel, beside the Albedo/Depth image (the final
+# passes after the first of a render composite from these two instead of finding the surfaces again)
 BINDINGS = {"attributes": 10, "materials": 11, "lights": 12, "texels": 13, "texture_headers": 14,
             "normal_matrices": 15}
 NORMAL_MATRIX_VEC4 = 3  # vec4 per instance in the normal-matrix buffer (normal_matrices)
@@ -145,7 +148,9 @@ class SceneSampler:
         self._ctx = ctx
         self._tracer = None
         self._buffers: dict = {}
-        self._aux = None
+        self._aux = self._material = None  # the Albedo/Depth and material images (output size)
+        self._surfaces_for = None  # (render number, camera) whose surfaces the two images hold
+        self._surfaces_cached = 0
 
     # -- GPU --------------------------------------------------------------------------------------
     @property
@@ -166,6 +171,7 @@ class SceneSampler:
             **self.tracer.glsl_defines,
             "PYRAMID_HAS_FINAL": 1,
             "SCENE_AUX_UNIT": AUX_IMAGE_UNIT,
+            "SCENE_MATERIAL_UNIT": MATERIAL_IMAGE_UNIT,
             **{f"SCENE_{name.upper()}_BINDING": binding for name, binding in BINDINGS.items()},
             "SCENE_TRIANGLE_VEC4": TRIANGLE_ATTR_VEC4,
             "SCENE_MATERIAL_VEC4": MATERIAL_VEC4,
@@ -214,10 +220,12 @@ class SceneSampler:
             self._upload(ctx)
         if self._aux is None:
             self._aux = ctx.texture((self.width, self.height), 4, dtype="f4")
+            self._material = ctx.texture((self.width, self.height), 1, dtype="i4")
         self.tracer.bind()
         for name, binding in BINDINGS.items():
             self._buffers[name].bind_to_storage_buffer(binding)
-        self._aux.bind_to_image(AUX_IMAGE_UNIT, read=False, write=True)
+        self._aux.bind_to_image(AUX_IMAGE_UNIT, read=True, write=True)
+        self._material.bind_to_image(MATERIAL_IMAGE_UNIT, read=True, write=True)
         cam = self.camera
         values = {
             "camera_matrix": tuple(cam.ray_matrix(self.origin).T.ravel().tolist()),
@@ -230,17 +238,37 @@ class SceneSampler:
             "pattern_seed": self.seed,
             "film_transparent": int(self.scene.film_transparent),
             "scene_visibility": VISIBILITY_UNIT,
+            "surfaces_cached": self._surfaces_cached,
+            "scene_albedo_in": ALBEDO_UNIT,
+            "scene_material_in": MATERIAL_UNIT,
         }
         for name, value in values.items():
             u = program.get(name, None)
             if u is not None:
                 u.value = value
 
-    def gl_before_final(self, ctx, frame):
-        """Before a pass that runs pyramid_final: rasterise the primary visibility for the current camera
-        (when ``raster_primary``) and leave it on its texture unit. Once per render (``frame``) and camera:
-        a viewport's previews and the output of one render share it, while every new render (a frame of an
-        animation, a benchmark's repeat) draws it again."""
+    def gl_before_final(self, ctx, frame, every_pixel=True):
+        """Before a pass that runs pyramid_final. The first such pass of a render (``frame``) and camera finds
+        the surface under every output pixel (rasterising the primary visibility first when
+        ``raster_primary``) and keeps what the composite needs (albedo and material) in two images; the
+        later ones (a viewport's previews, then the output) composite from those images. Every new render
+        (a frame of an animation, a benchmark's repeat) finds the surfaces again. A pass on only some pixels
+        (``every_pixel`` False) finds its own and leaves the images as complete as they were (it writes the
+        same values a whole pass would)."""
+        key = (frame, self.camera, self.width, self.height)  # holds the camera: compared by identity
+        held = self._surfaces_for
+        same = held is not None and held[0] == frame and held[1] is self.camera and held[2:] == key[2:]
+        fresh = every_pixel and frame != 0 and self._aux is not None and same
+        self._surfaces_cached = int(fresh)
+        if every_pixel:
+            self._surfaces_for = key if frame != 0 else None
+        elif not same:
+            self._surfaces_for = None
+        if fresh:
+            ctx.memory_barrier()  # the image stores of the first pass, before texel fetches read them
+            self._aux.use(ALBEDO_UNIT)
+            self._material.use(MATERIAL_UNIT)
+            return
         if not self.raster_primary:
             return
         if self._visibility is None:
@@ -271,17 +299,19 @@ class SceneSampler:
         self.scene.camera = camera
         if (w, h) != (self.width, self.height):
             self.width, self.height = w, h
-            if self._aux is not None:
-                self._aux.release()
-                self._aux = None
+            self._release_images()
+
+    def _release_images(self):
+        for tex in (self._aux, self._material):
+            if tex is not None:
+                tex.release()
+        self._aux = self._material = self._surfaces_for = None
 
     def release(self):
         for b in self._buffers.values():
             b.release()
         self._buffers.clear()
-        if self._aux is not None:
-            self._aux.release()
-            self._aux = None
+        self._release_images()
         if self._tracer is not None:
             self._tracer.release()
             self._tracer = None

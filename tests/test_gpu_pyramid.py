@@ -197,6 +197,41 @@ def test_stepper_preview_of_the_coarse_level_resembles_the_image(gl):
     assert st.level == 0 and np.abs(coarse - truth).mean() < 0.1
 
 
+@pytest.mark.parametrize("cfg", [PAPER, DEFAULT], ids=["paper", "default"])
+@pytest.mark.parametrize("k", [2, 4, 64])
+def test_first_look_shows_a_lattice_first_and_renders_the_same(gl, cfg, k):
+    """The first look (``first_look=k``) samples the coarsest level on a lattice of stride k first and
+    previews it in a smaller image (one pixel per quarter of the lattice's spacing); the finished render is
+    the one-go render bit for bit (the lattice is copied, not sampled again). k = 64 exceeds the coarsest
+    level (a 1x1 lattice)."""
+    w, h = 160, 120
+    s = ImageSampler(zoneplate_source(), w, h)
+    g = GPUPyramid(s, cfg)
+    try:
+        whole = g.render(w, h, 0.2)
+        st = g.stepper(w, h, 0.2, sample_chunk=700, first_look=k)
+        assert st.step() and st.looking and st.level == -1
+        top = st.levels[0]
+        lattice = (-(-top.width // k), -(-top.height // k))
+        assert st.counts()[0] == lattice[0] * lattice[1]
+        look = st.preview()
+        scale = max(1, min(int(top.spacing * k) // 4, w, h))
+        assert look.shape == (-(-h // scale), -(-w // scale), 3) and np.isfinite(look).all()
+        if k == 2:  # a lattice of 1/8 of the output: the look already resembles the image
+            truth = render_naive(s, w, h)[scale // 2::scale, scale // 2::scale]
+            assert np.abs(look - truth).mean() < 0.15
+        assert st.step() and not st.looking and st.level == 0
+        assert st.preview().shape == (h, w, 3)
+        while st.step():
+            pass
+        r = st.result()
+        assert r.samples_per_level == whole.samples_per_level
+        np.testing.assert_array_equal(r.image, whole.image)
+        np.testing.assert_array_equal(r.level_map, whole.level_map)
+    finally:
+        g.release()
+
+
 def test_stepper_honours_test_break(gl):
     from pyramid.gpu.pyramid import Cancelled
 

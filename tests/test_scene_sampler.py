@@ -269,6 +269,7 @@ def test_visibility_raster_runs_once_per_render(gl):
             st.preview()
             previews += 1
         assert previews >= 2 and np.array_equal(st.result().image, plain, equal_nan=True)
+        assert sampler._surfaces_cached == 1  # the output composited from the surfaces the previews found
         assert vis.draws == 2
         pyr.render_naive(40, 30)
         assert vis.draws == 3
@@ -281,6 +282,38 @@ def test_visibility_raster_runs_once_per_render(gl):
             pass
         st.result()  # the output pass
         assert vis.draws == 5
+    finally:
+        pyr.release()
+        sampler.release()
+
+
+@pytest.mark.parametrize("primary, demultiplex, transparent",
+                         [("trace", True, False), ("raster", True, True), ("trace", False, True)])
+def test_final_passes_after_the_first_composite_from_the_surfaces_it_found(gl, primary, demultiplex, transparent):
+    """The first final pass of a render finds each pixel's surface and keeps its albedo and material; the
+    later ones (the previews, then the output) composite from those, so the output of a render with
+    previews is the output of one without, bit for bit: metallic, emission, the world behind and a
+    transparent film included; a first look (a pass over some pixels only) leaves the kept surfaces as
+    they were."""
+    sc = replace(scene(48, 36), film_transparent=transparent)
+    sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=2, primary=primary,
+                           demultiplex=demultiplex)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    try:
+        plain = pyr.render(48, 36, 0.05)
+        albedo, depth = sampler.read_aux()
+        st = pyr.stepper(48, 36, 0.05, first_look=2)
+        cached = []
+        while st.step():
+            st.preview()
+            cached.append(sampler._surfaces_cached)
+        out = st.result()
+        cached.append(sampler._surfaces_cached)
+        assert cached[0] == 0 and cached[-1] == 1 and cached.count(0) <= 2  # the look, then the first full pass
+        np.testing.assert_array_equal(out.image, plain.image)
+        a2, d2 = sampler.read_aux()
+        np.testing.assert_array_equal(a2, albedo)
+        np.testing.assert_array_equal(d2, depth)
     finally:
         pyr.release()
         sampler.release()

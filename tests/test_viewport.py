@@ -116,6 +116,27 @@ def test_coarse_level_first_then_each_finer_level_on_a_later_redraw(gl):
     assert "level 3/3" in text and f"{ref.spp:.3f} spp" in text and "threshold 0.5" in text and "ms/frame" in text
 
 
+def test_a_large_view_shows_a_first_look_before_the_coarse_level(gl):
+    """A view whose coarsest level has more than FIRST_LOOK_SAMPLES pixels shows the first look (a lattice
+    of the coarsest level, in a smaller image) on its first redraw, the whole coarsest level on the next,
+    and ends in the one-go render."""
+    from pyramid.engine.viewport import FIRST_LOOK_SAMPLES, first_look_stride
+
+    size = (192, 144)  # coarsest level 48x36 = 1728 pixels: a stride-2 lattice of 24x18
+    assert first_look_stride(*size, OPTIONS.config) == 2 and first_look_stride(W, H, OPTIONS.config) == 1
+    assert first_look_stride(7680, 4320, OPTIONS.config) == 64  # 8K: 30x17 points
+    assert FIRST_LOOK_SAMPLES >= 30 * 17
+    s, data = session()
+    v = view(size=size)
+    frames = run(s, v)
+    assert frames[0].image.shape == (144 // 2, 192 // 2, 4) and frames[0].stats["spp"] == pytest.approx(
+        24 * 18 / (192 * 144))
+    assert frames[0].image[..., :3].mean() > 0.05
+    assert frames[1].image.shape == (144, 192, 4) and frames[1].stats["level"] == 0
+    assert frames[1].stats["spp"] == pytest.approx(1 / 16, abs=0.01)
+    assert np.array_equal(frames[-1].image, direct_render(data, v).image)
+
+
 def test_a_clock_that_never_runs_out_finishes_on_the_second_redraw(gl):
     s, _ = session(clock=lambda: 0.0)
     frames = run(s, view())
