@@ -481,8 +481,9 @@ class ViewportSession:
             return self._finish_extras()
         t0 = self.clock()
         slice_s = self.settings.target_ms / 1000.0
-        first = st.level < 0 or st.looking
-        # The first look, then the rest of the coarsest level, each alone on a redraw: each shows at once.
+        first = st.level < 0 and not st.looking
+        # The first piece alone on the first redraw after a restart (the first look, or the coarsest level
+        # when that is small): it shows at once.
         while st.step() and not first and self.clock() - t0 < slice_s:
             pass
         if st.done:

@@ -456,7 +456,7 @@ class PyramidStepper:
         p._texture("sample_list", (LIST_WIDTH, rows), 1, "u4")
         self.level = -1  # the finest level with any samples so far
         self.first_look = k = int(first_look)
-        self.looking = False  # only the first look's lattice of the coarsest level is sampled yet
+        self.looking = False  # the first look's lattice is sampled, the rest of the coarsest level not yet
         self.look = self.look_keys = None  # the lattice as a level of its own (spacing k times the coarsest's)
         top = self.levels[0]
         if k > 1:
@@ -501,18 +501,34 @@ class PyramidStepper:
         if self.look is not None:
             look = self.look
             _set(g, "grid_part", 1)
+            # Part 1 reads no coarse texture, but llvmpipe compiles a variant of a program per set of bound
+            # texture formats (about a second for a scene sampler): bound as in part 2, it compiles once.
+            p._use(keys[0][0], "coarse_values")
+            p._use(keys[0][1], "coarse_flags")
             p.sampler.bind(ctx, g.program)
             g.draw(p._fbo(*self.look_keys), (a, a, look.width, look.height), p.pace)
             self.looking = True
             self._work_done = look.size
             yield
-            self.looking = False
-            p._use(self.look_keys[0], "coarse_values")
-            p._use(self.look_keys[1], "coarse_flags")
-        _set(g, "grid_part", 0 if self.look is None else 2)
-        p.sampler.bind(ctx, g.program)
-        g.draw(p._fbo(*keys[0]), (a, a, levels[0].width, levels[0].height), p.pace)
+        # After a first look and with sample_chunk: in strips of about that many pixels with a yield between
+        # them, as the levels' samples are dispatched (the coarsest level of a large view takes seconds on
+        # llvmpipe), while the first look is what a preview shows.
+        top = levels[0]
+        strips = self.sample_chunk is not None and self.look is not None
+        rows = max(1, self.sample_chunk // top.width) if strips else top.height
+        for y0 in range(0, top.height, rows):
+            _set(g, "grid_stride", k)
+            _set(g, "grid_part", 0 if self.look is None else 2)
+            if self.look is not None:
+                p._use(self.look_keys[0], "coarse_values")
+                p._use(self.look_keys[1], "coarse_flags")
+            p.sampler.bind(ctx, g.program)  # again after a yield: a preview may have bound other things
+            g.draw(p._fbo(*keys[0]), (a, a + y0, top.width, min(rows, top.height - y0)), p.pace)
+            if y0 + rows < top.height:
+                self._work_done = max(self._work_done, (y0 + rows) * top.width)
+                yield
         p._apron(keys[0], levels[0])
+        self.looking = False  # (the first look's preview holds until the whole level is sampled)
         self.level = 0
         self._work_done = levels[0].size
         yield

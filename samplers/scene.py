@@ -218,9 +218,7 @@ class SceneSampler:
         """Upload the scene once; bind the BVH and scene buffers and set the uniforms on ``program``."""
         if not self._buffers:
             self._upload(ctx)
-        if self._aux is None:
-            self._aux = ctx.texture((self.width, self.height), 4, dtype="f4")
-            self._material = ctx.texture((self.width, self.height), 1, dtype="i4")
+        self._images(ctx)
         self.tracer.bind()
         for name, binding in BINDINGS.items():
             self._buffers[name].bind_to_storage_buffer(binding)
@@ -255,19 +253,22 @@ class SceneSampler:
         (a frame of an animation, a benchmark's repeat) finds the surfaces again. A pass on only some pixels
         (``every_pixel`` False) finds its own and leaves the images as complete as they were (it writes the
         same values a whole pass would)."""
+        self._images(ctx)
         key = (frame, self.camera, self.width, self.height)  # holds the camera: compared by identity
         held = self._surfaces_for
         same = held is not None and held[0] == frame and held[1] is self.camera and held[2:] == key[2:]
-        fresh = every_pixel and frame != 0 and self._aux is not None and same
+        fresh = every_pixel and frame != 0 and same
         self._surfaces_cached = int(fresh)
         if every_pixel:
             self._surfaces_for = key if frame != 0 else None
         elif not same:
             self._surfaces_for = None
+        # Bound for every final pass, read only when cached: llvmpipe compiles a variant of a program per set
+        # of bound texture formats (about a second for this shader), so the set stays the same.
+        self._aux.use(ALBEDO_UNIT)
+        self._material.use(MATERIAL_UNIT)
         if fresh:
             ctx.memory_barrier()  # the image stores of the first pass, before texel fetches read them
-            self._aux.use(ALBEDO_UNIT)
-            self._material.use(MATERIAL_UNIT)
             return
         if not self.raster_primary:
             return
@@ -300,6 +301,14 @@ class SceneSampler:
         if (w, h) != (self.width, self.height):
             self.width, self.height = w, h
             self._release_images()
+
+    def _images(self, ctx):
+        """The Albedo/Depth and material images at the current size (made when missing; a new one holds no
+        surfaces)."""
+        if self._aux is None:
+            self._aux = ctx.texture((self.width, self.height), 4, dtype="f4")
+            self._material = ctx.texture((self.width, self.height), 1, dtype="i4")
+            self._surfaces_for = None
 
     def _release_images(self):
         for tex in (self._aux, self._material):

@@ -220,7 +220,12 @@ def test_first_look_shows_a_lattice_first_and_renders_the_same(gl, cfg, k):
         if k == 2:  # a lattice of 1/8 of the output: the look already resembles the image
             truth = render_naive(s, w, h)[scale // 2::scale, scale // 2::scale]
             assert np.abs(look - truth).mean() < 0.15
-        assert st.step() and not st.looking and st.level == 0
+        strips = 0
+        while st.looking:  # the rest of the coarsest level, in strips of about sample_chunk pixels
+            assert st.step()
+            assert st.preview().shape == (look.shape if st.looking else (h, w, 3))
+            strips += 1
+        assert strips == -(-top.height // max(1, 700 // top.width)) and st.level == 0
         assert st.preview().shape == (h, w, 3)
         while st.step():
             pass
