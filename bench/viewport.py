@@ -399,7 +399,8 @@ def _report(folder: Path, payload: dict):
     if budget:
         lines += [f"## Time Budget mode, {BUDGET_MS:.0f} ms per redraw", ""]
         for s in budget:
-            per = ", ".join(f"{ms:.0f} ms (E {e:.2f}%)" for ms, e in zip(s["budget_ms"], s["budget_error"]))
+            pairs = zip(s["budget_ms"], s["budget_error"], strict=True)
+            per = ", ".join(f"{ms:.0f} ms (E {e:.2f}%)" for ms, e in pairs)
             lines.append(f"- {s['scene']} {s['size']}: {per}")
         lines.append("")
     atomic_write(folder / "viewport.md", "\n".join(lines))
