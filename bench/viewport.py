@@ -205,9 +205,7 @@ class _Run:
         return summary
 
     def budget_loop(self, session, stages, view):
-        """Time Budget: every redraw a whole frame; its ms and E against the naive render of the view."""
-        from ..core.errors import error_e
-
+        """Time Budget: every redraw, its ms and the E of its image against the naive render of the view."""
         naive = None
         t_edit = time.perf_counter()
         rows = []
@@ -225,7 +223,7 @@ class _Run:
                    "since_edit_ms": (time.perf_counter() - t_edit) * 1000.0, "state": frame.stats.get("state"),
                    "level": frame.stats.get("level"), "spp": res.spp if res is not None else None,
                    "threshold": frame.stats.get("threshold"),
-                   "error": error_e(res.image[..., :3], naive[..., :3]) if res is not None else None}
+                   "error": _error_of(frame.image, naive)}
             row.update({f"stage_{k}": v for k, v in stages.acc.items()})
             rows.append(row)
             if not frame.redraw:
@@ -240,6 +238,15 @@ class _Run:
         self.steps.append(summary)
         self.progress.step(f"{self.name} {self.w}x{self.h} time budget: {len(rows)} redraws, last "
                            f"{last['ms']:.0f} ms at E {last['error']:.2f}%")
+
+
+def _error_of(image, naive):
+    """E of a redraw's image against the naive render (None for a first look, which is smaller)."""
+    from ..core.errors import error_e
+
+    if image is None or image.shape[:2] != naive.shape[:2]:
+        return None
+    return error_e(image[..., :3], naive[..., :3])
 
 
 def measure(name, w, h, args, progress) -> _Run:
@@ -400,7 +407,8 @@ def _report(folder: Path, payload: dict):
         lines += [f"## Time Budget mode, {BUDGET_MS:.0f} ms per redraw", ""]
         for s in budget:
             pairs = zip(s["budget_ms"], s["budget_error"], strict=True)
-            per = ", ".join(f"{ms:.0f} ms (E {e:.2f}%)" for ms, e in pairs)
+            per = ", ".join(f"{ms:.0f} ms" + (f" (E {e:.2f}%)" if e is not None else " (first look)")
+                            for ms, e in pairs)
             lines.append(f"- {s['scene']} {s['size']}: {per}")
         lines.append("")
     atomic_write(folder / "viewport.md", "\n".join(lines))

@@ -12,8 +12,11 @@ run it as Blender would. Per redraw it does one time slice of pyramid work and r
   drawing the old image stretched meanwhile;
 - depsgraph updates re-export only the objects reported as changed in geometry (the others come from the
   export cache), keep the BVH's BLASes when only transforms changed, and restart;
-- Time Budget mode renders whole frames and adapts the threshold frame to frame
-  (:class:`~pyramid.core.budget.BudgetController`) so a frame takes the target time;
+- Time Budget mode holds the target time per redraw: while a whole frame fits in it, every redraw renders a
+  whole frame and the threshold adapts frame to frame (:class:`~pyramid.core.budget.BudgetController`) so a
+  frame takes the target time; where it does not (the last view's render cost more than twice the target,
+  or nothing is known yet), the view is refined over several redraws of at most the target time each, as in
+  the other modes;
 - overlays (paper Figure 8): level map, sample mask, and error x10 against a full-sample reference that
   is rendered only when that overlay is asked for.
 
@@ -295,6 +298,10 @@ class ViewportSession:
         self._naive_pending = False
         self._reference_announced = False
         self._budget_steady = False
+        self._budget_whole = False  # Time Budget: this view renders whole frames (else it is refined)
+        self._budget_work_ms = None  # Time Budget: the work of the last finished view, summed over its redraws
+        self._work_ms = 0.0
+        self._final_ms = 0.0  # the last whole final pass (a preview or the output): what the next may take
         self._respun = None
         self.message = ""
 
@@ -407,7 +414,10 @@ class ViewportSession:
             return
         w, h = view.render_size
         self._threshold = self._threshold_for(w, h)
-        if opts.mode != "time_budget":
+        self._work_ms = 0.0
+        self._budget_whole = (opts.mode == "time_budget" and self._budget_work_ms is not None
+                              and self._budget_work_ms <= 2.0 * self.settings.target_ms)
+        if not self._budget_whole:
             self._stepper = self._pyramid.stepper(w, h, self._threshold, sample_chunk=self._chunk,
                                                   first_look=first_look_stride(w, h, opts.config))
 
@@ -472,36 +482,83 @@ class ViewportSession:
                 self._frame_ms = self._render_ms = ms
                 self._naive_pending = False
             return False
-        if opts.mode == "time_budget":
+        if self._budget_whole:
             return self._budget_frame()
         st = self._stepper
         if st is None:
             return False
-        if st.done:
+        if st.done and self._result is not None:
             return self._finish_extras()
         t0 = self.clock()
         slice_s = self.settings.target_ms / 1000.0
+        # The previews and the output run the sampler's final pass over the whole image (tens of ms at
+        # 960x540 on llvmpipe), so each gets a redraw's slice of its own when it would not fit in what is
+        # left of this one: every redraw stays within the slice where its pieces allow.
+        deferred = st.done  # the output was left for this redraw
+        if not st.done and self._preview_due(st, t0):
+            self._preview(st)
         first = st.level < 0 and not st.looking
         # The first piece alone on the first redraw after a restart (the first look, or the coarsest level
-        # when that is small): it shows at once.
-        while st.step() and not first and self.clock() - t0 < slice_s:
-            pass
+        # when that is small): it shows at once. Otherwise pieces until the next one, expected to take as long
+        # as the last, would end past the slice, leaving room for the preview when one is due (a preview
+        # shows only at the end of a redraw, so none is made between pieces).
+        while not st.done:
+            ts = self.clock()
+            more = st.step()
+            now = self.clock()
+            due = self._final_ms / 1000.0 if self._preview_due(st, now) or st.done else 0.0
+            if not more or first or (now - t0) + (now - ts) + due >= slice_s:
+                break
         if st.done:
+            if not deferred and not self._fits(t0, self._final_ms):
+                return self._slice_end(t0)
+            tf = self.clock()
             self._result = st.result()
+            self._final_ms = (self.clock() - tf) * 1000.0
             self._image = self._result.image
             self._render_ms = (self.clock() - self._render_t0) * 1000.0
             self._learn_rate(self._result, self._render_ms)
-            self._frame_ms = (self.clock() - t0) * 1000.0
+            self._slice_end(t0)
+            if self.settings.options.mode == "time_budget":
+                self._tell_budget()
             return self._respin_spp() or self._needs_reference()
-        now = self.clock()
-        # A preview runs the sampler's final pass over the whole image, so it is made when a level was
-        # added, or now and then while a long level is sampled, not after every slice.
-        if (st.level, st.looking) != self._previewed_level or now - self._last_preview >= PREVIEW_INTERVAL_S:
-            self._image = st.preview()
-            self._previewed_level = (st.level, st.looking)
-            self._last_preview = self.clock()
+        if self._preview_due(st, self.clock()) and (first or self._fits(t0, self._final_ms)):
+            self._preview(st)
+        return self._slice_end(t0)
+
+    def _preview_due(self, st, now) -> bool:
+        """A level (or the first look) was added since the last preview, or a long level has shown nothing
+        new for a while."""
+        if st.level < 0 and not st.looking:
+            return False
+        return (st.level, st.looking) != self._previewed_level or now - self._last_preview >= PREVIEW_INTERVAL_S
+
+    def _preview(self, st):
+        tp = self.clock()
+        self._image = st.preview()
+        self._previewed_level = (st.level, st.looking)
+        self._last_preview = self.clock()
+        if not st.looking:  # (the first look's small image says nothing of a whole final pass)
+            self._final_ms = (self._last_preview - tp) * 1000.0
+
+    def _fits(self, t0, ms) -> bool:
+        """Would ``ms`` more of work end within this redraw's slice?"""
+        return (self.clock() - t0) * 1000.0 + ms <= self.settings.target_ms
+
+    def _slice_end(self, t0) -> bool:
         self._frame_ms = (self.clock() - t0) * 1000.0
+        self._work_ms += self._frame_ms
         return True
+
+    def _tell_budget(self):
+        """Time Budget, a view refined over redraws: its cost tells the controller what a whole frame would,
+        unless the coarsest level alone (its share of the samples) exceeds the budget: then no threshold
+        makes a whole frame fit, and a coarser one would only lose detail."""
+        ms = self._work_ms
+        self._budget_work_ms = cost = self.frame_time(self._result, ms) if self.frame_time is not None else ms
+        counts = self._result.samples_per_level
+        if cost * counts[0] / max(sum(counts), 1) <= self.settings.target_ms:
+            self._budget.update(cost)
 
     def _budget_frame(self) -> bool:
         """Time Budget: one whole frame at the controller's threshold, timed, and the controller told."""
@@ -516,7 +573,7 @@ class ViewportSession:
         self._threshold = threshold
         self._result = result
         self._image = result.image
-        self._frame_ms = self._render_ms = ms
+        self._frame_ms = self._render_ms = self._budget_work_ms = ms
         self._learn_rate(result, measured)
         nxt = self._budget.update(ms)
         self._settle += 1

@@ -118,7 +118,7 @@ def test_coarse_level_first_then_each_finer_level_on_a_later_redraw(gl):
 
 def test_a_large_view_shows_a_first_look_before_the_coarse_level(gl):
     """A view whose coarsest level has more than FIRST_LOOK_SAMPLES pixels shows the first look (a lattice
-    of the coarsest level, in a smaller image) on its first redraw, the whole coarsest level on the next,
+    of the coarsest level, in a smaller image) on its first redraw, previews of the whole image after it,
     and ends in the one-go render."""
     from pyramid.engine.viewport import FIRST_LOOK_SAMPLES, first_look_stride
 
@@ -132,8 +132,7 @@ def test_a_large_view_shows_a_first_look_before_the_coarse_level(gl):
     assert frames[0].image.shape == (144 // 2, 192 // 2, 4) and frames[0].stats["spp"] == pytest.approx(
         24 * 18 / (192 * 144))
     assert frames[0].image[..., :3].mean() > 0.05
-    assert frames[1].image.shape == (144, 192, 4) and frames[1].stats["level"] == 0
-    assert frames[1].stats["spp"] == pytest.approx(1 / 16, abs=0.01)
+    assert any(f.image.shape == (144, 192, 4) for f in frames[1:-1])  # the whole coarsest level, then finer
     assert np.array_equal(frames[-1].image, direct_render(data, v).image)
 
 
@@ -264,22 +263,30 @@ def test_depsgraph_updates_become_scene_changes():
 
 def test_time_budget_converges_on_scripted_frame_times(gl):
     """Frame time scripted as 10 ms + 200 ms per spp of the frame actually rendered (the spp is the real
-    pyramid's at each threshold): frames settle within 20% of 50 ms (spp is a step function of the
-    threshold, so exact hits are not always possible), the threshold never jumps by more than 2x."""
+    pyramid's at each threshold). Nothing is known of the first view, so it is refined over several redraws;
+    views keep being refined while the last one cost more than twice the budget, and each tells the
+    controller its cost; once a view fits, views render whole frames, which settle within 20% of 50 ms (spp
+    is a step function of the threshold, so exact hits are not always possible). The threshold never jumps
+    by more than 2x."""
     settings = ViewportSettings(RenderOptions(**{**OPTIONS.__dict__, "mode": "time_budget", "threshold": 0.01}),
                                 target_ms=50.0)
     s, _ = session(settings, frame_time=lambda result, measured: 10.0 + 200.0 * result.spp)
-    times, thresholds = [], []
-    eyes = [(0.5 + 0.05 * k, -6.0, 3.0) for k in range(12)]  # navigation: a new view every redraw
+    times, thresholds, redraws = [], [], []
+    eyes = [(0.5 + 0.05 * k, -6.0, 3.0) for k in range(14)]  # navigation: a new view every time
     for eye in eyes:
-        f = s.draw(view(eye=eye))
-        assert f.stats["state"] == "done" and f.stats["mode"] == "time_budget"
-        times.append(f.stats["frame_ms"])
+        v = view(eye=eye)
+        frames = [s.draw(v)]
+        while frames[-1].stats["state"] != "done":
+            frames.append(s.draw(v))
+        f = frames[-1]
+        assert f.stats["mode"] == "time_budget"
+        times.append(10.0 + 200.0 * f.stats["spp"])
         thresholds.append(f.stats["threshold"])
-        assert f.stats["frame_ms"] == pytest.approx(10.0 + 200.0 * f.stats["spp"])
+        redraws.append(len(frames))
     steps = np.abs(np.diff(np.log(thresholds)))
     assert steps.max() <= math.log(2) + 1e-9
-    assert times[0] > 75  # started far too fine
+    assert times[0] > 75 and redraws[0] > 1  # started far too fine, and refined
+    assert all(n == 1 for n in redraws[-6:]) and f.stats["frame_ms"] == pytest.approx(times[-1])
     assert np.all(np.abs(np.array(times[-4:]) / 50 - 1) <= 0.2), times
     assert "target 50 ms" in format_stats(f.stats)
     # A view that holds still: at most a few settling frames, then no more redraws.
@@ -289,6 +296,23 @@ def test_time_budget_converges_on_scripted_frame_times(gl):
         if not f.redraw:
             break
     assert not f.redraw and not s.draw(v).redraw
+
+
+def test_time_budget_refines_over_redraws_where_a_whole_frame_does_not_fit(gl):
+    """A frame scripted at 10x the budget: every view is refined over redraws of one slice each (the clock
+    advances a whole slice per reading) instead of whole frames that would take 10 budgets, and ends in
+    the render at the mode's threshold: the coarsest level's share of that cost alone exceeds the budget,
+    so no threshold would make a whole frame fit, and the controller is not told to raise it."""
+    settings = ViewportSettings(RenderOptions(**{**OPTIONS.__dict__, "mode": "time_budget", "threshold": 0.5}),
+                                target_ms=50.0)
+    s, data = session(settings, frame_time=lambda result, measured: 500.0, clock=Tick(0.05))
+    for eye in [(0.5, -6.0, 3.0), (0.6, -6.0, 3.0)]:
+        v = view(eye=eye)
+        frames = run(s, v)
+        assert len(frames) >= OPTIONS.config.levels and all(f.stats["state"] == "refining" for f in frames[:-1])
+        assert frames[-1].stats["state"] == "done" and frames[-1].stats["mode"] == "time_budget"
+        assert frames[-1].stats["threshold"] == 0.5
+        assert np.array_equal(frames[-1].image, direct_render(data, v, threshold=0.5, bvh=s.bvh).image)
 
 
 def test_target_spp_mode_lands_near_the_target(gl):

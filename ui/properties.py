@@ -27,8 +27,9 @@ STENCIL_ITEMS = tuple((str(n), str(n), f"Compare the fit against {n} neighbours"
 MODE_ITEMS = (
     ("threshold", "Threshold", "Refine where the area-weighted error metric exceeds the threshold"),
     ("target_spp", "Target Samples", "Search the threshold that takes the given samples per pixel"),
-    ("time_budget", "Time Budget", "Viewport: adapt the threshold frame to frame so each frame takes the target "
-                                   "frame time (final renders use the Threshold)"),
+    ("time_budget", "Time Budget", "Viewport: hold the target time per redraw: whole frames with the threshold "
+                                   "adapted frame to frame where a frame fits, else each view refined over "
+                                   "redraws of at most that time (final renders use the Threshold)"),
 )
 PRESET_ITEMS = (
     ("default", "Default", "The project's method: nested grids, area-weighted threshold, float levels"),
@@ -134,7 +135,7 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
     )
     target_ms: FloatProperty(
         name="Frame Time",
-        description="Time Budget mode: the viewport frame time (milliseconds) the threshold is adapted to hold",
+        description="Time Budget mode: the viewport's time per redraw (milliseconds) that is held",
         default=50.0, min=1.0, soft_max=1000.0, max=60000.0, precision=0, step=500,
         update=_redraw_viewports,
     )
