@@ -14,6 +14,17 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+DEMO_SCENES = ("interior", "outdoor", "highpoly")  # scene/demo.py's SCENES (that module imports bpy)
+
+
+def scene_names(arg: str) -> tuple:
+    """A ``--scene`` argument (a demo scene's name, or ``all``) as the names to run."""
+    names = DEMO_SCENES if arg == "all" else (arg,)
+    for n in names:
+        if n not in DEMO_SCENES:
+            raise SystemExit(f"unknown scene {n!r}: use one of {', '.join(DEMO_SCENES)} or all")
+    return names
+
 
 def add_output_arguments(parser):
     parser.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH")

@@ -21,12 +21,14 @@ from pathlib import Path
 import numpy as np
 
 from .common import (
+    DEMO_SCENES,
     Progress,
     add_output_arguments,
     gl_renderer,
     markdown_table,
     pyplot,
     save_figure,
+    scene_names,
     timed,
     timed_cpu,
     write_csv,
@@ -34,12 +36,11 @@ from .common import (
 )
 
 BENCH_NAME = "scene"
-SCENES = ("interior", "outdoor", "highpoly")
 DEFAULT_THRESHOLDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 
 
 def add_arguments(parser):
-    parser.add_argument("--scene", default="interior", help=f"one of {', '.join(SCENES)}, or all")
+    parser.add_argument("--scene", default="interior", help=f"one of {', '.join(DEMO_SCENES)}, or all")
     parser.add_argument("--width", type=int, default=480)
     parser.add_argument("--height", type=int, default=300)
     parser.add_argument("--thresholds", default=",".join(str(t) for t in DEFAULT_THRESHOLDS),
@@ -203,10 +204,7 @@ def _ray_rates(data, bvh, sampler, args, progress, name) -> dict:
 def run(args) -> int:
     import pyramid as extension  # the extension's own registration, so the demo scenes get scene.pyramid
 
-    names = SCENES if args.scene == "all" else (args.scene,)
-    for n in names:
-        if n not in SCENES:
-            raise SystemExit(f"unknown scene {n!r}: use one of {', '.join(SCENES)} or all")
+    names = scene_names(args.scene)
     thresholds = [t for t in args.thresholds.split(",") if t.strip()]
     progress = Progress(len(names) * (len(thresholds) + 3), "bench scene")
     rows, infos = [], []

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .common import (
+    DEMO_SCENES,
     Progress,
     _TimedPass,
     add_output_arguments,
@@ -37,12 +38,12 @@ from .common import (
     markdown_table,
     pyplot,
     save_figure,
+    scene_names,
     write_csv,
     write_json,
 )
 
 BENCH_NAME = "viewport"
-SCENES = ("interior", "outdoor", "highpoly")
 SAMPLE_STAGES = ("grid", "sample")  # the samples' own shading; every other stage is fixed cost
 STEPS = ("first switch", "switch", "orbit 5 deg", "move object", "time budget 150 ms")
 BUDGET_MS = 150.0
@@ -52,7 +53,7 @@ REDRAW_LIMIT = 400
 
 
 def add_arguments(parser):
-    parser.add_argument("--scene", default="interior", help=f"one of {', '.join(SCENES)}, or all")
+    parser.add_argument("--scene", default="interior", help=f"one of {', '.join(DEMO_SCENES)}, or all")
     parser.add_argument("--sizes", default="960x540,1920x1080", help="comma-separated viewport sizes WxH")
     parser.add_argument("--no-stages", dest="stages", action="store_false",
                         help="time only whole redraws (no ctx.finish() around each pass)")
@@ -161,17 +162,19 @@ class _Run:
         self.redraws: list[dict] = []
         self.steps: list[dict] = []
 
-    def redraw_loop(self, step, session, stages, view, t_edit, extra=None):
-        """Redraws until the session asks for no more: one row per redraw; the step's summary."""
-        first_ms, n, stage_sum = None, 0, dict(extra or {})
-        for _ in range(REDRAW_LIMIT):
+    def redraw_loop(self, step, session, stages, view, t_edit, extra=None, *, per_redraw_error=False):
+        """Redraws until the session asks for no more: one row per redraw (with ``per_redraw_error``, the E
+        of each redraw's image against the naive render of the view); the step's summary."""
+        from ..core.errors import error_e
+
+        first_ms, stage_sum, rows, naive = None, dict(extra or {}), [], None
+        for n in range(1, REDRAW_LIMIT + 1):
             stages.acc.clear()
             t0 = time.perf_counter()
             frame = session.draw(view)
             ms = (time.perf_counter() - t0) * 1000.0
             if frame.message:
                 raise RuntimeError(frame.message)
-            n += 1
             since = (time.perf_counter() - t_edit) * 1000.0
             if first_ms is None and frame.image is not None:
                 first_ms = since
@@ -183,61 +186,33 @@ class _Run:
             row.update({f"stage_{k}": v for k, v in stages.acc.items()})
             for k, v in stages.acc.items():
                 stage_sum[k] = stage_sum.get(k, 0.0) + v
-            self.redraws.append(row)
-            if not frame.redraw:
-                break
-        total = (time.perf_counter() - t_edit) * 1000.0
-        result = session.result
-        naive, _ = session._pyramid.render_naive(*view.render_size)
-        from ..core.errors import error_e
-
-        e = error_e(result.image[..., :3], naive[..., :3])
-        samples_ms = sum(stage_sum.get(k, 0.0) for k in SAMPLE_STAGES)
-        summary = {"scene": self.name, "size": f"{self.w}x{self.h}", "step": step, "first_image_ms": first_ms,
-                   "done_ms": total, "redraws": n, "spp": result.spp, "error": e,
-                   "samples_ms": samples_ms if self.args.stages else None,
-                   "fixed_ms": total - samples_ms if self.args.stages else None,
-                   "longest_redraw_ms": max(r["ms"] for r in self.redraws if r["step"] == step),
-                   "stages": stage_sum}
-        self.steps.append(summary)
-        self.progress.step(f"{self.name} {self.w}x{self.h} {step}: first {first_ms:.0f} ms, done {total:.0f} ms, "
-                           f"E {e:.2f}%")
-        return summary
-
-    def budget_loop(self, session, stages, view):
-        """Time Budget: every redraw, its ms and the E of its image against the naive render of the view."""
-        naive = None
-        t_edit = time.perf_counter()
-        rows = []
-        for n in range(1, REDRAW_LIMIT + 1):
-            stages.acc.clear()
-            t0 = time.perf_counter()
-            frame = session.draw(view)
-            ms = (time.perf_counter() - t0) * 1000.0
-            if frame.message:
-                raise RuntimeError(frame.message)
-            if naive is None:
-                naive, _ = session._pyramid.render_naive(*view.render_size)
-            res = session.result
-            row = {"scene": self.name, "size": f"{self.w}x{self.h}", "step": STEPS[4], "redraw": n, "ms": ms,
-                   "since_edit_ms": (time.perf_counter() - t_edit) * 1000.0, "state": frame.stats.get("state"),
-                   "level": frame.stats.get("level"), "spp": res.spp if res is not None else None,
-                   "threshold": frame.stats.get("threshold"),
-                   "error": _error_of(frame.image, naive)}
-            row.update({f"stage_{k}": v for k, v in stages.acc.items()})
+            if per_redraw_error:
+                tn = time.perf_counter()
+                if naive is None:
+                    naive, _ = session._pyramid.render_naive(*view.render_size)
+                row["error"] = _error_of(frame.image, naive)
+                t_edit += time.perf_counter() - tn  # (the measurement is not the step's time)
             rows.append(row)
             if not frame.redraw:
                 break
         self.redraws += rows
-        last = rows[-1]
-        summary = {"scene": self.name, "size": f"{self.w}x{self.h}", "step": STEPS[4],
-                   "first_image_ms": rows[0]["ms"], "done_ms": sum(r["ms"] for r in rows), "redraws": len(rows),
-                   "spp": last["spp"], "error": last["error"], "samples_ms": None, "fixed_ms": None,
-                   "longest_redraw_ms": max(r["ms"] for r in rows), "stages": {},
-                   "budget_ms": [r["ms"] for r in rows], "budget_error": [r["error"] for r in rows]}
+        total = (time.perf_counter() - t_edit) * 1000.0
+        result = session.result
+        if naive is None:
+            naive, _ = session._pyramid.render_naive(*view.render_size)
+        e = error_e(result.image[..., :3], naive[..., :3])
+        samples_ms = sum(stage_sum.get(k, 0.0) for k in SAMPLE_STAGES)
+        summary = {"scene": self.name, "size": f"{self.w}x{self.h}", "step": step, "first_image_ms": first_ms,
+                   "done_ms": total, "redraws": len(rows), "spp": result.spp, "error": e,
+                   "samples_ms": samples_ms if self.args.stages else None,
+                   "fixed_ms": total - samples_ms if self.args.stages else None,
+                   "longest_redraw_ms": max(r["ms"] for r in rows), "stages": stage_sum}
+        if per_redraw_error:
+            summary.update(budget_ms=[r["ms"] for r in rows], budget_error=[r["error"] for r in rows])
         self.steps.append(summary)
-        self.progress.step(f"{self.name} {self.w}x{self.h} time budget: {len(rows)} redraws, last "
-                           f"{last['ms']:.0f} ms at E {last['error']:.2f}%")
+        self.progress.step(f"{self.name} {self.w}x{self.h} {step}: first {first_ms:.0f} ms, done {total:.0f} ms, "
+                           f"{len(rows)} redraws, longest {summary['longest_redraw_ms']:.0f} ms, E {e:.2f}%")
+        return summary
 
 
 def _error_of(image, naive):
@@ -305,7 +280,7 @@ def measure(name, w, h, args, progress) -> _Run:
     budget = dataclasses.replace(settings, options=dataclasses.replace(settings.options, mode="time_budget"),
                                  target_ms=BUDGET_MS)
     session.sync(SceneChanges(), budget, export)
-    run.budget_loop(session, stages, orbited)
+    run.redraw_loop(STEPS[4], session, stages, orbited, time.perf_counter(), per_redraw_error=True)
     session.free()
     return run
 
@@ -326,10 +301,7 @@ def _sizes(text):
 def run(args) -> int:
     import pyramid as extension  # the extension's own registration, so the demo scenes get scene.pyramid
 
-    names = SCENES if args.scene == "all" else (args.scene,)
-    for n in names:
-        if n not in SCENES:
-            raise SystemExit(f"unknown scene {n!r}: use one of {', '.join(SCENES)} or all")
+    names = scene_names(args.scene)
     sizes = _sizes(args.sizes)
     progress = Progress(len(names) * len(sizes) * len(STEPS), "bench viewport")
     runs = []

@@ -15,12 +15,13 @@ import pytest
 from blender_harness import installed_home
 from releases import ALL
 
+from pyramid.bench.common import DEMO_SCENES
 from pyramid.commands.render import read_passes, run_blender_job
 
 pytestmark = pytest.mark.blender
 
 W, H = 96, 60
-SCENES = ("interior", "outdoor", "highpoly")  # scene/demo.py's (not imported: it imports bpy)
+SCENES = DEMO_SCENES  # scene/demo.py's (not imported here: it imports bpy)
 
 
 @pytest.mark.parametrize("release", ALL)
