@@ -419,7 +419,8 @@ class ViewportSession:
                               and self._budget_work_ms <= 2.0 * self.settings.target_ms)
         if not self._budget_whole:
             self._stepper = self._pyramid.stepper(w, h, self._threshold, sample_chunk=self._chunk,
-                                                  first_look=first_look_stride(w, h, opts.config))
+                                                  first_look=first_look_stride(w, h, opts.config),
+                                                  chunk_ms=GL_SLICE_MS)
 
     def _prepare(self, view: ViewState):
         """The BVH, sampler and compiled pyramid for this view (kept while they still apply)."""
@@ -517,7 +518,10 @@ class ViewportSession:
             self._final_ms = (self.clock() - tf) * 1000.0
             self._image = self._result.image
             self._render_ms = (self.clock() - self._render_t0) * 1000.0
-            self._learn_rate(self._result, self._render_ms)
+            if st.ms_per_sample is not None:  # measured on its sampling calls: the next view starts there
+                self._chunk = st.sample_chunk
+            else:
+                self._learn_rate(self._result, self._render_ms)
             self._slice_end(t0)
             if self.settings.options.mode == "time_budget":
                 self._tell_budget()
@@ -729,9 +733,10 @@ class ViewportDriver:
     ``view_draw`` calls :meth:`request` with the region's view, which returns at once, and draws
     :attr:`latest`, the newest frame the session made (the newest finished level while finer ones render).
     The GL thread does one redraw's worth of session work per job, so final renders and operators queued
-    meanwhile run between jobs; after each it publishes the frame and calls ``tag_redraw`` so Blender draws
-    it. The work stops when the session has nothing left to do for the newest view, and starts again on
-    another view or on :meth:`poke` (the scene or the settings changed).
+    meanwhile run between jobs; after each it publishes the frame and, when the frame shows something new
+    (or now and then, for the statistics), calls ``tag_redraw`` so Blender draws it. The work stops when
+    the session has nothing left to do for the newest view, and starts again on another view or on
+    :meth:`poke` (the scene or the settings changed).
 
     Parameters
     ----------
@@ -743,6 +748,10 @@ class ViewportDriver:
     """
 
     RESIZE_WAIT_S = 0.02  # between jobs while a new region size settles (nothing to render yet)
+    # A job whose frame shows nothing new (the same image, overlay and message: samples were added to a
+    # level not yet previewed) asks Blender for a redraw only this often, for the statistics: every redraw
+    # of a large region costs Blender's UI thread tens to hundreds of ms on a CPU rasterizer.
+    STATS_REDRAW_S = 0.5
 
     def __init__(self, session: ViewportSession, *, submit, tag_redraw):
         import threading
@@ -759,6 +768,8 @@ class ViewportDriver:
         self.latest: ViewportFrame | None = None
         self.settings_sent: ViewportSettings | None = None  # the newest settings handed to update()
         self.jobs = 0
+        self.redraws_asked = 0
+        self._tagged_at = -1e9
 
     def request(self, view: ViewState):
         """The view to render (UI thread); returns at once."""
@@ -806,14 +817,20 @@ class ViewportDriver:
                 self._running = False
                 return
         frame = self.session.draw(view)  # failures come back as the frame's message
-        self.latest = frame
+        shown, self.latest = self.latest, frame
         self.jobs += 1
         with self._lock:
             more = (frame.redraw or self._poked or self._wanted != view) and not self.closed
             if not more:
                 self._running = False
                 self._idle = view if not self._poked else None
-        self._tag_redraw()
+        new = (shown is None or frame.image is not shown.image or frame.overlay is not shown.overlay
+               or frame.message != shown.message or frame.legend != shown.legend)
+        now = time.perf_counter()
+        if new or not more or now - self._tagged_at >= self.STATS_REDRAW_S:
+            self._tagged_at = now
+            self.redraws_asked += 1
+            self._tag_redraw()
         if more:
             if frame.stats.get("state") == "resizing":
                 time.sleep(self.RESIZE_WAIT_S)

@@ -40,6 +40,7 @@ COMPACT_TILE = 4  # pixels per side of the blocks pass_compact lists in order (d
 COMPACT_GROUP = 8  # pass_compact's work groups: COMPACT_GROUP x COMPACT_GROUP blocks
 LIST_WIDTH_LOG2 = 12  # the sample-list image is 1 << LIST_WIDTH_LOG2 texels wide (common.glsl: list_texel)
 LIST_WIDTH = 1 << LIST_WIDTH_LOG2
+MIN_SAMPLE_CHUNK = 64  # the smallest adapted chunk (one work group of pass_sample)
 INFO_BAD = 64  # pass_output's info byte: origin | own << 5 | non-finite << 6
 MAX_CHANNELS = 4
 # Texture units of the pyramid's own passes; samplers use units 0-7 for theirs. Image units: 0-3 levels,
@@ -340,10 +341,10 @@ class GPUPyramid:
         return st.counts()
 
     def stepper(self, width: int, height: int, threshold: float, *, sample_chunk: int | None = None,
-                test_break=None, first_look: int = 1) -> PyramidStepper:
+                test_break=None, first_look: int = 1, chunk_ms: float | None = None) -> PyramidStepper:
         """A render done one piece at a time (the viewport draws between pieces); see :class:`PyramidStepper`."""
         return PyramidStepper(self, width, height, _check_threshold(threshold), sample_chunk, test_break,
-                              first_look)
+                              first_look, chunk_ms)
 
     def _apron(self, keys, lv: Level):
         """Fill the level's apron with the border rule (pass_apron.glsl)."""
@@ -426,6 +427,9 @@ class PyramidStepper:
     ``result()`` gives the :class:`PyramidResult` at the end. ``test_break`` is checked at every step and
     raises :class:`Cancelled`.
 
+    ``chunk_ms`` (with ``sample_chunk``, its first value) adapts the chunk size so that one sampling call
+    takes about that long (see :meth:`_timed`).
+
     ``first_look`` > 1 splits the coarsest level in two steps: first its pixels on a lattice of that stride
     (both coordinates multiples of it), then the others, so that a preview exists after a fraction of the
     coarsest level's samples (while :attr:`looking`, ``preview()`` shows that lattice in a smaller
@@ -434,7 +438,7 @@ class PyramidStepper:
     """
 
     def __init__(self, pyramid: GPUPyramid, width, height, threshold, sample_chunk=None, test_break=None,
-                 first_look: int = 1):
+                 first_look: int = 1, chunk_ms: float | None = None):
         if sample_chunk is not None and sample_chunk < 1:
             raise ValueError(f"sample_chunk must be at least 1, got {sample_chunk}")
         if int(first_look) < 1:
@@ -444,6 +448,8 @@ class PyramidStepper:
         self.width, self.height = width, height
         self.threshold = threshold
         self.sample_chunk = sample_chunk
+        self.chunk_ms = chunk_ms
+        self.ms_per_sample = None  # measured on this render's sampling calls (with chunk_ms)
         self.test_break = test_break
         self.levels = build_levels(width, height, pyramid.config)
         self.keys = [pyramid._level_textures(lv) for lv in self.levels]
@@ -506,7 +512,7 @@ class PyramidStepper:
             p._use(keys[0][0], "coarse_values")
             p._use(keys[0][1], "coarse_flags")
             p.sampler.bind(ctx, g.program)
-            g.draw(p._fbo(*self.look_keys), (a, a, look.width, look.height), p.pace)
+            self._timed(look.size, lambda: g.draw(p._fbo(*self.look_keys), (a, a, look.width, look.height), p.pace))
             self.looking = True
             self._work_done = look.size
             yield
@@ -515,17 +521,20 @@ class PyramidStepper:
         # llvmpipe), while the first look is what a preview shows.
         top = levels[0]
         strips = self.sample_chunk is not None and self.look is not None
-        rows = max(1, self.sample_chunk // top.width) if strips else top.height
-        for y0 in range(0, top.height, rows):
+        y0 = 0
+        while y0 < top.height:
+            rows = max(1, self.sample_chunk // top.width) if strips else top.height
+            rect = (a, a + y0, top.width, min(rows, top.height - y0))
             _set(g, "grid_stride", k)
             _set(g, "grid_part", 0 if self.look is None else 2)
             if self.look is not None:
                 p._use(self.look_keys[0], "coarse_values")
                 p._use(self.look_keys[1], "coarse_flags")
             p.sampler.bind(ctx, g.program)  # again after a yield: a preview may have bound other things
-            g.draw(p._fbo(*keys[0]), (a, a + y0, top.width, min(rows, top.height - y0)), p.pace)
-            if y0 + rows < top.height:
-                self._work_done = max(self._work_done, (y0 + rows) * top.width)
+            self._timed(rect[2] * rect[3], lambda rect=rect: g.draw(p._fbo(*keys[0]), rect, p.pace))
+            y0 += rows
+            if y0 < top.height:
+                self._work_done = max(self._work_done, y0 * top.width)
                 yield
         p._apron(keys[0], levels[0])
         self.looking = False  # (the first look's preview holds until the whole level is sampled)
@@ -596,14 +605,15 @@ class PyramidStepper:
             else:
                 count = int(np.frombuffer(self.counters.read(4, offset=4 * fine.index), np.uint32)[0])
                 self._work_done, self._work_known = 0, count
-                for start in range(0, count, self.sample_chunk):
+                start = 0
+                while start < count:
                     end = min(count, start + self.sample_chunk)
                     bind_sample()
                     _set(prog, "list_offset", start)
                     _set(prog, "list_end", end)
-                    prog.run(_groups(end - start, 64), 1, 1)
+                    self._timed(end - start, lambda n=end - start, prog=prog: prog.run(_groups(n, 64), 1, 1))
                     ctx.memory_barrier()
-                    self._work_done = end
+                    self._work_done = start = end
                     if end < count:
                         yield
             if p.p_fill is not None:
@@ -615,6 +625,18 @@ class PyramidStepper:
             p._apron(keys[k], fine)
             if k < len(levels) - 1:
                 yield
+
+    def _timed(self, samples: int, call):
+        """``call()``, a sampling GL call; with ``chunk_ms``, the chunk size that follows is adapted so one
+        such call takes about ``chunk_ms``, from what this one took per sample. (On llvmpipe a dispatch runs
+        before the call returns, holding Python's GIL; on a GPU it returns at once and the chunks grow.)"""
+        t0 = time.perf_counter()
+        call()
+        if self.chunk_ms is None or self.sample_chunk is None or samples < 1:
+            return
+        rate = (time.perf_counter() - t0) * 1000.0 / samples
+        self.ms_per_sample = rate if self.ms_per_sample is None else 0.5 * (self.ms_per_sample + rate)
+        self.sample_chunk = int(min(1 << 24, max(MIN_SAMPLE_CHUNK, self.chunk_ms / max(self.ms_per_sample, 1e-9))))
 
     def counts(self) -> list[int]:
         """Samples taken per level so far (the coarsest level counts all its pixels)."""

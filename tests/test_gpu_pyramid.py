@@ -237,6 +237,24 @@ def test_first_look_shows_a_lattice_first_and_renders_the_same(gl, cfg, k):
         g.release()
 
 
+def test_chunk_ms_adapts_the_chunks_and_renders_the_same(gl):
+    """With ``chunk_ms`` the stepper sizes its sampling calls from what the previous ones took per sample
+    (on llvmpipe a dispatch holds Python's GIL until it is done); the chunks change, the render does not."""
+    w, h = 160, 120
+    s = ImageSampler(zoneplate_source(), w, h)
+    g = GPUPyramid(s, DEFAULT)
+    try:
+        whole = g.render(w, h, 0.2)
+        st = g.stepper(w, h, 0.2, sample_chunk=10_000, first_look=2, chunk_ms=0.05)
+        chunks = set()
+        while st.step():
+            chunks.add(st.sample_chunk)
+        assert st.ms_per_sample > 0 and len(chunks) > 1 and min(chunks) < 10_000
+        np.testing.assert_array_equal(st.result().image, whole.image)
+    finally:
+        g.release()
+
+
 def test_stepper_honours_test_break(gl):
     from pyramid.gpu.pyramid import Cancelled
 

@@ -451,7 +451,8 @@ def test_the_driver_works_in_jobs_and_stops_when_the_view_is_done(gl):
     d.request(v)
     assert len(q.jobs) == 1  # the same view while a job is queued: no second one
     n = q.run_all()
-    assert n == d.jobs == len(tags) >= 3  # coarse level, finer levels: one frame and one redraw per job
+    # coarse level, finer levels: one frame per job, and a redraw for each that shows something new
+    assert n == d.jobs >= len(tags) == d.redraws_asked >= 3
     assert d.latest.image is s.result.image and not d.latest.redraw
     d.request(v)
     assert q.jobs == []  # the finished view asks for no work
