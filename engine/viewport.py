@@ -48,8 +48,10 @@ FIRST_CHUNK = 1 << 14  # samples per piece before the sample rate is known
 MIN_CHUNK = 1 << 10
 # The longest one GL call of the viewport should take: moderngl holds Python's GIL for a whole call, and
 # Blender's UI thread needs the GIL for every Python callback (gpu/pyramid.py: Pace), so the large passes
-# are drawn in bands and the samples dispatched in chunks of about this long.
-GL_SLICE_MS = 30.0
+# are drawn in bands and the samples dispatched in chunks of about this long. (A redraw of Blender's UI
+# takes the GIL once per panel and callback, and may wait this long each time; 30 ms made the window
+# benchmark's UI timer late by 200 ms at its 95th percentile in one run of two, 15 ms by 10 to 23 ms.)
+GL_SLICE_MS = 15.0
 PIXEL_SIZES = {"1": 1, "2": 2, "4": 4, "8": 8}
 # The first look: the first redraw after a restart samples the coarsest level only on a lattice of at most
 # this many points (PyramidStepper's first_look: the smallest power-of-two stride that fits) and shows it,
@@ -749,9 +751,10 @@ class ViewportDriver:
 
     RESIZE_WAIT_S = 0.02  # between jobs while a new region size settles (nothing to render yet)
     # A job whose frame shows nothing new (the same image, overlay and message: samples were added to a
-    # level not yet previewed) asks Blender for a redraw only this often, for the statistics: every redraw
-    # of a large region costs Blender's UI thread tens to hundreds of ms on a CPU rasterizer.
-    STATS_REDRAW_S = 0.5
+    # level not yet previewed) asks Blender for a redraw only this often, for the statistics: a redraw of a
+    # 1920x1080 viewport costs Blender's UI thread about 250 ms on llvmpipe (a UI timer runs that late once
+    # per redraw), so redraws that show nothing new are what keeps the UI from responding.
+    STATS_REDRAW_S = 2.0
 
     def __init__(self, session: ViewportSession, *, submit, tag_redraw):
         import threading
