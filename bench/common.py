@@ -245,16 +245,36 @@ class _TimedPass:
         return self._inner[key]
 
 
-def pass_times(pyramid, render):
-    """Run ``render()`` with every compiled pass of ``pyramid`` (a ``GPUPyramid``: its attributes ``p_*``)
-    timed alone: (what ``render`` returned, {pass name: ms summed over its draws and dispatches})."""
-    acc: dict = {}
+def time_passes(pyramid, acc: dict) -> dict:
+    """Every compiled pass of ``pyramid`` (a ``GPUPyramid``: its attributes ``p_*``) from now on timed alone
+    into ``acc`` ({pass name: ms summed over its draws and dispatches}); returns the passes it replaced."""
     saved = {key: value for key, value in vars(pyramid).items() if key.startswith("p_") and value is not None}
     for key, value in saved.items():
         setattr(pyramid, key, _TimedPass(key[2:], value, pyramid.ctx, acc))
+    return saved
+
+
+def pass_times(pyramid, render):
+    """Run ``render()`` with every compiled pass of ``pyramid`` timed alone (:func:`time_passes`): (what
+    ``render`` returned, {pass name: ms summed over its draws and dispatches})."""
+    acc: dict = {}
+    saved = time_passes(pyramid, acc)
     try:
         out = render()
     finally:
         for key, value in saved.items():
             setattr(pyramid, key, value)
     return out, acc
+
+
+@contextmanager
+def registered_extension():
+    """The extension registered in this process's ``bpy`` for the block (the demo scenes get
+    ``scene.pyramid``), and unregistered after it: a registration left at exit hangs Blender's shutdown."""
+    import pyramid as extension
+
+    extension.register()
+    try:
+        yield
+    finally:
+        extension.unregister()

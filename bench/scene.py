@@ -27,6 +27,7 @@ from .common import (
     gl_renderer,
     markdown_table,
     pyplot,
+    registered_extension,
     save_figure,
     scene_names,
     timed,
@@ -202,20 +203,15 @@ def _ray_rates(data, bvh, sampler, args, progress, name) -> dict:
 
 
 def run(args) -> int:
-    import pyramid as extension  # the extension's own registration, so the demo scenes get scene.pyramid
-
     names = scene_names(args.scene)
     thresholds = [t for t in args.thresholds.split(",") if t.strip()]
     progress = Progress(len(names) * (len(thresholds) + 3), "bench scene")
     rows, infos = [], []
-    extension.register()
-    try:
+    with registered_extension():
         for n in names:
             r, info = measure_scene(n, args, progress)
             rows += r
             infos.append(info)
-    finally:
-        extension.unregister()  # a registration left at exit hangs Blender's shutdown
     payload = {"bench": BENCH_NAME, "gl_renderer": gl_renderer(), "config": infos[0]["config"],
                "resolution": [args.width, args.height], "scenes": infos, "rows": rows}
     for info in infos:

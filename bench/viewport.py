@@ -31,14 +31,15 @@ import numpy as np
 from .common import (
     DEMO_SCENES,
     Progress,
-    _TimedPass,
     add_output_arguments,
     atomic_write,
     gl_renderer,
     markdown_table,
     pyplot,
+    registered_extension,
     save_figure,
     scene_names,
+    time_passes,
     write_csv,
     write_json,
 )
@@ -86,9 +87,7 @@ class _Stages:
     def _wrap(self, pyr):
         if getattr(pyr, "_bench_wrapped", False):
             return
-        for key, value in list(vars(pyr).items()):
-            if key.startswith("p_") and value is not None:
-                setattr(pyr, key, _TimedPass(key[2:], value, pyr.ctx, self.acc))
+        time_passes(pyr, self.acc)
         read_into = pyr.pace.read_into
 
         def timed_read(*a, **k):
@@ -299,19 +298,14 @@ def _sizes(text):
 
 
 def run(args) -> int:
-    import pyramid as extension  # the extension's own registration, so the demo scenes get scene.pyramid
-
     names = scene_names(args.scene)
     sizes = _sizes(args.sizes)
     progress = Progress(len(names) * len(sizes) * len(STEPS), "bench viewport")
     runs = []
-    extension.register()
-    try:
+    with registered_extension():
         for n in names:
             for w, h in sizes:
                 runs.append(measure(n, w, h, args, progress))
-    finally:
-        extension.unregister()  # a registration left at exit hangs Blender's shutdown
     payload = {"bench": BENCH_NAME, "gl_renderer": gl_renderer(), "stages_timed": args.stages,
                "steps": [s for r in runs for s in r.steps], "redraws": [x for r in runs for x in r.redraws]}
     print(markdown_table(payload["steps"], _STEP_COLUMNS))

@@ -296,7 +296,7 @@ class ViewportSession:
         self._render_ms = 0.0
         self._frame_ms = 0.0
         self._last_preview = -1.0
-        self._previewed_level = None
+        self._previewed = None
         self._naive_pending = False
         self._reference_announced = False
         self._budget_steady = False
@@ -405,7 +405,7 @@ class ViewportSession:
         self._settle = 0
         self._budget_steady = False
         self._stepper = None
-        self._previewed_level = None
+        self._previewed = None
         self._reference_announced = False
         self._prepare(view)
         opts = self.settings.options
@@ -520,10 +520,7 @@ class ViewportSession:
             self._final_ms = (self.clock() - tf) * 1000.0
             self._image = self._result.image
             self._render_ms = (self.clock() - self._render_t0) * 1000.0
-            if st.ms_per_sample is not None:  # measured on its sampling calls: the next view starts there
-                self._chunk = st.sample_chunk
-            else:
-                self._learn_rate(self._result, self._render_ms)
+            self._chunk = st.sample_chunk  # sized on its own sampling calls: the next view starts there
             self._slice_end(t0)
             if self.settings.options.mode == "time_budget":
                 self._tell_budget()
@@ -537,12 +534,12 @@ class ViewportSession:
         new for a while."""
         if st.level < 0 and not st.looking:
             return False
-        return (st.level, st.looking) != self._previewed_level or now - self._last_preview >= PREVIEW_INTERVAL_S
+        return (st.level, st.looking) != self._previewed or now - self._last_preview >= PREVIEW_INTERVAL_S
 
     def _preview(self, st):
         tp = self.clock()
         self._image = st.preview()
-        self._previewed_level = (st.level, st.looking)
+        self._previewed = (st.level, st.looking)
         self._last_preview = self.clock()
         if not st.looking:  # (the first look's small image says nothing of a whole final pass)
             self._final_ms = (self._last_preview - tp) * 1000.0

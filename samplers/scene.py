@@ -253,14 +253,12 @@ class SceneSampler:
         (a frame of an animation, a benchmark's repeat) finds the surfaces again. A pass on only some pixels
         (``every_pixel`` False) finds its own and leaves the images as complete as they were (it writes the
         same values a whole pass would)."""
-        self._images(ctx)
-        key = (frame, self.camera, self.width, self.height)  # holds the camera: compared by identity
-        held = self._surfaces_for
-        same = held is not None and held[0] == frame and held[1] is self.camera and held[2:] == key[2:]
-        fresh = every_pixel and frame != 0 and same
+        self._images(ctx)  # (a new size releases the images, and with them what they held)
+        same = self._for_this_render(self._surfaces_for, frame)
+        fresh = every_pixel and same
         self._surfaces_cached = int(fresh)
         if every_pixel:
-            self._surfaces_for = key if frame != 0 else None
+            self._surfaces_for = (frame, self.camera) if frame != 0 else None
         elif not same:
             self._surfaces_for = None
         # Bound for every final pass, read only when cached: llvmpipe compiles a variant of a program per set
@@ -276,11 +274,15 @@ class SceneSampler:
             from ..gpu.raster import PrimaryVisibility
 
             self._visibility = PrimaryVisibility(ctx, self.scene, self.origin)
-        drawn = self._visibility_for
-        if frame == 0 or drawn is None or drawn[0] != frame or drawn[1] is not self.camera:
+        if not self._for_this_render(self._visibility_for, frame):
             self._visibility_texture = self._visibility.draw(self.camera)
             self._visibility_for = (frame, self.camera)
         self._visibility_texture.use(VISIBILITY_UNIT)
+
+    def _for_this_render(self, held, frame) -> bool:
+        """Whether ``held`` ((render number, camera) or None) was made for render ``frame`` (0: none) and the
+        current camera (by identity: a new camera object is a new view)."""
+        return frame != 0 and held is not None and held[0] == frame and held[1] is self.camera
 
     def read_aux(self) -> tuple[np.ndarray, np.ndarray]:
         """Albedo (h, w, 3) and depth (h, w) written by the last final pass (rows bottom to top)."""
