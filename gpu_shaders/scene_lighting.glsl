@@ -188,32 +188,78 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
     }
 }
 
-// The expensive channel's contribution to D at a surface.
+// seen / all per channel (0 where all is 0): the fraction of the world's light that the rays saw.
+vec3 light_ratio(vec3 seen, vec3 all) {
+    return vec3(all.r > 0.0 ? seen.r / all.r : 0.0, all.g > 0.0 ? seen.g / all.g : 0.0, all.b > 0.0 ? seen.b / all.b : 0.0);
+}
+
+// The expensive channel's contribution to D at a surface. The world's share is its irradiance map at the
+// normal (exact for a surface that sees the whole sky) times the fraction of the world's light along the
+// rays that the scene lets through (a ratio estimate: a few rays cannot find a small bright sun in an
+// environment image, but they can tell how much of the sky is blocked); a uniform world gives the plain
+// count of unblocked rays. The diffuse bounce adds what the rays that hit a surface bring back.
 vec3 indirect_light(Surface s, vec2 pos) {
 #if SCENE_INDIRECT == 0
-    return world_color;
+    return world_irradiance(s.n);  // the whole world, unoccluded
 #else
     vec2 rot = pattern_rotation(pos, 1u);
-    vec3 acc = vec3(0.0);
+    vec3 seen = vec3(0.0), all = vec3(0.0), bounced = vec3(0.0);
     vec3 o = offset_ray_origin(s.p, s.ng);
     for (int k = 0; k < SCENE_INDIRECT_SAMPLES; ++k) {
         vec3 dir = cosine_direction(s.n, pattern_point(k, SCENE_INDIRECT_SAMPLES, rot));
+        vec3 sky = world_diffuse_radiance(dir);
+        all += sky;
         if (dot(dir, s.ng) <= 0.0) continue;  // below the true surface: blocked by it
 #if SCENE_INDIRECT == 1
-        if (!scene_occluded(o, dir, 0.0, ao_distance)) acc += world_color;
+        if (!scene_occluded(o, dir, 0.0, ao_distance)) seen += sky;
 #else
         Surface b;
         if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) {
-            acc += world_color;
+            seen += sky;
             continue;
         }
         vec3 Db;
         float Sb;
         direct_light(b, -dir, 1.0, pos, k, Db, Sb);
         // what the bounce point sends back: its diffuse colour (no specular at a bounce) and emission
-        acc += scene_composite(b, material_base(b.material, b.uv), vec4(Db, 0.0)).rgb;
+        bounced += scene_composite(b, material_base(b.material, b.uv), vec4(Db, 0.0), vec3(0.0)).rgb;
 #endif
     }
-    return acc / float(SCENE_INDIRECT_SAMPLES);
+    return world_irradiance(s.n) * light_ratio(seen, all) + bounced / float(SCENE_INDIRECT_SAMPLES);
+#endif
+}
+
+// What surface s, seen along d, reflects in its mirror direction, times the split-sum reflectance of its
+// lobe (one glossy bounce; the lobe is not sampled): the world, from the level the roughness blurs it to,
+// or the surface the ray hits, whose diffuse light stands for its radiance there (its direct light, one
+// shadow ray per light, and the world's irradiance unoccluded), plus its emission. One ray shows a sharp
+// image of what it hits, right for a smooth surface only: from roughness REFLECTION_SHARP to
+// REFLECTION_ROUGH that gives way to the blurred world alone (no ray), which a rough lobe averages over.
+// Defines: SCENE_REFLECTIONS (the world or an emitter has light to reflect).
+const float REFLECTION_SHARP = 0.1;
+const float REFLECTION_ROUGH = 0.4;
+vec3 surface_reflection(Surface s, vec3 d, vec3 base, float metallic, float roughness, vec2 pos) {
+#if SCENE_REFLECTIONS
+    float nv = max(dot(s.n, -d), 1e-4);
+    vec2 ab = env_brdf(roughness, nv);
+    vec3 weight = mix(vec3(0.04), base, metallic) * ab.x + ab.y;
+    vec3 r = reflect(d, s.n);
+    if (dot(r, s.ng) <= 0.0) r = reflect(d, s.ng);  // an interpolated normal turned it into the surface
+    vec3 sky = world_radiance(r, world_reflection_lod(roughness));
+    float rough = smoothstep(REFLECTION_SHARP, REFLECTION_ROUGH, roughness);
+    // precise: rounded as written, so that a composite from the kept value (scene_sampler.glsl) is the
+    // composite that computed it, bit for bit (no multiply-add fused across the two)
+    precise vec3 reflected = weight * sky;
+    Surface b;
+    if (rough >= 1.0 || !scene_trace(offset_ray_origin(s.p, s.ng), r, 0.0, SCENE_INF, b)) return reflected;
+    vec3 Db;
+    float Sb;
+    direct_light(b, -r, 1.0, pos, 0, Db, Sb);
+    Db += world_irradiance(b.n);
+    vec3 hit = scene_composite(b, material_base(b.material, b.uv), vec4(Db, 0.0), vec3(0.0)).rgb;
+    reflected = weight * mix(hit, sky, rough);
+    return reflected;
+#else
+    return vec3(0.0);
 #endif
 }

@@ -4,33 +4,39 @@
 // (D rgb: diffuse light, a: specular light; see scene_lighting.glsl), the channel that is expensive and
 // smooth, so it goes through the pyramid. pyramid_final(pixel, value) runs once per output pixel: it
 // traces the pixel's camera ray again, reads the surface's albedo, texture, metallic and emission there
-// and composites colour = albedo * D + F0 * S + emission (paper section "Channel Demultiplexing": texture
-// detail stays sharp however coarse the light was). It also writes the Albedo and Depth passes.
+// and composites colour = albedo * D + F0 * S + the world's reflection + emission (paper section "Channel
+// Demultiplexing": texture detail stays sharp however coarse the light was). It also writes the Albedo and
+// Depth passes.
 // With SCENE_DEMULTIPLEX 0 the sample is the composited colour itself (the comparison the paper's section
 // makes): the pyramid interpolates colour, and the final pass only writes the Albedo and Depth passes.
 #include "bvh_traverse.glsl"
 #include "scene_surface.glsl"
+#include "scene_world.glsl"
 #include "scene_lighting.glsl"
 
 // Albedo rgb and depth per output pixel (an image: it holds 8K frames, a storage buffer would not).
 layout(rgba32f, binding = SCENE_AUX_UNIT) restrict uniform image2D scene_aux;
-// The material of the surface under each output pixel (-1: none). The first final pass of a render finds
-// the surfaces and writes it and the albedo; the later ones of the same render and camera (a viewport's
-// previews, then the output) composite from the two (surfaces_cached = 1) instead of finding each pixel's
-// surface again, which is most of a final pass's cost.
-layout(r32i, binding = SCENE_MATERIAL_UNIT) restrict uniform iimage2D scene_material;
+// What the composite needs beside the albedo under each output pixel: rgb the reflection there
+// (surface_reflection), or the background's radiance where no surface is; a the material (-1: none). The
+// first final pass of a render finds the surfaces
+// and writes it and the albedo; the later ones of the same render and camera (a viewport's previews, then
+// the output) composite from the two (surfaces_cached = 1) instead of finding each pixel's surface again,
+// which is most of a final pass's cost.
+layout(rgba32f, binding = SCENE_SHADING_UNIT) restrict uniform image2D scene_shading;
 uniform int surfaces_cached;
 // The same two images as textures, for the passes that composite from them (a texel fetch costs much less
 // than an image load on llvmpipe).
 uniform sampler2D scene_albedo_in;
-uniform isampler2D scene_material_in;
+uniform sampler2D scene_shading_in;
 uniform int film_transparent;
 
 const float SCENE_NO_DEPTH = 1e10;  // Blender's depth of the background
 
-vec4 scene_background() {
-    return film_transparent != 0 ? vec4(0.0) : vec4(world_color, 1.0);
+// The world seen along camera ray d (or nothing, with a transparent film).
+vec4 scene_background(vec3 d) {
+    return film_transparent != 0 ? vec4(0.0) : vec4(world_radiance(d, 0.0), 1.0);
 }
+
 
 vec4 scene_sample(vec2 pos);
 
@@ -51,7 +57,7 @@ vec4 scene_sample(vec2 pos) {
 #if SCENE_DEMULTIPLEX
     if (!scene_trace(o, d, 0.0, tmax, s)) return vec4(0.0);
 #else
-    if (!scene_trace(o, d, 0.0, tmax, s)) return scene_background();
+    if (!scene_trace(o, d, 0.0, tmax, s)) return scene_background(d);
 #endif
     float roughness = material_vec(s.material, 2).y;
     vec3 D;
@@ -61,7 +67,8 @@ vec4 scene_sample(vec2 pos) {
 #if SCENE_DEMULTIPLEX
     return vec4(D, S);
 #else
-    return scene_composite(s, material_base(s.material, s.uv), vec4(D, S));
+    vec4 base = material_base(s.material, s.uv);
+    return scene_composite(s, base, vec4(D, S), surface_reflection(s, d, base.rgb, material_vec(s.material, 2).x, roughness, pos));
 #endif
 }
 
@@ -100,10 +107,11 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #else
     if (surfaces_cached != 0) {
 #if SCENE_DEMULTIPLEX
-        int m = texelFetch(scene_material_in, pixel, 0).x;
-        if (m < 0) return scene_background();
+        vec4 shading = texelFetch(scene_shading_in, pixel, 0);
+        if (shading.a < 0.0) return film_transparent != 0 ? vec4(0.0) : vec4(shading.rgb, 1.0);
+        int m = int(shading.a);
         return scene_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, material_vec(m, 2).x, material_emission(m),
-                             value);
+                             value, shading.rgb);
 #else
         return value;
 #endif
@@ -114,20 +122,27 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
     Surface s;
     vec4 colour;
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
-    int material = -1;
+    vec4 shading;
     if (primary_surface(pixel, o, d, tmax, s)) {
         vec4 base = material_base(s.material, s.uv);
-        material = s.material;
-        colour = scene_composite(s, base, value);
+#if SCENE_DEMULTIPLEX
+        vec2 mr = material_vec(s.material, 2).xy;  // metallic, roughness
+        vec3 reflection = surface_reflection(s, d, base.rgb, mr.x, mr.y, vec2(pixel) + 0.5);
+        colour = scene_composite(s, base, value, reflection);
+        shading = vec4(reflection, float(s.material));
+#else
+        shading = vec4(0.0, 0.0, 0.0, float(s.material));
+#endif
         aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
     } else {
-        colour = scene_background();
+        colour = scene_background(d);
+        shading = vec4(colour.rgb, -1.0);
     }
 #if !SCENE_DEMULTIPLEX
     colour = value;  // the pyramid carried the colour itself
 #endif
     imageStore(scene_aux, pixel, aux);
-    imageStore(scene_material, pixel, ivec4(material));
+    imageStore(scene_shading, pixel, shading);
     return colour;
 #endif
 }

@@ -4,6 +4,7 @@
 // Feature defines (only what the scene uses is compiled in; samplers/scene.py: SceneSampler.gl_defines):
 //   SCENE_HAS_SMOOTH     corner normals are interpolated (otherwise the geometric normal shades)
 //   SCENE_HAS_TEXTURES   base colour / alpha image textures through the UVs
+//   SCENE_HAS_ENVIRONMENT an environment image lights the world (scene_world.glsl; its maps are textures)
 //   SCENE_HAS_ALPHA      materials with alpha < 0.5 are holes for every ray (alpha-clip)
 //   SCENE_HAS_EMISSION   emissive materials
 //   SCENE_EMPTY          no triangle at all: every ray misses, nothing is traced
@@ -14,7 +15,7 @@
 layout(std430, binding = SCENE_ATTRIBUTES_BINDING) readonly restrict buffer SceneTriangleAttributes { vec4 scene_tri[]; };
 layout(std430, binding = SCENE_MATERIALS_BINDING) readonly restrict buffer SceneMaterials { vec4 scene_mat[]; };
 layout(std430, binding = SCENE_LIGHTS_BINDING) readonly restrict buffer SceneLights { vec4 scene_light[]; };
-#if SCENE_HAS_TEXTURES
+#if SCENE_HAS_TEXTURES || SCENE_HAS_ENVIRONMENT
 layout(std430, binding = SCENE_TEXELS_BINDING) readonly restrict buffer SceneTexels { vec4 scene_texel[]; };
 layout(std430, binding = SCENE_TEXTURE_HEADERS_BINDING) readonly restrict buffer SceneTextureHeaders { ivec4 scene_texture[]; };
 #endif
@@ -24,7 +25,7 @@ uniform mat4 camera_matrix;     // homogeneous NDC -> camera-relative world (sce
 uniform vec2 frame_size;        // the whole frame in pixels
 uniform vec2 window_origin;     // the rendered window's first pixel in the frame (border render)
 uniform vec3 view_axis;         // the camera's forward axis (depth is measured along it)
-uniform vec3 world_color;       // uniform background radiance
+uniform vec3 world_color;       // the world's uniform radiance, or its environment image's multiplier
 uniform int light_count;
 
 const float SCENE_PI = 3.14159265358979;
@@ -55,13 +56,16 @@ void camera_ray(vec2 pos, out vec3 origin, out vec3 dir, out float tmax) {
 
 vec4 material_vec(int m, int k) { return scene_mat[SCENE_MATERIAL_VEC4 * m + k]; }
 
-// Texture lookup with the image node's extension and interpolation (rows bottom to top, as Blender's).
-#if SCENE_HAS_TEXTURES
+// Texture lookup with the image node's extension and interpolation (rows bottom to top, as Blender's);
+// extension 3 (an equirectangular panorama) repeats in u and extends in v.
+#if SCENE_HAS_TEXTURES || SCENE_HAS_ENVIRONMENT
 vec4 texel(ivec4 hdr, ivec2 q) {
     int ext = hdr.w & 3;
     ivec2 size = hdr.yz;
     if (ext == 0) {
         q = ((q % size) + size) % size;
+    } else if (ext == 3) {
+        q = ivec2(((q.x % size.x) + size.x) % size.x, clamp(q.y, 0, size.y - 1));
     } else if (ext == 2 && (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size)))) {
         return vec4(0.0);
     } else {
@@ -99,11 +103,12 @@ vec4 material_base(int m, vec2 uv) {
     return base;
 }
 
-// colour = albedo * D + F0 * S + emission of a surface with base colour base, metallic and emission, lit by
-// light (D rgb, S a).
-vec4 scene_compose(vec3 base, float metallic, vec3 emission, vec4 light) {
+// colour = albedo * D + F0 * S + reflection + emission of a surface with base colour base, metallic and
+// emission, lit by light (D rgb, S a); reflection: the radiance it reflects in its mirror direction
+// (scene_lighting.glsl: surface_reflection).
+vec4 scene_compose(vec3 base, float metallic, vec3 emission, vec4 light, vec3 reflection) {
     vec3 f0 = mix(vec3(0.04), base, metallic);
-    vec3 c = base * (1.0 - metallic) * light.rgb + f0 * light.a;
+    vec3 c = base * (1.0 - metallic) * light.rgb + f0 * light.a + reflection;
 #if SCENE_HAS_EMISSION
     c += emission;
 #endif
@@ -119,8 +124,8 @@ vec3 material_emission(int m) {
 }
 
 // scene_compose at surface s.
-vec4 scene_composite(Surface s, vec4 base, vec4 light) {
-    return scene_compose(base.rgb, material_vec(s.material, 2).x, material_emission(s.material), light);
+vec4 scene_composite(Surface s, vec4 base, vec4 light, vec3 reflection) {
+    return scene_compose(base.rgb, material_vec(s.material, 2).x, material_emission(s.material), light, reflection);
 }
 
 Surface surface_at(vec3 o, vec3 d, Hit h) {

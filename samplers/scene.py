@@ -18,6 +18,7 @@ from ..scene.data import (
     MATERIAL_VEC4,
     TRIANGLE_ATTR_VEC4,
     SceneData,
+    Texture,
     pack_lights,
     pack_materials,
     pack_textures,
@@ -28,13 +29,14 @@ INDIRECT_MODES = {"none": 0, "ao": 1, "diffuse": 2}
 PATTERNS = ("shared", "per_pixel")
 PRIMARY_MODES = ("auto", "trace", "raster")
 VISIBILITY_UNIT = 7  # texture unit of the rasterised visibility in the final pass (samplers own 0-7)
-ALBEDO_UNIT, MATERIAL_UNIT = 5, 6  # texture units of the Albedo/Depth and material images, read back
+ALBEDO_UNIT, SHADING_UNIT = 5, 6  # texture units of the Albedo/Depth and shading images, read back
 # Image unit of the Albedo/Depth image (the pyramid takes units 0-7, the BVH records 8). An image, not a
 # storage buffer: a buffer holds at most GL_MAX_SHADER_STORAGE_BLOCK_SIZE (128 MiB on llvmpipe, 8.4 million
 # pixels at 16 bytes), an image 16384 pixels per side, so 8K frames (7680x4320) fit in one piece.
 AUX_IMAGE_UNIT = 9
-MATERIAL_IMAGE_UNIT = 10  # the material under each output pixel, beside the Albedo/Depth image (the final
-# passes after the first of a render composite from these two instead of finding the surfaces again)
+SHADING_IMAGE_UNIT = 10  # the material and the world's reflection under each output pixel, beside the
+# Albedo/Depth image (the final passes after the first of a render composite from these two instead of
+# finding the surfaces again)
 BINDINGS = {"attributes": 10, "materials": 11, "lights": 12, "texels": 13, "texture_headers": 14,
             "normal_matrices": 15}
 NORMAL_MATRIX_VEC4 = 3  # vec4 per instance in the normal-matrix buffer (normal_matrices)
@@ -148,7 +150,7 @@ class SceneSampler:
         self._ctx = ctx
         self._tracer = None
         self._buffers: dict = {}
-        self._aux = self._material = None  # the Albedo/Depth and material images (output size)
+        self._aux = self._shading = None  # the Albedo/Depth and shading images (output size)
         self._surfaces_for = None  # (render number, camera) whose surfaces the two images hold
         self._surfaces_cached = 0
 
@@ -171,7 +173,7 @@ class SceneSampler:
             **self.tracer.glsl_defines,
             "PYRAMID_HAS_FINAL": 1,
             "SCENE_AUX_UNIT": AUX_IMAGE_UNIT,
-            "SCENE_MATERIAL_UNIT": MATERIAL_IMAGE_UNIT,
+            "SCENE_SHADING_UNIT": SHADING_IMAGE_UNIT,
             **{f"SCENE_{name.upper()}_BINDING": binding for name, binding in BINDINGS.items()},
             "SCENE_TRIANGLE_VEC4": TRIANGLE_ATTR_VEC4,
             "SCENE_MATERIAL_VEC4": MATERIAL_VEC4,
@@ -182,6 +184,7 @@ class SceneSampler:
             "SCENE_HAS_SPOT": int(f["spot"]),
             "SCENE_HAS_AREA": int(f["area"]),
             "SCENE_HAS_TEXTURES": int(f["textures"] and f["uv"]),
+            **self._world_defines(empty),
             "SCENE_HAS_ALPHA": int(f["alpha"]),
             "SCENE_HAS_EMISSION": int(f["emission"]),
             "SCENE_HAS_SMOOTH": int(f["smooth"]),
@@ -196,9 +199,37 @@ class SceneSampler:
             "SCENE_RASTER_PRIMARY": int(self.raster_primary),
         }
 
+    def _textures(self) -> list:
+        """The textures the shaders look up: the materials', then the environment's levels and irradiance
+        map (scene_world.glsl: SCENE_ENV_FIRST)."""
+        maps = self.scene.world.maps()
+        if maps is None:
+            return list(self.scene.textures)
+        ext = "PANORAMA" if maps.wrap_u else "EXTEND"
+        env = [Texture(f"world level {k}", px, ext) for k, px in enumerate(maps.levels)]
+        return [*self.scene.textures, *env, Texture("world irradiance", maps.irradiance, "PANORAMA")]
+
+    @property
+    def reflects(self) -> bool:
+        """Whether surfaces reflect anything: the world, or surfaces that lights or emission make visible
+        (scene_lighting.glsl: surface_reflection)."""
+        return not self.bvh.empty and not self.count_steps and (
+            not self.scene.world.black or bool(self.scene.lights) or self.scene.features()["emission"])
+
+    def _world_defines(self, empty: bool) -> dict:
+        world = self.scene.world
+        maps = world.maps()
+        out = {"SCENE_HAS_ENVIRONMENT": int(maps is not None),
+               "SCENE_REFLECTIONS": int(self.reflects)}
+        if maps is not None:
+            out.update(SCENE_ENV_PROJECTION=maps.projection, SCENE_ENV_FIRST=len(self.scene.textures),
+                       SCENE_ENV_LEVELS=len(maps.levels), SCENE_ENV_WIDTH=repr(maps.width0),
+                       SCENE_ENV_DIFFUSE_LOD=repr(maps.diffuse_lod))
+        return out
+
     def _upload(self, ctx):
         s = self.scene
-        texels, headers = pack_textures(s.textures)
+        texels, headers = pack_textures(self._textures())
         arrays = {
             "attributes": pack_triangle_attributes(s.meshes),
             "materials": pack_materials(s.materials),
@@ -223,7 +254,7 @@ class SceneSampler:
         for name, binding in BINDINGS.items():
             self._buffers[name].bind_to_storage_buffer(binding)
         self._aux.bind_to_image(AUX_IMAGE_UNIT, read=True, write=True)
-        self._material.bind_to_image(MATERIAL_IMAGE_UNIT, read=True, write=True)
+        self._shading.bind_to_image(SHADING_IMAGE_UNIT, read=True, write=True)
         cam = self.camera
         values = {
             "camera_matrix": tuple(cam.ray_matrix(self.origin).T.ravel().tolist()),
@@ -231,6 +262,7 @@ class SceneSampler:
             "window_origin": (float(cam.window[0]), float(cam.window[1])),
             "view_axis": tuple(float(v) for v in cam.forward),
             "world_color": tuple(float(v) for v in self.scene.world.color[:3]),
+            "world_direction_matrix": tuple(np.asarray(self.scene.world.direction_matrix, float).T.ravel().tolist()),
             "light_count": len(self.scene.lights),
             "ao_distance": self.ao_distance,
             "pattern_seed": self.seed,
@@ -238,7 +270,7 @@ class SceneSampler:
             "scene_visibility": VISIBILITY_UNIT,
             "surfaces_cached": self._surfaces_cached,
             "scene_albedo_in": ALBEDO_UNIT,
-            "scene_material_in": MATERIAL_UNIT,
+            "scene_shading_in": SHADING_UNIT,
         }
         for name, value in values.items():
             u = program.get(name, None)
@@ -248,7 +280,8 @@ class SceneSampler:
     def gl_before_final(self, ctx, frame, every_pixel=True):
         """Before a pass that runs pyramid_final. The first such pass of a render (``frame``) and camera finds
         the surface under every output pixel (rasterising the primary visibility first when
-        ``raster_primary``) and keeps what the composite needs (albedo and material) in two images; the
+        ``raster_primary``) and keeps what the composite needs (albedo, material and the world's reflection)
+        in two images; the
         later ones (a viewport's previews, then the output) composite from those images. Every new render
         (a frame of an animation, a benchmark's repeat) finds the surfaces again. A pass on only some pixels
         (``every_pixel`` False) finds its own and leaves the images as complete as they were (it writes the
@@ -264,7 +297,7 @@ class SceneSampler:
         # Bound for every final pass, read only when cached: llvmpipe compiles a variant of a program per set
         # of bound texture formats (about a second for this shader), so the set stays the same.
         self._aux.use(ALBEDO_UNIT)
-        self._material.use(MATERIAL_UNIT)
+        self._shading.use(SHADING_UNIT)
         if fresh:
             ctx.memory_barrier()  # the image stores of the first pass, before texel fetches read them
             return
@@ -309,14 +342,14 @@ class SceneSampler:
         surfaces)."""
         if self._aux is None:
             self._aux = ctx.texture((self.width, self.height), 4, dtype="f4")
-            self._material = ctx.texture((self.width, self.height), 1, dtype="i4")
+            self._shading = ctx.texture((self.width, self.height), 4, dtype="f4")
             self._surfaces_for = None
 
     def _release_images(self):
-        for tex in (self._aux, self._material):
+        for tex in (self._aux, self._shading):
             if tex is not None:
                 tex.release()
-        self._aux = self._material = self._surfaces_for = None
+        self._aux = self._shading = self._surfaces_for = None
 
     def release(self):
         for b in self._buffers.values():

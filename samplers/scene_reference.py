@@ -3,8 +3,9 @@
 Same functions, same order of operations in float32, rays through ``core.bvh.trace_reference`` (the numpy
 reference of the GLSL traversal's triangle test, brute force over every triangle): camera rays, surfaces
 (geometric and interpolated normals, UVs, materials), point / sun / spot / area lights with shadow rays,
-GGX specular, ambient occlusion and the world term, and the final composite. Not modelled here: image
-textures, alpha clipping and the diffuse bounce (the GLSL has them; the Blender tests cover them).
+GGX specular, ambient occlusion and the world term, the world's environment image and its reflection
+(``scene/environment.py``), and the final composite. Not modelled here: image textures, alpha clipping and
+the diffuse bounce (the GLSL has them; the Blender tests cover them).
 Transcendental functions differ in the last bits between numpy and llvmpipe, so comparisons use a
 tolerance and allow the rare shadow or AO ray that grazes an edge to flip.
 """
@@ -24,10 +25,12 @@ from ..scene.data import (
     pack_materials,
     pack_triangle_attributes,
 )
+from ..scene.environment import reflection_lod
 from .scene import INDIRECT_MODES, normal_matrices
 
 F32 = np.float32
 PI = F32(3.14159265358979)
+REFLECTION_SHARP, REFLECTION_ROUGH = 0.1, 0.4  # scene_lighting.glsl: surface_reflection
 NO_DEPTH = F32(1e10)
 
 
@@ -110,6 +113,15 @@ def specular_brdf(n, v, lv, roughness):
     return (D * F32(0.5) / (gv + gl)).astype(F32)
 
 
+def env_brdf(roughness, nv):
+    """(n, 2): scene_world.glsl env_brdf (Karis 2014), the split-sum fit: reflected = f0 * A + B."""
+    c0 = np.array([-1.0, -0.0275, -0.572, 0.022], F32)
+    c1 = np.array([1.0, 0.0425, 1.04, -0.04], F32)
+    r = np.asarray(roughness, F32)[:, None] * c0 + c1
+    a004 = np.minimum(r[:, 0] * r[:, 0], np.exp2(F32(-9.28) * nv)) * r[:, 0] + r[:, 1]
+    return (np.array([-1.04, 1.04], F32) * a004[:, None] + r[:, 2:]).astype(F32)
+
+
 class SceneReferenceSampler:
     """The scene sampler in numpy (see the module docstring); same constructor options as SceneSampler."""
 
@@ -134,6 +146,9 @@ class SceneReferenceSampler:
         counts = [m.triangle_count for m in self.scene.meshes]
         self.tri_base = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64) if counts else np.zeros(0)
         self.world = np.asarray(self.scene.world.color[:3], F32)
+        self.maps = self.scene.world.maps()
+        self.world_matrix = np.asarray(self.scene.world.direction_matrix, F32)
+        self.reflections = sampler.reflects
         self.mode = INDIRECT_MODES[sampler.indirect]
 
     # -- rays -------------------------------------------------------------------------------------
@@ -220,19 +235,22 @@ class SceneReferenceSampler:
                 e = e * (x_ * x_ * (3 - 2 * x_))[:, None]
         return lv, dist, e, ok
 
-    def _direct(self, s, v, roughness):
+    def _direct(self, s, v, roughness, bounce=-1):
+        """direct_light: at a bounce (``bounce`` >= 0) one shadow ray per light, point ``bounce`` of the
+        indirect pattern, and no specular."""
         n = len(s["p"])
         D = np.zeros((n, 3), F32)
         S = np.zeros(n, F32)
         for i in range(len(self.scene.lights)):
             kind = int(self.lights[i, 0, 3])
             soft = kind >= LIGHT_AREA_RECT or self.lights[i, 2, 3] > 0
-            ns = self.s.light_samples if soft else 1
+            ns = (self.s.light_samples if soft else 1) if bounce < 0 else 1
             rot = pattern_rotation(self.s.seed, 16 + i)
             acc = np.zeros((n, 3), F32)
             spec = np.zeros(n, F32)
             for j in range(ns):
-                u = np.broadcast_to(pattern_point(j, ns, rot), (n, 2)).astype(F32)
+                point = pattern_point(j, ns, rot) if bounce < 0 else pattern_point(bounce, self.s.indirect_samples, rot)
+                u = np.broadcast_to(point, (n, 2)).astype(F32)
                 lv, dist, e, ok = self._light_sample(i, s["p"], u)
                 cos_s = _dot(s["n"], lv)
                 ok = ok & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
@@ -248,45 +266,105 @@ class SceneReferenceSampler:
             S += spec / F32(ns)
         return D, S
 
+    # -- the world (scene_world.glsl) -------------------------------------------------------------
+    def _world_radiance(self, d, lod):
+        if self.maps is None:
+            return np.broadcast_to(self.world, (len(d), 3)).astype(F32)
+        return (self.world * self.maps.radiance((d @ self.world_matrix.T).astype(F32), lod)).astype(F32)
+
+    def _world_diffuse_radiance(self, d):
+        return self._world_radiance(d, self.maps.diffuse_lod if self.maps is not None else 0.0)
+
+    def _world_irradiance(self, n):
+        if self.maps is None:
+            return np.broadcast_to(self.world, (len(n), 3)).astype(F32)
+        return (self.world * self.maps.irradiance_at(n)).astype(F32)
+
+    def _reflection(self, s, d, base, metallic, roughness):
+        """scene_lighting.glsl surface_reflection."""
+        n = len(d)
+        if not self.reflections:
+            return np.zeros((n, 3), F32)
+        nv = np.maximum(_dot(s["n"], -d), F32(1e-4))
+        ab = env_brdf(roughness, nv)
+        f0 = F32(0.04) * (1 - metallic[:, None]) + base * metallic[:, None]
+        weight = (f0 * ab[:, :1] + ab[:, 1:]).astype(F32)
+
+        def reflect(nrm):
+            return (d - F32(2) * _dot(nrm, d)[:, None] * nrm).astype(F32)
+
+        r = reflect(s["n"])
+        into = _dot(r, s["ng"]) <= 0
+        r[into] = reflect(s["ng"])[into]
+        o = offset_ray_origin(s["p"], s["ng"])
+        if self.maps is not None:
+            lod = reflection_lod(roughness, self.maps.width0, len(self.maps.levels))
+        else:
+            lod = np.zeros(n, F32)
+        sky = self._world_radiance(r, lod)
+        x = np.clip((roughness - F32(REFLECTION_SHARP)) / F32(REFLECTION_ROUGH - REFLECTION_SHARP), 0, 1)
+        rough = (x * x * (3 - 2 * x)).astype(F32)
+        out = (weight * sky).astype(F32)
+        traced = np.flatnonzero(rough < 1)
+        hit = self._trace(o[traced], r[traced], 0.0, np.inf)
+        h = traced[hit["instance"] >= 0]
+        hit = {k: v[hit["instance"] >= 0] for k, v in hit.items()}
+        if len(h):
+            b = self._surface(o[h], r[h], hit)
+            D, _ = self._direct(b, -r[h], np.ones(len(h), F32), bounce=0)
+            D = D + self._world_irradiance(b["n"])
+            m = self.mats[b["material"]]
+            bm = m[:, 2, 0]
+            colour = m[:, 0, :3] * (1 - bm)[:, None] * D + m[:, 1, :3]
+            f = rough[h, None]
+            out[h] = weight[h] * (colour * (1 - f) + sky[h] * f)
+        return out
+
     def _indirect(self, s):
         n = len(s["p"])
         if self.mode == 0:
-            return np.broadcast_to(self.world, (n, 3)).astype(F32)
+            return self._world_irradiance(s["n"])
         rot = pattern_rotation(self.s.seed, 1)
-        acc = np.zeros((n, 3), F32)
+        seen = np.zeros((n, 3), F32)
+        every = np.zeros((n, 3), F32)
         o = offset_ray_origin(s["p"], s["ng"])
         N = self.s.indirect_samples
         for k in range(N):
             d = cosine_direction(s["n"], np.broadcast_to(pattern_point(k, N, rot), (n, 2)).astype(F32))
-            ok = _dot(d, s["ng"]) > 0
-            idx = np.flatnonzero(ok)
+            sky = self._world_diffuse_radiance(d)
+            every += sky
+            idx = np.flatnonzero(_dot(d, s["ng"]) > 0)
             occ = self._occluded(o[idx], d[idx], F32(self.s.ao_distance))
-            acc[idx[~occ]] += self.world
-        return acc / F32(N)
+            free = idx[~occ]
+            seen[free] += sky[free]
+        ratio = np.divide(seen, every, out=np.zeros_like(seen), where=every > 0)
+        return (self._world_irradiance(s["n"]) * ratio).astype(F32)
 
     def _primary(self, x, y):
         o, d, tmax = self.scene.camera.rays(x, y, self.origin)
         hit = self._trace(o, d, 0.0, tmax)
         return o, d, hit
 
-    def _background(self, out, miss):
+    def _background(self, out, miss, d):
         if not self.scene.film_transparent:
-            out[miss] = (*self.world, 1.0)
+            out[miss, :3] = self._world_radiance(d[miss], 0.0)
+            out[miss, 3] = 1.0
 
-    @staticmethod
-    def _composite(m, light):
-        """colour = albedo * D + F0 * S + emission (scene_sampler.glsl: scene_composite)."""
+    def _composite(self, s, d, m, light):
+        """colour = albedo * D + F0 * S + reflection + emission (scene_surface.glsl: scene_compose)."""
         base = m[:, 0, :3]
         metallic = m[:, 2, 0]
+        reflection = self._reflection(s, d, base, metallic, m[:, 2, 1])
         f0 = F32(0.04) * (1 - metallic[:, None]) + base * metallic[:, None]
-        return base * (1 - metallic)[:, None] * light[:, :3] + f0 * light[:, 3:4] + m[:, 1, :3]
+        c = base * (1 - metallic)[:, None] * light[:, :3] + f0 * light[:, 3:4] + reflection
+        return c + m[:, 1, :3]
 
     def sample(self, x, y):
         o, d, hit = self._primary(x, y)
         out = np.zeros((len(o), 4), F32)
         hitm = hit["instance"] >= 0
         if not self.s.demultiplex:
-            self._background(out, ~hitm)
+            self._background(out, ~hitm, d)
         h = np.flatnonzero(hitm)
         if len(h) == 0:
             return out
@@ -298,7 +376,7 @@ class SceneReferenceSampler:
             out[h, :3] = D
             out[h, 3] = S
         else:
-            out[h, :3] = self._composite(self.mats[s["material"]], np.concatenate([D, S[:, None]], axis=1))
+            out[h, :3] = self._composite(s, d[h], self.mats[s["material"]], np.concatenate([D, S[:, None]], axis=1))
             out[h, 3] = 1.0
         return out
 
@@ -313,10 +391,10 @@ class SceneReferenceSampler:
         value = image.reshape(-1, 4)
         out = np.zeros_like(value)
         hitm = hit["instance"] >= 0
-        self._background(out, ~hitm)
+        self._background(out, ~hitm, d)
         h = np.flatnonzero(hitm)
         if len(h):
             s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
-            out[h, :3] = self._composite(self.mats[s["material"]], value[h])
+            out[h, :3] = self._composite(s, d[h], self.mats[s["material"]], value[h])
             out[h, 3] = 1.0
         return out.reshape(hgt, wid, 4)

@@ -144,8 +144,40 @@ class Camera:
 
 @dataclass
 class World:
-    color: tuple = (0.05, 0.05, 0.05)  # background radiance (colour times strength)
+    """The world's radiance in every direction: ``color`` alone (a uniform world), or ``color`` times an
+    environment image (Blender's Environment Texture) looked up along ``direction_matrix @ direction``."""
+
+    color: tuple = (0.05, 0.05, 0.05)  # radiance (colour times strength), or the image's multiplier
     source: str = "default"
+    environment: np.ndarray | None = None  # (h, w, 4) float32 scene-linear, rows bottom to top
+    projection: str = "EQUIRECTANGULAR"  # or "MIRROR_BALL" (scene/environment.py PROJECTIONS)
+    direction_matrix: np.ndarray = field(default_factory=lambda: np.eye(3))  # world -> image directions
+    _maps: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def black(self) -> bool:
+        """Whether the world emits nothing (then nothing reflects it)."""
+        return not any(float(c) > 0.0 for c in self.color[:3]) or (
+            self.environment is not None and not np.any(self.environment[..., :3] > 0))
+
+    def keep_maps_of(self, previous):
+        """Take ``previous``'s environment maps when it had the same image (the very pixels an export's image
+        cache kept), projection and mapping: re-export makes them only for what changed."""
+        if (previous is not None and previous._maps is not None and self.environment is not None
+                and previous.environment is self.environment and previous.projection == self.projection
+                and np.array_equal(previous.direction_matrix, self.direction_matrix)):
+            self._maps = previous._maps
+
+    def maps(self):
+        """The environment's prefiltered levels and irradiance map (scene/environment.py), made once; None
+        for a uniform world."""
+        if self.environment is None:
+            return None
+        if self._maps is None:
+            from .environment import PROJECTIONS, environment_maps
+
+            self._maps = environment_maps(self.environment, PROJECTIONS[self.projection], self.direction_matrix)
+        return self._maps
 
 
 @dataclass
@@ -261,9 +293,10 @@ def pack_textures(textures: list) -> tuple[np.ndarray, np.ndarray]:
     """All texels in one array and a header per texture.
 
     Returns (texels (N, 4) float32, headers (T, 4) int32: first texel, width, height, flags) where flags
-    bit 0-1 is the extension (0 repeat, 1 extend, 2 clip) and bit 2 set for closest interpolation.
+    bit 0-1 is the extension (0 repeat, 1 extend, 2 clip, 3 "PANORAMA": repeat in u, extend in v) and bit 2
+    set for closest interpolation.
     """
-    ext_code = {"REPEAT": 0, "EXTEND": 1, "CLIP": 2, "MIRROR": 0}
+    ext_code = {"REPEAT": 0, "EXTEND": 1, "CLIP": 2, "MIRROR": 0, "PANORAMA": 3}
     headers = np.zeros((max(len(textures), 1), 4), np.int32)
     chunks = []
     base = 0

@@ -27,6 +27,7 @@ class ExportCache:
     def __init__(self):
         self.meshes: dict = {}  # stable key -> (fingerprint, MeshData)
         self.image_pixels: dict = {}  # image name -> (state, pixels) of the file images it used
+        self.world = None  # the previous export's World (its environment maps are kept while unchanged)
 
 
 def _attribute(mesh, name, field, dtype, count, width=1):
@@ -269,7 +270,10 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
         instance_mesh.append(idx)
         matrices.append(np.array(inst.matrix_world, dtype=np.float64))
 
+    world = export_world(scene.world, notes, textures)
     if cache is not None:
+        world.keep_maps_of(cache.world)
+        cache.world = world
         cache.meshes = new_cache
         cache.image_pixels = textures.kept
     if not materials:
@@ -284,7 +288,6 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
     camera = None
     if with_camera and scene.camera is not None:
         camera = export_camera(depsgraph, width, height, border_window(scene.render, width, height))
-    world = export_world(scene.world, notes)
     warnings.extend(textures.warnings)
     warnings.extend(dict.fromkeys(notes))  # once each, in order
     data = SceneData(

@@ -41,7 +41,7 @@ class TextureTable:
         key = (image.name, node.extension, node.interpolation)
         if key in self._index:
             return self._index[key]
-        pixels = self._pixels(image)
+        pixels = self.pixels(image)
         if pixels is None:
             self.warnings.append(f"image {image.name!r} has no pixel data (missing file?); its material uses "
                                  "the base colour value instead")
@@ -52,7 +52,8 @@ class TextureTable:
         self._index[key] = len(self.textures) - 1
         return self._index[key]
 
-    def _pixels(self, image):
+    def pixels(self, image):
+        """The image's pixels ((h, w, 4) float32 scene-linear) through the cache, or None without data."""
         if self._pixel_cache is None or image.is_dirty or image.source != "FILE":
             return image_pixels(image)  # generated, painted, sequences and movies: read every time
         state = (image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
@@ -229,9 +230,11 @@ def _principled(name, node, textures: TextureTable, say: _Notes) -> Material:
     )
 
 
-def export_world(world, notes: list | None = None):
-    """The world's uniform background: Background node colour times strength, else the viewport colour;
-    what is not evaluated is named in ``notes``."""
+def export_world(world, notes: list | None = None, textures: TextureTable | None = None):
+    """The world: its Background node's colour times strength, or an Environment Texture feeding the
+    colour (with a Mapping node's rotation and scale), else the viewport colour; what is not evaluated is
+    named in ``notes``. ``textures``: the export's table, whose image cache the environment's pixels go
+    through."""
     from .data import World
 
     if world is None:
@@ -243,11 +246,103 @@ def export_world(world, notes: list | None = None):
         if bg is not None and bg.bl_idname == "ShaderNodeBackground":
             strength = float(bg.inputs["Strength"].default_value)
             say.linked_input(bg, bg.inputs["Strength"], "its value")
-            if not bg.inputs["Color"].is_linked:
-                return World(tuple(c * strength for c in _rgb(bg.inputs["Color"].default_value)), "background")
-            say.linked_input(bg, bg.inputs["Color"], "the world's viewport colour (one uniform colour)")
+            colour = bg.inputs["Color"]
+            if not colour.is_linked:
+                return World(tuple(c * strength for c in _rgb(colour.default_value)), "background")
+            src = _linked_node(colour)
+            if src is not None and src.bl_idname == "ShaderNodeTexEnvironment":
+                env = _environment(src, strength, textures, say)
+                if env is not None:
+                    return env
+            else:
+                say.linked_input(bg, colour, "the world's viewport colour (one uniform colour)")
             return World(tuple(c * strength for c in _rgb(world.color)), "viewport")
         if bg is None:
             return World((0.0, 0.0, 0.0), "unlinked")
         say.add(f"its surface shader {_node_name(bg)} is not evaluated; the world's viewport colour is used")
     return World(_rgb(world.color), "viewport")
+
+
+def _environment(node, strength: float, textures: TextureTable | None, say: _Notes):
+    """An Environment Texture node as the world (None, with a note, when its image has no pixels)."""
+    from .data import World
+
+    image = node.image
+    stand_in = "the world's viewport colour is used"
+    if image is None:
+        say.add(f"{_node_name(node)} has no image; {stand_in}")
+        return None
+    pixels = textures.pixels(image) if textures is not None else image_pixels(image)
+    if pixels is None:
+        say.add(f"{_node_name(node)} image {image.name!r} has no pixel data (missing file?); {stand_in}")
+        return None
+    projection = node.projection if node.projection in ("EQUIRECTANGULAR", "MIRROR_BALL") else "EQUIRECTANGULAR"
+    return World((strength, strength, strength), "environment", environment=pixels, projection=projection,
+                 direction_matrix=_direction_matrix(node, say))
+
+
+def euler_xyz_matrix(rotation) -> np.ndarray:
+    """Blender's XYZ Euler rotation (radians) as a 3x3 matrix: X first, then Y, then Z."""
+    x, y, z = (float(a) for a in rotation)
+    cx, sx, cy, sy, cz, sz = np.cos(x), np.sin(x), np.cos(y), np.sin(y), np.cos(z), np.sin(z)
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def mapping_direction_matrix(vector_type: str, rotation, scale) -> np.ndarray:
+    """The 3x3 matrix a Mapping node of ``vector_type`` applies to a direction (its Location moves points,
+    which an environment lookup, a direction, does not see except for the POINT type's offset)."""
+    r = euler_xyz_matrix(rotation)
+    s = np.asarray([float(v) for v in scale], np.float64)
+    safe = np.where(s != 0, s, 1.0)
+    if vector_type == "TEXTURE":  # the inverse of POINT
+        return np.diag(np.where(s != 0, 1.0 / safe, 0.0)) @ r.T
+    if vector_type == "NORMAL":
+        return r @ np.diag(np.where(s != 0, 1.0 / safe, 0.0))
+    return r @ np.diag(s)  # POINT, VECTOR
+
+
+def _linked_socket(socket):
+    """The output socket feeding ``socket`` (through reroutes), or None."""
+    if not socket.is_linked:
+        return None
+    link = socket.links[0]
+    while link.from_node.bl_idname == "NodeReroute":
+        if not link.from_node.inputs[0].is_linked:
+            return None
+        link = link.from_node.inputs[0].links[0]
+    return link.from_socket
+
+
+def _direction_matrix(node, say: _Notes) -> np.ndarray:
+    """World direction -> image direction of an Environment Texture: the identity unlinked (Cycles looks
+    up the direction itself), or a Mapping node's over the Texture Coordinate's Generated or Object output."""
+    vector = node.inputs.get("Vector")
+    src = _linked_socket(vector) if vector is not None else None
+    if src is None:
+        return np.eye(3)
+    matrix = np.eye(3)
+    feeder = src.node
+    if feeder.bl_idname == "ShaderNodeMapping":
+        inputs = feeder.inputs
+        loc = inputs["Location"].default_value if "Location" in inputs else (0.0, 0.0, 0.0)
+        for name in ("Location", "Rotation", "Scale"):
+            if name in inputs:
+                say.linked_input(feeder, inputs[name], "its value")
+        if feeder.vector_type == "POINT" and any(abs(float(v)) > 0 for v in loc):
+            say.add(f"{_node_name(feeder)} input 'Location' moves the lookup point; the environment is "
+                    "looked up by direction only, so it is left out")
+        matrix = mapping_direction_matrix(feeder.vector_type, inputs["Rotation"].default_value,
+                                          inputs["Scale"].default_value)
+        src = _linked_socket(inputs["Vector"])
+        if src is None:
+            say.add(f"{_node_name(feeder)} input 'Vector' is not linked (one direction for the whole world); the "
+                    "view direction is used")
+            return matrix
+        feeder = src.node
+    if feeder.bl_idname != "ShaderNodeTexCoord" or src.name not in ("Generated", "Object"):
+        say.add(f"{_node_name(node)} input 'Vector' comes from {_node_name(feeder)} output {src.name!r}, which "
+                "is not evaluated; the view direction is used")
+    return matrix

@@ -136,3 +136,36 @@ def test_image_pixels_are_read_once_while_the_file_is_unchanged(home):
     assert r["dirty"] and r["painted_value"] == pytest.approx(0.5 ** 2.2, abs=0.03)  # sRGB byte, linearised
     # The cache holds the file images the last export used, no more: a painted image is not kept.
     assert r["cached_after_again"] == ["Stone"] and r["cached_at_end"] == []
+
+
+def test_environment_world_is_looked_up_as_cycles_does(home):
+    """The camera sees an Environment Texture behind a rotating Mapping node where Cycles does: equirect and
+    mirror ball against Cycles' own render of the same world (rays through pixel centres). Tolerance: mean
+    absolute difference below 0.01, 95% of values within 0.03 (values 0 to 1.5; measured 0.0025 and 0.0032:
+    bilinear lookups at slightly different points in Cycles); the image is asymmetric in u and v, so a
+    mirrored mapping differs by 0.19 to 0.32."""
+    r = probe("environment", home)
+    for projection in ("EQUIRECTANGULAR", "MIRROR_BALL"):
+        case = r[projection]
+        assert case["source"] == "environment" and not case["warnings"], case["warnings"]
+        cyc, pyr = np.array(case["cycles"]), np.array(case["pyramid"])
+        assert cyc.std() > 0.1  # the world varies across the view
+        diff = np.abs(cyc - pyr)
+        assert diff.mean() < 0.01 and np.quantile(diff, 0.95) < 0.03, (projection, diff.mean())
+
+
+def test_world_export_reads_the_mapping_and_names_what_it_replaces(home):
+    """A mirror-ball Environment Texture behind a TEXTURE-type Mapping node is read with that node's
+    direction matrix (the inverse of its rotation and scale) and the Background strength; its Window
+    coordinates, a Sky Texture and a missing image are named in the warnings, once each."""
+    from pyramid.scene.materials import mapping_direction_matrix
+
+    r = probe("world_notes", home)
+    w = r["window"]
+    assert w["source"] == "environment" and w["projection"] == "MIRROR_BALL" and w["color"] == [2.0, 2.0, 2.0]
+    np.testing.assert_allclose(w["matrix"], mapping_direction_matrix("TEXTURE", (0, 0, 0.5), (1, 2, 1)), atol=1e-6)
+    assert any("'Window'" in m and "view direction is used" in m for m in w["warnings"]), w["warnings"]
+    assert r["sky"]["source"] == "viewport"
+    assert any("Sky Texture" in m for m in r["sky"]["warnings"]), r["sky"]["warnings"]
+    assert r["no_image"]["source"] == "viewport"
+    assert any("has no image" in m for m in r["no_image"]["warnings"]), r["no_image"]["warnings"]

@@ -317,3 +317,81 @@ def test_final_passes_after_the_first_composite_from_the_surfaces_it_found(gl, p
     finally:
         pyr.release()
         sampler.release()
+
+
+def environment_image(w=64, h=32):
+    """A sky with structure in both directions: a horizon gradient, coloured quadrants and a bright sun."""
+    v, u = np.meshgrid((np.arange(h) + 0.5) / h, (np.arange(w) + 0.5) / w, indexing="ij")
+    px = np.ones((h, w, 4), np.float32)
+    px[..., 0] = 0.2 + 0.6 * v + 0.3 * (u > 0.5)
+    px[..., 1] = 0.3 + 0.4 * np.sin(2 * np.pi * u) ** 2
+    px[..., 2] = 0.9 - 0.5 * v
+    sun = np.exp(-((u - 0.3) ** 2 + (v - 0.75) ** 2) / 0.002)
+    px[..., :3] += 6.0 * sun[..., None]
+    return px
+
+
+@pytest.mark.parametrize("indirect, projection", [("none", "EQUIRECTANGULAR"), ("ao", "EQUIRECTANGULAR"),
+                                                  ("ao", "MIRROR_BALL")])
+def test_environment_world_matches_numpy(gl, indirect, projection):
+    """An environment image lights the scene: the background the camera sees, the world term (the
+    irradiance map without an expensive channel, the blurred image along each AO ray), and the world's
+    reflection in the metallic and the dielectric surfaces, blocked where the scene is in the way: GLSL
+    against numpy, same tolerance as above."""
+    from pyramid.scene.materials import mapping_direction_matrix
+
+    sc = scene(lights=("sun",))
+    sc.world = World((0.8, 0.8, 0.8), "environment", environment=environment_image(), projection=projection,
+                     direction_matrix=mapping_direction_matrix("POINT", (0.2, 0.0, 1.1), (1, 1, 1)))
+    sampler = SceneSampler(sc, indirect=indirect, indirect_samples=6, light_samples=3, ao_distance=1.5)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    try:
+        image, _ = pyr.render_naive(40, 30)
+        ref_s = SceneReferenceSampler(sampler)
+        y, x = np.mgrid[0:30, 0:40]
+        values = ref_s.sample((x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32))
+        ref = ref_s.final(values.reshape(30, 40, 4))
+        frac, mean = compare(image, ref)
+        assert frac >= 0.98 and mean < 2e-3, (frac, mean)
+        # The image shows through: the background varies, and the reflection differs from a uniform world's.
+        _, depth = sampler.read_aux()
+        sky = depth >= 1e9
+        assert sky.any() and image[sky, :3].std() > 0.02
+        sc2 = replace(sc, world=World((0.5, 0.5, 0.5)))
+        flat = SceneReferenceSampler(SceneSampler(sc2, indirect=indirect, indirect_samples=6, light_samples=3,
+                                                  ao_distance=1.5, bvh=sampler.bvh))
+        flat_img = flat.final(flat.sample((x.ravel() + 0.5).astype(np.float32),
+                                          (y.ravel() + 0.5).astype(np.float32)).reshape(30, 40, 4))
+        assert np.abs(flat_img - ref)[~sky].mean() > 0.02
+    finally:
+        pyr.release()
+        sampler.release()
+
+
+def test_metal_reflects_a_uniform_world(gl):
+    """A mirror-like metal under a uniform world and no light shows the world (times its colour), not black:
+    where its mirror direction escapes, colour = base * (A + B) * world, A + B close to 1 when smooth."""
+    sc = scene(lights=("sun",))
+    sc.lights = []
+    sc.materials[1] = Material("chrome", (0.9, 0.9, 0.9), metallic=1.0, roughness=0.05)
+    sc.world = World((0.5, 0.6, 0.7))
+    sampler = SceneSampler(sc, indirect="none", light_samples=1)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    try:
+        image, _ = pyr.render_naive(40, 30)
+        ref_s = SceneReferenceSampler(sampler)
+        y, x = np.mgrid[0:30, 0:40]
+        ref = ref_s.final(ref_s.sample((x.ravel() + 0.5).astype(np.float32),
+                                       (y.ravel() + 0.5).astype(np.float32)).reshape(30, 40, 4))
+        o, d, hit = ref_s._primary((x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32))
+        inst = hit["instance"].reshape(30, 40)
+        sphere_px = inst == 2  # the sphere's instance, chrome (material 1)
+        assert sphere_px.sum() > 20
+        colour = image[sphere_px, :3]
+        # Most of the sphere sees the sky in its mirror direction: near 0.9 x world there.
+        top = np.quantile(colour / np.array([0.5, 0.6, 0.7]), 0.75, axis=0)
+        assert np.all(top > 0.75) and np.all(top < 1.0), top
+        assert compare(image, ref)[0] >= 0.98
+    finally:
+        pyr.release()
+        sampler.release()

@@ -238,4 +238,91 @@ elif kind == "triangulation":
                          "same_uv": bool(np.array_equal(md.uv.reshape(-1, 2), corner_uv.reshape(-1, 2)[uv_ref])),
                          "triangles": int(md.triangle_count)}
     out = res
+elif kind == "environment":
+    # The world seen by the camera, Cycles against the exported world looked up by the scene sampler: an
+    # Environment Texture (equirectangular, then mirror ball) behind a Mapping node's rotation.
+    import tempfile
+
+    from pyramid.core.config import DEFAULT
+    from pyramid.gpu.pyramid import GPUPyramid
+    from pyramid.samplers.scene import SceneSampler
+
+    w, h = 48, 32
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    _scenes.camera(location=(0, 0, 0), rotation=(math.radians(70), 0, math.radians(35)), lens=12)
+    iw, ih = 128, 64
+    v, u = np.meshgrid((np.arange(ih) + 0.5) / ih, (np.arange(iw) + 0.5) / iw, indexing="ij")
+    px = np.ones((ih, iw, 4), np.float32)
+    px[..., 0] = 0.5 + 0.5 * np.sin(2 * np.pi * u)
+    px[..., 1] = v
+    px[..., 2] = 0.5 + 0.4 * np.cos(2 * np.pi * u) * v
+    image = bpy.data.images.new("Env", iw, ih, float_buffer=True)
+    image.pixels.foreach_set(px.ravel())
+    world = bpy.data.worlds.new("EnvWorld")
+    nt = _common.compat().enable_nodes(world)
+    bg = nt.nodes["Background"]
+    bg.inputs["Strength"].default_value = 1.5
+    env = nt.nodes.new("ShaderNodeTexEnvironment")
+    env.image = image
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.inputs["Rotation"].default_value = (0.3, -0.2, 0.9)
+    coord = nt.nodes.new("ShaderNodeTexCoord")
+    nt.links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
+    nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+    scene.world = world
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 4
+    scene.cycles.filter_width = 0.01  # rays through the pixel centres, as the sampler's
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.film_transparent = False
+    tmp = Path(tempfile.mkdtemp())
+    for projection in ("EQUIRECTANGULAR", "MIRROR_BALL"):
+        env.projection = projection
+        scene.render.filepath = str(tmp / f"{projection}.exr")
+        bpy.ops.render.render(write_still=True)
+        cyc = bpy.data.images.load(scene.render.filepath)
+        ref = np.empty(w * h * 4, np.float32)
+        cyc.pixels.foreach_get(ref)
+        data = export_scene(bpy.context.evaluated_depsgraph_get())
+        sampler = SceneSampler(data, indirect="none")
+        pyr = GPUPyramid(sampler, DEFAULT)
+        img, _ = pyr.render_naive(w, h)
+        pyr.release()
+        sampler.release()
+        out[projection] = {"cycles": ref.reshape(h, w, 4)[..., :3].tolist(), "pyramid": img[..., :3].tolist(),
+                           "source": data.world.source, "warnings": list(data.warnings)}
+elif kind == "world_notes":
+    # What the world export reads of an Environment Texture's vector, and what it names instead.
+    _scenes.camera()
+    bpy.ops.mesh.primitive_cube_add()
+    image = bpy.data.images.new("Sky", 8, 4, float_buffer=True)
+    world = bpy.data.worlds.new("W")
+    nt = _common.compat().enable_nodes(world)
+    bg = nt.nodes["Background"]
+    env = nt.nodes.new("ShaderNodeTexEnvironment")
+    env.image = image
+    env.projection = "MIRROR_BALL"
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.vector_type = "TEXTURE"
+    mapping.inputs["Rotation"].default_value = (0.0, 0.0, 0.5)
+    mapping.inputs["Scale"].default_value = (1.0, 2.0, 1.0)
+    coord = nt.nodes.new("ShaderNodeTexCoord")
+    nt.links.new(coord.outputs["Window"], mapping.inputs["Vector"])
+    nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+    bg.inputs["Strength"].default_value = 2.0
+    scene.world = world
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out["window"] = {"source": data.world.source, "projection": data.world.projection,
+                     "matrix": np.asarray(data.world.direction_matrix).tolist(), "color": list(data.world.color),
+                     "warnings": list(data.warnings)}
+    sky = nt.nodes.new("ShaderNodeTexSky")
+    nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out["sky"] = {"source": data.world.source, "warnings": list(data.warnings)}
+    env.image = None
+    nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out["no_image"] = {"source": data.world.source, "warnings": list(data.warnings)}
 _common.report(out)

@@ -1,0 +1,85 @@
+// The world's radiance: uniform (world_color), or world_color times an environment image, and what a
+// surface reflects of it. scene/environment.py makes the maps and is the numpy twin of these lookups.
+// Include after scene_surface.glsl.
+//
+// Defines: SCENE_HAS_ENVIRONMENT; with it SCENE_ENV_PROJECTION (0 equirectangular, 1 mirror ball),
+// SCENE_ENV_FIRST (the texture header of level 0; the levels follow it, then the irradiance map),
+// SCENE_ENV_LEVELS, SCENE_ENV_WIDTH (level 0's width), SCENE_ENV_DIFFUSE_LOD (the level diffuse and AO rays
+// read).
+
+uniform mat3 world_direction_matrix;  // world direction -> the image's (the Mapping node's rotation and scale)
+
+#if SCENE_HAS_ENVIRONMENT
+// Equirectangular coordinates of a direction (straight up or down: the centre column, as numpy's
+// arctan2(0, 0) = 0; GLSL leaves atan(0, 0) undefined).
+vec2 equirect_uv(vec3 d) {
+    float phi = d.x == 0.0 && d.y == 0.0 ? 0.0 : atan(d.y, d.x);
+    return vec2(0.5 - phi / (2.0 * SCENE_PI), 0.5 + atan(d.z, sqrt(d.x * d.x + d.y * d.y)) / SCENE_PI);
+}
+
+// Image coordinates of a direction as Cycles maps it (scene/environment.py: direction_to_uv).
+vec2 world_uv(vec3 d) {
+#if SCENE_ENV_PROJECTION == 0
+    return equirect_uv(d);
+#else
+    vec3 n = normalize(d);
+    float div = 2.0 * sqrt(max(-0.5 * (n.y - 1.0), 0.0));
+    if (!(div > 0.0)) div = 1.0;
+    return vec2(0.5 * (n.x / div + 1.0), 0.5 * (n.z / div + 1.0));
+#endif
+}
+#endif
+
+// Radiance arriving along dir, from the prefiltered level lod (0 sharp; fractional levels blend two).
+vec3 world_radiance(vec3 dir, float lod) {
+#if SCENE_HAS_ENVIRONMENT
+    vec2 uv = world_uv(world_direction_matrix * dir);
+    int l0 = int(floor(lod));
+    float f = lod - float(l0);
+    int l1 = min(l0 + 1, SCENE_ENV_LEVELS - 1);
+    vec3 a = texture_lookup(SCENE_ENV_FIRST + l0, uv).rgb;
+    vec3 b = texture_lookup(SCENE_ENV_FIRST + l1, uv).rgb;
+    return world_color * (a * (1.0 - f) + b * f);
+#else
+    return world_color;
+#endif
+}
+
+// What diffuse and AO rays that escape the scene bring back (a blurred level: less variance, no lost detail).
+vec3 world_diffuse_radiance(vec3 dir) {
+#if SCENE_HAS_ENVIRONMENT
+    return world_radiance(dir, float(SCENE_ENV_DIFFUSE_LOD));
+#else
+    return world_color;
+#endif
+}
+
+// E(n) / pi of the whole world at a surface of normal n that nothing occludes: the diffuse light D it gives.
+vec3 world_irradiance(vec3 n) {
+#if SCENE_HAS_ENVIRONMENT
+    return world_color * texture_lookup(SCENE_ENV_FIRST + SCENE_ENV_LEVELS, equirect_uv(n)).rgb;
+#else
+    return world_color;
+#endif
+}
+
+// The level a glossy lobe reads: texels about as wide as the lobe (GGX alpha = roughness^2 radians on
+// either side of the mirror direction).
+float world_reflection_lod(float roughness) {
+#if SCENE_HAS_ENVIRONMENT
+    float a = max(roughness * roughness, 0.002);
+    return clamp(log2(float(SCENE_ENV_WIDTH) * a / SCENE_PI), 0.0, float(SCENE_ENV_LEVELS - 1));
+#else
+    return 0.0;
+#endif
+}
+
+// The split-sum environment BRDF of GGX as a fit (Karis 2014, "Physically Based Shading on Mobile"): the
+// fraction of the prefiltered radiance reflected is f0 * A + B.
+vec2 env_brdf(float roughness, float nv) {
+    const vec4 c0 = vec4(-1.0, -0.0275, -0.572, 0.022);
+    const vec4 c1 = vec4(1.0, 0.0425, 1.04, -0.04);
+    vec4 r = roughness * c0 + c1;
+    float a004 = min(r.x * r.x, exp2(-9.28 * nv)) * r.x + r.y;
+    return vec2(-1.04, 1.04) * a004 + r.zw;
+}

@@ -1,0 +1,175 @@
+"""The world's environment image (Blender's Environment Texture node) as the shading reads it.
+
+Directions map to image coordinates as Cycles maps them (``direction_to_uv``: equirectangular, with +X at
+the image's centre column and the zenith at its top row, or a mirror ball seen from -Y). What the renderer
+looks up (:class:`EnvironmentMaps`):
+
+- a chain of prefiltered levels (each a 2x2 box average of the one before): level 0 is the background seen
+  by the camera, coarser levels stand in for a glossy lobe (:func:`reflection_lod`, from the roughness) and
+  for the directions of the diffuse and AO rays (``diffuse_lod``: a cosine lobe needs no detail finer than a
+  few degrees, and a blurred image gives those rays less variance);
+- the diffuse irradiance map, E(n) / pi over world-space normals n (equirectangular, ``IRRADIANCE_SIZE``),
+  which is what the diffuse light D is for a surface that sees the whole sky (scene_lighting.glsl: the world
+  term without an expensive channel).
+
+``gpu_shaders/scene_world.glsl`` is the GLSL of the same lookups; ``samplers/scene_reference.py`` uses this
+module's numpy versions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+F32 = np.float32
+PROJECTIONS = {"EQUIRECTANGULAR": 0, "MIRROR_BALL": 1}
+MAX_ENVIRONMENT_WIDTH = 2048  # level 0 at most this wide (a 360-degree panorama: 5.7 texels per degree)
+DIFFUSE_WIDTH = 64  # the level that diffuse and AO rays read is about this wide
+IRRADIANCE_SIZE = (32, 16)  # (width, height) of the irradiance map
+_SOURCE_SIZE = (64, 32)  # directions the irradiance integral sums over (a latitude-longitude grid)
+TWO_PI = 2.0 * math.pi
+
+
+def direction_to_uv(d: np.ndarray, projection: int) -> np.ndarray:
+    """(n, 2) float32 image coordinates (u right, v up) of texture-space directions ``d`` (n, 3)."""
+    d = np.asarray(d, F32)
+    x, y, z = d[:, 0], d[:, 1], d[:, 2]
+    if projection == PROJECTIONS["EQUIRECTANGULAR"]:
+        pole = (x == 0) & (y == 0)  # straight up or down: the centre column (as the GLSL, where atan(0, 0)
+        u = F32(0.5) - np.where(pole, F32(0), np.arctan2(y, x)) / F32(TWO_PI)  # is undefined)
+        v = F32(0.5) + np.arctan2(z, np.sqrt(x * x + y * y)) / F32(math.pi)
+        return np.stack([u, v], -1).astype(F32)
+    # Mirror ball: the ball seen from -Y; a direction is the reflection of the view ray at the ball's
+    # normal, so the normal is the half vector between it and (0, -1, 0) (Cycles: direction_to_mirrorball).
+    n = d / np.sqrt((d * d).sum(-1, keepdims=True)).astype(F32)
+    yy = n[:, 1] - F32(1.0)
+    div = F32(2.0) * np.sqrt(np.maximum(F32(-0.5) * yy, F32(0.0)))
+    div = np.where(div > 0, div, F32(1.0)).astype(F32)
+    return np.stack([F32(0.5) * (n[:, 0] / div + 1), F32(0.5) * (n[:, 2] / div + 1)], -1).astype(F32)
+
+
+def uv_to_direction_equirect(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The inverse of the equirectangular ``direction_to_uv``: unit directions (n, 3)."""
+    phi = (0.5 - np.asarray(u, np.float64)) * TWO_PI
+    lat = (np.asarray(v, np.float64) - 0.5) * math.pi
+    return np.stack([np.cos(lat) * np.cos(phi), np.cos(lat) * np.sin(phi), np.sin(lat)], -1)
+
+
+def bilinear(pixels: np.ndarray, uv: np.ndarray, wrap_u: bool) -> np.ndarray:
+    """(n, 4) float32: ``pixels`` ((h, w, 4), rows bottom to top) at ``uv`` with texel centres at half
+    integers, repeating in u when ``wrap_u`` and clamped at the edges otherwise (scene_surface.glsl:
+    texture_lookup, extension codes 3 and 1)."""
+    h, w = pixels.shape[:2]
+    s = np.asarray(uv, F32) * np.array([w, h], F32) - F32(0.5)
+    f0 = np.floor(s)
+    fr = (s - f0).astype(F32)
+    i0 = f0.astype(np.int64)
+
+    def at(dx, dy):
+        qx, qy = i0[:, 0] + dx, np.clip(i0[:, 1] + dy, 0, h - 1)
+        qx = np.mod(qx, w) if wrap_u else np.clip(qx, 0, w - 1)
+        return pixels[qy, qx].astype(F32)
+
+    fx, fy = fr[:, :1], fr[:, 1:]
+    top = at(0, 0) * (1 - fx) + at(1, 0) * fx
+    bottom = at(0, 1) * (1 - fx) + at(1, 1) * fx
+    return (top * (1 - fy) + bottom * fy).astype(F32)
+
+
+def _halve(px: np.ndarray) -> np.ndarray:
+    """A 2x2 box average (an odd row or column is repeated first)."""
+    h, w = px.shape[:2]
+    if h % 2:
+        px = np.concatenate([px, px[-1:]], 0)
+    if w % 2:
+        px = np.concatenate([px, px[:, -1:]], 1)
+    return (0.25 * (px[0::2, 0::2] + px[1::2, 0::2] + px[0::2, 1::2] + px[1::2, 1::2])).astype(F32)
+
+
+def reflection_lod(roughness, width0: float, levels: int):
+    """The level a glossy lobe of ``roughness`` reads: its texels about as wide as the lobe (GGX alpha =
+    roughness^2 radians on either side of the mirror direction), between 0 and ``levels - 1``."""
+    alpha = np.maximum(np.asarray(roughness, F32) ** 2, F32(0.002))
+    return np.clip(np.log2(F32(width0) * alpha / F32(math.pi)), 0, levels - 1).astype(F32)
+
+
+@dataclass
+class EnvironmentMaps:
+    """The prefiltered levels and the irradiance map of one environment image (see the module)."""
+
+    levels: list  # (h, w, 4) float32 arrays, level 0 first
+    irradiance: np.ndarray  # (IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 4) float32, world-space equirect
+    projection: int
+    wrap_u: bool = field(init=False)
+
+    def __post_init__(self):
+        self.wrap_u = self.projection == PROJECTIONS["EQUIRECTANGULAR"]
+
+    @property
+    def width0(self) -> float:
+        return float(self.levels[0].shape[1])
+
+    @property
+    def diffuse_lod(self) -> float:
+        return float(min(max(math.log2(self.width0 / DIFFUSE_WIDTH), 0.0), len(self.levels) - 1))
+
+    def radiance(self, tex_dirs: np.ndarray, lod) -> np.ndarray:
+        """(n, 3) float32 radiance of the image along texture-space directions, between the two levels
+        around ``lod`` (a scalar or (n,))."""
+        uv = direction_to_uv(tex_dirs, self.projection)
+        lod = np.broadcast_to(np.asarray(lod, F32), (len(uv),))
+        l0 = np.floor(lod).astype(np.int64)
+        f = (lod - l0).astype(F32)[:, None]
+        out = np.zeros((len(uv), 3), F32)
+        top = len(self.levels) - 1
+        for k in np.unique(l0):
+            m = l0 == k
+            a = bilinear(self.levels[k], uv[m], self.wrap_u)[:, :3]
+            b = bilinear(self.levels[min(k + 1, top)], uv[m], self.wrap_u)[:, :3]
+            out[m] = a * (1 - f[m]) + b * f[m]
+        return out
+
+    def irradiance_at(self, normals: np.ndarray) -> np.ndarray:
+        """(n, 3) float32: E(n) / pi from the irradiance map at world-space unit normals."""
+        uv = direction_to_uv(normals, PROJECTIONS["EQUIRECTANGULAR"])
+        return bilinear(self.irradiance, uv, True)[:, :3]
+
+
+def environment_maps(pixels: np.ndarray, projection: int, direction_matrix: np.ndarray) -> EnvironmentMaps:
+    """The levels and irradiance map of ``pixels`` ((h, w, 4) float32 linear, rows bottom to top), an image
+    in ``projection`` looked up along ``direction_matrix @ world direction`` (3x3, the Mapping node's)."""
+    px = np.ascontiguousarray(pixels, F32)
+    while px.shape[1] > MAX_ENVIRONMENT_WIDTH:
+        px = _halve(px)
+    levels = [px]
+    while levels[-1].shape[1] > 4 and levels[-1].shape[0] > 2:
+        levels.append(_halve(levels[-1]))
+    maps = EnvironmentMaps(levels, np.zeros((IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 4), F32), projection)
+    maps.irradiance = _irradiance(maps, np.asarray(direction_matrix, np.float64))
+    return maps
+
+
+def _texel_directions(size) -> tuple[np.ndarray, np.ndarray]:
+    """World-space unit directions of an equirectangular grid's texel centres (rows bottom to top) and
+    each texel's solid angle."""
+    w, h = size
+    v, u = np.meshgrid((np.arange(h) + 0.5) / h, (np.arange(w) + 0.5) / w, indexing="ij")
+    dirs = uv_to_direction_equirect(u.ravel(), v.ravel())
+    lat = (v.ravel() - 0.5) * math.pi
+    return dirs, (TWO_PI / w) * (math.pi / h) * np.cos(lat)
+
+
+def _irradiance(maps: EnvironmentMaps, direction_matrix: np.ndarray) -> np.ndarray:
+    """E(n) / pi at the irradiance map's texel normals: the cosine-weighted mean of the radiance over the
+    hemisphere of n, summed over a latitude-longitude grid of directions (normalised so a uniform world of
+    radiance L gives L exactly)."""
+    src, d_omega = _texel_directions(_SOURCE_SIZE)
+    radiance = maps.radiance((src @ direction_matrix.T).astype(F32), maps.diffuse_lod).astype(np.float64)
+    normals, _ = _texel_directions(IRRADIANCE_SIZE)
+    kernel = np.maximum(normals @ src.T, 0.0) * d_omega[None, :]
+    irr = (kernel @ radiance) / kernel.sum(1, keepdims=True)
+    out = np.ones((IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 4), F32)
+    out[:, :, :3] = irr.reshape(IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 3)
+    return out

@@ -1,0 +1,105 @@
+"""The world's environment maps (scene/environment.py), without Blender or GL: Cycles' direction mapping
+inverted exactly, the prefiltered chain, and the irradiance map against closed forms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pyramid.scene.environment import (
+    IRRADIANCE_SIZE,
+    PROJECTIONS,
+    direction_to_uv,
+    environment_maps,
+    reflection_lod,
+    uv_to_direction_equirect,
+)
+from pyramid.scene.materials import euler_xyz_matrix, mapping_direction_matrix
+
+EQUI = PROJECTIONS["EQUIRECTANGULAR"]
+
+
+def directions(n=500, seed=1):
+    d = np.random.default_rng(seed).normal(size=(n, 3))
+    return (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+
+
+def image_of(fn, w=128, h=64):
+    """An equirect image whose texel centres hold fn(direction) (rgb)."""
+    v, u = np.meshgrid((np.arange(h) + 0.5) / h, (np.arange(w) + 0.5) / w, indexing="ij")
+    d = uv_to_direction_equirect(u.ravel(), v.ravel())
+    px = np.ones((h, w, 4), np.float32)
+    px[..., :3] = fn(d).reshape(h, w, 3)
+    return px
+
+
+def test_equirect_round_trip_and_cycles_axes():
+    d = directions()
+    uv = direction_to_uv(d, EQUI)
+    assert uv.min() >= 0 and uv.max() <= 1
+    np.testing.assert_allclose(uv_to_direction_equirect(uv[:, 0], uv[:, 1]), d, atol=2e-6)
+    # +X at the centre column, +Y a quarter to the left, the zenith on the top row.
+    axes = np.array([[1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], np.float32)
+    np.testing.assert_allclose(direction_to_uv(axes, EQUI), [[0.5, 0.5], [0.25, 0.5], [0.75, 0.5], [0.5, 1.0]],
+                               atol=1e-6)
+
+
+def test_mirror_ball_maps_the_view_axis_to_the_centre_and_the_back_to_the_rim():
+    mb = PROJECTIONS["MIRROR_BALL"]
+    behind = np.array([0.0, 1.0, 0.02])
+    uv = direction_to_uv(np.array([[0, -1, 0], behind / np.linalg.norm(behind), [1, 0, 0]], np.float32), mb)
+    np.testing.assert_allclose(uv[0], [0.5, 0.5], atol=1e-6)  # towards the viewer (-Y): the ball's centre
+    assert np.linalg.norm(uv[1] - 0.5) == pytest.approx(0.5, abs=1e-3)  # almost straight behind: the rim
+    # Sideways (+X) reflects at 45 degrees: radius sin(45 deg) / 2 from the centre, to the right.
+    np.testing.assert_allclose(uv[2], [0.5 + 0.5 * np.sin(np.pi / 4), 0.5], atol=1e-6)
+    d = directions()
+    uv = direction_to_uv(d, mb)
+    assert (np.linalg.norm(uv - 0.5, axis=1) <= 0.5 + 1e-6).all()
+
+
+@pytest.mark.parametrize("size", [(64, 32), (100, 50), (4096, 2048)])
+def test_levels_halve_down_to_a_few_texels_and_keep_the_mean(size):
+    w, h = size
+    px = np.random.default_rng(2).random((h, w, 4)).astype(np.float32)
+    maps = environment_maps(px, EQUI, np.eye(3))
+    widths = [lv.shape[1] for lv in maps.levels]
+    assert widths[0] <= 2048 and widths[-1] <= 4
+    assert all(b == -(-a // 2) for a, b in zip(widths, widths[1:], strict=False))
+    if w % 4096 == 0 or w == 64:
+        for lv in maps.levels:
+            assert lv[..., :3].mean() == pytest.approx(px[..., :3].mean(), rel=1e-4)
+    lods = reflection_lod(np.linspace(0, 1, 11), maps.width0, len(maps.levels))
+    assert lods[0] < 1 and np.all(np.diff(lods) >= 0) and lods[-1] <= len(maps.levels) - 1
+
+
+def test_irradiance_of_a_uniform_world_is_its_radiance():
+    maps = environment_maps(image_of(lambda d: np.full((len(d), 3), 0.7)), EQUI, np.eye(3))
+    assert maps.irradiance.shape[:2] == (IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0])
+    np.testing.assert_allclose(maps.irradiance_at(directions()), 0.7, rtol=1e-5)
+
+
+@pytest.mark.parametrize("rotation", [(0, 0, 0), (0.4, -0.3, 1.2)])
+def test_irradiance_of_a_linear_sky_is_the_closed_form(rotation):
+    """L(w) = a + b . w has E(n) / pi = a + (2/3) b . n (the cosine-weighted mean of w over the hemisphere
+    of n is 2n/3), also through a Mapping rotation (the image is looked up along M w). Tolerance 0.02 for
+    values near 1 (a 64x32 sum over a bilinear image)."""
+    b = np.array([0.2, -0.3, 0.4])
+    m = mapping_direction_matrix("POINT", rotation, (1, 1, 1))
+    maps = environment_maps(image_of(lambda d: 1.0 + (d @ b)[:, None] * np.ones(3)), EQUI, m)
+    n = directions(300, seed=3)
+    # The image holds 1 + b . (image direction) = 1 + b . (M n): in world terms b' = M^T b.
+    expected = 1.0 + (2.0 / 3.0) * (n @ (m.T @ b))
+    np.testing.assert_allclose(maps.irradiance_at(n)[:, 0], expected, atol=0.02)
+
+
+def test_mapping_matrices_follow_blender():
+    r = euler_xyz_matrix((0.3, -0.5, 1.1))
+    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+    # A quarter turn about Z takes +X to +Y.
+    np.testing.assert_allclose(euler_xyz_matrix((0, 0, np.pi / 2)) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+    # X is applied first (mathutils' Euler "XYZ"): +X stays under X, then turns to +Y about Z (Z first would
+    # end at +Z).
+    np.testing.assert_allclose(euler_xyz_matrix((np.pi / 2, 0, np.pi / 2)) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+    p = mapping_direction_matrix("POINT", (0.3, -0.5, 1.1), (2, 1, 0.5))
+    t = mapping_direction_matrix("TEXTURE", (0.3, -0.5, 1.1), (2, 1, 0.5))
+    np.testing.assert_allclose(t @ p, np.eye(3), atol=1e-12)  # TEXTURE is the inverse of POINT
