@@ -63,8 +63,6 @@ vec2 disk_point(vec2 u) {
     return vec2(r * cos(phi), r * sin(phi));
 }
 
-float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
-
 // GGX specular without Fresnel: D * G / (4 cos_l cos_v) (Smith height-correlated visibility).
 float specular_brdf(vec3 n, vec3 v, vec3 l, float roughness) {
     float a = max(roughness * roughness, 0.002);
@@ -186,6 +184,28 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
         D += acc / (SCENE_PI * float(n));
         S += spec / float(n);
     }
+#if SCENE_ENV_PEAK
+    // The world's peak (a sun in the environment image) as a light: directions drawn from its power, as
+    // many shadow rays as a soft light gets.
+    int n = bounce < 0 ? SCENE_LIGHT_SAMPLES : 1;
+    vec2 rot = pattern_rotation(pos, 15u);
+    vec3 acc = vec3(0.0);
+    float spec = 0.0;
+    for (int j = 0; j < n; ++j) {
+        vec2 u = bounce < 0 ? pattern_point(j, n, rot) : pattern_point(bounce, SCENE_INDIRECT_SAMPLES, rot);
+        vec3 l, radiance;
+        float pdf;
+        world_peak_sample(u, l, pdf, radiance);
+        float cos_s = dot(s.n, l);
+        if (!(pdf > 0.0) || cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
+        if (shadowed(s.p, s.ng, l, SCENE_INF)) continue;
+        vec3 ei = radiance * (cos_s / pdf);
+        acc += ei;
+        if (with_specular) spec += luminance(ei) * specular_brdf(s.n, v, l, roughness);
+    }
+    D += acc / (SCENE_PI * float(n));
+    S += spec / float(n);
+#endif
 }
 
 // seen / all per channel (0 where all is 0): the fraction of the world's light that the rays saw.

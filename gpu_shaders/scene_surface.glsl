@@ -56,6 +56,8 @@ void camera_ray(vec2 pos, out vec3 origin, out vec3 dir, out float tmax) {
 
 vec4 material_vec(int m, int k) { return scene_mat[SCENE_MATERIAL_VEC4 * m + k]; }
 
+float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
+
 // Texture lookup with the image node's extension and interpolation (rows bottom to top, as Blender's);
 // extension 3 (an equirectangular panorama) repeats in u and extends in v.
 #if SCENE_HAS_TEXTURES || SCENE_HAS_ENVIRONMENT

@@ -5,7 +5,9 @@
 // Defines: SCENE_HAS_ENVIRONMENT; with it SCENE_ENV_PROJECTION (0 equirectangular, 1 mirror ball),
 // SCENE_ENV_FIRST (the texture header of level 0; the levels follow it, then the irradiance map),
 // SCENE_ENV_LEVELS, SCENE_ENV_WIDTH (level 0's width), SCENE_ENV_DIFFUSE_LOD (the level diffuse and AO rays
-// read).
+// read), SCENE_ENV_PEAK (the world has a peak, sampled as a light: world_peak_sample; its two tables follow
+// the irradiance map) and SCENE_ENV_PEAK_W, SCENE_ENV_PEAK_H (its grid), SCENE_ENV_CLAMP (the luminance
+// where the rest ends).
 
 uniform mat3 world_direction_matrix;  // world direction -> the image's (the Mapping node's rotation and scale)
 
@@ -45,16 +47,65 @@ vec3 world_radiance(vec3 dir, float lod) {
 #endif
 }
 
-// What diffuse and AO rays that escape the scene bring back (a blurred level: less variance, no lost detail).
+// What diffuse and AO rays that escape the scene bring back: the rest of the world (the peak is a light of
+// its own), from a blurred level (less variance, no lost detail).
 vec3 world_diffuse_radiance(vec3 dir) {
 #if SCENE_HAS_ENVIRONMENT
-    return world_radiance(dir, float(SCENE_ENV_DIFFUSE_LOD));
+    vec2 uv = world_uv(world_direction_matrix * dir);
+    int l0 = int(floor(float(SCENE_ENV_DIFFUSE_LOD)));
+    float f = float(SCENE_ENV_DIFFUSE_LOD) - float(l0);
+    int l1 = min(l0 + 1, SCENE_ENV_LEVELS - 1);
+    vec3 a = texture_lookup(SCENE_ENV_FIRST + l0, uv).rgb;
+    vec3 b = texture_lookup(SCENE_ENV_FIRST + l1, uv).rgb;
+    vec3 t = a * (1.0 - f) + b * f;
+#if SCENE_ENV_PEAK
+    float y = luminance(t);
+    if (y > float(SCENE_ENV_CLAMP)) t *= float(SCENE_ENV_CLAMP) / max(y, 1e-30);
+#endif
+    return world_color * t;
 #else
     return world_color;
 #endif
 }
 
-// E(n) / pi of the whole world at a surface of normal n that nothing occludes: the diffuse light D it gives.
+#if SCENE_ENV_PEAK
+// A direction drawn from the peak's power for u in [0, 1)^2 (scene/environment.py sample_peak): the row
+// from the cumulative distribution over rows, the texel from its row's, the point within it from what is
+// left of u; its world direction, solid-angle density and the peak's radiance there.
+void world_peak_sample(vec2 u, out vec3 dir, out float pdf, out vec3 radiance) {
+    ivec4 cells = scene_texture[SCENE_ENV_FIRST + SCENE_ENV_LEVELS + 1];
+    ivec4 rows = scene_texture[SCENE_ENV_FIRST + SCENE_ENV_LEVELS + 2];
+    int lo = 0, hi = SCENE_ENV_PEAK_H - 1;
+    while (lo < hi) {  // the first row whose cumulative value exceeds u.y
+        int mid = (lo + hi) / 2;
+        if (texel(rows, ivec2(mid, 0)).r > u.y) hi = mid; else lo = mid + 1;
+    }
+    int i = lo;
+    float r0 = i > 0 ? texel(rows, ivec2(i - 1, 0)).r : 0.0;
+    float pr = texel(rows, ivec2(i, 0)).r - r0;
+    lo = 0;
+    hi = SCENE_ENV_PEAK_W - 1;
+    while (lo < hi) {
+        int mid = (lo + hi) / 2;
+        if (texel(cells, ivec2(mid, i)).a > u.x) hi = mid; else lo = mid + 1;
+    }
+    int j = lo;
+    float c0 = j > 0 ? texel(cells, ivec2(j - 1, i)).a : 0.0;
+    vec4 cell = texel(cells, ivec2(j, i));
+    float pc = cell.a - c0;
+    float fy = clamp((u.y - r0) / max(pr, 1e-30), 0.0, 1.0);
+    float fx = clamp((u.x - c0) / max(pc, 1e-30), 0.0, 1.0);
+    float uu = (float(j) + fx) / float(SCENE_ENV_PEAK_W);
+    float vv = (float(i) + fy) / float(SCENE_ENV_PEAK_H);
+    float lat = (vv - 0.5) * SCENE_PI;
+    float phi = (0.5 - uu) * (2.0 * SCENE_PI);
+    dir = vec3(cos(lat) * cos(phi), cos(lat) * sin(phi), sin(lat));
+    pdf = pr * pc * float(SCENE_ENV_PEAK_W * SCENE_ENV_PEAK_H) / (2.0 * SCENE_PI * SCENE_PI * max(cos(lat), 1e-6));
+    radiance = world_color * cell.rgb;
+}
+#endif
+
+// E(n) / pi of the world's rest at a surface of normal n that nothing occludes: the diffuse light D it gives.
 vec3 world_irradiance(vec3 n) {
 #if SCENE_HAS_ENVIRONMENT
     return world_color * texture_lookup(SCENE_ENV_FIRST + SCENE_ENV_LEVELS, equirect_uv(n)).rgb;

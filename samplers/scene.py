@@ -207,7 +207,11 @@ class SceneSampler:
             return list(self.scene.textures)
         ext = "PANORAMA" if maps.wrap_u else "EXTEND"
         env = [Texture(f"world level {k}", px, ext) for k, px in enumerate(maps.levels)]
-        return [*self.scene.textures, *env, Texture("world irradiance", maps.irradiance, "PANORAMA")]
+        env.append(Texture("world irradiance", maps.irradiance, "PANORAMA"))
+        if maps.peak is not None:  # nearest texels: tables, not images
+            env += [Texture("world peak", maps.peak, "EXTEND", "Closest"),
+                    Texture("world peak rows", maps.peak_rows, "EXTEND", "Closest")]
+        return [*self.scene.textures, *env]
 
     @property
     def reflects(self) -> bool:
@@ -219,12 +223,15 @@ class SceneSampler:
     def _world_defines(self, empty: bool) -> dict:
         world = self.scene.world
         maps = world.maps()
-        out = {"SCENE_HAS_ENVIRONMENT": int(maps is not None),
+        out = {"SCENE_HAS_ENVIRONMENT": int(maps is not None), "SCENE_ENV_PEAK": 0,
                "SCENE_REFLECTIONS": int(self.reflects)}
         if maps is not None:
             out.update(SCENE_ENV_PROJECTION=maps.projection, SCENE_ENV_FIRST=len(self.scene.textures),
                        SCENE_ENV_LEVELS=len(maps.levels), SCENE_ENV_WIDTH=repr(maps.width0),
-                       SCENE_ENV_DIFFUSE_LOD=repr(maps.diffuse_lod))
+                       SCENE_ENV_DIFFUSE_LOD=repr(maps.diffuse_lod), SCENE_ENV_PEAK=int(maps.peak is not None))
+            if maps.peak is not None:
+                out.update(SCENE_ENV_PEAK_W=maps.peak.shape[1], SCENE_ENV_PEAK_H=maps.peak.shape[0],
+                           SCENE_ENV_CLAMP=repr(float(maps.clamp)))
         return out
 
     def _upload(self, ctx):

@@ -264,7 +264,35 @@ class SceneReferenceSampler:
                 spec += np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), 0)
             D += acc / (PI * F32(ns))
             S += spec / F32(ns)
+        if self.maps is not None and self.maps.peak is not None:
+            D_peak, S_peak = self._peak_light(s, v, roughness, bounce)
+            D += D_peak
+            S += S_peak
         return D, S
+
+    def _peak_light(self, s, v, roughness, bounce):
+        """The world's peak as a light (direct_light's SCENE_ENV_PEAK part)."""
+        n = len(s["p"])
+        ns = self.s.light_samples if bounce < 0 else 1
+        rot = pattern_rotation(self.s.seed, 15)
+        acc = np.zeros((n, 3), F32)
+        spec = np.zeros(n, F32)
+        for j in range(ns):
+            point = pattern_point(j, ns, rot) if bounce < 0 else pattern_point(bounce, self.s.indirect_samples, rot)
+            lv, pdf, radiance = self.maps.sample_peak(np.broadcast_to(point, (1, 2)))
+            lv = np.broadcast_to(lv, (n, 3)).astype(F32)
+            radiance = self.world * radiance[0]
+            cos_s = _dot(s["n"], lv)
+            ok = (pdf[0] > 0) & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
+            if self.s.shadows:
+                idx = np.flatnonzero(ok)
+                o = offset_ray_origin(s["p"][idx], s["ng"][idx])
+                ok[idx[self._occluded(o, lv[idx], np.inf)]] = False
+            ei = (radiance[None, :] * (cos_s / pdf[0])[:, None]).astype(F32)
+            acc += np.where(ok[:, None], ei, 0)
+            if bounce < 0:
+                spec += np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), 0)
+        return acc / (PI * F32(ns)), spec / F32(ns)
 
     # -- the world (scene_world.glsl) -------------------------------------------------------------
     def _world_radiance(self, d, lod):
@@ -273,7 +301,10 @@ class SceneReferenceSampler:
         return (self.world * self.maps.radiance((d @ self.world_matrix.T).astype(F32), lod)).astype(F32)
 
     def _world_diffuse_radiance(self, d):
-        return self._world_radiance(d, self.maps.diffuse_lod if self.maps is not None else 0.0)
+        if self.maps is None:
+            return self._world_radiance(d, 0.0)
+        t = self.maps.radiance((d @ self.world_matrix.T).astype(F32), self.maps.diffuse_lod)
+        return (self.world * self.maps.rest(t)).astype(F32)
 
     def _world_irradiance(self, n):
         if self.maps is None:

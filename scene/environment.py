@@ -8,9 +8,13 @@ looks up (:class:`EnvironmentMaps`):
   by the camera, coarser levels stand in for a glossy lobe (:func:`reflection_lod`, from the roughness) and
   for the directions of the diffuse and AO rays (``diffuse_lod``: a cosine lobe needs no detail finer than a
   few degrees, and a blurred image gives those rays less variance);
-- the diffuse irradiance map, E(n) / pi over world-space normals n (equirectangular, ``IRRADIANCE_SIZE``),
-  which is what the diffuse light D is for a surface that sees the whole sky (scene_lighting.glsl: the world
-  term without an expensive channel).
+- the world split in two at a luminance ``clamp``: the *peak* (what exceeds the clamp in the brightest
+  ``PEAK_SOLID_ANGLE`` of the sphere: a sun, a window), sampled as a light with shadow rays (a table of its
+  power per texel of a world-space equirectangular grid, ``PEAK_SIZE``), and the *rest*, which the
+  expensive channel's rays estimate well (its dynamic range is bounded);
+- the diffuse irradiance map of the rest, E(n) / pi over world-space normals n (equirectangular,
+  ``IRRADIANCE_SIZE``), which is what the diffuse light D is for a surface that sees the whole sky
+  (scene_lighting.glsl: the world term without an expensive channel).
 
 ``gpu_shaders/scene_world.glsl`` is the GLSL of the same lookups; ``samplers/scene_reference.py`` uses this
 module's numpy versions.
@@ -29,6 +33,9 @@ MAX_ENVIRONMENT_WIDTH = 2048  # level 0 at most this wide (a 360-degree panorama
 DIFFUSE_WIDTH = 64  # the level that diffuse and AO rays read is about this wide
 IRRADIANCE_SIZE = (32, 16)  # (width, height) of the irradiance map
 _SOURCE_SIZE = (64, 32)  # directions the irradiance integral sums over (a latitude-longitude grid)
+PEAK_SIZE = _SOURCE_SIZE  # the peak's grid (world-space equirectangular), the same directions
+PEAK_SOLID_ANGLE = 0.01  # the peak lies in at most this fraction of the sphere (the brightest texels)
+PEAK_MIN_POWER = 0.05  # a peak with less of the world's power than this is left in the rest
 TWO_PI = 2.0 * math.pi
 
 
@@ -102,6 +109,10 @@ class EnvironmentMaps:
     levels: list  # (h, w, 4) float32 arrays, level 0 first
     irradiance: np.ndarray  # (IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 4) float32, world-space equirect
     projection: int
+    clamp: float = math.inf  # luminance above which the diffuse level's radiance belongs to the peak
+    peak: np.ndarray | None = None  # (PEAK_SIZE[1], PEAK_SIZE[0], 4): rgb the peak's radiance, a the
+    # cumulative distribution of its power within the row (None: no peak)
+    peak_rows: np.ndarray | None = None  # (1, PEAK_SIZE[1], 4): r the cumulative distribution over rows
     wrap_u: bool = field(init=False)
 
     def __post_init__(self):
@@ -131,6 +142,33 @@ class EnvironmentMaps:
             out[m] = a * (1 - f[m]) + b * f[m]
         return out
 
+    def rest(self, radiance: np.ndarray) -> np.ndarray:
+        """The rest's share of diffuse-level radiance (n, 3): scaled down to luminance ``clamp``."""
+        return rest_of(radiance, self.clamp)
+
+    def sample_peak(self, u: np.ndarray):
+        """Directions drawn from the peak's power (scene_world.glsl world_peak_sample) for points ``u`` (n, 2)
+        in [0, 1)^2: (world directions (n, 3), solid-angle densities (n,), the peak's radiance (n, 3))."""
+        u = np.asarray(u, F32)
+        rows = self.peak_rows[0, :, 0]
+        h, w = self.peak.shape[:2]
+        i = np.minimum(np.searchsorted(rows, u[:, 1], side="right"), h - 1)
+        r0 = np.where(i > 0, rows[np.maximum(i - 1, 0)], F32(0))
+        pr = (rows[i] - r0).astype(F32)
+        cols = self.peak[i, :, 3]
+        j = np.minimum((cols <= u[:, :1]).sum(1), w - 1)
+        c0 = np.where(j > 0, cols[np.arange(len(u)), np.maximum(j - 1, 0)], F32(0))
+        pc = (cols[np.arange(len(u)), j] - c0).astype(F32)
+        fy = np.clip((u[:, 1] - r0) / np.maximum(pr, F32(1e-30)), 0, 1)
+        fx = np.clip((u[:, 0] - c0) / np.maximum(pc, F32(1e-30)), 0, 1)
+        uu = ((j + fx) / F32(w)).astype(F32)
+        vv = ((i + fy) / F32(h)).astype(F32)
+        lat = (vv - F32(0.5)) * F32(math.pi)
+        phi = (F32(0.5) - uu) * F32(TWO_PI)
+        d = np.stack([np.cos(lat) * np.cos(phi), np.cos(lat) * np.sin(phi), np.sin(lat)], -1).astype(F32)
+        pdf = (pr * pc * F32(w * h) / (F32(2.0 * math.pi * math.pi) * np.maximum(np.cos(lat), F32(1e-6))))
+        return d, pdf.astype(F32), self.peak[i, j, :3].astype(F32)
+
     def irradiance_at(self, normals: np.ndarray) -> np.ndarray:
         """(n, 3) float32: E(n) / pi from the irradiance map at world-space unit normals."""
         uv = direction_to_uv(normals, PROJECTIONS["EQUIRECTANGULAR"])
@@ -147,8 +185,53 @@ def environment_maps(pixels: np.ndarray, projection: int, direction_matrix: np.n
     while levels[-1].shape[1] > 4 and levels[-1].shape[0] > 2:
         levels.append(_halve(levels[-1]))
     maps = EnvironmentMaps(levels, np.zeros((IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 4), F32), projection)
-    maps.irradiance = _irradiance(maps, np.asarray(direction_matrix, np.float64))
+    src, d_omega = _texel_directions(_SOURCE_SIZE)
+    matrix = np.asarray(direction_matrix, np.float64)
+    radiance = maps.radiance((src @ matrix.T).astype(F32), maps.diffuse_lod)
+    _split_peak(maps, radiance, d_omega)
+    maps.irradiance = _irradiance(src, d_omega, maps.rest(radiance))
     return maps
+
+
+def luminance(c: np.ndarray) -> np.ndarray:
+    """Rec. 709 luminance of (n, 3) linear colours (scene_surface.glsl luminance)."""
+    return (np.asarray(c, F32) @ np.array([0.2126, 0.7152, 0.0722], F32)).astype(F32)
+
+
+def rest_of(radiance: np.ndarray, clamp: float) -> np.ndarray:
+    """(n, 3) radiance scaled down to luminance ``clamp`` where brighter (its hue kept; scene_world.glsl
+    world_rest)."""
+    radiance = np.asarray(radiance, F32)
+    y = luminance(radiance)
+    c = F32(clamp)
+    scale = np.where(y > c, c / np.maximum(y, F32(1e-30)), F32(1.0)).astype(F32)
+    return (radiance * scale[:, None]).astype(F32)
+
+
+def _split_peak(maps: EnvironmentMaps, radiance: np.ndarray, d_omega: np.ndarray):
+    """Set ``maps.clamp`` and the peak's tables from the diffuse level's radiance on the source grid."""
+    y = luminance(radiance).astype(np.float64)
+    order = np.argsort(y)[::-1]
+    covered = np.cumsum(d_omega[order]) / d_omega.sum()
+    k = int(np.searchsorted(covered, PEAK_SOLID_ANGLE))  # the brightest texels within the solid angle
+    if k >= len(y) or not y[order[k]] > 0:
+        return
+    clamp = float(y[order[k]])
+    peak = radiance.astype(np.float64) - rest_of(radiance, clamp).astype(np.float64)
+    power = luminance(peak.astype(F32)).astype(np.float64) * d_omega
+    if not power.sum() > PEAK_MIN_POWER * (y * d_omega).sum():
+        return
+    w, h = PEAK_SIZE
+    power = power.reshape(h, w)
+    row_power = power.sum(1)
+    rows = np.cumsum(row_power) / row_power.sum()
+    cols = np.cumsum(power, 1) / np.where(row_power > 0, row_power, 1.0)[:, None]
+    maps.clamp = clamp
+    maps.peak = np.zeros((h, w, 4), F32)
+    maps.peak[..., :3] = peak.reshape(h, w, 3)
+    maps.peak[..., 3] = cols
+    maps.peak_rows = np.zeros((1, h, 4), F32)
+    maps.peak_rows[0, :, 0] = rows
 
 
 def _texel_directions(size) -> tuple[np.ndarray, np.ndarray]:
@@ -161,15 +244,13 @@ def _texel_directions(size) -> tuple[np.ndarray, np.ndarray]:
     return dirs, (TWO_PI / w) * (math.pi / h) * np.cos(lat)
 
 
-def _irradiance(maps: EnvironmentMaps, direction_matrix: np.ndarray) -> np.ndarray:
-    """E(n) / pi at the irradiance map's texel normals: the cosine-weighted mean of the radiance over the
-    hemisphere of n, summed over a latitude-longitude grid of directions (normalised so a uniform world of
-    radiance L gives L exactly)."""
-    src, d_omega = _texel_directions(_SOURCE_SIZE)
-    radiance = maps.radiance((src @ direction_matrix.T).astype(F32), maps.diffuse_lod).astype(np.float64)
+def _irradiance(src: np.ndarray, d_omega: np.ndarray, radiance: np.ndarray) -> np.ndarray:
+    """E(n) / pi at the irradiance map's texel normals: the cosine-weighted mean of ``radiance`` (along the
+    source directions ``src``, texels of solid angle ``d_omega``) over the hemisphere of n (normalised so
+    a uniform world of radiance L gives L exactly)."""
     normals, _ = _texel_directions(IRRADIANCE_SIZE)
     kernel = np.maximum(normals @ src.T, 0.0) * d_omega[None, :]
-    irr = (kernel @ radiance) / kernel.sum(1, keepdims=True)
+    irr = (kernel @ radiance.astype(np.float64)) / kernel.sum(1, keepdims=True)
     out = np.ones((IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 4), F32)
     out[:, :, :3] = irr.reshape(IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 3)
     return out

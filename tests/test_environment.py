@@ -103,3 +103,25 @@ def test_mapping_matrices_follow_blender():
     p = mapping_direction_matrix("POINT", (0.3, -0.5, 1.1), (2, 1, 0.5))
     t = mapping_direction_matrix("TEXTURE", (0.3, -0.5, 1.1), (2, 1, 0.5))
     np.testing.assert_allclose(t @ p, np.eye(3), atol=1e-12)  # TEXTURE is the inverse of POINT
+
+
+def test_peak_is_sampled_by_its_power_and_estimates_its_irradiance():
+    """A sky of 1 with a small sun of 500: the sun is the peak (the rest is clamped below it), the rest's
+    irradiance map holds what is left, and directions drawn from the peak's table land in the sun and
+    estimate its irradiance (mean of L cos / pdf) as the sum over its texels does, within 2%."""
+    sun_dir = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    px = image_of(lambda d: np.ones((len(d), 3)) + 500.0 * (d @ sun_dir > np.cos(0.06))[:, None])
+    maps = environment_maps(px, EQUI, np.eye(3))
+    assert maps.peak is not None and maps.clamp < 500
+    u = np.stack(np.meshgrid((np.arange(64) + 0.5) / 64, (np.arange(64) + 0.5) / 64), -1).reshape(-1, 2)
+    d, pdf, radiance = maps.sample_peak(u.astype(np.float32))
+    assert (d @ sun_dir > np.cos(0.25)).mean() > 0.95  # in the sun, blurred by the diffuse level
+    n = np.array([0.0, 0.0, 1.0])
+    estimate = (radiance[:, 0] * np.maximum(d @ n, 0) / pdf).mean()
+    from pyramid.scene.environment import _SOURCE_SIZE, _texel_directions
+    src, d_omega = _texel_directions(_SOURCE_SIZE)
+    direct = (maps.peak[..., 0].ravel() * np.maximum(src @ n, 0) * d_omega).sum()
+    assert estimate == pytest.approx(direct, rel=0.02)
+    # The rest's irradiance: the sky's 1 and what the clamp left of the sun, far below the sun's share.
+    up = maps.irradiance_at(n[None].astype(np.float32))[0, 0]
+    assert 1.0 <= up < 1.0 + 0.2 * direct / np.pi

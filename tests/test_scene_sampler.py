@@ -319,24 +319,24 @@ def test_final_passes_after_the_first_composite_from_the_surfaces_it_found(gl, p
         sampler.release()
 
 
-def environment_image(w=64, h=32):
-    """A sky with structure in both directions: a horizon gradient, coloured quadrants and a bright sun."""
+def environment_image(w=64, h=32, sun=60.0):
+    """A sky with structure in both directions: a horizon gradient, coloured quadrants and a bright sun
+    (with the default strength, a peak sampled as a light: scene/environment.py)."""
     v, u = np.meshgrid((np.arange(h) + 0.5) / h, (np.arange(w) + 0.5) / w, indexing="ij")
     px = np.ones((h, w, 4), np.float32)
     px[..., 0] = 0.2 + 0.6 * v + 0.3 * (u > 0.5)
     px[..., 1] = 0.3 + 0.4 * np.sin(2 * np.pi * u) ** 2
     px[..., 2] = 0.9 - 0.5 * v
-    sun = np.exp(-((u - 0.3) ** 2 + (v - 0.75) ** 2) / 0.002)
-    px[..., :3] += 6.0 * sun[..., None]
+    px[..., :3] += sun * np.exp(-((u - 0.3) ** 2 + (v - 0.75) ** 2) / 0.002)[..., None]
     return px
 
 
 @pytest.mark.parametrize("indirect, projection", [("none", "EQUIRECTANGULAR"), ("ao", "EQUIRECTANGULAR"),
                                                   ("ao", "MIRROR_BALL")])
 def test_environment_world_matches_numpy(gl, indirect, projection):
-    """An environment image lights the scene: the background the camera sees, the world term (the
-    irradiance map without an expensive channel, the blurred image along each AO ray), and the world's
-    reflection in the metallic and the dielectric surfaces, blocked where the scene is in the way: GLSL
+    """An environment image lights the scene: the background the camera sees, its sun as a light with
+    shadow rays, the world term (the irradiance map of the rest without an expensive channel, scaled by
+    what the AO rays find unblocked), and the reflections in the metallic and the dielectric surfaces: GLSL
     against numpy, same tolerance as above."""
     from pyramid.scene.materials import mapping_direction_matrix
 
@@ -344,6 +344,7 @@ def test_environment_world_matches_numpy(gl, indirect, projection):
     sc.world = World((0.8, 0.8, 0.8), "environment", environment=environment_image(), projection=projection,
                      direction_matrix=mapping_direction_matrix("POINT", (0.2, 0.0, 1.1), (1, 1, 1)))
     sampler = SceneSampler(sc, indirect=indirect, indirect_samples=6, light_samples=3, ao_distance=1.5)
+    assert sc.world.maps().peak is not None and sampler.gl_defines["SCENE_ENV_PEAK"] == 1
     pyr = GPUPyramid(sampler, DEFAULT)
     try:
         image, _ = pyr.render_naive(40, 30)
