@@ -1,9 +1,11 @@
 """Materials and image textures from Blender into :class:`~pyramid.scene.data.Material` / ``Texture``.
 
-Read from a material's active output: a Principled BSDF gives base colour (a value or an Image Texture
-through the UVs), metallic, roughness, alpha (a value or the same image's alpha) and emission (colour times
-strength); an Emission shader gives emission, a Diffuse BSDF its colour. Anything else falls back to the
-material's viewport display settings (diffuse_color, metallic, roughness). Every node or input that is not
+Read from a material's active output, followed through reroutes, muted nodes and node groups
+(``scene/nodes.py``, which also folds inputs built from constant nodes such as Math, Mix or Color Ramp): a
+Principled BSDF gives base colour (a value or an Image Texture through the UVs), metallic, roughness,
+alpha (a value or the same image's alpha) and emission (colour times strength); an Emission shader gives
+emission, a Diffuse BSDF its colour. Anything else falls back to the material's viewport display settings
+(diffuse_color, metallic, roughness). Every node or input that is not
 evaluated, and what stands in for it, is named in ``notes`` (one sentence per material and node), which the
 engine reports once per render.
 """
@@ -15,6 +17,7 @@ import numpy as np
 from .. import compat
 from ..core.colour import srgb_to_linear
 from .data import NO_TEXTURE, Material, Texture
+from .nodes import as_colour, as_float, constant, source
 
 MAX_TEXTURE_SIZE = 4096  # larger images are decimated to this (texture memory on the GPU is one buffer)
 
@@ -104,17 +107,10 @@ def _try_load(image) -> bool:
     return bool(image.has_data)
 
 
-def _linked_node(socket):
-    """The node feeding ``socket`` (through reroutes), or None."""
-    if not socket.is_linked:
-        return None
-    link = socket.links[0]
-    node = link.from_node
-    while node.bl_idname == "NodeReroute":
-        if not node.inputs[0].is_linked:
-            return None
-        node = node.inputs[0].links[0].from_node
-    return node
+def _feeder(socket, stack: tuple = ()):
+    """The real node feeding ``socket`` (through reroutes, muted nodes and node groups), or None."""
+    src = source(socket, stack)
+    return src.node if src is not None else None
 
 
 def _active_output(tree, idname: str):
@@ -144,16 +140,37 @@ class _Notes:
         if self.notes is not None:
             self.notes.append(f"{self.owner}: {text}")
 
-    def linked_input(self, node, socket, stand_in: str):
+    def linked_input(self, node, socket, stand_in: str, stack: tuple = ()):
         """``socket`` of ``node`` is fed by a node the engine does not evaluate."""
-        src = _linked_node(socket)
+        src = _feeder(socket, stack)
         if src is not None:
             self.add(f"{_node_name(node)} input {socket.name!r} comes from {_node_name(src)}, which is not "
                      f"evaluated; {stand_in} is used")
 
 
+def _float_input(node, name: str, stack: tuple, say: _Notes) -> float:
+    """An input's value when it is constant (folded through the node tree), else its own value, named."""
+    socket = node.inputs[name]
+    v = constant(socket, stack)
+    if v is None:
+        say.linked_input(node, socket, "its value", stack)
+        return float(socket.default_value)
+    return float(as_float(v))
+
+
+def _colour_value(node, name: str, stack: tuple, say: _Notes) -> tuple:
+    socket = node.inputs[name]
+    v = constant(socket, stack)
+    if v is None:
+        say.linked_input(node, socket, "its value", stack)
+        return _rgb(socket.default_value)
+    return tuple(as_colour(v)[:3])
+
+
 def export_material(mat, textures: TextureTable, notes: list | None = None) -> Material:
-    """One Blender material (or None) as a :class:`Material`; what is not evaluated is named in ``notes``."""
+    """One Blender material (or None) as a :class:`Material`; what is not evaluated is named in ``notes``.
+    The active Material Output's Surface is followed through reroutes, muted nodes and node groups, and
+    inputs built from constant nodes are folded (``scene/nodes.py``)."""
     if mat is None:
         return Material()
     name = mat.name
@@ -161,18 +178,18 @@ def export_material(mat, textures: TextureTable, notes: list | None = None) -> M
     viewport = "the material's viewport display colour"
     if compat.uses_nodes(mat):
         out = _active_output(mat.node_tree, "ShaderNodeOutputMaterial")
-        shader = _linked_node(out.inputs["Surface"]) if out is not None else None
+        src = source(out.inputs["Surface"]) if out is not None else None
+        shader = src.node if src is not None else None
+        stack = src.stack if src is not None else ()
         if shader is not None and shader.bl_idname == "ShaderNodeBsdfPrincipled":
-            return _principled(name, shader, textures, say)
+            return _principled(name, shader, stack, textures, say)
         if shader is not None and shader.bl_idname == "ShaderNodeEmission":
-            for socket in shader.inputs:
-                say.linked_input(shader, socket, "its value")
-            strength = float(shader.inputs["Strength"].default_value)
-            rgb = _rgb(shader.inputs["Color"].default_value)
+            strength = _float_input(shader, "Strength", stack, say)
+            rgb = _colour_value(shader, "Color", stack, say)
             return Material(name, base_color=(0.0, 0.0, 0.0), emission=tuple(c * strength for c in rgb),
                             source="emission")
         if shader is not None and shader.bl_idname == "ShaderNodeBsdfDiffuse":
-            base, tex = _colour_input(shader, shader.inputs["Color"], textures, say)
+            base, tex = _colour_input(shader, shader.inputs["Color"], stack, textures, say)
             return Material(name, base_color=base, texture=tex, roughness=1.0, source="diffuse")
         if shader is not None:
             say.add(f"its surface shader {_node_name(shader)} is not evaluated; {viewport} is used")
@@ -182,19 +199,27 @@ def export_material(mat, textures: TextureTable, notes: list | None = None) -> M
                     metallic=float(mat.metallic), roughness=float(mat.roughness), source="viewport")
 
 
-def _colour_input(node, socket, textures: TextureTable, say: _Notes):
-    src = _linked_node(socket)
-    if src is not None and src.bl_idname == "ShaderNodeTexImage":
-        tex = textures.add(src)
+_UV_FEEDERS = ("ShaderNodeUVMap", "ShaderNodeTexCoord")  # what may give an image its UVs (the active map)
+
+
+def _colour_input(node, socket, stack: tuple, textures: TextureTable, say: _Notes):
+    """(base colour, texture index) of a colour input: a constant, or an Image Texture (white base)."""
+    v = constant(socket, stack)
+    if v is not None:
+        return tuple(as_colour(v)[:3]), NO_TEXTURE
+    src = source(socket, stack)
+    image_node = src.node if src is not None else None
+    if image_node is not None and image_node.bl_idname == "ShaderNodeTexImage":
+        tex = textures.add(image_node)
         if tex != NO_TEXTURE:
-            vector = src.inputs.get("Vector")
-            feeder = _linked_node(vector) if vector is not None else None
-            if feeder is not None:
-                say.add(f"{_node_name(src)} input 'Vector' comes from {_node_name(feeder)}, which is not "
+            vector = image_node.inputs.get("Vector")
+            feeder = _feeder(vector, src.stack) if vector is not None else None
+            if feeder is not None and feeder.bl_idname not in _UV_FEEDERS:
+                say.add(f"{_node_name(image_node)} input 'Vector' comes from {_node_name(feeder)}, which is not "
                         "evaluated; the mesh's active UV map is used")
             return (1.0, 1.0, 1.0), tex
     else:
-        say.linked_input(node, socket, "its value")
+        say.linked_input(node, socket, "its value", stack)
     return _rgb(socket.default_value), NO_TEXTURE
 
 
@@ -202,27 +227,28 @@ def _colour_input(node, socket, textures: TextureTable, say: _Notes):
 _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Color", "Emission Strength")
 
 
-def _principled(name, node, textures: TextureTable, say: _Notes) -> Material:
-    base, tex = _colour_input(node, node.inputs["Base Color"], textures, say)
-    alpha_node = _linked_node(node.inputs["Alpha"])
+def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -> Material:
+    base, tex = _colour_input(node, node.inputs["Base Color"], stack, textures, say)
+    alpha_socket = node.inputs["Alpha"]
+    alpha_value = constant(alpha_socket, stack)
+    alpha_node = _feeder(alpha_socket, stack) if alpha_value is None else None
     alpha_from_texture = False
     if alpha_node is not None and alpha_node.bl_idname == "ShaderNodeTexImage" and tex != NO_TEXTURE:
         alpha_from_texture = textures.add(alpha_node) == tex
     if alpha_node is not None and not alpha_from_texture:
-        say.linked_input(node, node.inputs["Alpha"], "its value")
+        say.linked_input(node, alpha_socket, "its value", stack)
+    alpha = float(as_float(alpha_value)) if alpha_value is not None else float(alpha_socket.default_value)
     for socket in node.inputs:
-        if socket.name in ("Metallic", "Roughness", "Emission Color", "Emission Strength"):
-            say.linked_input(node, socket, "its value")
-        elif socket.name not in _PRINCIPLED_READ and socket.is_linked and socket.name != "Weight":
+        if socket.name not in _PRINCIPLED_READ and socket.name != "Weight" and _feeder(socket, stack) is not None:
             say.add(f"{_node_name(node)} input {socket.name!r} is linked and not evaluated; it is left out")
-    strength = float(node.inputs["Emission Strength"].default_value)
-    emission = tuple(c * strength for c in _rgb(node.inputs["Emission Color"].default_value))
+    strength = _float_input(node, "Emission Strength", stack, say)
+    emission = tuple(c * strength for c in _colour_value(node, "Emission Color", stack, say))
     return Material(
         name,
         base_color=base,
-        alpha=float(node.inputs["Alpha"].default_value),
-        metallic=float(node.inputs["Metallic"].default_value),
-        roughness=float(node.inputs["Roughness"].default_value),
+        alpha=alpha,
+        metallic=_float_input(node, "Metallic", stack, say),
+        roughness=_float_input(node, "Roughness", stack, say),
         emission=emission,
         texture=tex,
         alpha_from_texture=alpha_from_texture,
@@ -242,20 +268,22 @@ def export_world(world, notes: list | None = None, textures: TextureTable | None
     say = _Notes(notes, f"world {world.name!r}")
     if compat.uses_nodes(world):
         out = _active_output(world.node_tree, "ShaderNodeOutputWorld")
-        bg = _linked_node(out.inputs["Surface"]) if out is not None else None
+        found = source(out.inputs["Surface"]) if out is not None else None
+        bg = found.node if found is not None else None
+        stack = found.stack if found is not None else ()
         if bg is not None and bg.bl_idname == "ShaderNodeBackground":
-            strength = float(bg.inputs["Strength"].default_value)
-            say.linked_input(bg, bg.inputs["Strength"], "its value")
+            strength = _float_input(bg, "Strength", stack, say)
             colour = bg.inputs["Color"]
-            if not colour.is_linked:
-                return World(tuple(c * strength for c in _rgb(colour.default_value)), "background")
-            src = _linked_node(colour)
-            if src is not None and src.bl_idname == "ShaderNodeTexEnvironment":
-                env = _environment(src, strength, textures, say)
+            value = constant(colour, stack)
+            if value is not None:
+                return World(tuple(c * strength for c in as_colour(value)[:3]), "background")
+            src = source(colour, stack)
+            if src is not None and src.node is not None and src.node.bl_idname == "ShaderNodeTexEnvironment":
+                env = _environment(src.node, src.stack, strength, textures, say)
                 if env is not None:
                     return env
             else:
-                say.linked_input(bg, colour, "the world's viewport colour (one uniform colour)")
+                say.linked_input(bg, colour, "the world's viewport colour (one uniform colour)", stack)
             return World(tuple(c * strength for c in _rgb(world.color)), "viewport")
         if bg is None:
             return World((0.0, 0.0, 0.0), "unlinked")
@@ -263,7 +291,7 @@ def export_world(world, notes: list | None = None, textures: TextureTable | None
     return World(_rgb(world.color), "viewport")
 
 
-def _environment(node, strength: float, textures: TextureTable | None, say: _Notes):
+def _environment(node, stack: tuple, strength: float, textures: TextureTable | None, say: _Notes):
     """An Environment Texture node as the world (None, with a note, when its image has no pixels)."""
     from .data import World
 
@@ -278,7 +306,7 @@ def _environment(node, strength: float, textures: TextureTable | None, say: _Not
         return None
     projection = node.projection if node.projection in ("EQUIRECTANGULAR", "MIRROR_BALL") else "EQUIRECTANGULAR"
     return World((strength, strength, strength), "environment", environment=pixels, projection=projection,
-                 direction_matrix=_direction_matrix(node, say))
+                 direction_matrix=_direction_matrix(node, stack, say))
 
 
 def euler_xyz_matrix(rotation) -> np.ndarray:
@@ -304,45 +332,37 @@ def mapping_direction_matrix(vector_type: str, rotation, scale) -> np.ndarray:
     return r @ np.diag(s)  # POINT, VECTOR
 
 
-def _linked_socket(socket):
-    """The output socket feeding ``socket`` (through reroutes), or None."""
-    if not socket.is_linked:
-        return None
-    link = socket.links[0]
-    while link.from_node.bl_idname == "NodeReroute":
-        if not link.from_node.inputs[0].is_linked:
-            return None
-        link = link.from_node.inputs[0].links[0]
-    return link.from_socket
-
-
-def _direction_matrix(node, say: _Notes) -> np.ndarray:
+def _direction_matrix(node, stack: tuple, say: _Notes) -> np.ndarray:
     """World direction -> image direction of an Environment Texture: the identity unlinked (Cycles looks
     up the direction itself), or a Mapping node's over the Texture Coordinate's Generated or Object output."""
     vector = node.inputs.get("Vector")
-    src = _linked_socket(vector) if vector is not None else None
-    if src is None:
+    src = source(vector, stack) if vector is not None else None
+    if src is None or src.is_constant:
         return np.eye(3)
     matrix = np.eye(3)
     feeder = src.node
     if feeder.bl_idname == "ShaderNodeMapping":
         inputs = feeder.inputs
-        loc = inputs["Location"].default_value if "Location" in inputs else (0.0, 0.0, 0.0)
-        for name in ("Location", "Rotation", "Scale"):
-            if name in inputs:
-                say.linked_input(feeder, inputs[name], "its value")
+        values = {}
+        for key in ("Location", "Rotation", "Scale"):
+            if key in inputs:
+                v = constant(inputs[key], src.stack)
+                if v is None:
+                    say.linked_input(feeder, inputs[key], "its value", src.stack)
+                    v = tuple(inputs[key].default_value)
+                values[key] = v
+        loc = values.get("Location", (0.0, 0.0, 0.0))
         if feeder.vector_type == "POINT" and any(abs(float(v)) > 0 for v in loc):
             say.add(f"{_node_name(feeder)} input 'Location' moves the lookup point; the environment is "
                     "looked up by direction only, so it is left out")
-        matrix = mapping_direction_matrix(feeder.vector_type, inputs["Rotation"].default_value,
-                                          inputs["Scale"].default_value)
-        src = _linked_socket(inputs["Vector"])
-        if src is None:
+        matrix = mapping_direction_matrix(feeder.vector_type, values["Rotation"], values["Scale"])
+        inner = source(inputs["Vector"], src.stack)
+        if inner is None or inner.is_constant:
             say.add(f"{_node_name(feeder)} input 'Vector' is not linked (one direction for the whole world); the "
                     "view direction is used")
             return matrix
-        feeder = src.node
-    if feeder.bl_idname != "ShaderNodeTexCoord" or src.name not in ("Generated", "Object"):
-        say.add(f"{_node_name(node)} input 'Vector' comes from {_node_name(feeder)} output {src.name!r}, which "
-                "is not evaluated; the view direction is used")
+        src, feeder = inner, inner.node
+    if feeder.bl_idname != "ShaderNodeTexCoord" or src.socket.name not in ("Generated", "Object"):
+        say.add(f"{_node_name(node)} input 'Vector' comes from {_node_name(feeder)} output {src.socket.name!r}, "
+                "which is not evaluated; the view direction is used")
     return matrix

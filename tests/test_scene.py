@@ -70,7 +70,7 @@ def test_materials_textures_and_fallbacks(home):
     assert ("material 'Glass': its surface shader 'Glass BSDF' (BsdfGlass) is not evaluated; the material's "
             "viewport display colour is used") in warnings
     assert any(w.startswith("material 'Mixed': 'Principled BSDF' (BsdfPrincipled) input 'Base Color' comes "
-                            "from 'Mix' (Mix)") for w in warnings), warnings
+                            "from 'Noise Texture' (TexNoise)") for w in warnings), warnings
     assert any(w.startswith("material 'Mixed'") and "'Normal' is linked and not evaluated" in w for w in warnings)
     assert any(w.startswith("material 'Mapped'") and "input 'Vector' comes from 'Mapping' (Mapping)" in w
                for w in warnings), warnings
@@ -169,3 +169,21 @@ def test_world_export_reads_the_mapping_and_names_what_it_replaces(home):
     assert any("Sky Texture" in m for m in r["sky"]["warnings"]), r["sky"]["warnings"]
     assert r["no_image"]["source"] == "viewport"
     assert any("has no image" in m for m in r["no_image"]["warnings"]), r["no_image"]["warnings"]
+
+
+def test_node_groups_reroutes_muted_nodes_and_constant_nodes_are_followed(home):
+    """A Principled BSDF two groups deep, its inputs reached through group inputs, a reroute and a muted
+    Invert (which passes its colour through), reads the values built outside: Base Color = Combine Color
+    (0.5, 1, 0.25) multiplied by Invert (0.2, 0.2, 0.6) = (0.4, 0.8, 0.1); Roughness = Math 0.3 x 2;
+    Metallic = a Color Ramp at 0.25, read as a float (grey 0.25). The second material's Base Color is an
+    Image Texture behind a UV Map node, through the same groups. Nothing needs a warning."""
+    r = probe("node_graphs", home)
+    mats = {m["name"]: m for m in r["materials"]}
+    c = mats["Computed"]
+    assert c["source"] == "principled" and c["texture"] == -1
+    assert c["base_color"] == pytest.approx((0.4, 0.8, 0.1), abs=1e-6)
+    assert c["roughness"] == pytest.approx(0.6) and c["metallic"] == pytest.approx(0.25, abs=1e-3)
+    im = mats["Imaged"]
+    assert im["source"] == "principled" and im["texture"] == 0 and im["base_color"] == pytest.approx((1, 1, 1))
+    assert im["roughness"] == pytest.approx(0.6)
+    assert r["warnings"] == [], r["warnings"]

@@ -118,9 +118,8 @@ elif kind == "materials":
     mixed = _scenes.principled("Mixed", (0.5, 0.5, 0.5))
     nt3 = mixed.node_tree
     bsdf3 = nt3.nodes["Principled BSDF"]
-    mix = nt3.nodes.new("ShaderNodeMix")
-    mix.data_type = "RGBA"
-    nt3.links.new(mix.outputs["Result"], bsdf3.inputs["Base Color"])
+    noise = nt3.nodes.new("ShaderNodeTexNoise")
+    nt3.links.new(noise.outputs["Color"], bsdf3.inputs["Base Color"])
     nmap = nt3.nodes.new("ShaderNodeNormalMap")
     nt3.links.new(nmap.outputs["Normal"], bsdf3.inputs["Normal"])
     mapped = _scenes.principled("Mapped", (1, 1, 1))
@@ -292,6 +291,87 @@ elif kind == "environment":
         sampler.release()
         out[projection] = {"cycles": ref.reshape(h, w, 4)[..., :3].tolist(), "pyramid": img[..., :3].tolist(),
                            "source": data.world.source, "warnings": list(data.warnings)}
+elif kind == "node_graphs":
+    # Materials that route and compute their values: a Principled BSDF inside a group inside a group, fed
+    # through group inputs, reroutes and a muted node, with values from Math, Mix, Color Ramp, Invert and
+    # Combine Color nodes; an image reaching Base Color through a group input.
+    _scenes.camera()
+    img = bpy.data.images.new("Grid", 2, 2)
+
+    def group(name):
+        tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
+        tree.interface.new_socket("Colour", in_out="INPUT", socket_type="NodeSocketColor")
+        tree.interface.new_socket("Rough", in_out="INPUT", socket_type="NodeSocketFloat")
+        tree.interface.new_socket("BSDF", in_out="OUTPUT", socket_type="NodeSocketShader")
+        return tree, tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+
+    inner, gi, go = group("Inner")
+    bsdf = inner.nodes.new("ShaderNodeBsdfPrincipled")
+    reroute = inner.nodes.new("NodeReroute")
+    inner.links.new(gi.outputs["Colour"], reroute.inputs[0])
+    inner.links.new(reroute.outputs[0], bsdf.inputs["Base Color"])
+    ramp = inner.nodes.new("ShaderNodeValToRGB")  # black to white: 0.25 gives grey 0.25
+    ramp.inputs["Fac"].default_value = 0.25
+    inner.links.new(ramp.outputs["Color"], bsdf.inputs["Metallic"])
+    inner.links.new(gi.outputs["Rough"], bsdf.inputs["Roughness"])
+    inner.links.new(bsdf.outputs[0], go.inputs["BSDF"])
+    outer, gi2, go2 = group("Outer")
+    node = outer.nodes.new("ShaderNodeGroup")
+    node.node_tree = inner
+    muted = outer.nodes.new("ShaderNodeInvert")  # muted: passes its Color input through
+    muted.mute = True
+    outer.links.new(gi2.outputs["Colour"], muted.inputs["Color"])
+    outer.links.new(muted.outputs["Color"], node.inputs["Colour"])
+    outer.links.new(gi2.outputs["Rough"], node.inputs["Rough"])
+    outer.links.new(node.outputs["BSDF"], go2.inputs["BSDF"])
+
+    def material(name, colour_node):
+        mat = bpy.data.materials.new(name)
+        nt = _common.compat().enable_nodes(mat)
+        for n in list(nt.nodes):
+            if n.bl_idname != "ShaderNodeOutputMaterial":
+                nt.nodes.remove(n)
+        g = nt.nodes.new("ShaderNodeGroup")
+        g.node_tree = outer
+        math_node = nt.nodes.new("ShaderNodeMath")
+        math_node.operation = "MULTIPLY"
+        math_node.inputs[0].default_value = 0.3
+        math_node.inputs[1].default_value = 2.0
+        nt.links.new(math_node.outputs[0], g.inputs["Rough"])
+        nt.links.new(colour_node(nt), g.inputs["Colour"])
+        nt.links.new(g.outputs["BSDF"], nt.nodes["Material Output"].inputs["Surface"])
+        return mat
+
+    def ident(sockets, identifier):
+        return next(s for s in sockets if s.identifier == identifier)
+
+    def mixed_colour(nt):
+        mix = nt.nodes.new("ShaderNodeMix")
+        mix.data_type = "RGBA"
+        mix.blend_type = "MULTIPLY"
+        ident(mix.inputs, "Factor_Float").default_value = 1.0
+        combine = nt.nodes.new("ShaderNodeCombineColor")
+        combine.inputs["Red"].default_value, combine.inputs["Green"].default_value = 0.5, 1.0
+        combine.inputs["Blue"].default_value = 0.25
+        nt.links.new(combine.outputs["Color"], ident(mix.inputs, "A_Color"))
+        inv = nt.nodes.new("ShaderNodeInvert")
+        inv.inputs["Color"].default_value = (0.2, 0.2, 0.6, 1.0)
+        nt.links.new(inv.outputs["Color"], ident(mix.inputs, "B_Color"))
+        return ident(mix.outputs, "Result_Color")
+
+    def image_colour(nt):
+        tex = nt.nodes.new("ShaderNodeTexImage")
+        tex.image = img
+        uv = nt.nodes.new("ShaderNodeUVMap")
+        nt.links.new(uv.outputs["UV"], tex.inputs["Vector"])
+        return tex.outputs["Color"]
+
+    bpy.ops.mesh.primitive_cube_add()
+    for m in (material("Computed", mixed_colour), material("Imaged", image_colour)):
+        bpy.context.object.data.materials.append(m)
+    bpy.context.object.data.polygons.foreach_set("material_index", np.array([0, 0, 0, 1, 1, 1], np.int32))
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = dump(data)
 elif kind == "world_notes":
     # What the world export reads of an Environment Texture's vector, and what it names instead.
     _scenes.camera()
