@@ -44,6 +44,7 @@ GOAL_MEAN, GOAL_WORST = 0.10, 0.25
 ROOT = Path(__file__).resolve().parents[1]
 CYCLES = {"max_bounces": 4, "diffuse_bounces": 1, "glossy_bounces": 1, "transmission_bounces": 4}
 MASK_SAMPLES = 8  # the coverage render only needs alpha
+REPEATS = 2  # timed renders of each kind after the warm-up (the faster is kept)
 
 
 def add_arguments(parser):
@@ -234,10 +235,17 @@ def measure(blend: Path, args, progress) -> dict:
     w, h = sampler.width, sampler.height
     try:
         prepare_ms = (time.perf_counter() - t0) * 1000.0
-        pyramid.render_naive(min(w, 32), min(h, 24))  # llvmpipe compiles each program on its first use
-        pyramid.render(min(w, 32), min(h, 24), options.threshold)
-        naive, naive_ms = pyramid.render_naive(w, h)
-        res = pyramid.render(w, h, options.threshold)
+        # A first render of each at full size (llvmpipe compiles each program variant on its first use, the
+        # scene's buffers are uploaded), then the two timed alternately, the faster of REPEATS kept.
+        pyramid.render_naive(w, h)
+        pyramid.render(w, h, options.threshold)
+        naive_ms = pyramid_ms = math.inf
+        for _ in range(REPEATS):
+            naive, ms = pyramid.render_naive(w, h)
+            naive_ms = min(naive_ms, ms)
+            attempt = pyramid.render(w, h, options.threshold)
+            if attempt.timings_ms["total"] < pyramid_ms:
+                res, pyramid_ms = attempt, attempt.timings_ms["total"]
     finally:
         pyramid.release()
         sampler.release()
@@ -251,8 +259,8 @@ def measure(blend: Path, args, progress) -> dict:
     progress.step(f"{blend.stem}: FLIP {flips['pyramid']:.3f} (naive {flips['naive']:.3f})")
     row = {"scene": blend.stem, "flip": flips["pyramid"], "flip_naive": flips["naive"],
            "covered": float(covered.mean()), "spp": res.spp, "threshold": options.threshold,
-           "pyramid_ms": res.timings_ms["total"], "naive_ms": naive_ms,
-           "speedup": naive_ms / res.timings_ms["total"], "prepare_ms": prepare_ms, "cycles_ms": cycles_ms,
+           "pyramid_ms": pyramid_ms, "naive_ms": naive_ms, "speedup": naive_ms / pyramid_ms,
+           "prepare_ms": prepare_ms, "cycles_ms": cycles_ms,
            "indirect": options.indirect, "warnings": list(data.warnings), "added": added}
     row["_images"] = (ref_s, _srgb(images["pyramid"]), maps["pyramid"], covered)
     return row

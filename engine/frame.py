@@ -34,6 +34,12 @@ def untraceable_warnings(scene, bvh) -> list[str]:
     return out
 
 
+# The large passes of a final render are drawn in pieces of about this long (gpu/pyramid.py Pace): moderngl
+# holds Python's GIL during each GL call, and Blender's UI thread needs it to take Esc (and to redraw) while
+# a render runs, so one pass of many seconds would make Esc wait for it.
+FINAL_SLICE_MS = 100.0
+
+
 class RenderCancelled(RuntimeError):
     """The user cancelled the render (Esc): nothing is written."""
 
@@ -108,7 +114,7 @@ class FrameRenderer:
         w, h = sampler.width, sampler.height
         say(0.15, "compiling shaders")
         t0 = time.perf_counter()
-        pyramid = GPUPyramid(sampler, options.config)
+        pyramid = GPUPyramid(sampler, options.config, slice_ms=FINAL_SLICE_MS)
         stats["compile_ms"] = (time.perf_counter() - t0) * 1000.0
         check()
         naive_image = None

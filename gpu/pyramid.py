@@ -410,9 +410,10 @@ class GPUPyramid:
         self.sampler.begin_frame()
         p = self.p_naive
         self.sampler.bind_final(ctx, p.program)
-        p.draw(self._fbo("naive_image"))
+        fbo = self._fbo("naive_image")
+        p.draw(fbo, pace=self.pace)
         image = np.empty((height, width, 4), np.float32)
-        self._tex("naive_image").read_into(image)
+        self.pace.read_into(fbo, image)
         ms = (time.perf_counter() - t0) * 1000.0
         check_error(ctx, "the naive pass")
         return image[:, :, : self.sampler.output_channels], ms

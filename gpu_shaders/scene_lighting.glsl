@@ -20,6 +20,7 @@ const int LIGHT_SUN = 1;
 const int LIGHT_SPOT = 2;
 const int LIGHT_AREA_RECT = 3;
 const int LIGHT_AREA_DISK = 4;
+const int LIGHT_EMITTERS = 5;
 
 // A point of the 2D stratified pattern: Hammersley point k of n, Cranley-Patterson rotated by r.
 vec2 pattern_point(int k, int n, vec2 r) {
@@ -121,6 +122,36 @@ bool light_sample(int i, vec3 p, vec2 u, out vec3 l, out float dist, out vec3 e)
         float area = length(cross(ax.xyz, ay.xyz)) * (type == LIGHT_AREA_RECT ? 4.0 : SCENE_PI);
         e = c.rgb * (cos_l * area / d2);
         return true;
+    }
+#endif
+#if SCENE_HAS_EMITTERS
+    if (type == LIGHT_EMITTERS) {
+        // The scene's emissive triangles (scene/data.py pack_emitters, rows from a.x, a.y of them): one
+        // picked by power with u.x (the first whose cumulative power exceeds it), a point on it from what
+        // is left of u.x and u.y (uniform in area); both sides emit.
+        int start = int(a.x);
+        int lo = 0, hi = int(a.y) - 1;
+        while (lo < hi) {
+            int mid = (lo + hi) / 2;
+            if (scene_light[start + 4 * mid].w > u.x) hi = mid; else lo = mid + 1;
+        }
+        vec4 t0 = scene_light[start + 4 * lo];
+        vec4 t1 = scene_light[start + 4 * lo + 1];
+        vec4 t2 = scene_light[start + 4 * lo + 2];
+        vec3 radiance = scene_light[start + 4 * lo + 3].rgb;
+        float c0 = lo > 0 ? scene_light[start + 4 * (lo - 1)].w : 0.0;
+        float pt = t0.w - c0;
+        if (!(pt > 0.0)) return false;
+        float su = sqrt(clamp((u.x - c0) / pt, 0.0, 1.0));
+        vec3 x = t0.xyz + t1.xyz * (su * (1.0 - u.y)) + t2.xyz * (su * u.y);
+        vec3 d = x - p;
+        float d2 = dot(d, d);
+        dist = sqrt(d2);
+        l = d / dist;
+        vec3 nt = cross(t1.xyz, t2.xyz);
+        float cos_l = abs(dot(l, nt)) / max(length(nt), 1e-30);
+        e = radiance * (cos_l * t1.w / (d2 * pt));
+        return cos_l > 0.0;
     }
 #endif
 #if SCENE_HAS_POINT || SCENE_HAS_SPOT
@@ -241,8 +272,13 @@ vec3 indirect_light(Surface s, vec2 pos) {
         vec3 Db;
         float Sb;
         direct_light(b, -dir, 1.0, pos, k, Db, Sb);
-        // what the bounce point sends back: its diffuse colour (no specular at a bounce) and emission
-        bounced += scene_composite(b, material_base(b.material, b.uv), vec4(Db, 0.0), vec3(0.0)).rgb;
+        // what the bounce point sends back: its diffuse colour (no specular at a bounce) and its emission,
+        // unless the emitters are a light (then direct_light counted it already)
+#if SCENE_HAS_EMITTERS
+        bounced += surface_base(b).rgb * (1.0 - material_vec(b.material, 2).x) * Db;
+#else
+        bounced += scene_composite(b, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
+#endif
 #endif
     }
     return world_irradiance(s.n) * light_ratio(seen, all) + bounced / float(SCENE_INDIRECT_SAMPLES);
@@ -276,7 +312,7 @@ vec3 surface_reflection(Surface s, vec3 d, vec3 base, float metallic, float roug
     float Sb;
     direct_light(b, -r, 1.0, pos, 0, Db, Sb);
     Db += world_irradiance(b.n);
-    vec3 hit = scene_composite(b, material_base(b.material, b.uv), vec4(Db, 0.0), vec3(0.0)).rgb;
+    vec3 hit = scene_composite(b, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
     reflected = weight * mix(hit, sky, rough);
     return reflected;
 #else

@@ -67,7 +67,7 @@ vec4 scene_sample(vec2 pos) {
 #if SCENE_DEMULTIPLEX
     return vec4(D, S);
 #else
-    vec4 base = material_base(s.material, s.uv);
+    vec4 base = surface_base(s);
     return scene_composite(s, base, vec4(D, S), surface_reflection(s, d, base.rgb, material_vec(s.material, 2).x, roughness, pos));
 #endif
 }
@@ -124,7 +124,7 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
     vec4 shading;
     if (primary_surface(pixel, o, d, tmax, s)) {
-        vec4 base = material_base(s.material, s.uv);
+        vec4 base = surface_base(s);
 #if SCENE_DEMULTIPLEX
         vec2 mr = material_vec(s.material, 2).xy;  // metallic, roughness
         vec3 reflection = surface_reflection(s, d, base.rgb, mr.x, mr.y, vec2(pixel) + 0.5);

@@ -5,6 +5,8 @@
 //   SCENE_HAS_SMOOTH     corner normals are interpolated (otherwise the geometric normal shades)
 //   SCENE_HAS_TEXTURES   base colour / alpha image textures through the UVs
 //   SCENE_HAS_ENVIRONMENT an environment image lights the world (scene_world.glsl; its maps are textures)
+//   SCENE_HAS_COLORS     per-corner colours (a colour attribute) multiply the base colour of materials that
+//                        read them (material vec4 2, w)
 //   SCENE_HAS_ALPHA      materials with alpha < 0.5 are holes for every ray (alpha-clip)
 //   SCENE_HAS_EMISSION   emissive materials
 //   SCENE_EMPTY          no triangle at all: every ray misses, nothing is traced
@@ -18,6 +20,9 @@ layout(std430, binding = SCENE_LIGHTS_BINDING) readonly restrict buffer SceneLig
 #if SCENE_HAS_TEXTURES || SCENE_HAS_ENVIRONMENT
 layout(std430, binding = SCENE_TEXELS_BINDING) readonly restrict buffer SceneTexels { vec4 scene_texel[]; };
 layout(std430, binding = SCENE_TEXTURE_HEADERS_BINDING) readonly restrict buffer SceneTextureHeaders { ivec4 scene_texture[]; };
+#endif
+#if SCENE_HAS_COLORS
+layout(std430, binding = SCENE_COLORS_BINDING) readonly restrict buffer SceneTriangleColors { vec4 scene_color[]; };
 #endif
 layout(std430, binding = SCENE_NORMAL_MATRICES_BINDING) readonly restrict buffer SceneNormalMatrices { vec4 scene_normal_matrix[]; };
 
@@ -39,6 +44,7 @@ struct Surface {
     vec2 uv;
     int material;
     float t;
+    vec4 color;    // the corner colours interpolated (white without SCENE_HAS_COLORS)
 };
 
 // Primary ray through output position pos of the window (scene/data.py Camera.rays).
@@ -143,6 +149,11 @@ Surface surface_at(vec3 o, vec3 d, Hit h) {
     vec3 w = vec3(1.0 - h.uv.x - h.uv.y, h.uv.x, h.uv.y);
     s.uv = w.x * vec2(a0.w, a3.x) + w.y * vec2(a1.w, a3.y) + w.z * vec2(a2.w, a3.z);
     s.material = floatBitsToInt(a3.w);
+#if SCENE_HAS_COLORS
+    s.color = w.x * scene_color[3 * tri] + w.y * scene_color[3 * tri + 1] + w.z * scene_color[3 * tri + 2];
+#else
+    s.color = vec4(1.0);
+#endif
     vec3 n = ng;
 #if SCENE_HAS_SMOOTH
     vec3 nl = w.x * a0.xyz + w.y * a1.xyz + w.z * a2.xyz;
@@ -164,9 +175,18 @@ Surface surface_at(vec3 o, vec3 d, Hit h) {
     return s;
 }
 
+// Base colour and alpha at surface s: the material's, times its vertex colour where it reads one.
+vec4 surface_base(Surface s) {
+    vec4 base = material_base(s.material, s.uv);
+#if SCENE_HAS_COLORS
+    if (material_vec(s.material, 2).w > 0.5) base.rgb *= s.color.rgb;
+#endif
+    return base;
+}
+
 float surface_alpha(Surface s) {
 #if SCENE_HAS_ALPHA
-    return material_base(s.material, s.uv).a;
+    return surface_base(s).a;
 #else
     return 1.0;
 #endif

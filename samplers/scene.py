@@ -19,10 +19,13 @@ from ..scene.data import (
     TRIANGLE_ATTR_VEC4,
     SceneData,
     Texture,
+    emissive_triangles,
+    pack_emitters,
     pack_lights,
     pack_materials,
     pack_textures,
     pack_triangle_attributes,
+    pack_triangle_colors,
 )
 
 INDIRECT_MODES = {"none": 0, "ao": 1, "diffuse": 2}
@@ -38,7 +41,7 @@ SHADING_IMAGE_UNIT = 10  # the material and the world's reflection under each ou
 # Albedo/Depth image (the final passes after the first of a render composite from these two instead of
 # finding the surfaces again)
 BINDINGS = {"attributes": 10, "materials": 11, "lights": 12, "texels": 13, "texture_headers": 14,
-            "normal_matrices": 15}
+            "normal_matrices": 15, "colors": 16}
 NORMAL_MATRIX_VEC4 = 3  # vec4 per instance in the normal-matrix buffer (normal_matrices)
 
 
@@ -141,6 +144,9 @@ class SceneSampler:
         alpha = scene.features()["alpha"]
         if primary == "raster" and alpha:
             raise ValueError("primary='raster' cannot show alpha-clipped materials (rays pass through them)")
+        # Emissive triangles light the scene as one light sampled by power (scene_lighting.glsl).
+        triangles = emissive_triangles(scene, self.origin) if not bvh.empty else np.zeros((0, 4, 3))
+        self.emitters = triangles if len(triangles) else None
         self.raster_primary = primary == "raster" or (
             primary == "auto" and not bvh.empty and not alpha and not self.count_steps
             and raster_suitable(scene, bvh, self.width, self.height))
@@ -187,6 +193,8 @@ class SceneSampler:
             **self._world_defines(empty),
             "SCENE_HAS_ALPHA": int(f["alpha"]),
             "SCENE_HAS_EMISSION": int(f["emission"]),
+            "SCENE_HAS_EMITTERS": int(self.emitters is not None),
+            "SCENE_HAS_COLORS": int(f["colors"]),
             "SCENE_HAS_SMOOTH": int(f["smooth"]),
             "SCENE_EMPTY": int(empty),
             "SCENE_SHADOWS": int(self.shadows and not empty),
@@ -220,6 +228,15 @@ class SceneSampler:
         return not self.bvh.empty and not self.count_steps and (
             not self.scene.world.black or bool(self.scene.lights) or self.scene.features()["emission"])
 
+    def packed_lights(self) -> np.ndarray:
+        """(N, 4) float32 rows of the light buffer: every light's LIGHT_VEC4 rows, the emitters' entry, then
+        the emitters' rows (scene/data.py pack_lights, pack_emitters)."""
+        lights = pack_lights(self.scene.lights, self.origin)[: len(self.scene.lights)].reshape(-1, 4)
+        if self.emitters is None:
+            return pack_lights([], self.origin).reshape(-1, 4) if not len(lights) else lights
+        entry, rows = pack_emitters(self.emitters, len(lights) + LIGHT_VEC4)
+        return np.concatenate([lights, entry, rows.reshape(-1, 4)])
+
     def _world_defines(self, empty: bool) -> dict:
         world = self.scene.world
         maps = world.maps()
@@ -240,10 +257,11 @@ class SceneSampler:
         arrays = {
             "attributes": pack_triangle_attributes(s.meshes),
             "materials": pack_materials(s.materials),
-            "lights": pack_lights(s.lights, self.origin),
+            "lights": self.packed_lights(),
             "texels": texels,
             "texture_headers": headers,
             "normal_matrices": normal_matrices(s.instance_matrix),
+            "colors": pack_triangle_colors(s.meshes) if s.features()["colors"] else np.ones((1, 3, 4), np.float32),
         }
         limit = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
         for name, a in arrays.items():
@@ -270,7 +288,7 @@ class SceneSampler:
             "view_axis": tuple(float(v) for v in cam.forward),
             "world_color": tuple(float(v) for v in self.scene.world.color[:3]),
             "world_direction_matrix": tuple(np.asarray(self.scene.world.direction_matrix, float).T.ravel().tolist()),
-            "light_count": len(self.scene.lights),
+            "light_count": len(self.scene.lights) + int(self.emitters is not None),
             "ao_distance": self.ao_distance,
             "pattern_seed": self.seed,
             "film_transparent": int(self.scene.film_transparent),

@@ -17,13 +17,16 @@ import numpy as np
 from ..core.bvh import offset_ray_origin, trace_reference
 from ..core.metrics import hash_u32
 from ..scene.data import (
+    EMITTER_VEC4,
     LIGHT_AREA_DISK,
     LIGHT_AREA_RECT,
+    LIGHT_EMITTERS,
     LIGHT_SPOT,
     LIGHT_SUN,
-    pack_lights,
+    LIGHT_VEC4,
     pack_materials,
     pack_triangle_attributes,
+    pack_triangle_colors,
 )
 from ..scene.environment import reflection_lod
 from .scene import INDIRECT_MODES, normal_matrices
@@ -141,8 +144,13 @@ class SceneReferenceSampler:
         self.origin = sampler.origin
         self.attr = pack_triangle_attributes(self.scene.meshes)
         self.mats = pack_materials(self.scene.materials)
-        self.lights = pack_lights(self.scene.lights, self.origin)
+        rows = sampler.packed_lights()
+        self.light_entries = len(self.scene.lights) + int(sampler.emitters is not None)
+        self.lights = rows[: LIGHT_VEC4 * max(self.light_entries, 1)].reshape(-1, LIGHT_VEC4, 4)
+        self.emitter_rows = rows[LIGHT_VEC4 * self.light_entries:].reshape(-1, EMITTER_VEC4, 4)
         self.normal_rows = normal_matrices(self.scene.instance_matrix)
+        self.colors = pack_triangle_colors(self.scene.meshes)
+        self.has_colors = bool(self.scene.features()["colors"])
         counts = [m.triangle_count for m in self.scene.meshes]
         self.tri_base = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64) if counts else np.zeros(0)
         self.world = np.asarray(self.scene.world.color[:3], F32)
@@ -193,7 +201,15 @@ class SceneReferenceSampler:
         back = _dot(ng, d) > 0
         ng[back] = -ng[back]
         n[back] = -n[back]
-        return {"p": p, "ng": ng, "n": n, "uv": uv, "material": material, "t": t}
+        colour = np.einsum("kc,kcj->kj", w, self.colors[tri]).astype(F32)
+        return {"p": p, "ng": ng, "n": n, "uv": uv, "material": material, "t": t, "color": colour}
+
+    def _base(self, s, m):
+        """scene_surface.glsl surface_base: the material's base colour, times the vertex colour where the
+        material reads one."""
+        base = m[:, 0, :3]
+        reads = (m[:, 2, 3] > 0.5)[:, None] & self.has_colors
+        return np.where(reads, base * s["color"][:, :3], base).astype(F32)
 
     # -- shading ----------------------------------------------------------------------------------
     def _light_sample(self, i, p, u):
@@ -205,6 +221,8 @@ class SceneReferenceSampler:
             dpt = disk_point(u) * np.tan(c[3])
             lv = _normalize(-b[:3] + dpt[:, :1] * t + dpt[:, 1:2] * bb)
             return lv, np.full(n, np.inf, F32), np.broadcast_to(c[:3], (n, 3)).astype(F32), np.ones(n, bool)
+        if kind == LIGHT_EMITTERS:
+            return self._emitter_sample(p, u)
         if kind in (LIGHT_AREA_RECT, LIGHT_AREA_DISK):
             q = F32(2) * u - 1 if kind == LIGHT_AREA_RECT else disk_point(u)
             x = a[:3] + q[:, :1] * ax[:3] + q[:, 1:2] * ay[:3]
@@ -235,13 +253,33 @@ class SceneReferenceSampler:
                 e = e * (x_ * x_ * (3 - 2 * x_))[:, None]
         return lv, dist, e, ok
 
+    def _emitter_sample(self, p, u):
+        """light_sample's LIGHT_EMITTERS branch."""
+        rows = self.emitter_rows
+        cdf = rows[:, 0, 3]
+        n = len(p)
+        k = np.minimum(np.searchsorted(cdf, u[:, 0], side="right"), len(rows) - 1)
+        c0 = np.where(k > 0, cdf[np.maximum(k - 1, 0)], F32(0))
+        pt = (cdf[k] - c0).astype(F32)
+        su = np.sqrt(np.clip((u[:, 0] - c0) / np.maximum(pt, F32(1e-30)), 0, 1)).astype(F32)
+        t0, t1, t2, radiance = rows[k, 0, :3], rows[k, 1, :3], rows[k, 2, :3], rows[k, 3, :3]
+        x = t0 + t1 * (su * (1 - u[:, 1]))[:, None] + t2 * (su * u[:, 1])[:, None]
+        dv = (x - p).astype(F32)
+        d2 = _dot(dv, dv)
+        dist = np.sqrt(d2)
+        lv = (dv / dist[:, None]).astype(F32)
+        nt = np.cross(t1, t2).astype(F32)
+        cos_l = np.abs(_dot(lv, nt)) / np.maximum(np.sqrt(_dot(nt, nt)), F32(1e-30))
+        e = radiance * (cos_l * rows[k, 1, 3] / (d2 * np.maximum(pt, F32(1e-30))))[:, None]
+        return lv, dist, e.astype(F32), (pt > 0) & (cos_l > 0) & np.ones(n, bool)
+
     def _direct(self, s, v, roughness, bounce=-1):
         """direct_light: at a bounce (``bounce`` >= 0) one shadow ray per light, point ``bounce`` of the
         indirect pattern, and no specular."""
         n = len(s["p"])
         D = np.zeros((n, 3), F32)
         S = np.zeros(n, F32)
-        for i in range(len(self.scene.lights)):
+        for i in range(self.light_entries):
             kind = int(self.lights[i, 0, 3])
             soft = kind >= LIGHT_AREA_RECT or self.lights[i, 2, 3] > 0
             ns = (self.s.light_samples if soft else 1) if bounce < 0 else 1
@@ -346,7 +384,7 @@ class SceneReferenceSampler:
             D = D + self._world_irradiance(b["n"])
             m = self.mats[b["material"]]
             bm = m[:, 2, 0]
-            colour = m[:, 0, :3] * (1 - bm)[:, None] * D + m[:, 1, :3]
+            colour = self._base(b, m) * (1 - bm)[:, None] * D + m[:, 1, :3]
             f = rough[h, None]
             out[h] = weight[h] * (colour * (1 - f) + sky[h] * f)
         return out
@@ -383,7 +421,7 @@ class SceneReferenceSampler:
 
     def _composite(self, s, d, m, light):
         """colour = albedo * D + F0 * S + reflection + emission (scene_surface.glsl: scene_compose)."""
-        base = m[:, 0, :3]
+        base = self._base(s, m)
         metallic = m[:, 2, 0]
         reflection = self._reflection(s, d, base, metallic, m[:, 2, 1])
         f0 = F32(0.04) * (1 - metallic[:, None]) + base * metallic[:, None]

@@ -15,7 +15,9 @@ F32 = np.float32
 
 # Light types (the same constants appear in gpu_shaders/scene_lighting.glsl).
 LIGHT_POINT, LIGHT_SUN, LIGHT_SPOT, LIGHT_AREA_RECT, LIGHT_AREA_DISK = 0, 1, 2, 3, 4
+LIGHT_EMITTERS = 5  # the emissive triangles of the scene, one light sampled by power (pack_emitters)
 LIGHT_VEC4 = 5
+EMITTER_VEC4 = 4
 MATERIAL_VEC4 = 3
 TRIANGLE_ATTR_VEC4 = 4
 NO_TEXTURE = -1
@@ -27,7 +29,8 @@ class MeshData:
 
     ``uv`` (M, 3, 2) per triangle corner or None; ``normals`` (M, 3, 3) per corner (Blender's corner
     normals: smooth, flat or custom) or None when every face is flat; ``material`` (M,) int32 index into
-    :attr:`SceneData.materials`.
+    :attr:`SceneData.materials`; ``colors`` (M, 3, 4) per corner, scene-linear RGBA, the colour attribute
+    its materials' Color Attribute nodes read, or None.
     """
 
     vertices: np.ndarray
@@ -36,6 +39,7 @@ class MeshData:
     uv: np.ndarray | None = None
     normals: np.ndarray | None = None
     name: str = ""
+    colors: np.ndarray | None = None
 
     @property
     def triangle_count(self) -> int:
@@ -54,6 +58,7 @@ class Material:
     emission: tuple = (0.0, 0.0, 0.0)  # colour times strength
     texture: int = NO_TEXTURE  # base colour texture (index into SceneData.textures)
     alpha_from_texture: bool = False
+    vertex_color: str | None = None  # the colour attribute that multiplies the base colour ("": the default)
     source: str = "default"  # "principled", "emission", "viewport" (fallback) or "default"
 
 
@@ -229,6 +234,7 @@ class SceneData:
             "metallic": any(m.metallic > 0.0 for m in mats),
             "smooth": any(m.normals is not None for m in self.meshes),
             "uv": any(m.uv is not None for m in self.meshes),
+            "colors": any(m.vertex_color is not None for m in mats) and any(m.colors is not None for m in self.meshes),
         }
 
 
@@ -264,14 +270,27 @@ def pack_triangle_attributes(meshes: list) -> np.ndarray:
 
 def pack_materials(materials: list) -> np.ndarray:
     """(N, 3, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
-    alpha from texture, 0)."""
+    alpha from texture, base times the vertex colour)."""
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
     for i, m in enumerate(mats):
         out[i, 0] = (*m.base_color[:3], m.alpha)
         out[i, 1, :3] = m.emission[:3]
         out[i, 1, 3] = np.array([m.texture], np.int32).view(F32)[0]
-        out[i, 2] = (m.metallic, m.roughness, 1.0 if m.alpha_from_texture else 0.0, 0.0)
+        out[i, 2] = (m.metallic, m.roughness, 1.0 if m.alpha_from_texture else 0.0,
+                     1.0 if m.vertex_color is not None else 0.0)
+    return out
+
+
+def pack_triangle_colors(meshes: list) -> np.ndarray:
+    """(T, 3, 4) float32: each triangle's corner colours in mesh order (white for meshes without)."""
+    total = sum(m.triangle_count for m in meshes)
+    out = np.ones((max(total, 1), 3, 4), F32)
+    base = 0
+    for m in meshes:
+        if m.colors is not None:
+            out[base:base + m.triangle_count] = m.colors
+        base += m.triangle_count
     return out
 
 
@@ -287,6 +306,44 @@ def pack_lights(lights: list, origin) -> np.ndarray:
         out[i, 3] = (*lt.axis_u, lt.spot_smooth)
         out[i, 4, :3] = lt.axis_v
     return out
+
+
+def emissive_triangles(scene: SceneData, origin) -> np.ndarray:
+    """(E, 4, 3) float64: every triangle of an emissive material in world space, relative to ``origin``:
+    its first vertex, its two edges, and its emission (radiance, both sides, as Blender's emission shader)."""
+    emissive = np.array([max(m.emission) > 0.0 for m in scene.materials] or [False])
+    o = np.asarray(origin, np.float64)
+    out = []
+    for k, mi in enumerate(np.asarray(scene.instance_mesh)):
+        mesh = scene.meshes[mi]
+        mats = np.asarray(mesh.material, np.int64)
+        sel = np.flatnonzero(emissive[np.clip(mats, 0, len(emissive) - 1)])
+        if not len(sel):
+            continue
+        m = np.asarray(scene.instance_matrix[k], np.float64)
+        v = np.asarray(mesh.vertices, np.float64)[mesh.triangles[sel]] @ m[:3, :3].T + (m[:3, 3] - o)
+        le = np.array([scene.materials[int(j)].emission for j in mats[sel]], np.float64)
+        out.append(np.stack([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0], le], 1))
+    return np.concatenate(out) if out else np.zeros((0, 4, 3))
+
+
+def pack_emitters(triangles: np.ndarray, first_row: int) -> tuple[np.ndarray, np.ndarray]:
+    """The emitters' light entry ((LIGHT_VEC4, 4) float32: (first_row, count, 0, LIGHT_EMITTERS), rest 0)
+    and their rows ((E, EMITTER_VEC4, 4) float32: (vertex, cumulative power), (edge 1, area), (edge 2, 0),
+    (emission, 0)): a triangle is picked with probability in proportion to its luminance times its area.
+    ``first_row``: the vec4 index where the rows will start in the light buffer."""
+    t = np.asarray(triangles, np.float64)
+    area = 0.5 * np.linalg.norm(np.cross(t[:, 1], t[:, 2]), axis=1)
+    power = (t[:, 3] @ np.array([0.2126, 0.7152, 0.0722])) * area
+    rows = np.zeros((len(t), EMITTER_VEC4, 4), F32)
+    rows[:, 0, :3], rows[:, 1, :3], rows[:, 2, :3], rows[:, 3, :3] = t[:, 0], t[:, 1], t[:, 2], t[:, 3]
+    total = power.sum()
+    rows[:, 0, 3] = np.cumsum(power) / total if total > 0 else 0.0
+    rows[-1:, 0, 3] = 1.0 if total > 0 else 0.0
+    rows[:, 1, 3] = area
+    entry = np.zeros((LIGHT_VEC4, 4), F32)
+    entry[0] = (first_row, len(t), 0.0, LIGHT_EMITTERS)
+    return entry, rows
 
 
 def pack_textures(textures: list) -> tuple[np.ndarray, np.ndarray]:

@@ -80,7 +80,26 @@ def _triangulate(mesh, positions=None, corner_vert=None):
     return loops.reshape(nt, 3), poly
 
 
-def read_mesh(mesh, material_slots: tuple) -> MeshData:
+def _corner_colors(mesh, name: str | None, corner_vert, loops, tris):
+    """(M, 3, 4) linear RGBA of the colour attribute ``name`` ("": the render default) at each triangle
+    corner, or None when the mesh has no such attribute."""
+    if name is None:
+        return None
+    attrs = mesh.color_attributes
+    attr = attrs.get(name) if name else None
+    if attr is None and not name:
+        index = getattr(attrs, "render_color_index", -1)
+        attr = attrs[index] if 0 <= index < len(attrs) else (attrs[0] if len(attrs) else None)
+    if attr is None or attr.domain not in ("POINT", "CORNER"):
+        return None
+    n = len(attr.data)
+    buf = np.empty(n * 4, np.float32)
+    attr.data.foreach_get("color", buf)  # scene-linear for byte and float colours alike
+    buf = buf.reshape(n, 4)
+    return np.take(buf, tris if attr.domain == "POINT" else loops, axis=0)
+
+
+def read_mesh(mesh, material_slots: tuple, color_name: str | None = None) -> MeshData:
     """One evaluated mesh as a :class:`MeshData`: triangles in Blender's loop-triangle order, corner
     normals (vertex normals where the mesh is smooth everywhere), active render UVs, materials.
 
@@ -128,10 +147,11 @@ def read_mesh(mesh, material_slots: tuple) -> MeshData:
             cn = np.empty(nloop * 3, np.float32)
             mesh.corner_normals.foreach_get("vector", cn)
             normals = np.take(cn.reshape(nloop, 3), loops, axis=0)
-    return MeshData(verts, tris.astype(np.int32), material.astype(np.int32), uv, normals, mesh.name)
+    colors = _corner_colors(mesh, color_name, corner_vert, loops, tris) if nt else None
+    return MeshData(verts, tris.astype(np.int32), material.astype(np.int32), uv, normals, mesh.name, colors)
 
 
-def _fingerprint(mesh, material_slots):
+def _fingerprint(mesh, material_slots, color_name=None):
     """What an evaluated mesh's export depends on, read through fast attribute copies: positions,
     topology (corner vertices), per-face materials, the render UV map, sharpness and custom normals.
     Equal fingerprints mean the export would be equal, so the previous frame's can be kept."""
@@ -147,12 +167,21 @@ def _fingerprint(mesh, material_slots):
     uv_name = next((layer.name for layer in mesh.uv_layers if layer.active_render), None)
     if uv_name is not None:
         arrays.append(_attribute(mesh, uv_name, "vector", np.float32, nloop, 2))
+    if color_name is not None:
+        attr = mesh.color_attributes.get(color_name) if color_name else None
+        if attr is None and not color_name and len(mesh.color_attributes):
+            index = getattr(mesh.color_attributes, "render_color_index", 0)
+            attr = mesh.color_attributes[max(index, 0)]
+        if attr is not None:
+            buf = np.empty(len(attr.data) * 4, np.float32)
+            attr.data.foreach_get("color", buf)
+            arrays.append(buf)
     custom = mesh.attributes.get("custom_normal")
     if custom is not None and custom.data_type == "INT16_2D" and custom.domain == "CORNER":
         arrays.append(_attribute(mesh, "custom_normal", "value", np.int16, nloop, 2))
     elif mesh.has_custom_normals:
         arrays.append(_UNCOMPARABLE)  # custom normals we cannot compare cheaply: never reuse
-    return (nv, nloop, npoly, material_slots, mesh.normals_domain, uv_name), arrays
+    return (nv, nloop, npoly, material_slots, mesh.normals_domain, uv_name, color_name), arrays
 
 
 _UNCOMPARABLE = "uncomparable"
@@ -211,6 +240,10 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
     reused = 0
     new_cache = {}
 
+    def colour_of(slots):
+        """The colour attribute the mesh's materials read (the first that reads one), or None."""
+        return next((materials[i].vertex_color for i in slots if materials[i].vertex_color is not None), None)
+
     def material_id(mat):
         key = mat.name if mat is not None else None
         idx = material_index.get(key)
@@ -255,14 +288,14 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
                 fp, md = old  # the depsgraph says this object's geometry is as it was
                 reused += 1
             elif cache is None:
-                fp, md = None, read_mesh(data, slots)  # nothing to compare with or to keep for later
+                fp, md = None, read_mesh(data, slots, colour_of(slots))  # nothing to compare with or keep
             else:
-                fp = _fingerprint(data, slots)
+                fp = _fingerprint(data, slots, colour_of(slots))
                 if old is not None and _same(old[0], fp):
                     md = old[1]
                     reused += 1
                 else:
-                    md = read_mesh(data, slots)
+                    md = read_mesh(data, slots, colour_of(slots))
             new_cache[stable] = (fp, md)
             idx = len(meshes)
             meshes.append(md)

@@ -190,7 +190,8 @@ def export_material(mat, textures: TextureTable, notes: list | None = None) -> M
                             source="emission")
         if shader is not None and shader.bl_idname == "ShaderNodeBsdfDiffuse":
             base, tex = _colour_input(shader, shader.inputs["Color"], stack, textures, say)
-            return Material(name, base_color=base, texture=tex, roughness=1.0, source="diffuse")
+            return Material(name, base_color=base, texture=tex, roughness=1.0, source="diffuse",
+                            vertex_color=colour_attribute(shader.inputs["Color"], stack))
         if shader is not None:
             say.add(f"its surface shader {_node_name(shader)} is not evaluated; {viewport} is used")
         else:
@@ -202,6 +203,21 @@ def export_material(mat, textures: TextureTable, notes: list | None = None) -> M
 _UV_FEEDERS = ("ShaderNodeUVMap", "ShaderNodeTexCoord")  # what may give an image its UVs (the active map)
 
 
+_COLOR_ATTRIBUTE = ("ShaderNodeVertexColor", "ShaderNodeAttribute")
+
+
+def colour_attribute(socket, stack: tuple = ()) -> str | None:
+    """The colour attribute feeding ``socket`` directly (a Color Attribute node, or an Attribute node of
+    the geometry type): its name ("" for the mesh's default), else None."""
+    src = source(socket, stack)
+    node = src.node if src is not None else None
+    if node is None or node.bl_idname not in _COLOR_ATTRIBUTE or src.socket.name not in ("Color", "Fac"):
+        return None
+    if node.bl_idname == "ShaderNodeAttribute":
+        return node.attribute_name if node.attribute_type == "GEOMETRY" and node.attribute_name else None
+    return node.layer_name
+
+
 def _colour_input(node, socket, stack: tuple, textures: TextureTable, say: _Notes):
     """(base colour, texture index) of a colour input: a constant, or an Image Texture (white base)."""
     v = constant(socket, stack)
@@ -209,6 +225,8 @@ def _colour_input(node, socket, stack: tuple, textures: TextureTable, say: _Note
         return tuple(as_colour(v)[:3]), NO_TEXTURE
     src = source(socket, stack)
     image_node = src.node if src is not None else None
+    if colour_attribute(socket, stack) is not None:
+        return (1.0, 1.0, 1.0), NO_TEXTURE  # the vertex colour (Material.vertex_color) is the colour
     if image_node is not None and image_node.bl_idname == "ShaderNodeTexImage":
         tex = textures.add(image_node)
         if tex != NO_TEXTURE:
@@ -229,6 +247,7 @@ _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Co
 
 def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -> Material:
     base, tex = _colour_input(node, node.inputs["Base Color"], stack, textures, say)
+    vertex_color = colour_attribute(node.inputs["Base Color"], stack)
     alpha_socket = node.inputs["Alpha"]
     alpha_value = constant(alpha_socket, stack)
     alpha_node = _feeder(alpha_socket, stack) if alpha_value is None else None
@@ -252,6 +271,7 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
         emission=emission,
         texture=tex,
         alpha_from_texture=alpha_from_texture,
+        vertex_color=vertex_color,
         source="principled",
     )
 

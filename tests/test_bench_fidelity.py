@@ -27,9 +27,8 @@ def test_bench_fidelity_compares_with_cycles_and_reports(tmp_path):
     for r in rows.values():
         assert 0.0 < r["flip"] < 1.0 and 0.0 < r["flip_naive"] < 1.0
         assert 0.2 < r["covered"] < 1.0 and 0 < r["spp"] <= 1.0 and r["cycles_ms"] > 0
-    # The node-group scene exports without a warning; the vertex colours are named as not evaluated.
-    assert rows["node_groups"]["warnings"] == []
-    assert any("Color Attribute" in w for w in rows["vertex_colours"]["warnings"]), rows["vertex_colours"]
+    # Both export without a warning: the node groups are followed, the colour attribute is read.
+    assert rows["node_groups"]["warnings"] == [] and rows["vertex_colours"]["warnings"] == []
     s = d["summary"]
     assert s["rendered"] == 2 and s["mean_flip"] == pytest.approx(np.mean([r["flip"] for r in rows.values()]))
     assert "mean FLIP" in stdout

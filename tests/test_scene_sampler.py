@@ -396,3 +396,92 @@ def test_metal_reflects_a_uniform_world(gl):
     finally:
         pyr.release()
         sampler.release()
+
+
+def test_emissive_triangles_light_the_scene(gl):
+    """An emissive panel in a black world is a light: a floor point under a small panel of radiance L and
+    area A at height h gets D = E / pi = L A / (pi h^2) (within 3%: the panel subtends 0.3 degrees), the
+    panel's shadow falls, GLSL against numpy as above, and a diffuse bounce does not count the panel's
+    emission a second time (the same D at the floor as with no bounce, within noise)."""
+    h, half = 2.0, 0.1
+    floor = MeshData(np.array([[-4, -4, 0], [4, -4, 0], [4, 4, 0], [-4, 4, 0]], np.float32),
+                     np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.zeros(2, np.int32), name="floor")
+    panel = MeshData(np.array([[-half, -half, h], [half, -half, h], [half, half, h], [-half, half, h]], np.float32),
+                     np.array([[0, 2, 1], [0, 3, 2]], np.int32), np.ones(2, np.int32), name="panel")
+    mats = [Material("floor", (0.8, 0.8, 0.8)), Material("glow", (0, 0, 0), emission=(50.0, 40.0, 30.0))]
+    W, H = 32, 24
+    cam = Camera(look_at((0.0, -0.01, 1.2), (0.0, 0.0, 0.0)), perspective(math.radians(30), W / H, 0.05, 50.0),
+                 False, 0.05, 50.0, (W, H), (0, 0, W, H))
+    sc = SceneData([floor, panel, box()], np.array([0, 1, 2], np.int32),
+                   np.stack([np.eye(4), np.eye(4), np.diag([0.3, 0.3, 0.3, 1.0]) @ np.eye(4)]), mats, [], [],
+                   World((0.0, 0.0, 0.0)), cam)
+    sc.instance_matrix[2, :3, 3] = (0.9, 0.0, 0.0)
+    sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=4)
+    assert sampler.emitters is not None and len(sampler.emitters) == 2
+    ref_s = SceneReferenceSampler(sampler)
+    centre = ref_s.sample(np.array([W / 2], np.float32), np.array([H / 2], np.float32))
+    area = (2 * half) ** 2
+    expected = np.array([50.0, 40.0, 30.0]) * area / (np.pi * h * h)
+    np.testing.assert_allclose(centre[0, :3], expected, rtol=0.03)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    try:
+        image, _ = pyr.render_naive(W, H)
+        y, x = np.mgrid[0:H, 0:W]
+        ref = ref_s.final(ref_s.sample((x.ravel() + 0.5).astype(np.float32),
+                                       (y.ravel() + 0.5).astype(np.float32)).reshape(H, W, 4))
+        frac, mean = compare(image, ref)
+        assert frac >= 0.98 and mean < 1e-3, (frac, mean)
+    finally:
+        pyr.release()
+        sampler.release()
+    # A panel ten times wider (a third of the floor's sky): the bounce rays hit it often; counted again
+    # there, its light would double at the floor's centre, where the bounce adds only the box's light.
+    wide = replace(sc, instance_matrix=sc.instance_matrix.copy())
+    wide.instance_matrix[1] = np.diag([10.0, 10.0, 1.0, 1.0])
+    centre = {}
+    for mode in ("ao", "diffuse"):
+        s2 = SceneSampler(wide, indirect=mode, indirect_samples=16, light_samples=16)
+        pyr = GPUPyramid(s2, DEFAULT)
+        try:
+            centre[mode] = pyr.render_naive(W, H)[0][H // 2 - 1: H // 2 + 1, W // 2 - 1: W // 2 + 1, 0].mean()
+        finally:
+            pyr.release()
+            s2.release()
+    assert centre["diffuse"] == pytest.approx(centre["ao"], rel=0.1), centre
+
+
+def test_vertex_colours_multiply_the_base_colour(gl):
+    """A material that reads a colour attribute has its base colour multiplied by the corner colours,
+    interpolated across each triangle (the box's corners: a colour per vertex): GLSL against numpy as
+    above, and the box's pixels change colour with them while the other materials' do not."""
+    sc = scene(lights=("sun", "area"))
+    b = sc.meshes[0]
+    rng = np.random.default_rng(4)
+    per_vertex = np.ones((len(b.vertices), 4), np.float32)
+    per_vertex[:, :3] = rng.uniform(0.1, 1.0, (len(b.vertices), 3))
+    sc.meshes[0] = replace(b, colors=per_vertex[b.triangles])
+    sc.materials[0] = replace(sc.materials[0], base_color=(1.0, 1.0, 1.0), vertex_color="Col")
+    sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=2)
+    assert sampler.gl_defines["SCENE_HAS_COLORS"] == 1
+    plain = SceneSampler(replace(sc, materials=[replace(sc.materials[0], vertex_color=None), *sc.materials[1:]]),
+                         indirect="ao", indirect_samples=4, light_samples=2, bvh=sampler.bvh)
+    images = []
+    for smp in (sampler, plain):
+        pyr = GPUPyramid(smp, DEFAULT)
+        try:
+            images.append(pyr.render_naive(40, 30)[0])
+        finally:
+            pyr.release()
+    ref_s = SceneReferenceSampler(sampler)
+    y, x = np.mgrid[0:30, 0:40]
+    pos = (x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32)
+    ref = ref_s.final(ref_s.sample(*pos).reshape(30, 40, 4))
+    frac, mean = compare(images[0], ref)
+    assert frac >= 0.98 and mean < 1e-3, (frac, mean)
+    _, _, hit = ref_s._primary(*pos)
+    on_box = np.isin(hit["instance"].reshape(30, 40), (0, 1))
+    differs = np.abs(images[0] - images[1]).max(-1) > 0.02
+    assert on_box.sum() > 30 and differs[on_box].mean() > 0.8
+    assert differs[~on_box].mean() < 0.2  # elsewhere only through what the box reflects or bounces
+    sampler.release()
+    plain.release()
