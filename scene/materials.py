@@ -17,7 +17,7 @@ import numpy as np
 from .. import compat
 from ..core.colour import srgb_to_linear
 from .data import NO_TEXTURE, Material, Texture
-from .nodes import as_colour, as_float, constant, source
+from .nodes import as_colour, as_float, constant, socket_value, source
 
 MAX_TEXTURE_SIZE = 4096  # larger images are decimated to this (texture memory on the GPU is one buffer)
 
@@ -148,23 +148,22 @@ class _Notes:
                      f"evaluated; {stand_in} is used")
 
 
-def _float_input(node, name: str, stack: tuple, say: _Notes) -> float:
+def _folded(node, name: str, stack: tuple, say: _Notes):
     """An input's value when it is constant (folded through the node tree), else its own value, named."""
     socket = node.inputs[name]
     v = constant(socket, stack)
     if v is None:
         say.linked_input(node, socket, "its value", stack)
-        return float(socket.default_value)
-    return float(as_float(v))
+        return socket_value(socket)
+    return v
+
+
+def _float_input(node, name: str, stack: tuple, say: _Notes) -> float:
+    return float(as_float(_folded(node, name, stack, say)))
 
 
 def _colour_value(node, name: str, stack: tuple, say: _Notes) -> tuple:
-    socket = node.inputs[name]
-    v = constant(socket, stack)
-    if v is None:
-        say.linked_input(node, socket, "its value", stack)
-        return _rgb(socket.default_value)
-    return tuple(as_colour(v)[:3])
+    return tuple(as_colour(_folded(node, name, stack, say))[:3])
 
 
 def export_material(mat, textures: TextureTable, notes: list | None = None) -> Material:

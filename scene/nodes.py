@@ -100,7 +100,8 @@ def as_colour(v):
     return (float(v),) * 3 + (1.0,)
 
 
-def _default(socket):
+def socket_value(socket):
+    """An input's own value (its default_value): a float, or a tuple."""
     v = socket.default_value
     try:
         return tuple(float(c) for c in v)
@@ -115,7 +116,7 @@ def constant(socket, stack: tuple = (), depth: int = 0):
     if src is None:
         return None
     if src.is_constant:
-        return _default(src.socket) if hasattr(src.socket, "default_value") else None
+        return socket_value(src.socket) if hasattr(src.socket, "default_value") else None
     return _fold(src.socket, src.stack, depth + 1)
 
 
