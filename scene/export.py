@@ -80,23 +80,32 @@ def _triangulate(mesh, positions=None, corner_vert=None):
     return loops.reshape(nt, 3), poly
 
 
-def _corner_colors(mesh, name: str | None, corner_vert, loops, tris):
-    """(M, 3, 4) linear RGBA of the colour attribute ``name`` ("": the render default) at each triangle
-    corner, or None when the mesh has no such attribute."""
+def _colour_attribute(mesh, name: str | None):
+    """The colour attribute ``name`` of a mesh ("": its render default), or None."""
     if name is None:
         return None
     attrs = mesh.color_attributes
     attr = attrs.get(name) if name else None
-    if attr is None and not name:
-        index = getattr(attrs, "render_color_index", -1)
-        attr = attrs[index] if 0 <= index < len(attrs) else (attrs[0] if len(attrs) else None)
+    if attr is None and not name and len(attrs):
+        index = getattr(attrs, "render_color_index", 0)
+        attr = attrs[index if 0 <= index < len(attrs) else 0]
+    return attr
+
+
+def _colour_values(attr) -> np.ndarray:
+    """(n, 4) float32 RGBA of a colour attribute (scene-linear for byte and float colours alike)."""
+    buf = np.empty(len(attr.data) * 4, np.float32)
+    attr.data.foreach_get("color", buf)
+    return buf.reshape(-1, 4)
+
+
+def _corner_colors(mesh, name: str | None, loops, tris):
+    """(M, 3, 4) linear RGBA of the colour attribute ``name`` ("": the render default) at each triangle
+    corner, or None when the mesh has no such attribute."""
+    attr = _colour_attribute(mesh, name)
     if attr is None or attr.domain not in ("POINT", "CORNER"):
         return None
-    n = len(attr.data)
-    buf = np.empty(n * 4, np.float32)
-    attr.data.foreach_get("color", buf)  # scene-linear for byte and float colours alike
-    buf = buf.reshape(n, 4)
-    return np.take(buf, tris if attr.domain == "POINT" else loops, axis=0)
+    return np.take(_colour_values(attr), tris if attr.domain == "POINT" else loops, axis=0)
 
 
 def read_mesh(mesh, material_slots: tuple, color_name: str | None = None) -> MeshData:
@@ -147,7 +156,7 @@ def read_mesh(mesh, material_slots: tuple, color_name: str | None = None) -> Mes
             cn = np.empty(nloop * 3, np.float32)
             mesh.corner_normals.foreach_get("vector", cn)
             normals = np.take(cn.reshape(nloop, 3), loops, axis=0)
-    colors = _corner_colors(mesh, color_name, corner_vert, loops, tris) if nt else None
+    colors = _corner_colors(mesh, color_name, loops, tris) if nt else None
     return MeshData(verts, tris.astype(np.int32), material.astype(np.int32), uv, normals, mesh.name, colors)
 
 
@@ -167,15 +176,9 @@ def _fingerprint(mesh, material_slots, color_name=None):
     uv_name = next((layer.name for layer in mesh.uv_layers if layer.active_render), None)
     if uv_name is not None:
         arrays.append(_attribute(mesh, uv_name, "vector", np.float32, nloop, 2))
-    if color_name is not None:
-        attr = mesh.color_attributes.get(color_name) if color_name else None
-        if attr is None and not color_name and len(mesh.color_attributes):
-            index = getattr(mesh.color_attributes, "render_color_index", 0)
-            attr = mesh.color_attributes[max(index, 0)]
-        if attr is not None:
-            buf = np.empty(len(attr.data) * 4, np.float32)
-            attr.data.foreach_get("color", buf)
-            arrays.append(buf)
+    attr = _colour_attribute(mesh, color_name)
+    if attr is not None:
+        arrays.append(_colour_values(attr))
     custom = mesh.attributes.get("custom_normal")
     if custom is not None and custom.data_type == "INT16_2D" and custom.domain == "CORNER":
         arrays.append(_attribute(mesh, "custom_normal", "value", np.int16, nloop, 2))
