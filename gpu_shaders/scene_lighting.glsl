@@ -21,6 +21,7 @@ const int LIGHT_SPOT = 2;
 const int LIGHT_AREA_RECT = 3;
 const int LIGHT_AREA_DISK = 4;
 const int LIGHT_EMITTERS = 5;
+const int LIGHT_WORLD_PEAK = 6;
 
 // A point of the 2D stratified pattern: Hammersley point k of n, Cranley-Patterson rotated by r.
 vec2 pattern_point(int k, int n, vec2 r) {
@@ -124,6 +125,17 @@ bool light_sample(int i, vec3 p, vec2 u, out vec3 l, out float dist, out vec3 e)
         return true;
     }
 #endif
+#if SCENE_ENV_PEAK
+    if (type == LIGHT_WORLD_PEAK) {
+        // The environment's peak (a sun in the image): a direction drawn from its power (scene_world.glsl).
+        float pdf;
+        vec3 radiance;
+        world_peak_sample(u, l, pdf, radiance);
+        dist = SCENE_INF;
+        e = radiance / max(pdf, 1e-30);
+        return pdf > 0.0;
+    }
+#endif
 #if SCENE_HAS_EMITTERS
     if (type == LIGHT_EMITTERS) {
         // The scene's emissive triangles (scene/data.py pack_emitters, rows from a.x, a.y of them): one
@@ -215,28 +227,6 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
         D += acc / (SCENE_PI * float(n));
         S += spec / float(n);
     }
-#if SCENE_ENV_PEAK
-    // The world's peak (a sun in the environment image) as a light: directions drawn from its power, as
-    // many shadow rays as a soft light gets.
-    int n = bounce < 0 ? SCENE_LIGHT_SAMPLES : 1;
-    vec2 rot = pattern_rotation(pos, 15u);
-    vec3 acc = vec3(0.0);
-    float spec = 0.0;
-    for (int j = 0; j < n; ++j) {
-        vec2 u = bounce < 0 ? pattern_point(j, n, rot) : pattern_point(bounce, SCENE_INDIRECT_SAMPLES, rot);
-        vec3 l, radiance;
-        float pdf;
-        world_peak_sample(u, l, pdf, radiance);
-        float cos_s = dot(s.n, l);
-        if (!(pdf > 0.0) || cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
-        if (shadowed(s.p, s.ng, l, SCENE_INF)) continue;
-        vec3 ei = radiance * (cos_s / pdf);
-        acc += ei;
-        if (with_specular) spec += luminance(ei) * specular_brdf(s.n, v, l, roughness);
-    }
-    D += acc / (SCENE_PI * float(n));
-    S += spec / float(n);
-#endif
 }
 
 // seen / all per channel (0 where all is 0): the fraction of the world's light that the rays saw.

@@ -15,11 +15,13 @@ import numpy as np
 from ..gpu.raster import raster_suitable
 from ..scene.data import (
     LIGHT_VEC4,
+    LIGHT_WORLD_PEAK,
     MATERIAL_VEC4,
     TRIANGLE_ATTR_VEC4,
     SceneData,
     Texture,
     emissive_triangles,
+    light_entry,
     pack_emitters,
     pack_lights,
     pack_materials,
@@ -228,14 +230,29 @@ class SceneSampler:
         return not self.bvh.empty and not self.count_steps and (
             not self.scene.world.black or bool(self.scene.lights) or self.scene.features()["emission"])
 
+    @property
+    def light_entries(self) -> int:
+        """Entries of the light loop: the scene's lights, the environment's peak, the emitters."""
+        maps = self.scene.world.maps()
+        peak = maps is not None and maps.peak is not None
+        return len(self.scene.lights) + int(peak) + int(self.emitters is not None)
+
     def packed_lights(self) -> np.ndarray:
-        """(N, 4) float32 rows of the light buffer: every light's LIGHT_VEC4 rows, the emitters' entry, then
-        the emitters' rows (scene/data.py pack_lights, pack_emitters)."""
-        lights = pack_lights(self.scene.lights, self.origin)[: len(self.scene.lights)].reshape(-1, 4)
-        if self.emitters is None:
-            return pack_lights([], self.origin).reshape(-1, 4) if not len(lights) else lights
-        entry, rows = pack_emitters(self.emitters, len(lights) + LIGHT_VEC4)
-        return np.concatenate([lights, entry, rows.reshape(-1, 4)])
+        """(N, 4) float32 rows of the light buffer: LIGHT_VEC4 rows per entry (the scene's lights, the
+        environment's peak, the emitters), then the emitters' rows (scene/data.py pack_lights,
+        pack_emitters)."""
+        n = len(self.scene.lights)
+        entries = [pack_lights(self.scene.lights, self.origin)[:n]]
+        maps = self.scene.world.maps()
+        if maps is not None and maps.peak is not None:
+            entries.append(light_entry(LIGHT_WORLD_PEAK)[None])
+        rows = []
+        if self.emitters is not None:
+            entry, table = pack_emitters(self.emitters, LIGHT_VEC4 * self.light_entries)
+            entries.append(entry[None])
+            rows.append(table.reshape(-1, 4))
+        head = np.concatenate(entries).reshape(-1, 4)
+        return np.concatenate([head, *rows]) if len(head) else pack_lights([], self.origin).reshape(-1, 4)
 
     def _world_defines(self, empty: bool) -> dict:
         world = self.scene.world
@@ -288,7 +305,7 @@ class SceneSampler:
             "view_axis": tuple(float(v) for v in cam.forward),
             "world_color": tuple(float(v) for v in self.scene.world.color[:3]),
             "world_direction_matrix": tuple(np.asarray(self.scene.world.direction_matrix, float).T.ravel().tolist()),
-            "light_count": len(self.scene.lights) + int(self.emitters is not None),
+            "light_count": self.light_entries,
             "ao_distance": self.ao_distance,
             "pattern_seed": self.seed,
             "film_transparent": int(self.scene.film_transparent),

@@ -24,6 +24,7 @@ from ..scene.data import (
     LIGHT_SPOT,
     LIGHT_SUN,
     LIGHT_VEC4,
+    LIGHT_WORLD_PEAK,
     pack_materials,
     pack_triangle_attributes,
     pack_triangle_colors,
@@ -145,7 +146,7 @@ class SceneReferenceSampler:
         self.attr = pack_triangle_attributes(self.scene.meshes)
         self.mats = pack_materials(self.scene.materials)
         rows = sampler.packed_lights()
-        self.light_entries = len(self.scene.lights) + int(sampler.emitters is not None)
+        self.light_entries = sampler.light_entries
         self.lights = rows[: LIGHT_VEC4 * max(self.light_entries, 1)].reshape(-1, LIGHT_VEC4, 4)
         self.emitter_rows = rows[LIGHT_VEC4 * self.light_entries:].reshape(-1, EMITTER_VEC4, 4)
         self.normal_rows = normal_matrices(self.scene.instance_matrix)
@@ -223,6 +224,10 @@ class SceneReferenceSampler:
             return lv, np.full(n, np.inf, F32), np.broadcast_to(c[:3], (n, 3)).astype(F32), np.ones(n, bool)
         if kind == LIGHT_EMITTERS:
             return self._emitter_sample(p, u)
+        if kind == LIGHT_WORLD_PEAK:
+            lv, pdf, radiance = self.maps.sample_peak(u)
+            e = self.world * radiance / np.maximum(pdf, F32(1e-30))[:, None]
+            return lv, np.full(n, np.inf, F32), e.astype(F32), pdf > 0
         if kind in (LIGHT_AREA_RECT, LIGHT_AREA_DISK):
             q = F32(2) * u - 1 if kind == LIGHT_AREA_RECT else disk_point(u)
             x = a[:3] + q[:, :1] * ax[:3] + q[:, 1:2] * ay[:3]
@@ -302,37 +307,8 @@ class SceneReferenceSampler:
                 spec += np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), 0)
             D += acc / (PI * F32(ns))
             S += spec / F32(ns)
-        if self.maps is not None and self.maps.peak is not None:
-            D_peak, S_peak = self._peak_light(s, v, roughness, bounce)
-            D += D_peak
-            S += S_peak
         return D, S
 
-    def _peak_light(self, s, v, roughness, bounce):
-        """The world's peak as a light (direct_light's SCENE_ENV_PEAK part)."""
-        n = len(s["p"])
-        ns = self.s.light_samples if bounce < 0 else 1
-        rot = pattern_rotation(self.s.seed, 15)
-        acc = np.zeros((n, 3), F32)
-        spec = np.zeros(n, F32)
-        for j in range(ns):
-            point = pattern_point(j, ns, rot) if bounce < 0 else pattern_point(bounce, self.s.indirect_samples, rot)
-            lv, pdf, radiance = self.maps.sample_peak(np.broadcast_to(point, (1, 2)))
-            lv = np.broadcast_to(lv, (n, 3)).astype(F32)
-            radiance = self.world * radiance[0]
-            cos_s = _dot(s["n"], lv)
-            ok = (pdf[0] > 0) & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
-            if self.s.shadows:
-                idx = np.flatnonzero(ok)
-                o = offset_ray_origin(s["p"][idx], s["ng"][idx])
-                ok[idx[self._occluded(o, lv[idx], np.inf)]] = False
-            ei = (radiance[None, :] * (cos_s / pdf[0])[:, None]).astype(F32)
-            acc += np.where(ok[:, None], ei, 0)
-            if bounce < 0:
-                spec += np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), 0)
-        return acc / (PI * F32(ns)), spec / F32(ns)
-
-    # -- the world (scene_world.glsl) -------------------------------------------------------------
     def _world_radiance(self, d, lod):
         if self.maps is None:
             return np.broadcast_to(self.world, (len(d), 3)).astype(F32)

@@ -16,6 +16,7 @@ F32 = np.float32
 # Light types (the same constants appear in gpu_shaders/scene_lighting.glsl).
 LIGHT_POINT, LIGHT_SUN, LIGHT_SPOT, LIGHT_AREA_RECT, LIGHT_AREA_DISK = 0, 1, 2, 3, 4
 LIGHT_EMITTERS = 5  # the emissive triangles of the scene, one light sampled by power (pack_emitters)
+LIGHT_WORLD_PEAK = 6  # the environment's peak, sampled from its power table (scene/environment.py)
 LIGHT_VEC4 = 5
 EMITTER_VEC4 = 4
 MATERIAL_VEC4 = 3
@@ -327,6 +328,13 @@ def emissive_triangles(scene: SceneData, origin) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 4, 3))
 
 
+def light_entry(kind: int) -> np.ndarray:
+    """(LIGHT_VEC4, 4) float32: the light entry of a light whose data lies elsewhere (its type alone)."""
+    entry = np.zeros((LIGHT_VEC4, 4), F32)
+    entry[0, 3] = kind
+    return entry
+
+
 def pack_emitters(triangles: np.ndarray, first_row: int) -> tuple[np.ndarray, np.ndarray]:
     """The emitters' light entry ((LIGHT_VEC4, 4) float32: (first_row, count, 0, LIGHT_EMITTERS), rest 0)
     and their rows ((E, EMITTER_VEC4, 4) float32: (vertex, cumulative power), (edge 1, area), (edge 2, 0),
@@ -341,8 +349,8 @@ def pack_emitters(triangles: np.ndarray, first_row: int) -> tuple[np.ndarray, np
     rows[:, 0, 3] = np.cumsum(power) / total if total > 0 else 0.0
     rows[-1:, 0, 3] = 1.0 if total > 0 else 0.0
     rows[:, 1, 3] = area
-    entry = np.zeros((LIGHT_VEC4, 4), F32)
-    entry[0] = (first_row, len(t), 0.0, LIGHT_EMITTERS)
+    entry = light_entry(LIGHT_EMITTERS)
+    entry[0, :3] = (first_row, len(t), 0.0)
     return entry, rows
 
 
