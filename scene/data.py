@@ -313,17 +313,24 @@ def emissive_triangles(scene: SceneData, origin) -> np.ndarray:
     """(E, 4, 3) float64: every triangle of an emissive material in world space, relative to ``origin``:
     its first vertex, its two edges, and its emission (radiance, both sides, as Blender's emission shader)."""
     emissive = np.array([max(m.emission) > 0.0 for m in scene.materials] or [False])
+    if not emissive.any():
+        return np.zeros((0, 4, 3))
     o = np.asarray(origin, np.float64)
-    out = []
-    for k, mi in enumerate(np.asarray(scene.instance_mesh)):
-        mesh = scene.meshes[mi]
+    # Each mesh's emissive triangles once (instances share meshes: thousands of them in a scattered scene).
+    chosen = []
+    for mesh in scene.meshes:
         mats = np.asarray(mesh.material, np.int64)
         sel = np.flatnonzero(emissive[np.clip(mats, 0, len(emissive) - 1)])
+        le = np.array([scene.materials[int(j)].emission for j in mats[sel]], np.float64).reshape(-1, 3)
+        chosen.append((sel, le))
+    out = []
+    for k, mi in enumerate(np.asarray(scene.instance_mesh)):
+        sel, le = chosen[mi]
         if not len(sel):
             continue
+        mesh = scene.meshes[mi]
         m = np.asarray(scene.instance_matrix[k], np.float64)
         v = np.asarray(mesh.vertices, np.float64)[mesh.triangles[sel]] @ m[:3, :3].T + (m[:3, 3] - o)
-        le = np.array([scene.materials[int(j)].emission for j in mats[sel]], np.float64)
         out.append(np.stack([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0], le], 1))
     return np.concatenate(out) if out else np.zeros((0, 4, 3))
 
