@@ -83,6 +83,12 @@ class PyramidConfig:
         Blend each output pixel 1/6 towards its 4 neighbours: for a smooth image the mean over a pixel's area
         is v + (1/24)·Laplacian(v), so this turns point samples into estimates of the pixel's area integral.
         Ignored when ``supersample`` > 0 (the output is already area-filtered).
+    guide : bool
+        ``nested`` placement only: where the sampler knows the surface under each output pixel (a scene;
+        :mod:`pyramid.core.guide`), the metric judges each coarse pixel against the neighbours on its own
+        surface, and a finer pixel is interpolated only from coarser samples on its own surface, or sampled
+        where there is none. Samplers without geometry (images, fractals) render as without it. Levels finer
+        than 1:1 are not guided (the guide has one surface per output pixel).
     """
 
     start: int = 4
@@ -98,6 +104,7 @@ class PyramidConfig:
     footprint: bool = False
     area_power: float = 1.0
     box_correction: bool = True
+    guide: bool = False
 
     def __post_init__(self):
         _check_choice("start", self.start, STARTS)
@@ -114,6 +121,8 @@ class PyramidConfig:
             raise ValueError(f"area_power must be between 0 and 4, got {self.area_power!r}")
         if self.footprint and self.placement != "centre":
             raise ValueError("footprint selection applies to the 'centre' placement only")
+        if self.guide and self.placement != "nested":
+            raise ValueError("the geometry guide applies to the 'nested' placement only")
 
     @property
     def levels(self) -> int:

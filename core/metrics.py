@@ -127,7 +127,8 @@ def hash_u32(x):
     return x
 
 
-def level_metric(values: np.ndarray, bad: np.ndarray, config: PyramidConfig, level_index: int) -> np.ndarray:
+def level_metric(values: np.ndarray, bad: np.ndarray, config: PyramidConfig, level_index: int,
+                 guide: np.ndarray | None = None) -> np.ndarray:
     """Metric of every pixel of a coarse level, before the area weight; +Inf where refinement is forced.
 
     Parameters
@@ -139,6 +140,9 @@ def level_metric(values: np.ndarray, bad: np.ndarray, config: PyramidConfig, lev
     config : PyramidConfig
     level_index : int
         Index of the coarse level (seeds the random metric).
+    guide : (h, w, 4) uint32, optional
+        The geometry guide at the level's pixels (:mod:`pyramid.core.guide`): a neighbour on another surface
+        than the pixel's is seen as the pixel's own value, so each surface is judged by itself.
 
     Returns
     -------
@@ -160,11 +164,12 @@ def level_metric(values: np.ndarray, bad: np.ndarray, config: PyramidConfig, lev
         # Pad the level, then look at it in the metric's value space (what the GPU's apron gives).
         vp = to_value_space(pad_level(values.astype(F32, copy=False), r, config.border, config.storage),
                             config.value_space)
+        g = _guided_taps(vp, r, h, w, guide)
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             if config.metric == "contrast":
-                m = _contrast(vp, r, h, w)
+                m = _contrast(g)
             else:
-                m = _polynomial(vp, r, h, w, config)
+                m = _polynomial(g, config)
     m = np.where(forced | ~np.isfinite(m), F32(np.inf), m).astype(F32)
     return m
 
@@ -173,13 +178,39 @@ def _tap(vp, r, h, w, dx, dy):
     return vp[r + dy : r + dy + h, r + dx : r + dx + w]
 
 
-def _contrast(vp, r, h, w):
-    cmax = _tap(vp, r, h, w, 0, 0)
+def _guided_taps(vp, r, h, w, guide):
+    """The accessor g(dx, dy) of the padded level. Guided: a tap on another surface than the pixel's is
+    the pixel's own surface continued through it (the opposite tap mirrored, 2·C - g(-dx, -dy)) where the
+    opposite tap is on the surface; where neither is (a surface one coarse pixel wide along that line: its
+    own samples cannot tell), the tap as it is. The guide is padded by repeating its edges, as guide.glsl
+    clamps."""
+    if guide is None:
+        return lambda dx, dy: _tap(vp, r, h, w, dx, dy)
+    from .guide import same_surface
+
+    gp = np.pad(guide, ((r, r), (r, r), (0, 0)), mode="edge")
+    centre = _tap(vp, r, h, w, 0, 0)
+    gc = _tap(gp, r, h, w, 0, 0)
+
+    def g(dx, dy):
+        if dx == 0 and dy == 0:
+            return centre
+        tap = _tap(vp, r, h, w, dx, dy)
+        same = same_surface(gc, _tap(gp, r, h, w, dx, dy))[..., None]
+        opposite = same_surface(gc, _tap(gp, r, h, w, -dx, -dy))[..., None]
+        mirrored = F32(2) * centre - _tap(vp, r, h, w, -dx, -dy)
+        return np.where(same, tap, np.where(opposite, mirrored, tap))
+
+    return g
+
+
+def _contrast(g):
+    cmax = g(0, 0)
     cmin = cmax
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
             if dx or dy:
-                t = _tap(vp, r, h, w, dx, dy)
+                t = g(dx, dy)
                 cmax = np.maximum(cmax, t)
                 cmin = np.minimum(cmin, t)
     den = cmax + cmin
@@ -187,8 +218,7 @@ def _contrast(vp, r, h, w):
     return c.max(axis=-1)
 
 
-def _polynomial(vp, r, h, w, config):
-    g = lambda dx, dy: _tap(vp, r, h, w, dx, dy)  # noqa: E731 - a short local accessor reads best here
+def _polynomial(g, config):
     mc = g(0, 0)
     a = mc
     b = (g(1, 0) - g(-1, 0)) * F32(0.5)

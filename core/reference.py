@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import PyramidConfig
+from .guide import check_guide, level_guide, same_surface
 from .levels import Level, build_levels, output_level_index
 from .metrics import F32, area_weight, level_metric, pad_bad, pad_level
 from .result import LevelState, PyramidResult
@@ -52,6 +53,7 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
     """
     threshold = _check_threshold(threshold)
     levels = build_levels(width, height, config)
+    guide = sampler_guide(sampler, width, height, config)
     states = []
     counts = []
     state = _sample_all(sampler, levels[0], config)
@@ -60,12 +62,15 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
     for fine in levels[1:]:
         coarse = state
         weight = area_weight(fine.spacing, config)
-        metric = level_metric(coarse.values, coarse.bad, config, coarse.level.index) * weight
+        cl = coarse.level
+        guided = guide is not None and fine.spacing >= 1  # finer than 1:1 has no guide of its own
+        coarse_guide = level_guide(guide, cl.spacing, cl.height, cl.width) if guided else None
+        metric = level_metric(coarse.values, coarse.bad, config, cl.index, coarse_guide) * weight
         refine = (metric > F32(threshold)) | np.isinf(metric)
         if config.placement == "centre":
             state = _refine_centre(sampler, coarse, fine, refine, config)
         else:
-            state = _refine_nested(sampler, coarse, fine, metric, threshold, config)
+            state = _refine_nested(sampler, coarse, fine, metric, threshold, config, guide if guided else None)
         state.metric = metric
         counts.append(int(state.sampled.sum()))
         if not keep_levels and len(states) - 1 != output_level_index(config):
@@ -94,6 +99,14 @@ def render_naive(sampler, width: int, height: int) -> np.ndarray:
     lv = Level(index=0, spacing=1.0, height=height, width=width, placement="centre")
     x, y = lv.grid_positions()
     return apply_final(sampler, call_sampler(sampler, x.ravel(), y.ravel()).reshape(height, width, -1))
+
+
+def sampler_guide(sampler, width: int, height: int, config: PyramidConfig) -> np.ndarray | None:
+    """The sampler's geometry guide when the configuration asks for one and the sampler has geometry
+    (``guide(width, height)``; :mod:`pyramid.core.guide`), else None."""
+    if not config.guide or not hasattr(sampler, "guide"):
+        return None
+    return check_guide(sampler.guide(width, height), width, height)
 
 
 def _check_threshold(threshold) -> float:
@@ -178,7 +191,7 @@ def _take_samples(sampler, fine: Level, sample, values, bad, origin, storage):
         origin[ii, jj] = fine.index
 
 
-def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, config) -> LevelState:
+def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, config, guide=None) -> LevelState:
     hc, wc = coarse.level.shape
     hf, wf = fine.shape
     n = coarse.values.shape[2]
@@ -220,27 +233,94 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
         origin[1::2, 0::2] = np.maximum(co[:-1], co[1:])
         # Cell centres (2a+1, 2b+1): sampled where the cell refines, else filled after sampling.
         want[1::2, 1::2] = refine
+    used = None
+    if guide is not None:
+        vp = pad_level(coarse.values, 1, config.border, config.storage)  # index -1 .. wc (the virtual points)
+        used = _guide_nested(guide, coarse.level, fine, vp, values, want)
     sample = want.copy()
     sample[hf:, :] = False
     sample[:, wf:] = False
     values = quantize(values, config.storage)
     _take_samples(sampler, fine, sample, values, bad, origin, config.storage)
     own |= sample
-    _fill_centres(values, bad, origin, sample, config.storage)
+    _fill_centres(values, bad, origin, sample, config.storage, used)
     return LevelState(level=fine, values=values[:hf, :wf].copy(), bad=bad[:hf, :wf].copy(),
                       sampled=sample[:hf, :wf].copy(), own=own[:hf, :wf].copy(),
                       origin=origin[:hf, :wf].copy())
 
 
-def _fill_centres(v, bad, origin, sample, storage: str):
+def _guide_nested(guide, cl: Level, fine: Level, vp, values, want):
+    """The guided rule on an extended nested lattice, in place: an edge midpoint is the mean of its two
+    coarse neighbours on its own surface, or the one of them that is (continued linearly from the coarse
+    pixel behind it where that one is on the surface too), or a sample where neither is; a cell centre is
+    sampled where none of its four edge midpoints is on its surface. ``vp``: the coarse level padded by
+    one. Returns which edges each centre's fill may use (up, down, left, right), for
+    :func:`_fill_centres`."""
+    hc, wc = cl.shape
+    hf, wf = fine.shape
+    gc = level_guide(guide, cl.spacing, hc, wc, extra=1)  # (hc+1, wc+1): the virtual points repeat the edge
+    gf = level_guide(guide, fine.spacing, hf, wf, extra=max(2 * hc + 1 - hf, 2 * wc + 1 - wf))
+    gf = gf[: 2 * hc + 1, : 2 * wc + 1]  # the extended lattice; its points past the level repeat the edge
+    rows_all, cols_all = np.arange(hc + 1), np.arange(wc + 1)
+    for axis in (1, 0):  # horizontal edges (between columns b and b+1), then vertical ones (rows a, a+1)
+        if axis == 1:
+            a, b = np.meshgrid(rows_all, np.arange(wc), indexing="ij")
+            e = (0, 1)
+            sel = (slice(0, None, 2), slice(1, None, 2))
+        else:
+            a, b = np.meshgrid(np.arange(hc), cols_all, indexing="ij")
+            e = (1, 0)
+            sel = (slice(1, None, 2), slice(0, None, 2))
+        a1, b1 = a + e[0], b + e[1]
+        ab_, bb_ = a - e[0], b - e[1]  # behind the first
+        aa_, ba_ = a1 + e[0], b1 + e[1]  # beyond the second
+
+        def value(i, j):  # coarse values clamped to -1 .. size (the padding), as the apron
+            return vp[np.clip(i, -1, hc) + 1, np.clip(j, -1, wc) + 1]
+
+        def g_at(i, j):  # the guide clamped to the level, as guide.glsl
+            return gc[np.clip(i, 0, hc - 1), np.clip(j, 0, wc - 1)]
+
+        ge = gf[sel]
+        s0, s1 = same_surface(ge, g_at(a, b)), same_surface(ge, g_at(a1, b1))
+        sb, sa = same_surface(ge, g_at(ab_, bb_)), same_surface(ge, g_at(aa_, ba_))
+        v0, v1 = value(a, b), value(a1, b1)
+        with np.errstate(invalid="ignore", over="ignore"):
+            ext0 = F32(1.5) * v0 - F32(0.5) * value(ab_, bb_)
+            ext1 = F32(1.5) * v1 - F32(0.5) * value(aa_, ba_)
+        one0 = np.where(sb[..., None], ext0, v0)
+        one1 = np.where(sa[..., None], ext1, v1)
+        mid = values[sel]
+        values[sel] = np.where((s0 & s1)[..., None], mid,
+                               np.where(s0[..., None], one0, np.where(s1[..., None], one1, mid)))
+        want[sel] |= ~(s0 | s1)
+    centre = gf[1::2, 1::2]
+    used = (same_surface(centre, gf[0:-1:2, 1::2]), same_surface(centre, gf[2::2, 1::2]),
+            same_surface(centre, gf[1::2, 0:-1:2]), same_surface(centre, gf[1::2, 2::2]))
+    want[1::2, 1::2] |= ~(used[0] | used[1] | used[2] | used[3])
+    return used
+
+
+def _fill_centres(v, bad, origin, sample, storage: str, used=None):
     """Unsampled cell centres of an extended nested lattice: the mean of the cell's four edge midpoints
     (sampled or interpolated), so a sample taken for a neighbouring cell informs this one; the corners
-    stand in where an edge is not finite."""
+    stand in where an edge is not finite. Guided (``used``: which of the edges up, down, left, right lie
+    on the centre's surface), the mean of those edges only."""
     up, down = v[0:-1:2, 1::2], v[2::2, 1::2]
     left, right = v[1::2, 0:-1:2], v[1::2, 2::2]
     b_edges = bad[0:-1:2, 1::2] | bad[2::2, 1::2] | bad[1::2, 0:-1:2] | bad[1::2, 2::2]
     with np.errstate(invalid="ignore", over="ignore"):
-        centre = F32(0.25) * (((up + down) + left) + right)
+        if used is None:
+            centre = F32(0.25) * (((up + down) + left) + right)
+        else:
+            zero = F32(0)
+            uu, ud, ul, ur = (u[..., None] for u in used)
+            total = ((np.where(uu, up, zero) + np.where(ud, down, zero)) + np.where(ul, left, zero)) \
+                + np.where(ur, right, zero)
+            n = (uu.astype(F32) + ud) + ul + ur
+            centre = total / np.maximum(n, F32(1))
+            b_edges = (bad[0:-1:2, 1::2] & used[0]) | (bad[2::2, 1::2] & used[1]) \
+                | (bad[1::2, 0:-1:2] & used[2]) | (bad[1::2, 2::2] & used[3])
         corners = F32(0.25) * (((v[0:-1:2, 0:-1:2] + v[0:-1:2, 2::2]) + v[2::2, 0:-1:2]) + v[2::2, 2::2])
     centre = np.where(b_edges[..., None], corners, centre)
     keep = sample[1::2, 1::2]

@@ -12,7 +12,7 @@ class RenderOptions:
     """Everything a render needs from ``scene.pyramid`` (see ``ui/properties.py`` for the meaning)."""
 
     naive: bool = False
-    config: PyramidConfig = NAMED["default"].replace(box_correction=False)
+    config: PyramidConfig = NAMED["default"].replace(box_correction=False, guide=True)
     mode: str = "threshold"
     threshold: float = 0.5
     target_spp: float = 0.35
@@ -34,7 +34,10 @@ class RenderOptions:
         # No box correction: the engine's samples are point samples at pixel centres, as the naive render
         # it is compared with, and albedo is applied per pixel afterwards; the correction's blur of the
         # light would be a difference from that reference at every pixel.
-        config = base.replace(start=int(s.start), metric=s.metric, stencil=int(s.stencil), box_correction=False)
+        # The geometry guide where the placement allows it (core/guide.py: scenes; nested placement).
+        guide = bool(s.guide) and base.placement == "nested"
+        config = base.replace(start=int(s.start), metric=s.metric, stencil=int(s.stencil), box_correction=False,
+                              guide=guide)
         return cls(
             naive=bool(s.naive), config=config, mode=s.mode, threshold=float(s.threshold),
             target_spp=float(s.target_spp), indirect=s.indirect, indirect_samples=int(s.indirect_samples),

@@ -26,10 +26,11 @@ import time
 
 import numpy as np
 
+from ..core import guide as guide_rule
 from ..core.config import POLY_TERMS, PyramidConfig
 from ..core.levels import Level, build_levels, output_level_index
 from ..core.metrics import area_weight, stencil_offsets, stencil_radius
-from ..core.reference import BOX_WEIGHT, _check_threshold
+from ..core.reference import BOX_WEIGHT, _check_threshold, sampler_guide
 from ..core.result import LevelState, PyramidResult
 from .context import check_error, get_context, parking_framebuffer
 from .sampler import GLSampler
@@ -46,7 +47,7 @@ MAX_CHANNELS = 4
 # Texture units of the pyramid's own passes; samplers use units 0-7 for theirs. Image units: 0-3 levels,
 # 5 the sample list (the scene tracer takes 8).
 UNIT = {"coarse_values": 8, "coarse_flags": 9, "metric_in": 10, "cells_in": 11, "level_values": 12,
-        "level_flags": 13, "base_flags": 14}
+        "level_flags": 13, "base_flags": 14, "guide_in": 15}
 
 
 class Pace:
@@ -207,6 +208,13 @@ class GPUPyramid:
         suffix = {1: "r", 2: "rg", 4: "rgba"}[self._components]
         # Level textures carry an apron as wide as the furthest tap past the edge (see coarse_fetch.glsl).
         self.apron = stencil_radius(config)
+        # The geometry guide (core/guide.py): drawn by the sampler's GLSL (pyramid_guide), or its numpy guide.
+        self.guide_source = None
+        if config.guide:
+            if self.sampler.defines.get("PYRAMID_HAS_GUIDE"):
+                self.guide_source = "glsl"
+            elif hasattr(sampler, "guide"):
+                self.guide_source = "numpy"
         common = {
             "APRON": self.apron,
             "LIST_WIDTH_LOG2": LIST_WIDTH_LOG2,
@@ -218,6 +226,10 @@ class GPUPyramid:
             "VALUE_SPACE_LOG": config.value_space == "log",
             "BORDER_EXTRAPOLATE": config.border == "extrapolate",
             "PLACEMENT_NESTED": config.placement == "nested",
+            "GUIDED": self.guide_source is not None,
+            "GUIDE_NORMAL_COS": repr(float(guide_rule.NORMAL_COS)),
+            "GUIDE_PLANE_TOLERANCE": repr(float(guide_rule.PLANE_TOLERANCE)),
+            "GUIDE_NORMAL_SCALE": repr(float(np.float32(2.0 / 65535.0))),
             **self.sampler.defines,
         }
         virtual = {"sampler.glsl": self.sampler.source}
@@ -250,6 +262,9 @@ class GPUPyramid:
         self.p_output = _Pass(ctx, "pass_output.glsl", {**common, **out_defs}, virtual)
         self.p_naive = _Pass(ctx, "pass_naive.glsl", {**common, "STORAGE_U8": False}, virtual)
         self.p_preview = _Pass(ctx, "pass_preview.glsl", common, virtual)
+        self.p_guide = _Pass(ctx, "pass_guide.glsl", common, virtual) if self.guide_source == "glsl" else None
+        if self.p_fill is not None:
+            _set(self.p_fill, "guide_in", UNIT["guide_in"])
         check_error(ctx, "compiling the pyramid passes")
 
     # -- resources ---------------------------------------------------------------------------------
@@ -356,6 +371,25 @@ class GPUPyramid:
         _set(self.p_apron, "level_size", (lv.width, lv.height))
         self.p_apron.run(_groups(n, 64), 1, 1)
         self.ctx.memory_barrier()
+
+    def _guide(self, width, height):
+        """The geometry guide texture of this render's view (rgba32ui, output size), bound to its unit."""
+        tex = self._texture("guide", (width, height), 4, "u4")
+        if self.guide_source == "glsl":
+            before = getattr(self.sampler.sampler, "gl_before_guide", None)
+            if before is not None:
+                before(self.ctx, self.sampler.frame)
+            self.sampler.bind(self.ctx, self.p_guide.program)
+            self.p_guide.draw(self._fbo("guide"), pace=self.pace)
+            after = getattr(self.sampler.sampler, "gl_after_guide", None)
+            if after is not None:
+                after(self.ctx, self.sampler.frame)
+        else:
+            g = sampler_guide(self.sampler.sampler, width, height, self.config)
+            tex.write(np.ascontiguousarray(g).tobytes())
+        self._use("guide", "guide_in")
+        check_error(self.ctx, "the geometry guide")
+        return tex
 
     def _output(self, finest_keys, base_flags_key, finest: Level, width, height):
         self._use(finest_keys[0], "level_values")
@@ -542,9 +576,18 @@ class PyramidStepper:
         self.level = 0
         self._work_done = levels[0].size
         yield
+        if p.guide_source is not None and len(levels) > 1:
+            p._guide(self.width, self.height)
         for k in range(1, len(levels)):
             coarse, fine = levels[k - 1], levels[k]
             csize = (coarse.width, coarse.height)
+            if p.guide_source is not None:
+                guided = fine.spacing >= 1  # finer than 1:1 has no guide of its own
+                p._use("guide", "guide_in")  # again: a preview may have bound other things since a yield
+                for prog in (p.p_metric, p.p_select, p.p_fill):
+                    if prog is not None:
+                        _set(prog, "guide_coarse_stride", int(coarse.spacing) if guided else 0)
+                        _set(prog, "guide_fine_stride", int(fine.spacing) if guided else 0)
             p._use(keys[k - 1][0], "coarse_values")
             p._use(keys[k - 1][1], "coarse_flags")
             mkey = ("metric", k)
@@ -621,6 +664,8 @@ class PyramidStepper:
                 p._tex(keys[k][0]).bind_to_image(0, read=True, write=True)
                 p._tex(keys[k][1]).bind_to_image(1, read=True, write=True)
                 _set(p.p_fill, "fine_size", (fine.width, fine.height))
+                if p.guide_source is not None:
+                    p._use("guide", "guide_in")
                 p.p_fill.run(_groups(fine.width // 2, 8), _groups(fine.height // 2, 8), 1)
                 ctx.memory_barrier()
             p._apron(keys[k], fine)

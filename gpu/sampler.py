@@ -12,7 +12,11 @@ A sampler that runs on the GPU also has
   ``pyramid_final`` (the scene sampler rasterises the primary visibility there), done before ``gl_bind``.
   ``frame`` is a number unique to the render the pass belongs to (a pyramid render with its previews, or a
   naive render), so work that depends only on the view can be done once per render; ``every_pixel`` is False
-  for a pass that runs ``pyramid_final`` on only some output pixels (the first look's reduced preview).
+  for a pass that runs ``pyramid_final`` on only some output pixels (the first look's reduced preview);
+- optionally, for the geometry-guided pyramid (``core/guide.py``): ``uvec4 pyramid_guide(ivec2 pixel)`` in its
+  GLSL with the define ``PYRAMID_HAS_GUIDE``, and the hooks ``gl_before_guide(ctx, frame)`` and
+  ``gl_after_guide(ctx, frame)`` around the pass that draws it; or a numpy ``guide(width, height)``, which
+  the pyramid uploads.
 """
 
 from __future__ import annotations

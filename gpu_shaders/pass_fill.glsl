@@ -3,13 +3,18 @@
 // cell's four edge midpoints, which may be samples taken for a neighbouring cell; the corners stand in when
 // an edge is not finite (core/reference.py: _fill_centres). The row and column just past the level (in its
 // apron) hold the extended lattice's virtual points, written by pass_select; pass_apron runs after this.
-// One invocation per cell (compute: it touches a quarter of the pixels, and only those).
+// GUIDED: the mean of the edge midpoints on the centre's surface only (guide.glsl; pass_select sampled the
+// centres that have none). One invocation per cell (compute: it touches a quarter of the pixels, and only
+// those).
 layout(local_size_x = 8, local_size_y = 8) in;
 #include "common.glsl"
 
 layout(binding = 0, STORAGE_FORMAT) uniform image2D fine_values;
 layout(binding = 1, r8ui) uniform uimage2D fine_flags;
 uniform ivec2 fine_size;
+#if GUIDED
+#include "guide.glsl"
+#endif
 
 vec4 at(ivec2 q) { return imageLoad(fine_values, q + APRON); }
 uint flags_at(ivec2 q) { return imageLoad(fine_flags, q + APRON).r; }
@@ -21,13 +26,29 @@ void main() {
     uint fu = flags_at(p + ivec2(0, -1)), fd = flags_at(p + ivec2(0, 1));
     uint fl = flags_at(p + ivec2(-1, 0)), fr = flags_at(p + ivec2(1, 0));
     vec4 value;
-    if (((fu | fd | fl | fr) & FLAG_BAD) != 0u) {
+    bool corners_stand_in = ((fu | fd | fl | fr) & FLAG_BAD) != 0u;
+    precise vec4 edges = 0.25 * (((at(p + ivec2(0, -1)) + at(p + ivec2(0, 1))) + at(p + ivec2(-1, 0)))
+                                 + at(p + ivec2(1, 0)));
+#if GUIDED
+    if (guide_fine_stride > 0) {
+        uvec4 g = guide_at(p, fine_size, guide_fine_stride);
+        bool uu = same_surface(g, guide_at(p + ivec2(0, -1), fine_size, guide_fine_stride));
+        bool ud = same_surface(g, guide_at(p + ivec2(0, 1), fine_size, guide_fine_stride));
+        bool ul = same_surface(g, guide_at(p + ivec2(-1, 0), fine_size, guide_fine_stride));
+        bool ur = same_surface(g, guide_at(p + ivec2(1, 0), fine_size, guide_fine_stride));
+        // Only the edges that are used decide whether the corners stand in.
+        corners_stand_in = (((uu ? fu : 0u) | (ud ? fd : 0u) | (ul ? fl : 0u) | (ur ? fr : 0u)) & FLAG_BAD) != 0u;
+        precise vec4 total = (((uu ? at(p + ivec2(0, -1)) : vec4(0.0)) + (ud ? at(p + ivec2(0, 1)) : vec4(0.0)))
+                              + (ul ? at(p + ivec2(-1, 0)) : vec4(0.0))) + (ur ? at(p + ivec2(1, 0)) : vec4(0.0));
+        precise float n = ((float(uu) + float(ud)) + float(ul)) + float(ur);
+        edges = total / max(n, 1.0);
+    }
+#endif
+    if (corners_stand_in) {
         precise vec4 corners = 0.25 * (((at(p + ivec2(-1, -1)) + at(p + ivec2(1, -1))) + at(p + ivec2(-1, 1)))
                                        + at(p + ivec2(1, 1)));
         value = corners;
     } else {
-        precise vec4 edges = 0.25 * (((at(p + ivec2(0, -1)) + at(p + ivec2(0, 1))) + at(p + ivec2(-1, 0)))
-                                     + at(p + ivec2(1, 0)));
         value = edges;
     }
     uint origin = max(max(fu & FLAG_ORIGIN, fd & FLAG_ORIGIN), max(fl & FLAG_ORIGIN, fr & FLAG_ORIGIN));

@@ -2,6 +2,8 @@
 // The error metric of every coarse pixel, times the level's area weight (core/metrics.py: level_metric).
 // Extra defines: METRIC_POLY 1/3/5/9 (0 for the others), METRIC_CONTRAST, METRIC_RANDOM, DISTANCE_L1,
 // COMBINE_MAX, STENCIL_COUNT and STENCIL_TAPS (the stencil's ivec2 offsets in the released code's order).
+// GUIDED: a neighbour on another surface than the pixel's (guide.glsl) is the surface continued through it
+// (core/metrics.py: _guided_taps).
 // A fragment pass over the coarse level (fragment shading is llvmpipe's fastest path for full grids).
 #include "common.glsl"
 
@@ -10,6 +12,9 @@ uniform float area_weight;
 uniform int level_index;
 
 #include "coarse_fetch.glsl"
+#if GUIDED
+#include "guide.glsl"
+#endif
 
 float tap_distance(vec4 d) {
     d = active_channels(d);
@@ -54,6 +59,24 @@ void main() {
     vec4 bl = coarse_fetch(p + ivec2(-1, -1), true, b); bad = bad || b;
     vec4 br = coarse_fetch(p + ivec2(1, -1), true, b); bad = bad || b;
     float m = 0.0;
+#if GUIDED
+    // A tap on another surface: the opposite tap mirrored through the centre where that one is on the
+    // surface, else the tap as it is (core/metrics.py: _guided_taps).
+    bool guided = guide_coarse_stride > 0;
+    uvec4 gc = guide_at(p, coarse_size, guide_coarse_stride);
+#define GUIDE_SAME(o) (!guided || same_surface(gc, guide_at(p + (o), coarse_size, guide_coarse_stride)))
+#define GUIDE_TAP(v, o, vo, same_o, same_opp) ((same_o) ? (v) : ((same_opp) ? 2.0 * mc - (vo) : (v)))
+    bool sl = GUIDE_SAME(ivec2(-1, 0)), sr = GUIDE_SAME(ivec2(1, 0));
+    bool st = GUIDE_SAME(ivec2(0, 1)), sb = GUIDE_SAME(ivec2(0, -1));
+    bool stl = GUIDE_SAME(ivec2(-1, 1)), sbr = GUIDE_SAME(ivec2(1, -1));
+    bool str = GUIDE_SAME(ivec2(1, 1)), sbl = GUIDE_SAME(ivec2(-1, -1));
+    precise vec4 g_l = GUIDE_TAP(ml, ivec2(-1, 0), mr, sl, sr), g_r = GUIDE_TAP(mr, ivec2(1, 0), ml, sr, sl);
+    precise vec4 g_t = GUIDE_TAP(tc, ivec2(0, 1), bc, st, sb), g_b = GUIDE_TAP(bc, ivec2(0, -1), tc, sb, st);
+    precise vec4 g_tl = GUIDE_TAP(tl, ivec2(-1, 1), br, stl, sbr), g_br = GUIDE_TAP(br, ivec2(1, -1), tl, sbr, stl);
+    precise vec4 g_tr = GUIDE_TAP(tr, ivec2(1, 1), bl, str, sbl), g_bl = GUIDE_TAP(bl, ivec2(-1, -1), tr, sbl, str);
+    ml = g_l; mr = g_r; tc = g_t; bc = g_b; tl = g_tl; br = g_br; tr = g_tr; bl = g_bl;
+#else
+#endif
 
 #if METRIC_RANDOM
     uint h = hash_u32(uint(p.x) ^ hash_u32(uint(p.y) ^ hash_u32(uint(level_index) + 0x9E3779B9u)));
@@ -94,6 +117,13 @@ void main() {
             cv = nb3[o.y + 1][o.x + 1];
         } else {
             cv = coarse_fetch(p + o, true, b); bad = bad || b;
+#if GUIDED
+            bool so = GUIDE_SAME(o), sopp = GUIDE_SAME(-o);
+            bool bo;
+            vec4 vo = coarse_fetch(p - o, true, bo);  // (its badness is counted at its own tap)
+            precise vec4 gcv = GUIDE_TAP(cv, o, vo, so, sopp);
+            cv = gcv;
+#endif
         }
         float x = float(o.x), y = float(o.y);
 #if METRIC_POLY == 1

@@ -3,7 +3,11 @@
 // list that pass_compact builds (core/reference.py: _refine_centre, _refine_nested). A fragment pass over the
 // fine level; a pixel that needs a sample gets a placeholder (its interpolation; a nested cell centre, the mean of its
 // diagonal), which the sample pass overwrites; a preview of a level still sampling shows the placeholders.
-// Extra defines: FOOTPRINT (centre placement: any coarse pixel of the bilinear footprint refines).
+// Extra defines: FOOTPRINT (centre placement: any coarse pixel of the bilinear footprint refines); GUIDED
+// (nested placement, core/reference.py: _guide_nested): an edge midpoint takes the mean of its coarse pair
+// on its own surface (guide.glsl), the one of them that is (continued linearly where the coarse pixel
+// behind it is on the surface too), or a sample where neither is; a cell centre
+// is sampled where none of its four edge midpoints lies on its surface.
 #include "common.glsl"
 
 layout(location = 0) out vec4 fine_value;
@@ -15,6 +19,9 @@ uniform int level_index;        // of the fine level
 uniform ivec2 fine_size;
 
 #include "coarse_fetch.glsl"
+#if GUIDED
+#include "guide.glsl"
+#endif
 
 bool exceeds(float m) { return m > threshold || !finite_f(m); }
 uint origin_at(ivec2 q) { return coarse_flag(clamp(q, ivec2(0), coarse_size - 1)) & FLAG_ORIGIN; }
@@ -48,6 +55,31 @@ void main() {
     uint carried_flags = around ? ((f0 & ~(FLAG_SAMPLED | FLAG_ORIGIN)) | uint(level_index)) : (f0 & ~FLAG_SAMPLED);
     flags = carried ? carried_flags : (centre ? 0u : edge_flags);
     need = !carried && (here || (!centre && (across || b0 || b1)));
+#if GUIDED
+    if (guide_fine_stride > 0) {
+        uvec4 g = guide_at(p, fine_size, guide_fine_stride);
+        bool s0 = same_surface(g, guide_at(q0, coarse_size, guide_coarse_stride));
+        bool s1 = same_surface(g, guide_at(q1, coarse_size, guide_coarse_stride));
+        bool edges = same_surface(g, guide_at(p + ivec2(0, -1), fine_size, guide_fine_stride))
+                  || same_surface(g, guide_at(p + ivec2(0, 1), fine_size, guide_fine_stride))
+                  || same_surface(g, guide_at(p + ivec2(-1, 0), fine_size, guide_fine_stride))
+                  || same_surface(g, guide_at(p + ivec2(1, 0), fine_size, guide_fine_stride));
+        // One side on the surface: continued linearly from the coarse pixel behind it where that one is
+        // on the surface too, else that side's value.
+        ivec2 e = q1 - q0;
+        ivec2 qb = q0 - e, qa = q1 + e;
+        bool bb, ba;
+        vec4 vb = coarse_fetch(clamp(qb, ivec2(-1), coarse_size), false, bb);
+        vec4 va = coarse_fetch(clamp(qa, ivec2(-1), coarse_size), false, ba);
+        bool sb = same_surface(g, guide_at(qb, coarse_size, guide_coarse_stride));
+        bool sa = same_surface(g, guide_at(qa, coarse_size, guide_coarse_stride));
+        precise vec4 ext0 = 1.5 * v0 - 0.5 * vb;
+        precise vec4 ext1 = 1.5 * v1 - 0.5 * va;
+        vec4 side = s0 && s1 ? mid : (s0 ? (sb ? ext0 : v0) : (s1 ? (sa ? ext1 : v1) : mid));
+        value = carried ? v0 : (centre ? mid : side);
+        need = need || (centre ? !edges : (!carried && !(s0 || s1)));
+    }
+#endif
     // The row and column past the fine level hold the extended lattice's virtual points for pass_fill:
     // interpolated, never sampled.
     need = need && p.x < fine_size.x && p.y < fine_size.y;

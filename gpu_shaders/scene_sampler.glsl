@@ -101,6 +101,60 @@ bool primary_surface(ivec2 pixel, vec3 o, vec3 d, float tmax, out Surface s) {
 }
 #endif
 
+// Finds the surface under output pixel `pixel` and stores what the composite needs in the Albedo/Depth and
+// shading images: done by the first final pass of a render, or before it by the guide pass (pyramid_guide).
+bool store_pixel_surface(ivec2 pixel, out Surface s, out vec3 d, out vec4 base, out vec3 reflection) {
+    vec3 o;
+    float tmax;
+    camera_ray(vec2(pixel) + 0.5, o, d, tmax);
+    vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
+    vec4 shading;
+    base = vec4(0.0);
+    reflection = vec3(0.0);
+    bool found = primary_surface(pixel, o, d, tmax, s);
+    if (found) {
+        base = surface_base(s);
+#if SCENE_DEMULTIPLEX
+        vec2 mr = material_vec(s.material, 2).xy;  // metallic, roughness
+        reflection = surface_reflection(s, d, base.rgb, mr.x, mr.y, vec2(pixel) + 0.5);
+        shading = vec4(reflection, float(s.material));
+#else
+        shading = vec4(0.0, 0.0, 0.0, float(s.material));
+#endif
+        aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
+    } else {
+        shading = vec4(scene_background(d).rgb, -1.0);
+    }
+    imageStore(scene_aux, pixel, aux);
+    imageStore(scene_shading, pixel, shading);
+    return found;
+}
+
+// The geometry guide of an output pixel (core/guide.py: surface id, distance and plane offset from the
+// camera, octahedral normal), for the guided pyramid's pass_guide. It also stores the pixel's surface for
+// the composite (store_pixel_surface), so the final passes of the render composite from the images.
+uniform vec3 camera_position;  // relative to the BVH's origin
+
+uint guide_encode_normal(vec3 n) {
+    float s = abs(n.x) + abs(n.y) + abs(n.z);
+    s = s > 0.0 ? s : 1.0;
+    vec3 q = n / s;
+    vec2 f = (1.0 - abs(q.yx)) * vec2(q.x >= 0.0 ? 1.0 : -1.0, q.y >= 0.0 ? 1.0 : -1.0);
+    vec2 uv = q.z < 0.0 ? f : q.xy;
+    uvec2 c = uvec2(floor(clamp(uv * 0.5 + 0.5, 0.0, 1.0) * 65535.0 + 0.5));
+    return c.x | (c.y << 16);
+}
+
+uvec4 pyramid_guide(ivec2 pixel) {
+    Surface s;
+    vec3 d, reflection;
+    vec4 base;
+    if (!store_pixel_surface(pixel, s, d, base, reflection)) return uvec4(0xFFFFFFFFu, 0u, 0u, 0u);
+    vec3 r = s.p - camera_position;
+    uint id = (uint(s.instance) << 12) | (uint(s.material) & 0xFFFu);
+    return uvec4(id, floatBitsToUint(length(r)), floatBitsToUint(dot(s.n, r)), guide_encode_normal(s.n));
+}
+
 vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #if BVH_COUNT_STEPS
     return value;  // the count passes through; no Albedo/Depth
@@ -116,33 +170,14 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
         return value;
 #endif
     }
-    vec3 o, d;
-    float tmax;
-    camera_ray(vec2(pixel) + 0.5, o, d, tmax);
     Surface s;
-    vec4 colour;
-    vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
-    vec4 shading;
-    if (primary_surface(pixel, o, d, tmax, s)) {
-        vec4 base = surface_base(s);
+    vec3 d, reflection;
+    vec4 base;
+    bool found = store_pixel_surface(pixel, s, d, base, reflection);
 #if SCENE_DEMULTIPLEX
-        vec2 mr = material_vec(s.material, 2).xy;  // metallic, roughness
-        vec3 reflection = surface_reflection(s, d, base.rgb, mr.x, mr.y, vec2(pixel) + 0.5);
-        colour = scene_composite(s, base, value, reflection);
-        shading = vec4(reflection, float(s.material));
+    return found ? scene_composite(s, base, value, reflection) : scene_background(d);
 #else
-        shading = vec4(0.0, 0.0, 0.0, float(s.material));
+    return value;  // the pyramid carried the colour itself
 #endif
-        aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
-    } else {
-        colour = scene_background(d);
-        shading = vec4(colour.rgb, -1.0);
-    }
-#if !SCENE_DEMULTIPLEX
-    colour = value;  // the pyramid carried the colour itself
-#endif
-    imageStore(scene_aux, pixel, aux);
-    imageStore(scene_shading, pixel, shading);
-    return colour;
 #endif
 }

@@ -43,6 +43,7 @@ struct Surface {
     vec3 n;        // shading normal, same side as ng
     vec2 uv;
     int material;
+    int instance;
     float t;
     vec4 color;    // the corner colours interpolated (white without SCENE_HAS_COLORS)
 };
@@ -149,6 +150,7 @@ Surface surface_at(vec3 o, vec3 d, Hit h) {
     vec3 w = vec3(1.0 - h.uv.x - h.uv.y, h.uv.x, h.uv.y);
     s.uv = w.x * vec2(a0.w, a3.x) + w.y * vec2(a1.w, a3.y) + w.z * vec2(a2.w, a3.z);
     s.material = floatBitsToInt(a3.w);
+    s.instance = h.instance;
 #if SCENE_HAS_COLORS
     s.color = w.x * scene_color[3 * tri] + w.y * scene_color[3 * tri + 1] + w.z * scene_color[3 * tri + 2];
 #else

@@ -180,6 +180,7 @@ class SceneSampler:
         return {
             **self.tracer.glsl_defines,
             "PYRAMID_HAS_FINAL": 1,
+            "PYRAMID_HAS_GUIDE": 1,
             "SCENE_AUX_UNIT": AUX_IMAGE_UNIT,
             "SCENE_SHADING_UNIT": SHADING_IMAGE_UNIT,
             **{f"SCENE_{name.upper()}_BINDING": binding for name, binding in BINDINGS.items()},
@@ -300,6 +301,7 @@ class SceneSampler:
         cam = self.camera
         values = {
             "camera_matrix": tuple(cam.ray_matrix(self.origin).T.ravel().tolist()),
+            "camera_position": tuple(float(v) for v in self.camera_offset()),
             "frame_size": tuple(float(v) for v in cam.full_size),
             "window_origin": (float(cam.window[0]), float(cam.window[1])),
             "view_axis": tuple(float(v) for v in cam.forward),
@@ -343,6 +345,13 @@ class SceneSampler:
         if fresh:
             ctx.memory_barrier()  # the image stores of the first pass, before texel fetches read them
             return
+        self.gl_before_guide(ctx, frame)
+
+    def gl_before_guide(self, ctx, frame):
+        """Before the guided pyramid's guide pass (and a final pass that finds surfaces): the images it
+        stores the surfaces in, and the primary visibility of render ``frame``, rasterised once per render
+        and camera when ``raster_primary``."""
+        self._images(ctx)
         if not self.raster_primary:
             return
         if self._visibility is None:
@@ -353,6 +362,15 @@ class SceneSampler:
             self._visibility_texture = self._visibility.draw(self.camera)
             self._visibility_for = (frame, self.camera)
         self._visibility_texture.use(VISIBILITY_UNIT)
+
+    def gl_after_guide(self, ctx, frame):
+        """After the guide pass, which stored every pixel's surface as the first final pass would
+        (scene_sampler.glsl: pyramid_guide): the final passes of render ``frame`` composite from them."""
+        self._surfaces_for = (frame, self.camera) if frame != 0 else None
+
+    def camera_offset(self) -> np.ndarray:
+        """The camera's position relative to the BVH's origin (float32), where the guide measures from."""
+        return (np.asarray(self.camera.position, np.float64) - self.origin).astype(np.float32)
 
     def _for_this_render(self, held, frame) -> bool:
         """Whether ``held`` ((render number, camera) or None) was made for render ``frame`` (0: none) and the

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.bvh import offset_ray_origin, trace_reference
+from ..core.guide import NONE, encode_guide, surface_ids
 from ..core.metrics import hash_u32
 from ..scene.data import (
     EMITTER_VEC4,
@@ -203,7 +204,8 @@ class SceneReferenceSampler:
         ng[back] = -ng[back]
         n[back] = -n[back]
         colour = np.einsum("kc,kcj->kj", w, self.colors[tri]).astype(F32)
-        return {"p": p, "ng": ng, "n": n, "uv": uv, "material": material, "t": t, "color": colour}
+        return {"p": p, "ng": ng, "n": n, "uv": uv, "material": material, "t": t, "color": colour,
+                "instance": inst}
 
     def _base(self, s, m):
         """scene_surface.glsl surface_base: the material's base colour, times the vertex colour where the
@@ -424,6 +426,25 @@ class SceneReferenceSampler:
             out[h, :3] = self._composite(s, d[h], self.mats[s["material"]], np.concatenate([D, S[:, None]], axis=1))
             out[h, 3] = 1.0
         return out
+
+    def guide(self, width, height):
+        """The geometry guide of every output pixel (scene_sampler.glsl: pyramid_guide; core/guide.py)."""
+        y, x = np.mgrid[0:height, 0:width]
+        o, d, hit = self._primary((x.ravel() + 0.5).astype(F32), (y.ravel() + 0.5).astype(F32))
+        n = len(o)
+        sid = np.full(n, NONE, np.uint32)
+        dist = np.zeros(n, F32)
+        plane = np.zeros(n, F32)
+        normal = np.zeros((n, 3), F32)
+        h = np.flatnonzero(hit["instance"] >= 0)
+        if len(h):
+            s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
+            r = (s["p"] - self.s.camera_offset()).astype(F32)
+            sid[h] = surface_ids(s["instance"], s["material"])
+            dist[h] = np.sqrt(_dot(r, r))
+            plane[h] = _dot(s["n"], r)
+            normal[h] = s["n"]
+        return encode_guide(sid, dist, plane, normal).reshape(height, width, 4)
 
     def final(self, image):
         if not self.s.demultiplex:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import bpy
 
+from ..core.config import NAMED
+
 
 class PyramidPanel:
     """Shown while the scene renders with Pyramid."""
@@ -100,6 +102,9 @@ class RENDER_PT_pyramid_sampling(PyramidButtonsPanel, bpy.types.Panel):  # noqa:
         col.prop(settings, "start")
         col.prop(settings, "metric")
         col.prop(settings, "stencil")
+        sub = col.column()
+        sub.active = NAMED[settings.preset].placement == "nested"
+        sub.prop(settings, "guide")
         col.separator()
         draw_refinement(col, settings)
         layout.prop(context.scene.render, "preview_pixel_size", text="Viewport Pixel Size")

@@ -88,6 +88,14 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
                          "\"Interpolation Error Metric\")", items=METRIC_ITEMS, default="P3", update=_redraw_viewports)
     stencil: EnumProperty(name="Stencil", description="Neighbours the metric's fit is compared against",
                           items=STENCIL_ITEMS, default="8", update=_redraw_viewports)
+    guide: BoolProperty(
+        name="Geometry Guided",
+        description="Judge and interpolate the light per surface: a coarse sample lends its light only to "
+                    "pixels on the same object, material and plane, and a pixel whose surface no coarse "
+                    "sample hit is sampled (the default method's nested placement only)",
+        default=True,
+        update=_redraw_viewports,
+    )
     mode: EnumProperty(name="Refine By", description="Fixed threshold, or a threshold searched to a sample "
                        "budget", items=MODE_ITEMS, default="threshold", update=_redraw_viewports)
     threshold: FloatProperty(
