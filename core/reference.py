@@ -252,7 +252,7 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
 def _guide_nested(guide, cl: Level, fine: Level, vp, values, want):
     """The guided rule on an extended nested lattice, in place: an edge midpoint is the mean of its two
     coarse neighbours on its own surface, or the one of them that is (continued linearly from the coarse
-    pixel behind it where that one is on the surface too), or a sample where neither is; a cell centre is
+    pixel behind it where that one is on the surface too, never across zero), or a sample where neither is; a cell centre is
     sampled where none of its four edge midpoints is on its surface. ``vp``: the coarse level padded by
     one. Returns which edges each centre's fill may use (up, down, left, right), for
     :func:`_fill_centres`."""
@@ -288,6 +288,9 @@ def _guide_nested(guide, cl: Level, fine: Level, vp, values, want):
         with np.errstate(invalid="ignore", over="ignore"):
             ext0 = F32(1.5) * v0 - F32(0.5) * value(ab_, bb_)
             ext1 = F32(1.5) * v1 - F32(0.5) * value(aa_, ba_)
+        # Never across zero from the value continued (light does not go negative for a steep falloff).
+        ext0 = np.where(v0 >= 0, np.maximum(ext0, F32(0)), np.minimum(ext0, F32(0)))
+        ext1 = np.where(v1 >= 0, np.maximum(ext1, F32(0)), np.minimum(ext1, F32(0)))
         one0 = np.where(sb[..., None], ext0, v0)
         one1 = np.where(sa[..., None], ext1, v1)
         mid = values[sel]

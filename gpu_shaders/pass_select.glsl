@@ -75,6 +75,9 @@ void main() {
         bool sa = same_surface(g, guide_at(qa, coarse_size, guide_coarse_stride));
         precise vec4 ext0 = 1.5 * v0 - 0.5 * vb;
         precise vec4 ext1 = 1.5 * v1 - 0.5 * va;
+        // Never across zero from the value continued (light does not go negative for a steep falloff).
+        ext0 = mix(min(ext0, vec4(0.0)), max(ext0, vec4(0.0)), greaterThanEqual(v0, vec4(0.0)));
+        ext1 = mix(min(ext1, vec4(0.0)), max(ext1, vec4(0.0)), greaterThanEqual(v1, vec4(0.0)));
         vec4 side = s0 && s1 ? mid : (s0 ? (sb ? ext0 : v0) : (s1 ? (sa ? ext1 : v1) : mid));
         value = carried ? v0 : (centre ? mid : side);
         need = need || (centre ? !edges : (!carried && !(s0 || s1)));

@@ -273,3 +273,17 @@ def test_alpha_cut_leaves_converge_to_the_naive_render(gl):
 def test_naive_reference_is_unchanged_by_the_guide():
     sampler, image = grazing_case()
     np.testing.assert_allclose(render_naive(sampler, W, H), image, atol=1e-6)
+
+
+def test_continuing_a_steep_falloff_never_goes_negative():
+    """Light falling to zero just before an outline: the linear continuation from the last two coarse
+    samples would be negative at the outline; it stops at zero."""
+    x, _ = grid()
+    sid = np.where(x <= 10, 1, 2).astype(np.uint32)
+    v = np.where(x <= 10, np.maximum(0.6 - 0.125 * (x - 4), 0.0), 0.5).astype(np.float32)
+    image = np.stack([v, v, v], -1)
+    sampler = GuidedImage(image, flat_guide(sid))
+    for cfg in (GUIDED, GUIDED.replace(start=8)):
+        out = render_reference(sampler, W, H, cfg, float("inf")).image
+        assert out.min() >= 0.0
+        assert np.abs(out[:, 10] - image[:, 10]).max() <= 0.05  # 0 where 1.5 v(8) - 0.5 v(4) is -0.15
