@@ -572,12 +572,14 @@ class PyramidStepper:
                 self._work_done = max(self._work_done, y0 * top.width)
                 yield
         p._apron(keys[0], levels[0])
+        if p.guide_source is not None and len(levels) > 1:
+            # Before the coarsest level's preview: the scene's guide pass also stores the surfaces that the
+            # preview's final pass would otherwise find (and the output's after it).
+            p._guide(self.width, self.height)
         self.looking = False  # (the first look's preview holds until the whole level is sampled)
         self.level = 0
         self._work_done = levels[0].size
         yield
-        if p.guide_source is not None and len(levels) > 1:
-            p._guide(self.width, self.height)
         for k in range(1, len(levels)):
             coarse, fine = levels[k - 1], levels[k]
             csize = (coarse.width, coarse.height)
