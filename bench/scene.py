@@ -37,7 +37,7 @@ from .common import (
 )
 
 BENCH_NAME = "scene"
-DEFAULT_THRESHOLDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+DEFAULT_THRESHOLDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
 
 
 def add_arguments(parser):
@@ -47,6 +47,9 @@ def add_arguments(parser):
     parser.add_argument("--thresholds", default=",".join(str(t) for t in DEFAULT_THRESHOLDS),
                         help="comma-separated pyramid thresholds")
     parser.add_argument("--repeats", type=int, default=2, help="timed repeats per measurement (best is kept)")
+    parser.add_argument("--no-ablation", dest="ablation", action="store_false",
+                        help="skip the ablation (the default configuration without the geometry guide, and from "
+                             "a coarser first level)")
     parser.add_argument("--work", action="store_true",
                         help="also count the BVH traversal steps of the samples each pyramid render takes, over "
                              "those of the naive render (a load-independent cost model; nested placement)")
@@ -59,7 +62,6 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     import bpy
 
     from ..core.bvh import build_scene_bvh
-    from ..core.errors import error_e, psnr
     from ..engine.options import RenderOptions
     from ..gpu.pyramid import GPUPyramid
     from ..samplers.scene import SceneSampler
@@ -79,34 +81,20 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     w, h = sampler.width, sampler.height
     thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
     pyramid.render_naive(w, h)  # warm-up: llvmpipe compiles each program on its first use
-    pyramid.render(w, h, thresholds[0])
-    naive, naive_ms = None, float("inf")
-    rows = []
-    for t in thresholds:
-        # Naive and pyramid alternate, so a change of load on a shared machine hits both alike; each row
-        # keeps its own best naive time for its ratios.
-        row_naive, row_ms, res = float("inf"), float("inf"), None
-        cpu_naive, cpu_ms = float("inf"), float("inf")
-        for _ in range(max(1, args.repeats)):
-            (img, _), ms, cpu = timed_cpu(lambda: pyramid.render_naive(w, h))
-            row_naive, cpu_naive = min(row_naive, ms), min(cpu_naive, cpu)
-            if naive is None:
-                naive = img
-            res_k, ms, cpu = timed_cpu(lambda t=t: pyramid.render(w, h, t))
-            cpu_ms = min(cpu_ms, cpu)
-            if ms < row_ms:
-                row_ms, res = ms, res_k
-        naive_ms = min(naive_ms, row_naive)
-        e = error_e(res.image[..., :3], naive[..., :3])
-        rows.append({"scene": name, "threshold": t, "spp": res.spp, "ms": row_ms, "error": e,
-                     "psnr": psnr(res.image[..., :3], naive[..., :3]), "naive_ms": row_naive,
-                     "speedup": row_naive / row_ms, "overhead": row_ms / (res.spp * row_naive),
-                     "cpu_ms": cpu_ms, "naive_cpu_ms": cpu_naive, "speedup_cpu": cpu_naive / cpu_ms,
-                     "overhead_cpu": cpu_ms / (res.spp * cpu_naive)})
-        progress.step(f"{name}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {row_naive / row_ms:.2f}x")
+    rows, naive_ms = _sweep(name, pyramid, w, h, thresholds, args.repeats, progress)
     if args.work:
         _step_work(rows, data, bvh, options, pyramid, thresholds, w, h)
     progress.step(f"{name}: naive {naive_ms:.0f} ms")
+    ablation = []
+    if args.ablation:
+        for label, cfg in _variants(options.config):
+            if cfg == options.config:
+                v_rows = rows  # the main sweep
+            else:
+                variant = GPUPyramid(sampler, cfg)
+                v_rows, _ = _sweep(name, variant, w, h, thresholds, args.repeats, progress, label)
+                variant.release()
+            ablation.append(_best_at_e1(name, label, cfg, v_rows))
     pyramid.release()
     rays = _ray_rates(data, bvh, sampler, args, progress, name)
     sampler.release()
@@ -114,7 +102,7 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
             "triangles": data.triangle_count, "unique_triangles": data.unique_triangle_count,
             "instances": int(len(data.instance_mesh)), "meshes": len(data.meshes), "lights": len(data.lights),
             "naive_ms": naive_ms, "options": {k: v for k, v in options.__dict__.items() if k != "config"},
-            "config": options.config.spec(), **rays}
+            "config": options.config.spec(), "ablation": ablation, **rays}
     best = [r for r in rows if r["error"] <= 1.0]
     if best:
         top = max(best, key=lambda r: r["speedup"])
@@ -132,6 +120,58 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
         info.update(cpu_speedup_at_e1_overhead13=top["speedup_cpu"], cpu_threshold_at_e1_overhead13=top["threshold"],
                     cpu_overhead_at_e1_overhead13=top["overhead_cpu"])
     return rows, info
+
+
+def _variants(config):
+    """The ablation (issue "geometry-guided pyramid"): the default configuration without the geometry
+    guide (the method before it), the default, and the default from a coarser first level (1/8), which
+    the guide makes safe (a thin object the coarse level misses is sampled anyway)."""
+    return [("no guide", config.replace(guide=False)), ("guide (default)", config),
+            ("guide, start 8", config.replace(start=8))]
+
+
+def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label=""):
+    """Naive and pyramid renders per threshold: the rows (E, spp, ms, speedup, overhead) and the best naive
+    ms. Naive and pyramid alternate, so a change of load on a shared machine hits both alike; each row keeps
+    its own best naive time for its ratios."""
+    from ..core.errors import error_e, psnr
+
+    pyramid.render(w, h, thresholds[0])  # warm-up (compiles this configuration's passes)
+    naive, naive_ms = None, float("inf")
+    rows = []
+    for t in thresholds:
+        row_naive, row_ms, res = float("inf"), float("inf"), None
+        cpu_naive, cpu_ms = float("inf"), float("inf")
+        for _ in range(max(1, repeats)):
+            (img, _), ms, cpu = timed_cpu(lambda: pyramid.render_naive(w, h))
+            row_naive, cpu_naive = min(row_naive, ms), min(cpu_naive, cpu)
+            if naive is None:
+                naive = img
+            res_k, ms, cpu = timed_cpu(lambda t=t: pyramid.render(w, h, t))
+            cpu_ms = min(cpu_ms, cpu)
+            if ms < row_ms:
+                row_ms, res = ms, res_k
+        naive_ms = min(naive_ms, row_naive)
+        e = error_e(res.image[..., :3], naive[..., :3])
+        rows.append({"scene": name, "threshold": t, "spp": res.spp, "ms": row_ms, "error": e,
+                     "psnr": psnr(res.image[..., :3], naive[..., :3]), "naive_ms": row_naive,
+                     "speedup": row_naive / row_ms, "overhead": row_ms / (res.spp * row_naive),
+                     "cpu_ms": cpu_ms, "naive_cpu_ms": cpu_naive, "speedup_cpu": cpu_naive / cpu_ms,
+                     "overhead_cpu": cpu_ms / (res.spp * cpu_naive)})
+        tag = f" ({label})" if label else ""
+        progress.step(f"{name}{tag}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {row_naive / row_ms:.2f}x")
+    return rows, naive_ms
+
+
+def _best_at_e1(name, label, config, rows) -> dict:
+    """One ablation row: the fastest threshold with E <= 1% (and the fewest samples with E <= 1%)."""
+    out = {"scene": name, "variant": label, "start": config.start, "guide": config.guide}
+    best = [r for r in rows if r["error"] <= 1.0]
+    if best:
+        top = max(best, key=lambda r: r["speedup"])
+        out.update(speedup=top["speedup"], threshold=top["threshold"], spp=top["spp"], error=top["error"],
+                   overhead=top["overhead"], min_spp=min(r["spp"] for r in best))
+    return out
 
 
 def _step_work(rows, data, bvh, options, pyramid, thresholds, w, h):
@@ -205,7 +245,8 @@ def _ray_rates(data, bvh, sampler, args, progress, name) -> dict:
 def run(args) -> int:
     names = scene_names(args.scene)
     thresholds = [t for t in args.thresholds.split(",") if t.strip()]
-    progress = Progress(len(names) * (len(thresholds) + 3), "bench scene")
+    sweeps = 1 + (2 if args.ablation else 0)  # the default, then the two other configurations of _variants
+    progress = Progress(len(names) * (sweeps * len(thresholds) + 3), "bench scene")
     rows, infos = [], []
     with registered_extension():
         for n in names:
@@ -220,6 +261,9 @@ def run(args) -> int:
               f"{info['glsl_rays_per_s'] / 1e6:.2f} Mrays/s, Embree {info.get('embree_rays_per_s', 0) / 1e6:.2f} "
               f"Mrays/s, BVHTree {info.get('bvhtree_rays_per_s', 0) / 1e3:.1f} krays/s")
     print(markdown_table(rows, _COLUMNS))
+    ablation = [a for info in infos for a in info["ablation"]]
+    if ablation:
+        print(markdown_table(ablation, _ABLATION_COLUMNS))
     if args.json:
         write_json(args.json, payload)
     if args.report:
@@ -232,6 +276,12 @@ _COLUMNS = [("scene", "scene", ""), ("threshold", "threshold", ".3g"), ("spp", "
             ("psnr", "PSNR", ".1f"), ("speedup", "speedup", ".2f"), ("overhead", "ms/(spp x naive)", ".2f"),
             ("speedup_cpu", "speedup (CPU time)", ".2f"), ("overhead_cpu", "overhead (CPU time)", ".2f"),
             ("work", "step work", ".3f"), ("hardness", "work / spp", ".2f")]
+
+
+_ABLATION_COLUMNS = [("scene", "scene", ""), ("variant", "configuration", ""),
+                     ("speedup", "best speedup at E<=1%", ".2f"), ("threshold", "at threshold", ".3g"),
+                     ("spp", "spp there", ".4f"), ("error", "E there (%)", ".3f"),
+                     ("overhead", "ms/(spp x naive) there", ".2f"), ("min_spp", "fewest spp at E<=1%", ".4f")]
 
 
 def _report(folder: Path, payload: dict):
@@ -268,6 +318,13 @@ def _report(folder: Path, payload: dict):
                     ("speedup_at_e1_overhead13", "best speedup at E<=1%, overhead<=1.3", ".2f"),
                     ("cpu_speedup_at_e1_overhead13", "same, CPU time", ".2f")]
     lines += [markdown_table(payload["scenes"], summary_cols), "", markdown_table(payload["rows"], _COLUMNS), ""]
+    ablation = [a for info in payload["scenes"] for a in info.get("ablation", [])]
+    if ablation:
+        lines += ["## Ablation", "",
+                  "Each configuration swept over the same thresholds against the same naive render: which change "
+                  "buys how much. `no guide` is the method before the geometry guide; `guide, start 8` starts "
+                  "from 1/8 resolution, which the guide makes safe (geometry the coarse level misses is sampled "
+                  "all the same).", "", markdown_table(ablation, _ABLATION_COLUMNS), ""]
     if any("work" in r for r in payload["rows"]):
         lines += ["`step work` (`--work`): the BVH traversal steps of every ray of the samples the pyramid took, "
                   "over those of the naive render (counted by the same shaders compiled with BVH_COUNT_STEPS). "
