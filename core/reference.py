@@ -252,9 +252,9 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
 def _guide_nested(guide, cl: Level, fine: Level, vp, values, want):
     """The guided rule on an extended nested lattice, in place: an edge midpoint is the mean of its two
     coarse neighbours on its own surface, or the one of them that is (continued linearly from the coarse
-    pixel behind it where that one is on the surface too, never across zero), or a sample where neither is; a cell centre is
-    sampled where none of its four edge midpoints is on its surface. ``vp``: the coarse level padded by
-    one. Returns which edges each centre's fill may use (up, down, left, right), for
+    pixel behind it where that one is on the surface too, never across zero), or a sample where neither
+    is; a cell centre is sampled where none of its four edge midpoints is on its surface. ``vp``: the
+    coarse level padded by one. Returns which edges each centre's fill may use (up, down, left, right), for
     :func:`_fill_centres`."""
     hc, wc = cl.shape
     hf, wf = fine.shape

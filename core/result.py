@@ -70,3 +70,9 @@ class PyramidResult:
             "config": self.config.spec(),
             **({"timings_ms": self.timings_ms} if self.timings_ms else {}),
         }
+
+
+def spp_text(spp: float) -> str:
+    """The samples per pixel as image metadata records them ("Pyramid spp"): six decimals, so that the
+    sample mask's mean (at most the spp) can be checked against the file."""
+    return f"{spp:.6f}"

@@ -173,11 +173,13 @@ def _check_size(width: int, height: int):
 def _stamp(engine, st: dict):
     """Engine facts into the image metadata (EXR and PNG headers), as Cycles records its samples: on the
     engine's whole result, not the region result."""
+    from ..core.result import spp_text
+
     full = engine.get_result()
     if full is None:
         return
     nan = float("nan")
-    for key, value in (("Pyramid spp", f"{st['spp']:.4f}"), ("Pyramid ms", f"{st['ms']:.1f}"),
+    for key, value in (("Pyramid spp", spp_text(st["spp"])), ("Pyramid ms", f"{st['ms']:.1f}"),
                        ("Pyramid threshold", f"{st['threshold']:.6g}"), ("Pyramid mode", st["mode"]),
                        ("Pyramid config", st["config"]), ("Pyramid triangles", str(st["triangles"])),
                        ("Pyramid export ms", f"{st['export_ms']:.1f}"), ("Pyramid bvh ms", f"{st['bvh_ms']:.1f}"),

@@ -52,11 +52,13 @@ class PYRAMID_OT_export_maps(bpy.types.Operator, ExportHelper):  # noqa: N801
             return _common.fail(self, ValueError("no file to write: give a filepath"))
         path = bpy.path.abspath(self.filepath)
         try:
+            from ..core.result import spp_text
+
             data = _common.export_for(context, view=_common.use_view(context))
             frame = _common.render_with_reference(data, _common.options_of(context.scene))
             m = _common.measures(frame.combined, frame.reference)
             st = frame.stats
-            write_maps(path, frame, {"Pyramid spp": f"{st['spp']:.4f}", "Pyramid threshold": f"{st['threshold']:.6g}",
+            write_maps(path, frame, {"Pyramid spp": spp_text(st["spp"]), "Pyramid threshold": f"{st['threshold']:.6g}",
                                      "Pyramid config": st["config"], "Pyramid error E": f"{m['E']:.4f}",
                                      "Pyramid PSNR": f"{m['PSNR']:.3f}"})
         except (ValueError, RuntimeError, OSError, MemoryError) as exc:
