@@ -372,24 +372,30 @@ class GPUPyramid:
         self.p_apron.run(_groups(n, 64), 1, 1)
         self.ctx.memory_barrier()
 
-    def _guide(self, width, height):
-        """The geometry guide texture of this render's view (rgba32ui, output size), bound to its unit."""
+    def _guide(self, width, height, rows: int | None = None):
+        """Draw the geometry guide of this render's view (rgba32ui, output size) and bind it to its unit; a
+        generator that yields after each band of ``rows`` rows but the last (None: all at once), so a
+        viewport within a time budget can draw between them."""
         tex = self._texture("guide", (width, height), 4, "u4")
-        if self.guide_source == "glsl":
-            before = getattr(self.sampler.sampler, "gl_before_guide", None)
-            if before is not None:
-                before(self.ctx, self.sampler.frame)
-            self.sampler.bind(self.ctx, self.p_guide.program)
-            self.p_guide.draw(self._fbo("guide"), pace=self.pace)
-            after = getattr(self.sampler.sampler, "gl_after_guide", None)
-            if after is not None:
-                after(self.ctx, self.sampler.frame)
-        else:
+        if self.guide_source == "numpy":
             g = sampler_guide(self.sampler.sampler, width, height, self.config)
             tex.write(np.ascontiguousarray(g).tobytes())
+        else:
+            sampler = self.sampler.sampler
+            rows = height if rows is None else max(1, int(rows))
+            for y0 in range(0, height, rows):
+                before = getattr(sampler, "gl_before_guide", None)
+                if before is not None:  # (again after a yield: a preview may have bound other things)
+                    before(self.ctx, self.sampler.frame)
+                self.sampler.bind(self.ctx, self.p_guide.program)
+                self.p_guide.draw(self._fbo("guide"), (0, y0, width, min(rows, height - y0)), pace=self.pace)
+                if y0 + rows < height:
+                    yield
+            after = getattr(sampler, "gl_after_guide", None)
+            if after is not None:
+                after(self.ctx, self.sampler.frame)
         self._use("guide", "guide_in")
         check_error(self.ctx, "the geometry guide")
-        return tex
 
     def _output(self, finest_keys, base_flags_key, finest: Level, width, height):
         self._use(finest_keys[0], "level_values")
@@ -574,8 +580,10 @@ class PyramidStepper:
         p._apron(keys[0], levels[0])
         if p.guide_source is not None and len(levels) > 1:
             # Before the coarsest level's preview: the scene's guide pass also stores the surfaces that the
-            # preview's final pass would otherwise find (and the output's after it).
-            p._guide(self.width, self.height)
+            # preview's final pass would otherwise find (and the output's after it). In bands of about a
+            # sample chunk's pixels when stepping in chunks (a guide pixel costs less than a sample).
+            rows = max(1, self.sample_chunk // self.width) if self.sample_chunk is not None else None
+            yield from p._guide(self.width, self.height, rows)
         self.looking = False  # (the first look's preview holds until the whole level is sampled)
         self.level = 0
         self._work_done = levels[0].size

@@ -287,3 +287,21 @@ def test_continuing_a_steep_falloff_never_goes_negative():
         out = render_reference(sampler, W, H, cfg, float("inf")).image
         assert out.min() >= 0.0
         assert np.abs(out[:, 10] - image[:, 10]).max() <= 0.05  # 0 where 1.5 v(8) - 0.5 v(4) is -0.15
+
+
+def test_a_guided_scene_stepped_in_chunks_renders_the_same(gl):
+    """The viewport's way (the guide pass in bands between yields, previews in between) against one go."""
+    sampler = SceneSampler(demo_scene(80, 60), indirect="ao", indirect_samples=4, light_samples=2)
+    pyr = GPUPyramid(sampler, GUIDED)
+    whole = pyr.render(80, 60, 0.1)
+    st = pyr.stepper(80, 60, 0.1, sample_chunk=300)
+    steps = 0
+    while st.step():
+        steps += 1
+        st.preview()
+    assert steps > 10  # the guide came in bands of 300 // 80 = 3 rows
+    stepped = st.result()
+    np.testing.assert_array_equal(stepped.sample_mask, whole.sample_mask)
+    np.testing.assert_allclose(stepped.image, whole.image, atol=1e-6)
+    pyr.release()
+    sampler.release()
