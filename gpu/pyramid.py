@@ -372,10 +372,12 @@ class GPUPyramid:
         self.p_apron.run(_groups(n, 64), 1, 1)
         self.ctx.memory_barrier()
 
-    def _guide(self, width, height, rows: int | None = None):
+    def _guide(self, width, height, rows: int | None = None, band_ms: float | None = None):
         """Draw the geometry guide of this render's view (rgba32ui, output size) and bind it to its unit; a
         generator that yields after each band of ``rows`` rows but the last (None: all at once), so a
-        viewport within a time budget can draw between them."""
+        viewport within a time budget can draw between them. With ``band_ms`` the bands after the first are
+        sized from the first ones' time to take about that long (a guide pixel costs a small fraction of a
+        sample)."""
         tex = self._texture("guide", (width, height), 4, "u4")
         if self.guide_source == "numpy":
             g = sampler_guide(self.sampler.sampler, width, height, self.config)
@@ -383,13 +385,21 @@ class GPUPyramid:
         else:
             sampler = self.sampler.sampler
             rows = height if rows is None else max(1, int(rows))
-            for y0 in range(0, height, rows):
+            y0 = 0
+            while y0 < height:
                 before = getattr(sampler, "gl_before_guide", None)
                 if before is not None:  # (again after a yield: a preview may have bound other things)
                     before(self.ctx, self.sampler.frame)
                 self.sampler.bind(self.ctx, self.p_guide.program)
-                self.p_guide.draw(self._fbo("guide"), (0, y0, width, min(rows, height - y0)), pace=self.pace)
-                if y0 + rows < height:
+                n = min(rows, height - y0)
+                t0 = time.perf_counter()
+                self.p_guide.draw(self._fbo("guide"), (0, y0, width, n), pace=self.pace)
+                y0 += n
+                if y0 < height:
+                    if band_ms is not None:
+                        self.ctx.finish()
+                        ms = (time.perf_counter() - t0) * 1000.0
+                        rows = int(min(max(1, rows * band_ms / max(ms, 1e-3)), 4 * rows))
                     yield
             after = getattr(sampler, "gl_after_guide", None)
             if after is not None:
@@ -583,7 +593,7 @@ class PyramidStepper:
             # preview's final pass would otherwise find (and the output's after it). In bands of about a
             # sample chunk's pixels when stepping in chunks (a guide pixel costs less than a sample).
             rows = max(1, self.sample_chunk // self.width) if self.sample_chunk is not None else None
-            yield from p._guide(self.width, self.height, rows)
+            yield from p._guide(self.width, self.height, rows, self.chunk_ms)
         self.looking = False  # (the first look's preview holds until the whole level is sampled)
         self.level = 0
         self._work_done = levels[0].size
