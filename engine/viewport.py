@@ -501,16 +501,18 @@ class ViewportSession:
         if not st.done and self._preview_due(st, t0):
             self._preview(st)
         first = st.level < 0 and not st.looking
-        # The first piece alone on the first redraw after a restart (the first look, or the coarsest level
-        # when that is small): it shows at once. Otherwise pieces until the next one, expected to take as long
-        # as the last, would end past the slice, leaving room for the preview when one is due (a preview
-        # shows only at the end of a redraw, so none is made between pieces).
+        # The first piece that can show, alone on the first redraw after a restart (the first look; or, when
+        # the coarsest level is small, that level and the guide pass after it): it shows at once. Otherwise
+        # pieces until the next one, expected to take as long as the last, would end past the slice, leaving
+        # room for the preview when one is due (a preview shows only at the end of a redraw, so none is made
+        # between pieces).
         while not st.done:
             ts = self.clock()
             more = st.step()
             now = self.clock()
             due = self._final_ms / 1000.0 if self._preview_due(st, now) or st.done else 0.0
-            if not more or first or (now - t0) + (now - ts) + due >= slice_s:
+            shows = st.level >= 0 or st.looking
+            if not more or (first and shows) or (shows and (now - t0) + (now - ts) + due >= slice_s):
                 break
         if st.done:
             if not deferred and not self._fits(t0, self._final_ms):

@@ -210,6 +210,7 @@ class GPUPyramid:
         self.apron = stencil_radius(config)
         # The geometry guide (core/guide.py): drawn by the sampler's GLSL (pyramid_guide), or its numpy guide.
         self.guide_source = None
+        self._guide_view = None  # (sampler's guide_key(), width, height) of the guide texture
         if config.guide:
             if self.sampler.defines.get("PYRAMID_HAS_GUIDE"):
                 self.guide_source = "glsl"
@@ -327,6 +328,7 @@ class GPUPyramid:
             b.release()
         self._fbos.clear()
         self._textures.clear()
+        self._guide_view = None
         self._buffers.clear()
         self._units.bound.clear()
 
@@ -351,6 +353,7 @@ class GPUPyramid:
         """Samples each level would take at ``threshold``, without the output pass or any image readback
         (what the target-spp solver needs)."""
         st = self.stepper(width, height, threshold)
+        st.reuse_guide = True  # the solver's renders share one view: its guide is drawn once
         while st.step():
             pass
         return st.counts()
@@ -378,6 +381,7 @@ class GPUPyramid:
         viewport within a time budget can draw between them. With ``band_ms`` the bands after the first are
         sized from the first ones' time to take about that long (a guide pixel costs a small fraction of a
         sample)."""
+        self._guide_view = None
         tex = self._texture("guide", (width, height), 4, "u4")
         if self.guide_source == "numpy":
             g = sampler_guide(self.sampler.sampler, width, height, self.config)
@@ -406,6 +410,13 @@ class GPUPyramid:
                 after(self.ctx, self.sampler.frame)
         self._use("guide", "guide_in")
         check_error(self.ctx, "the geometry guide")
+        self._guide_view = self._view_key(width, height)
+
+    def _view_key(self, width, height):
+        """What the guide depends on, where the sampler tells (``guide_key()``, an object compared by
+        identity), else None (never reused)."""
+        key = getattr(self.sampler.sampler, "guide_key", None)
+        return None if key is None else (key(), width, height)
 
     def _output(self, finest_keys, base_flags_key, finest: Level, width, height):
         self._use(finest_keys[0], "level_values")
@@ -520,6 +531,10 @@ class PyramidStepper:
             self.look = dataclasses.replace(top, width=-(-top.width // k), height=-(-top.height // k),
                                             spacing=top.spacing * k)
             self.look_keys = pyramid._level_textures(self.look, prefix="look")
+        # Take the guide of the pyramid's previous render when it was drawn for the same view (the sampler's
+        # guide_key): the target-spp solver's counting renders. Other renders draw their own, which also
+        # stores the surfaces their final passes composite from.
+        self.reuse_guide = False
         self.done = False
         self._work_done = 0
         self._work_known = self.levels[0].size
@@ -588,10 +603,17 @@ class PyramidStepper:
                 self._work_done = max(self._work_done, y0 * top.width)
                 yield
         p._apron(keys[0], levels[0])
-        if p.guide_source is not None and len(levels) > 1:
-            # Before the coarsest level's preview: the scene's guide pass also stores the surfaces that the
-            # preview's final pass would otherwise find (and the output's after it). In bands of about a
-            # sample chunk's pixels when stepping in chunks (a guide pixel costs less than a sample).
+        view = p._view_key(self.width, self.height)
+        held = p._guide_view
+        reuse = self.reuse_guide and view is not None and held is not None and held[0] is view[0] \
+            and held[1:] == view[1:]
+        if reuse:
+            p._use("guide", "guide_in")
+        if not reuse and p.guide_source is not None and len(levels) > 1:
+            # Before the coarsest level shows: the scene's guide pass also stores the surfaces that the
+            # level's preview would otherwise find (and the output's after it). In bands of about a sample
+            # chunk's pixels when stepping in chunks, sized from their own time (a guide pixel costs a small
+            # fraction of a sample); the first band in the piece that finished the level.
             rows = max(1, self.sample_chunk // self.width) if self.sample_chunk is not None else None
             yield from p._guide(self.width, self.height, rows, self.chunk_ms)
         self.looking = False  # (the first look's preview holds until the whole level is sampled)

@@ -368,6 +368,11 @@ class SceneSampler:
         (scene_sampler.glsl: pyramid_guide): the final passes of render ``frame`` composite from them."""
         self._surfaces_for = (frame, self.camera) if frame != 0 else None
 
+    def guide_key(self):
+        """What this sampler's guide depends on besides the output size, compared by identity: the view (its
+        camera; the geometry of a sampler never changes)."""
+        return self.camera
+
     def camera_offset(self) -> np.ndarray:
         """The camera's position relative to the BVH's origin (float32), where the guide measures from."""
         return (np.asarray(self.camera.position, np.float64) - self.origin).astype(np.float32)

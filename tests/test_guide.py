@@ -305,3 +305,22 @@ def test_a_guided_scene_stepped_in_chunks_renders_the_same(gl):
     np.testing.assert_allclose(stepped.image, whole.image, atol=1e-6)
     pyr.release()
     sampler.release()
+
+
+def test_the_solver_counts_with_one_guide_per_view(gl):
+    """count_samples (the target-spp solver) draws the guide once per view and gives the counts a render
+    would; a new camera draws it again."""
+    sampler = SceneSampler(demo_scene(80, 60), indirect="ao", indirect_samples=4, light_samples=2)
+    pyr = GPUPyramid(sampler, GUIDED)
+    draws = []
+    inner = pyr.p_guide.draw
+    pyr.p_guide.draw = lambda *a, **k: (draws.append(1), inner(*a, **k))
+    counts = [pyr.count_samples(80, 60, t) for t in (0.05, 0.2, 1.0)]
+    assert len(draws) == 1
+    assert counts[0] == pyr.render(80, 60, 0.05).samples_per_level  # (a render draws its own guide)
+    assert len(draws) == 2
+    sampler.update_camera(replace(sampler.camera))
+    assert pyr.count_samples(80, 60, 0.2) == counts[1]  # the same view through a new camera object
+    assert len(draws) == 3
+    pyr.release()
+    sampler.release()
