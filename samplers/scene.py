@@ -232,11 +232,15 @@ class SceneSampler:
             not self.scene.world.black or bool(self.scene.lights) or self.scene.features()["emission"])
 
     @property
+    def world_peak(self) -> bool:
+        """Whether the environment has a peak (a sun in the HDRI) sampled as a light of the loop."""
+        maps = self.scene.world.maps()
+        return maps is not None and maps.peak is not None
+
+    @property
     def light_entries(self) -> int:
         """Entries of the light loop: the scene's lights, the environment's peak, the emitters."""
-        maps = self.scene.world.maps()
-        peak = maps is not None and maps.peak is not None
-        return len(self.scene.lights) + int(peak) + int(self.emitters is not None)
+        return len(self.scene.lights) + int(self.world_peak) + int(self.emitters is not None)
 
     def packed_lights(self) -> np.ndarray:
         """(N, 4) float32 rows of the light buffer: LIGHT_VEC4 rows per entry (the scene's lights, the
@@ -244,8 +248,7 @@ class SceneSampler:
         pack_emitters)."""
         n = len(self.scene.lights)
         entries = [pack_lights(self.scene.lights, self.origin)[:n]]
-        maps = self.scene.world.maps()
-        if maps is not None and maps.peak is not None:
+        if self.world_peak:
             entries.append(light_entry(LIGHT_WORLD_PEAK)[None])
         rows = []
         if self.emitters is not None:
@@ -263,8 +266,8 @@ class SceneSampler:
         if maps is not None:
             out.update(SCENE_ENV_PROJECTION=maps.projection, SCENE_ENV_FIRST=len(self.scene.textures),
                        SCENE_ENV_LEVELS=len(maps.levels), SCENE_ENV_WIDTH=repr(maps.width0),
-                       SCENE_ENV_DIFFUSE_LOD=repr(maps.diffuse_lod), SCENE_ENV_PEAK=int(maps.peak is not None))
-            if maps.peak is not None:
+                       SCENE_ENV_DIFFUSE_LOD=repr(maps.diffuse_lod), SCENE_ENV_PEAK=int(self.world_peak))
+            if self.world_peak:
                 out.update(SCENE_ENV_PEAK_W=maps.peak.shape[1], SCENE_ENV_PEAK_H=maps.peak.shape[0],
                            SCENE_ENV_CLAMP=repr(float(maps.clamp)))
         return out
