@@ -33,15 +33,23 @@ vec2 world_uv(vec3 d) {
 #endif
 
 // Radiance arriving along dir, from the prefiltered level lod (0 sharp; fractional levels blend two).
-vec3 world_radiance(vec3 dir, float lod) {
 #if SCENE_HAS_ENVIRONMENT
+// The environment image along world direction dir, between the two prefiltered levels around lod (without
+// the world's multiplier).
+vec3 world_image(vec3 dir, float lod) {
     vec2 uv = world_uv(world_direction_matrix * dir);
     int l0 = int(floor(lod));
     float f = lod - float(l0);
     int l1 = min(l0 + 1, SCENE_ENV_LEVELS - 1);
     vec3 a = texture_lookup(SCENE_ENV_FIRST + l0, uv).rgb;
     vec3 b = texture_lookup(SCENE_ENV_FIRST + l1, uv).rgb;
-    return world_color * (a * (1.0 - f) + b * f);
+    return a * (1.0 - f) + b * f;
+}
+#endif
+
+vec3 world_radiance(vec3 dir, float lod) {
+#if SCENE_HAS_ENVIRONMENT
+    return world_color * world_image(dir, lod);
 #else
     return world_color;
 #endif
@@ -51,13 +59,7 @@ vec3 world_radiance(vec3 dir, float lod) {
 // its own), from a blurred level (less variance, no lost detail).
 vec3 world_diffuse_radiance(vec3 dir) {
 #if SCENE_HAS_ENVIRONMENT
-    vec2 uv = world_uv(world_direction_matrix * dir);
-    int l0 = int(floor(float(SCENE_ENV_DIFFUSE_LOD)));
-    float f = float(SCENE_ENV_DIFFUSE_LOD) - float(l0);
-    int l1 = min(l0 + 1, SCENE_ENV_LEVELS - 1);
-    vec3 a = texture_lookup(SCENE_ENV_FIRST + l0, uv).rgb;
-    vec3 b = texture_lookup(SCENE_ENV_FIRST + l1, uv).rgb;
-    vec3 t = a * (1.0 - f) + b * f;
+    vec3 t = world_image(dir, float(SCENE_ENV_DIFFUSE_LOD));
 #if SCENE_ENV_PEAK
     float y = luminance(t);
     if (y > float(SCENE_ENV_CLAMP)) t *= float(SCENE_ENV_CLAMP) / max(y, 1e-30);
