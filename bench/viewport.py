@@ -4,7 +4,8 @@ A scripted session per scene and viewport size (``engine/viewport.py``'s :class:
 the GL thread drives it, with the viewport's paced GL calls): the scene camera's view, then
 
 1. **first switch**: Rendered shading for the first time in the process (shader compilation included);
-2. **switch**: Rendered shading again on the exported scene (a new session; compiled shaders are cached);
+2. **switch**: Rendered shading again on the exported scene (a new session, which takes over the scene BVH
+   of the first as the engine's next viewport does; compiled shaders are cached);
 3. **orbit 5 deg**: the view turned 5 degrees about the vertical through the point at the image centre;
 4. **move object**: the mesh object under the image centre moved sideways by 2% of its distance, through
    Blender's depsgraph (``changes_from_updates``, the partial export and the BVH refit, as ``view_update``);
@@ -247,13 +248,17 @@ def measure(name, w, h, args, progress) -> _Run:
     t0 = time.perf_counter()
     data = export(None)
     export_ms = (time.perf_counter() - t0) * 1000.0
+    carried = None
     for step in STEPS[:2]:
-        session = ViewportSession()
+        # The second session takes over the first one's BVH, as a new viewport engine takes the last freed
+        # one's (engine/viewport.py: _parked; the export cache that hands back the same meshes is `cache`).
+        session = ViewportSession(bvh_cache=carried)
         stages = _Stages(session, args.stages)
         session.apply("full", settings, data, None)
         run.redraw_loop(step, session, stages, view, time.perf_counter(), {"export": export_ms})
         if step == STEPS[0]:
             session.free()
+            carried = session.bvh_cache
     pivot, dist = _centre_point(session, view)
     orbited = _orbit(view, pivot, ORBIT_DEG)
     run.redraw_loop(STEPS[2], session, stages, orbited, time.perf_counter())

@@ -259,9 +259,13 @@ class ViewportSession:
         measured one; tests and benchmarks script it).
     ctx
         moderngl context (the process's headless one by default).
+    bvh_cache : BVHCache, optional
+        The scene BVH of an earlier session on the same scene (:attr:`bvh_cache` of a freed session): its
+        meshes' BVHs are taken over where the export hands back the same meshes.
     """
 
-    def __init__(self, *, clock=time.perf_counter, debounce_s: float = DEBOUNCE_S, frame_time=None, ctx=None):
+    def __init__(self, *, clock=time.perf_counter, debounce_s: float = DEBOUNCE_S, frame_time=None, ctx=None,
+                 bvh_cache: BVHCache | None = None):
         self.clock = clock
         self.debounce_s = float(debounce_s)
         self.frame_time = frame_time
@@ -272,7 +276,7 @@ class ViewportSession:
         self.exports: list = []  # what each export re-read: None (everything) or the changed objects
         self.restarts: list = []  # why each render restarted ("scene", "settings", "view", "size")
         self.bvh_updates: list = []  # how each new scene's BVH came about ("tlas", "partial", "full")
-        self._bvh = BVHCache()
+        self._bvh = bvh_cache if bvh_cache is not None else BVHCache()
         self._sampler = None
         self._sampler_key = None
         self._pyramid = None
@@ -712,6 +716,11 @@ class ViewportSession:
     def bvh(self):
         return self._bvh.bvh
 
+    @property
+    def bvh_cache(self) -> BVHCache:
+        """The scene BVH kept between this session's renders (CPU only: it outlives :meth:`free`)."""
+        return self._bvh
+
     def _release_sampler(self):
         if self._pyramid is not None:
             self._pyramid.release()
@@ -858,14 +867,19 @@ def view_state(context) -> ViewState:
 
 
 class _EngineState:
-    """What one viewport engine instance keeps between callbacks."""
+    """What one viewport engine instance keeps between callbacks. A new one takes over what the last freed
+    one left (:data:`_parked`): Blender makes a new engine each time a viewport switches to Rendered
+    shading, and the scene's export and BVH need not start again from nothing."""
 
     def __init__(self, engine):
         from . import glthread
 
-        self.session = ViewportSession()
+        global _parked
+        export_cache, bvh_cache = _parked if _parked is not None else (None, None)
+        _parked = None
+        self.session = ViewportSession(bvh_cache=bvh_cache)
         self.driver = ViewportDriver(self.session, submit=glthread.submit, tag_redraw=_redraw_later(engine))
-        self.export_cache = None
+        self.export_cache = export_cache
         self.textures = None
         self.update_error = ""  # the last view_update's failure, shown until an update succeeds
 
@@ -884,6 +898,10 @@ def _redraw_later(engine):
 # Per engine instance, by id(): in ``__del__`` Blender has already removed the engine's RNA, so nothing can
 # be read from the instance itself any more.
 _states: dict = {}
+# (ExportCache, BVHCache) of the last viewport engine freed, for the next one (CPU data only: the meshes of
+# the last export and their BVHs; the export hands back the meshes that did not change, and the BVH keeps
+# theirs). One slot: a second viewport starting while one runs makes its own.
+_parked = None
 
 
 def _state(engine) -> _EngineState:
@@ -969,19 +987,24 @@ def free(engine):
     """The engine instance goes away (the viewport left Rendered shading): release its GL objects."""
     from . import glthread, live
 
+    global _parked
     state = _states.pop(id(engine), None)
     if state is not None:
         state.driver.close()
         if not glthread.stopped():
             glthread.run_gl(state.session.free)
+        if state.export_cache is not None:
+            _parked = (state.export_cache, state.session.bvh_cache)
     if not _states:
         live.clear()
 
 
 def free_all():
-    """Release every viewport session (on unregister)."""
+    """Release every viewport session and what the last one left (on unregister)."""
     from . import glthread
 
+    global _parked
+    _parked = None
     while _states:
         _id, state = _states.popitem()
         state.driver.close()

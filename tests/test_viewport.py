@@ -487,3 +487,18 @@ def test_the_driver_reports_a_failed_update_as_the_viewport_message(gl):
     d.update(broken)
     q.jobs.pop(0)()
     assert d.latest.image is None and d.latest.message == "Pyramid: this update failed"
+
+
+def test_a_new_session_takes_over_the_last_ones_bvh(gl):
+    """Switching to Rendered again (a new engine, a new session) on the same export refits the BVH it is
+    handed instead of building it, and renders the same image."""
+    s, data = session()
+    v = view()
+    first = run(s, v)[-1].image
+    s.free()
+    again = ViewportSession(clock=Tick(1.0), bvh_cache=s.bvh_cache)
+    assert again.sync(SceneChanges(full=True), ViewportSettings(OPTIONS), lambda changed: data) == "full"
+    second = run(again, v)[-1].image
+    assert again.bvh_updates == ["tlas"] and s.bvh_updates == ["full"]
+    np.testing.assert_array_equal(second, first)
+    again.free()
