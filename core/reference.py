@@ -197,7 +197,8 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
     n = coarse.values.shape[2]
     # The coarse level with one virtual row and column past its far edges (the border rule), so every
     # cell has four corners; virtual points are interpolated, never sampled.
-    cv = pad_level(coarse.values, 1, config.border, config.storage)[1:, 1:]
+    vp = pad_level(coarse.values, 1, config.border, config.storage)  # index -1 .. wc (the virtual points)
+    cv = vp[1:, 1:]
     cb = pad_bad(coarse.bad, 1, config.border)[1:, 1:]
     co = np.pad(coarse.origin, ((0, 1), (0, 1)), mode="edge")
     mp = np.pad(metric, ((0, 1), (0, 1)), mode="edge")
@@ -235,7 +236,6 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
         want[1::2, 1::2] = refine
     used = None
     if guide is not None:
-        vp = pad_level(coarse.values, 1, config.border, config.storage)  # index -1 .. wc (the virtual points)
         used = _guide_nested(guide, coarse.level, fine, vp, values, want)
     sample = want.copy()
     sample[hf:, :] = False
