@@ -191,15 +191,20 @@ def _guided_taps(vp, r, h, w, guide):
     gp = np.pad(guide, ((r, r), (r, r), (0, 0)), mode="edge")
     centre = _tap(vp, r, h, w, 0, 0)
     gc = _tap(gp, r, h, w, 0, 0)
+    same: dict = {}  # offset -> whether the tap there is on the pixel's surface (each decoded once)
+    taps: dict = {(0, 0): centre}  # offset -> the guided tap (the fits ask for some taps several times)
+
+    def on_surface(dx, dy):
+        if (dx, dy) not in same:
+            same[dx, dy] = same_surface(gc, _tap(gp, r, h, w, dx, dy))[..., None]
+        return same[dx, dy]
 
     def g(dx, dy):
-        if dx == 0 and dy == 0:
-            return centre
-        tap = _tap(vp, r, h, w, dx, dy)
-        same = same_surface(gc, _tap(gp, r, h, w, dx, dy))[..., None]
-        opposite = same_surface(gc, _tap(gp, r, h, w, -dx, -dy))[..., None]
-        mirrored = F32(2) * centre - _tap(vp, r, h, w, -dx, -dy)
-        return np.where(same, tap, np.where(opposite, mirrored, tap))
+        if (dx, dy) not in taps:
+            tap = _tap(vp, r, h, w, dx, dy)
+            mirrored = F32(2) * centre - _tap(vp, r, h, w, -dx, -dy)
+            taps[dx, dy] = np.where(on_surface(dx, dy), tap, np.where(on_surface(-dx, -dy), mirrored, tap))
+        return taps[dx, dy]
 
     return g
 
