@@ -103,21 +103,19 @@ bool primary_surface(ivec2 pixel, vec3 o, vec3 d, float tmax, out Surface s) {
 
 // Finds the surface under output pixel `pixel` and stores what the composite needs in the Albedo/Depth and
 // shading images: done by the first final pass of a render, or before it by the guide pass (pyramid_guide).
-bool store_pixel_surface(ivec2 pixel, out Surface s, out vec3 d, out vec4 base, out vec3 reflection) {
-    vec3 o;
+// Returns the shading texel it stored (a < 0: no surface, rgb the background).
+vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base) {
+    vec3 o, d;
     float tmax;
     camera_ray(vec2(pixel) + 0.5, o, d, tmax);
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
     vec4 shading;
     base = vec4(0.0);
-    reflection = vec3(0.0);
-    bool found = primary_surface(pixel, o, d, tmax, s);
-    if (found) {
+    if (primary_surface(pixel, o, d, tmax, s)) {
         base = surface_base(s);
 #if SCENE_DEMULTIPLEX
         vec2 mr = material_vec(s.material, 2).xy;  // metallic, roughness
-        reflection = surface_reflection(s, d, base.rgb, mr.x, mr.y, vec2(pixel) + 0.5);
-        shading = vec4(reflection, float(s.material));
+        shading = vec4(surface_reflection(s, d, base.rgb, mr.x, mr.y, vec2(pixel) + 0.5), float(s.material));
 #else
         shading = vec4(0.0, 0.0, 0.0, float(s.material));
 #endif
@@ -127,7 +125,12 @@ bool store_pixel_surface(ivec2 pixel, out Surface s, out vec3 d, out vec4 base, 
     }
     imageStore(scene_aux, pixel, aux);
     imageStore(scene_shading, pixel, shading);
-    return found;
+    return shading;
+}
+
+// What a pixel without a surface shows, from its shading texel (the film's transparency applied).
+vec4 background_of(vec4 shading) {
+    return film_transparent != 0 ? vec4(0.0) : vec4(shading.rgb, 1.0);
 }
 
 // The geometry guide of an output pixel (core/guide.py: surface id, distance and plane offset from the
@@ -147,9 +150,8 @@ uint guide_encode_normal(vec3 n) {
 
 uvec4 pyramid_guide(ivec2 pixel) {
     Surface s;
-    vec3 d, reflection;
     vec4 base;
-    if (!store_pixel_surface(pixel, s, d, base, reflection)) return uvec4(0xFFFFFFFFu, 0u, 0u, 0u);
+    if (store_pixel_surface(pixel, s, base).a < 0.0) return uvec4(0xFFFFFFFFu, 0u, 0u, 0u);
     vec3 r = s.p - camera_position;
     uint id = (uint(s.instance) << 12) | (uint(s.material) & 0xFFFu);
     return uvec4(id, floatBitsToUint(length(r)), floatBitsToUint(dot(s.n, r)), guide_encode_normal(s.n));
@@ -162,7 +164,7 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
     if (surfaces_cached != 0) {
 #if SCENE_DEMULTIPLEX
         vec4 shading = texelFetch(scene_shading_in, pixel, 0);
-        if (shading.a < 0.0) return film_transparent != 0 ? vec4(0.0) : vec4(shading.rgb, 1.0);
+        if (shading.a < 0.0) return background_of(shading);
         int m = int(shading.a);
         return scene_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, material_vec(m, 2).x, material_emission(m),
                              value, shading.rgb);
@@ -171,11 +173,10 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #endif
     }
     Surface s;
-    vec3 d, reflection;
     vec4 base;
-    bool found = store_pixel_surface(pixel, s, d, base, reflection);
+    vec4 shading = store_pixel_surface(pixel, s, base);
 #if SCENE_DEMULTIPLEX
-    return found ? scene_composite(s, base, value, reflection) : scene_background(d);
+    return shading.a < 0.0 ? background_of(shading) : scene_composite(s, base, value, shading.rgb);
 #else
     return value;  // the pyramid carried the colour itself
 #endif
