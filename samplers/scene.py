@@ -338,7 +338,7 @@ class SceneSampler:
         fresh = every_pixel and same
         self._surfaces_cached = int(fresh)
         if every_pixel:
-            self._surfaces_for = (frame, self.camera) if frame != 0 else None
+            self._surfaces_found(frame)
         elif not same:
             self._surfaces_for = None
         # Bound for every final pass, read only when cached: llvmpipe compiles a variant of a program per set
@@ -348,13 +348,26 @@ class SceneSampler:
         if fresh:
             ctx.memory_barrier()  # the image stores of the first pass, before texel fetches read them
             return
-        self.gl_before_guide(ctx, frame)
+        self._primary_visibility(ctx, frame)
 
     def gl_before_guide(self, ctx, frame):
-        """Before the guided pyramid's guide pass (and a final pass that finds surfaces): the images it
-        stores the surfaces in, and the primary visibility of render ``frame``, rasterised once per render
-        and camera when ``raster_primary``."""
+        """Before the guided pyramid's guide pass, which finds the surfaces as the first final pass would:
+        the images it stores them in, and the primary visibility."""
         self._images(ctx)
+        self._primary_visibility(ctx, frame)
+
+    def gl_after_guide(self, ctx, frame):
+        """After the guide pass, which stored every pixel's surface (scene_sampler.glsl: pyramid_guide): the
+        final passes of render ``frame`` composite from them."""
+        self._surfaces_found(frame)
+
+    def _surfaces_found(self, frame):
+        """The two images now hold the surfaces of render ``frame`` (0: of no render) and this camera."""
+        self._surfaces_for = (frame, self.camera) if frame != 0 else None
+
+    def _primary_visibility(self, ctx, frame):
+        """The primary visibility of render ``frame``, rasterised once per render and camera when
+        ``raster_primary``, bound for the pass that finds the surfaces."""
         if not self.raster_primary:
             return
         if self._visibility is None:
@@ -365,11 +378,6 @@ class SceneSampler:
             self._visibility_texture = self._visibility.draw(self.camera)
             self._visibility_for = (frame, self.camera)
         self._visibility_texture.use(VISIBILITY_UNIT)
-
-    def gl_after_guide(self, ctx, frame):
-        """After the guide pass, which stored every pixel's surface as the first final pass would
-        (scene_sampler.glsl: pyramid_guide): the final passes of render ``frame`` composite from them."""
-        self._surfaces_for = (frame, self.camera) if frame != 0 else None
 
     def guide_key(self):
         """What this sampler's guide depends on besides the output size, compared by identity: the view (its
