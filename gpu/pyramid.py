@@ -418,6 +418,11 @@ class GPUPyramid:
         key = getattr(self.sampler.sampler, "guide_key", None)
         return None if key is None else (key(), width, height)
 
+    def _guide_drawn_for(self, width, height) -> bool:
+        """Whether the guide texture holds this view's guide (a sampler without ``guide_key``: never)."""
+        view, held = self._view_key(width, height), self._guide_view
+        return view is not None and held is not None and held[0] is view[0] and held[1:] == view[1:]
+
     def _output(self, finest_keys, base_flags_key, finest: Level, width, height):
         self._use(finest_keys[0], "level_values")
         self._use(finest_keys[1], "level_flags")
@@ -603,10 +608,7 @@ class PyramidStepper:
                 self._work_done = max(self._work_done, y0 * top.width)
                 yield
         p._apron(keys[0], levels[0])
-        view = p._view_key(self.width, self.height)
-        held = p._guide_view
-        reuse = self.reuse_guide and view is not None and held is not None and held[0] is view[0] \
-            and held[1:] == view[1:]
+        reuse = self.reuse_guide and p._guide_drawn_for(self.width, self.height)
         if reuse:
             p._use("guide", "guide_in")
         if not reuse and p.guide_source is not None and len(levels) > 1:
