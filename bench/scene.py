@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.config import PyramidConfig
 from .common import (
     DEMO_SCENES,
     Progress,
@@ -103,9 +104,9 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
             "instances": int(len(data.instance_mesh)), "meshes": len(data.meshes), "lights": len(data.lights),
             "naive_ms": naive_ms, "options": {k: v for k, v in options.__dict__.items() if k != "config"},
             "config": options.config.spec(), "ablation": ablation, **rays}
-    best = [r for r in rows if r["error"] <= 1.0]
+    best = _within_e1(rows)
+    top = _best_at_e1(name, "", options.config, rows)
     if best:
-        top = max(best, key=lambda r: r["speedup"])
         info.update(best_speedup_at_e1=top["speedup"], overhead_at_best=top["overhead"],
                     threshold_at_best=top["threshold"], spp_at_best=top["spp"], error_at_best=top["error"])
     # The issue's operating point: E <= 1% and overhead <= 1.3 (fixed per-frame costs weigh more at low spp).
@@ -163,10 +164,15 @@ def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label=""):
     return rows, naive_ms
 
 
+def _within_e1(rows) -> list:
+    """The rows with E <= 1% (the issues' operating point)."""
+    return [r for r in rows if r["error"] <= 1.0]
+
+
 def _best_at_e1(name, label, config, rows) -> dict:
     """One ablation row: the fastest threshold with E <= 1% (and the fewest samples with E <= 1%)."""
     out = {"scene": name, "variant": label, "start": config.start, "guide": config.guide}
-    best = [r for r in rows if r["error"] <= 1.0]
+    best = _within_e1(rows)
     if best:
         top = max(best, key=lambda r: r["speedup"])
         out.update(speedup=top["speedup"], threshold=top["threshold"], spp=top["spp"], error=top["error"],
@@ -245,7 +251,8 @@ def _ray_rates(data, bvh, sampler, args, progress, name) -> dict:
 def run(args) -> int:
     names = scene_names(args.scene)
     thresholds = [t for t in args.thresholds.split(",") if t.strip()]
-    sweeps = 1 + (2 if args.ablation else 0)  # the default, then the two other configurations of _variants
+    # The default's sweep, then those of _variants' other configurations (one of them is the default).
+    sweeps = 1 + (len(_variants(PyramidConfig())) - 1 if args.ablation else 0)
     progress = Progress(len(names) * (sweeps * len(thresholds) + 3), "bench scene")
     rows, infos = [], []
     with registered_extension():
