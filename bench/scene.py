@@ -81,7 +81,6 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     pyramid = GPUPyramid(sampler, options.config)
     w, h = sampler.width, sampler.height
     thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
-    pyramid.render_naive(w, h)  # warm-up: llvmpipe compiles each program on its first use
     rows, naive_ms = _sweep(name, pyramid, w, h, thresholds, args.repeats, progress)
     if args.work:
         _step_work(rows, data, bvh, options, pyramid, thresholds, w, h)
@@ -137,7 +136,10 @@ def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label=""):
     its own best naive time for its ratios."""
     from ..core.errors import error_e, psnr
 
-    pyramid.render(w, h, thresholds[0])  # warm-up (compiles this configuration's passes)
+    # Warm-up: llvmpipe compiles each program on its first use, and the naive pass of each configuration is
+    # a program of its own (the guide's defines differ).
+    pyramid.render_naive(w, h)
+    pyramid.render(w, h, thresholds[0])
     naive, naive_ms = None, float("inf")
     rows = []
     for t in thresholds:
