@@ -221,21 +221,17 @@ def _fold(out, stack, depth):
 def _mix_node(node, inp):
     """ShaderNodeMix (Blender 3.4+): float or colour, with its blend mode for colours."""
     kind = node.data_type
+    sockets = {"FLOAT": ("A_Float", "B_Float", "f"), "RGBA": ("A_Color", "B_Color", "c")}.get(kind)
+    if sockets is None:
+        return None
+    f, a, b = inp("Factor_Float", "f"), inp(sockets[0], sockets[2]), inp(sockets[1], sockets[2])
+    if None in (f, a, b):
+        return None
+    if node.clamp_factor:
+        f = min(max(f, 0.0), 1.0)
     if kind == "FLOAT":
-        f, a, b = inp("Factor_Float", "f"), inp("A_Float", "f"), inp("B_Float", "f")
-        if None in (f, a, b):
-            return None
-        if node.clamp_factor:
-            f = min(max(f, 0.0), 1.0)
         return a + f * (b - a)
-    if kind == "RGBA":
-        f, a, b = inp("Factor_Float", "f"), inp("A_Color", "c"), inp("B_Color", "c")
-        if None in (f, a, b):
-            return None
-        if node.clamp_factor:
-            f = min(max(f, 0.0), 1.0)
-        return _blend(node.blend_type, f, a, b, node.clamp_result)
-    return None
+    return _blend(node.blend_type, f, a, b, node.clamp_result)
 
 
 def _blend(mode, f, a, b, clamp):
