@@ -352,17 +352,18 @@ class GPUPyramid:
     def count_samples(self, width: int, height: int, threshold: float) -> list[int]:
         """Samples each level would take at ``threshold``, without the output pass or any image readback
         (what the target-spp solver needs)."""
-        st = self.stepper(width, height, threshold)
+        st = self.stepper(width, height, threshold, reuse_frames=False)
         st.reuse_guide = True  # the solver's renders share one view: its guide is drawn once
         while st.step():
             pass
         return st.counts()
 
     def stepper(self, width: int, height: int, threshold: float, *, sample_chunk: int | None = None,
-                test_break=None, first_look: int = 1, chunk_ms: float | None = None) -> PyramidStepper:
+                test_break=None, first_look: int = 1, chunk_ms: float | None = None,
+                reuse_frames: bool = True) -> PyramidStepper:
         """A render done one piece at a time (the viewport draws between pieces); see :class:`PyramidStepper`."""
         return PyramidStepper(self, width, height, _check_threshold(threshold), sample_chunk, test_break,
-                              first_look, chunk_ms)
+                              first_look, chunk_ms, reuse_frames)
 
     def _apron(self, keys, lv: Level):
         """Fill the level's apron with the border rule (pass_apron.glsl)."""
@@ -505,13 +506,15 @@ class PyramidStepper:
     """
 
     def __init__(self, pyramid: GPUPyramid, width, height, threshold, sample_chunk=None, test_break=None,
-                 first_look: int = 1, chunk_ms: float | None = None):
+                 first_look: int = 1, chunk_ms: float | None = None, reuse_frames: bool = True):
         if sample_chunk is not None and sample_chunk < 1:
             raise ValueError(f"sample_chunk must be at least 1, got {sample_chunk}")
         if int(first_look) < 1:
             raise ValueError(f"first_look must be at least 1, got {first_look}")
         self.p = pyramid
-        pyramid.sampler.begin_frame()  # the previews and the output of this render share its per-view work
+        # The previews and the output of this render share its per-view work; with reuse_frames it takes part
+        # in the sampler's reuse across frames (samplers/reuse.py), if it has one.
+        pyramid.sampler.begin_frame(reuse=reuse_frames)
         self.width, self.height = width, height
         self.threshold = threshold
         self.sample_chunk = sample_chunk

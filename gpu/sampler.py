@@ -13,6 +13,8 @@ A sampler that runs on the GPU also has
   ``frame`` is a number unique to the render the pass belongs to (a pyramid render with its previews, or a
   naive render), so work that depends only on the view can be done once per render; ``every_pixel`` is False
   for a pass that runs ``pyramid_final`` on only some output pixels (the first look's reduced preview);
+- optionally ``gl_begin_frame(frame, reuse)``: a render begins; ``reuse`` is True for a pyramid render that
+  may take part in reuse across frames (False for a naive render and the target-spp solver's counting);
 - optionally, for the geometry-guided pyramid (``core/guide.py``): ``uvec4 pyramid_guide(ivec2 pixel)`` in its
   GLSL with the define ``PYRAMID_HAS_GUIDE``, and the hooks ``gl_before_guide(ctx, frame)`` and
   ``gl_after_guide(ctx, frame)`` around the pass that draws it; or a numpy ``guide(width, height)``, which
@@ -49,9 +51,14 @@ class GLSampler:
         self.defines = dict(defines() if callable(defines) else defines)
         self.frame = 0
 
-    def begin_frame(self):
-        """A new render starts: the next final passes belong to it (see ``gl_before_final``)."""
+    def begin_frame(self, reuse: bool = False):
+        """A new render starts: the next final passes belong to it (see ``gl_before_final``). ``reuse``: it
+        is a pyramid render that takes part in the sampler's reuse across frames, if it has any
+        (``gl_begin_frame``)."""
         self.frame = next(_frames)
+        begin = getattr(self.sampler, "gl_begin_frame", None)
+        if begin is not None:
+            begin(self.frame, reuse)
 
     def bind(self, ctx, program):
         bind = getattr(self.sampler, "gl_bind", None)

@@ -40,6 +40,129 @@ vec4 scene_background(vec3 d) {
 
 vec4 scene_sample(vec2 pos);
 
+// The surface id of the geometry guide and of the reuse records (core/guide.py surface_ids).
+uint surface_id(Surface s) {
+    return (uint(s.instance) << 12) | (uint(s.material) & 0xFFFu);
+}
+
+#if SCENE_REUSE
+// Reuse across frames (samplers/reuse.py): the indirect light, most of a sample's cost, taken from the
+// previous frame's samples where they saw the same surface point. Each sample at an output pixel records
+// its indirect light, age (0: traced this frame; one more each frame it is passed on) and where it was
+// traced: the point (relative to the BVH origin), its surface id and normal, so a value passed on from frame to
+// frame stays tied to the point that traced it. A sample takes the record of the previous frame whose point
+// this frame sees nearest its own position, within REUSE_RADIUS_PX pixels, on its surface (same id, within
+// REUSE_PLANE pixel footprints of its tangent plane, normals within acos(REUSE_NORMAL_COS)), younger than reuse_max_age and outside every box of what changed; otherwise, and
+// in the blocks of REUSE_BLOCK pixels whose turn it is to refresh, it traces.
+layout(rgba32f, binding = SCENE_REUSE_VALUE_UNIT) restrict writeonly uniform image2D reuse_value_out;
+layout(rgba32ui, binding = SCENE_REUSE_POINT_UNIT) restrict writeonly uniform uimage2D reuse_point_out;
+layout(rgba16f, binding = SCENE_REUSE_NORMAL_UNIT) restrict writeonly uniform image2D reuse_normal_out;
+uniform sampler2D reuse_value_in;   // the previous frame's records: rgb the indirect light, a the age (< 0: none)
+uniform usampler2D reuse_point_in;  // xyz the traced point's float bits, w its surface id
+uniform sampler2D reuse_normal_in;  // xyz the shading normal there
+uniform int reuse_mode;             // 0: neither; 1: record; 2: reuse and record
+uniform mat4 reuse_projection;      // a point (relative to this BVH's origin) to the previous frame's clip space
+uniform mat4 reuse_projection_now;  // and to this frame's
+uniform vec2 reuse_frame_size;      // the previous frame's camera window, as frame_size and window_origin
+uniform vec2 reuse_window_origin;
+uniform vec3 reuse_shift;           // the previous origin less this one: added to the recorded points
+uniform int reuse_period;           // blocks trace afresh one frame in reuse_period (0: never)
+uniform int reuse_phase;
+uniform float reuse_max_age;
+uniform int reuse_box_count;
+uniform vec3 reuse_box_lo[REUSE_MAX_BOXES];  // what changed since the previous frame (relative to this origin)
+uniform vec3 reuse_box_hi[REUSE_MAX_BOXES];
+
+bool reuse_changed(vec3 p) {
+    for (int i = 0; i < reuse_box_count; ++i) {
+        if (all(greaterThanEqual(p, reuse_box_lo[i])) && all(lessThanEqual(p, reuse_box_hi[i]))) return true;
+    }
+    return false;
+}
+
+// Output position of point p (relative to the BVH origin) in the window of frame_size and window_origin
+// that clip space `m` projects to; false behind the camera.
+bool reuse_project(mat4 m, vec2 size, vec2 origin, vec3 p, out vec2 q) {
+    vec4 c = m * vec4(p, 1.0);
+    q = (c.xy / c.w * 0.5 + 0.5) * size - origin;
+    return c.w > 0.0;
+}
+
+// The previous frame's record for surface s seen through output position pos along the camera ray (o, d).
+bool reuse_lookup(Surface s, vec2 pos, vec3 o, vec3 d, out vec4 value, out uvec4 point, out vec3 normal) {
+    if (reuse_mode != 2) return false;
+    uvec2 block = uvec2(pos) / uint(REUSE_BLOCK);
+    if (reuse_period > 0 && (hash_u32(block.x ^ hash_u32(block.y)) + uint(reuse_phase)) % uint(reuse_period) == 0u)
+        return false;
+    if (reuse_changed(s.p)) return false;
+    vec2 q;
+    if (!reuse_project(reuse_projection, reuse_frame_size, reuse_window_origin, s.p, q)) return false;
+    ivec2 size = textureSize(reuse_value_in, 0);
+    if (!(q.x > -float(REUSE_WINDOW) && q.y > -float(REUSE_WINDOW) && q.x < float(size.x + REUSE_WINDOW)
+          && q.y < float(size.y + REUSE_WINDOW))) return false;
+    // One output pixel's footprint across the ray: the neighbouring pixel's ray at the same distance.
+    vec3 o1, d1;
+    float t1;
+    camera_ray(pos + vec2(1.0, 0.0), o1, d1, t1);
+    float t = dot(s.p - o, d);
+    float foot = length((o1 + d1 * t) - (o + d * t));
+    float best = REUSE_RADIUS_PX * REUSE_RADIUS_PX;  // squared distance in this frame's pixels
+    uint id = surface_id(s);
+    ivec2 q0 = ivec2(floor(q));
+    bool found = false;
+    for (int dy = -REUSE_WINDOW; dy <= REUSE_WINDOW; ++dy) {
+        for (int dx = -REUSE_WINDOW; dx <= REUSE_WINDOW; ++dx) {
+            ivec2 k = q0 + ivec2(dx, dy);
+            if (any(lessThan(k, ivec2(0))) || any(greaterThanEqual(k, size))) continue;
+            vec4 v = texelFetch(reuse_value_in, k, 0);
+            if (v.a < 0.0 || v.a >= reuse_max_age) continue;
+            uvec4 r = texelFetch(reuse_point_in, k, 0);
+            if (r.w != id) continue;
+            vec3 p = uintBitsToFloat(r.xyz) + reuse_shift;
+            vec2 seen;
+            if (!reuse_project(reuse_projection_now, frame_size, window_origin, p, seen)) continue;
+            vec2 dq = seen - pos;
+            float d2 = dot(dq, dq);
+            if (d2 >= best || abs(dot(p - s.p, s.n)) > REUSE_PLANE * foot || reuse_changed(p)) continue;
+            vec3 n = texelFetch(reuse_normal_in, k, 0).xyz;
+            if (dot(n, s.n) < REUSE_NORMAL_COS) continue;
+            best = d2;
+            value = v;
+            point = uvec4(floatBitsToUint(p), id);
+            normal = n;
+            found = true;
+        }
+    }
+    return found;
+}
+#endif
+
+// indirect_light(s, pos), or (reusing) the previous frame's record of the same surface point; recorded at
+// the sample's output pixel when pos is one (a pixel centre: levels finer than 1:1 record nothing).
+vec3 reused_indirect_light(Surface s, vec2 pos, vec3 o, vec3 d) {
+#if SCENE_REUSE
+    vec4 value;
+    uvec4 point;
+    vec3 normal;
+    if (reuse_lookup(s, pos, o, d, value, point, normal)) {
+        value.a += 1.0;
+    } else {
+        value = vec4(indirect_light(s, pos), 0.0);
+        point = uvec4(floatBitsToUint(s.p), surface_id(s));
+        normal = s.n;
+    }
+    if (reuse_mode != 0 && fract(pos) == vec2(0.5)) {
+        ivec2 pixel = ivec2(pos);
+        imageStore(reuse_value_out, pixel, value);
+        imageStore(reuse_point_out, pixel, point);
+        imageStore(reuse_normal_out, pixel, vec4(normal, 0.0));
+    }
+    return value.rgb;
+#else
+    return indirect_light(s, pos);
+#endif
+}
+
 vec4 pyramid_sample(vec2 pos) {
 #if BVH_COUNT_STEPS
     scene_sample(pos);
@@ -63,7 +186,7 @@ vec4 scene_sample(vec2 pos) {
     vec3 D;
     float S;
     direct_light(s, -d, roughness, pos, -1, D, S);
-    D += indirect_light(s, pos);
+    D += reused_indirect_light(s, pos, o, d);
 #if SCENE_DEMULTIPLEX
     return vec4(D, S);
 #else
@@ -153,8 +276,7 @@ uvec4 pyramid_guide(ivec2 pixel) {
     vec4 base;
     if (store_pixel_surface(pixel, s, base).a < 0.0) return uvec4(0xFFFFFFFFu, 0u, 0u, 0u);
     vec3 r = s.p - camera_position;
-    uint id = (uint(s.instance) << 12) | (uint(s.material) & 0xFFFu);
-    return uvec4(id, floatBitsToUint(length(r)), floatBitsToUint(dot(s.n, r)), guide_encode_normal(s.n));
+    return uvec4(surface_id(s), floatBitsToUint(length(r)), floatBitsToUint(dot(s.n, r)), guide_encode_normal(s.n));
 }
 
 vec4 pyramid_final(ivec2 pixel, vec4 value) {

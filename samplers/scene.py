@@ -102,6 +102,10 @@ class SceneSampler:
     count_steps : bool
         A cost model instead of an image (benchmarks): each sample's value is the number of BVH traversal
         steps its rays took (channel 0), and the final pass passes it through.
+    reuse : FrameReuse, optional
+        Reuse across frames (``samplers/reuse.py``): the samples of each pyramid render record their
+        indirect light there, and take the previous render's where it saw the same surface points. Several
+        samplers (one per export of a changing scene) may share one, on one GL context.
     primary : str
         How the final pass finds the surface under each output pixel: ``"trace"`` (a camera ray through
         the BVH), ``"raster"`` (``gpu/raster.py``: rasterised, then that one triangle hit by the pixel's
@@ -116,7 +120,7 @@ class SceneSampler:
     def __init__(self, scene: SceneData, *, indirect: str = "ao", indirect_samples: int = 16,
                  light_samples: int = 8, ao_distance: float = 1.0, pattern: str = "shared",
                  shadows: bool = True, demultiplex: bool = True, seed: int = 0, bvh=None, ctx=None,
-                 count_steps: bool = False, primary: str = "auto"):
+                 count_steps: bool = False, primary: str = "auto", reuse=None):
         _check_options(indirect, indirect_samples, light_samples, ao_distance, pattern)
         if scene.camera is None:
             raise ValueError("the scene has no camera to render from")
@@ -131,6 +135,7 @@ class SceneSampler:
         self.demultiplex = bool(demultiplex)
         self.seed = int(seed) & 0xFFFFFFFF
         self.count_steps = bool(count_steps)
+        self.reuse = reuse
         if primary not in PRIMARY_MODES:
             raise ValueError(f"primary must be one of {PRIMARY_MODES}, not {primary!r}")
         self.width, self.height = int(self.camera.window[2]), int(self.camera.window[3])
@@ -208,7 +213,28 @@ class SceneSampler:
             "SCENE_DEMULTIPLEX": int(self.demultiplex),
             "BVH_COUNT_STEPS": int(self.count_steps),
             "SCENE_RASTER_PRIMARY": int(self.raster_primary),
+            **self._reuse_defines(empty),
         }
+
+    @property
+    def reuses(self) -> bool:
+        """Whether the samples take part in reuse across frames (they have indirect light to reuse)."""
+        return (self.reuse is not None and self.indirect != "none" and not self.bvh.empty
+                and not self.count_steps)
+
+    def _reuse_defines(self, empty: bool) -> dict:
+        from .reuse import DEFINES, NORMAL_IMAGE_UNIT, POINT_IMAGE_UNIT, VALUE_IMAGE_UNIT
+
+        if not self.reuses:
+            return {"SCENE_REUSE": 0}
+        return {"SCENE_REUSE": 1, "SCENE_REUSE_VALUE_UNIT": VALUE_IMAGE_UNIT,
+                "SCENE_REUSE_POINT_UNIT": POINT_IMAGE_UNIT, "SCENE_REUSE_NORMAL_UNIT": NORMAL_IMAGE_UNIT, **DEFINES}
+
+    def gl_begin_frame(self, frame, reuse: bool):
+        """A render begins (``frame``): with ``reuse`` (a pyramid render, not a naive one or the solver's
+        counting), the last render's reuse records become the previous frame's."""
+        if self.reuses:
+            self.reuse.begin(self.camera, self.origin, (self.width, self.height), reuse)
 
     def _textures(self) -> list:
         """The textures the shaders look up: the materials', then the environment's levels and irradiance
@@ -319,6 +345,9 @@ class SceneSampler:
             "scene_albedo_in": ALBEDO_UNIT,
             "scene_shading_in": SHADING_UNIT,
         }
+        if self.reuses:
+            values.update(self.reuse.uniforms(self.origin))
+            self.reuse.bind((self.width, self.height))
         for name, value in values.items():
             u = program.get(name, None)
             if u is not None:

@@ -1,0 +1,248 @@
+"""Reuse across frames: the indirect light of the previous frame's samples, offered to the next frame's.
+
+A scene sample's cost is mostly its indirect light (ambient occlusion or the diffuse bounce: tens of rays),
+which does not depend on the view. :class:`FrameReuse` keeps, per output pixel, a record of the sample
+taken there (``gpu_shaders/scene_sampler.glsl``: the indirect light, the point and surface that traced it,
+its age) for two frames: the one being rendered writes its records, the previous one's are read. A new
+sample reprojects its surface point into the previous frame and takes the nearest record on the same
+surface near that point instead of tracing; the direct light, the specular and every cheap channel are
+computed afresh, so shadows of lights, highlights and textures stay exact. The pyramid's decisions are
+its own, as in a frame rendered from scratch.
+
+What bounds the error:
+
+- a record is tied to the point that traced it (a value passed on keeps that point), so it is never used
+  more than ``REUSE_RADIUS_PX`` pixels (of the new frame) from where it was traced;
+- blocks of pixels take turns to trace afresh (one frame in ``period``), and no value is passed on more
+  than ``max_age`` frames;
+- what changed is given as boxes (:func:`changed_boxes`: the moved objects' old and new bounds, grown by a
+  margin for the shadows and light they cast): no record inside one is used, and nothing inside one is
+  taken. A change of lights, materials or world drops every record (:meth:`FrameReuse.drop`).
+
+The caller decides what a frame is: :meth:`begin` (the pyramid's stepper calls it through the sampler for
+each render) turns the last render's records into the previous frame's. The naive render and the
+target-spp solver's counting renders neither read nor write records.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+VALUE_IMAGE_UNIT, POINT_IMAGE_UNIT, NORMAL_IMAGE_UNIT = 11, 12, 13  # image units the samples write records to
+VALUE_TEXTURE_UNIT, POINT_TEXTURE_UNIT, NORMAL_TEXTURE_UNIT = 2, 3, 4  # the previous frame's records (the
+# sampler's own texture units)
+MAX_BOXES = 8  # more changed boxes than this drop every record instead
+MAX_AGE = 1 << 20  # ages count in float32: exact far beyond this
+DEFINES = {
+    # How far (in the new frame's pixels) a record may lie from the sample's position. 3 finds one for every
+    # point of the coarse grid (spacing 4: at most 2.83 pixels from a point of the last one) wherever the
+    # surface was seen, so only what was hidden, what changed and the refreshed blocks trace, in coherent
+    # patches: with 2, a 5 degree orbit left about a quarter of the coarse grid to trace, scattered over
+    # it, and a tile of lanes in which one traces costs as if all did (the coarse grid then took 73% of
+    # its time from scratch). The records' offset adds error: through a camera move in the interior, E at
+    # most 0.81% against 0.76% with 2 and 0.67% from scratch (bench animation). Blending the records within
+    # the radius instead of taking the nearest was worse: the shared ray pattern's fine structure.
+    "REUSE_RADIUS_PX": "3.0",
+    "REUSE_PLANE": "0.25",  # and off its tangent plane, in pixel footprints
+    "REUSE_NORMAL_COS": "0.98",  # and its normal from the sample's (11 degrees)
+    "REUSE_WINDOW": 2,  # texels around the reprojected point searched (the coarse grid's spacing is 4)
+    "REUSE_BLOCK": 32,  # pixels per side of the blocks that take turns to trace afresh (whole tiles of llvmpipe's
+    # fragment and compute work: a block mixing lanes that trace with lanes that reuse costs as if all traced)
+    "REUSE_MAX_BOXES": MAX_BOXES,
+}
+MODE_OFF, MODE_RECORD, MODE_REUSE = 0, 1, 2
+
+
+class FrameReuse:
+    """The records of two frames on one GL context, for the scene samplers that render a sequence of views.
+
+    ``period``: every block of pixels traces afresh one frame in ``period`` (0: never; 1: every frame, which
+    reuses nothing); ``max_age``: no value is passed on more than that many frames (default ``2 * period``,
+    at least 2; without a period, no limit but MAX_AGE).
+    """
+
+    def __init__(self, ctx, *, period: int = 8, max_age: int | None = None):
+        if int(period) < 0:
+            raise ValueError(f"period must be at least 0, got {period}")
+        self.ctx = ctx
+        self.period = int(period)
+        if max_age is None:
+            max_age = max(2, 2 * self.period) if self.period else MAX_AGE
+        self.max_age = int(max_age)
+        if self.max_age < 1:
+            raise ValueError(f"max_age must be at least 1, got {max_age}")
+        self._cur = self._prev = None  # (value, point, normal) textures
+        self._size = None
+        self._cur_view = None  # (camera, origin) of the records being written; None: nothing written
+        self._prev_view = None
+        self._boxes: list = []  # changed since the records being written (absolute world coordinates)
+        self._prev_boxes: list = []
+        self.phase = 0
+        self.mode = MODE_OFF
+        self.frames = 0  # renders begun that reuse (statistics for tests and benchmarks)
+
+    def begin(self, camera, origin, size, reuse: bool = True) -> int:
+        """A render of ``camera`` at ``size`` (w, h) begins, its points relative to ``origin``. With
+        ``reuse`` the records written so far become the previous frame's and this render writes new ones;
+        without, it does neither (a naive render). Returns the mode the samples run in."""
+        if not reuse:
+            self.mode = MODE_OFF
+            return self.mode
+        size = (int(size[0]), int(size[1]))
+        if size != self._size:
+            self.release()
+            self._cur = self._pair(size)
+            self._prev = self._pair(size)
+            self._size = size
+        if self._cur_view is not None:
+            self._prev, self._cur = self._cur, self._prev
+            self._prev_view, self._prev_boxes = self._cur_view, self._boxes
+        elif self._boxes:  # nothing written since: what changed still applies to the older records
+            self._prev_boxes = self._prev_boxes + self._boxes
+        self._boxes = []
+        if len(self._prev_boxes) > MAX_BOXES:
+            self._prev_view, self._prev_boxes = None, []
+        self.ctx.framebuffer(color_attachments=[self._cur[0]]).clear(0.0, 0.0, 0.0, -1.0)
+        self._cur_view = (camera, np.asarray(origin, np.float64).copy())
+        self.phase += 1
+        self.mode = MODE_REUSE if self._prev_view is not None else MODE_RECORD
+        self.frames += self.mode == MODE_REUSE
+        return self.mode
+
+    @property
+    def boxes(self) -> int:
+        """How many boxes of what changed the current render's samples avoid."""
+        return len(self._prev_boxes) if self.mode == MODE_REUSE else 0
+
+    def changed(self, boxes):
+        """What changed since the records being written: ``boxes`` a list of (lo, hi) world-space corners,
+        or None (everything: every record is dropped)."""
+        if boxes is None:
+            self.drop()
+            return
+        self._boxes.extend((np.asarray(lo, np.float64), np.asarray(hi, np.float64)) for lo, hi in boxes)
+        if len(self._boxes) > MAX_BOXES:
+            self.drop()
+
+    def drop(self):
+        """Forget every record (lights, materials or the world changed)."""
+        self._cur_view = self._prev_view = None
+        self._boxes, self._prev_boxes = [], []
+
+    def _pair(self, size):
+        return (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 4, dtype="u4"),
+                self.ctx.texture(size, 4, dtype="f2"))
+
+    def uniforms(self, origin) -> dict:
+        """The samples' uniforms for a render whose points are relative to ``origin``."""
+        origin = np.asarray(origin, np.float64)
+        out = {"reuse_mode": self.mode, "reuse_period": self.period, "reuse_phase": self.phase,
+               "reuse_max_age": float(self.max_age), "reuse_value_in": VALUE_TEXTURE_UNIT,
+               "reuse_point_in": POINT_TEXTURE_UNIT, "reuse_normal_in": NORMAL_TEXTURE_UNIT, "reuse_box_count": 0}
+        if self.mode != MODE_REUSE:
+            return out
+        camera, prev_origin = self._prev_view
+        clip = np.linalg.inv(camera.ray_matrix(origin, dtype=np.float64))
+        boxes = self._prev_boxes
+        lo = [tuple(float(v) for v in b[0] - origin) for b in boxes]
+        hi = [tuple(float(v) for v in b[1] - origin) for b in boxes]
+        pad = [(0.0, 0.0, 0.0)] * (MAX_BOXES - len(boxes))
+        now = np.linalg.inv(self._cur_view[0].ray_matrix(origin, dtype=np.float64))
+        out.update(reuse_projection=tuple(clip.astype(np.float32).T.ravel().tolist()),
+                   reuse_projection_now=tuple(now.astype(np.float32).T.ravel().tolist()),
+                   reuse_frame_size=tuple(float(v) for v in camera.full_size),
+                   reuse_window_origin=(float(camera.window[0]), float(camera.window[1])),
+                   reuse_shift=tuple(float(v) for v in (prev_origin - origin)),
+                   reuse_box_count=len(boxes), reuse_box_lo=lo + pad, reuse_box_hi=hi + pad)
+        return out
+
+    def bind(self, size):
+        """Bind the images the samples write and the previous frame's records they read (made at ``size``
+        when no render has begun yet: a naive render binds them too, reading and writing nothing, so that
+        its program sees the same texture formats as the pyramid's)."""
+        if self._size is None:
+            self._cur, self._prev, self._size = self._pair(size), self._pair(size), (int(size[0]), int(size[1]))
+        self._cur[0].bind_to_image(VALUE_IMAGE_UNIT, read=False, write=True)
+        self._cur[1].bind_to_image(POINT_IMAGE_UNIT, read=False, write=True)
+        self._cur[2].bind_to_image(NORMAL_IMAGE_UNIT, read=False, write=True)
+        self._prev[0].use(VALUE_TEXTURE_UNIT)
+        self._prev[1].use(POINT_TEXTURE_UNIT)
+        self._prev[2].use(NORMAL_TEXTURE_UNIT)
+
+    def read(self, previous: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The records being written (or the previous frame's): (h, w, 4) float32 values and (h, w, 4)
+        uint32 points (tests)."""
+        if self._size is None:
+            raise RuntimeError("no render has begun with this reuse yet")
+        w, h = self._size
+        pair = self._prev if previous else self._cur
+        value = np.frombuffer(pair[0].read(), np.float32).reshape(h, w, 4).copy()
+        point = np.frombuffer(pair[1].read(), np.uint32).reshape(h, w, 4).copy()
+        return value, point
+
+    def release(self):
+        for pair in (self._cur, self._prev):
+            for tex in pair or ():
+                tex.release()
+        self._cur = self._prev = self._size = None
+        self.drop()
+
+
+def changed_boxes(old, new, margin: float = 0.0):
+    """What changed between two exports of a scene (:class:`~pyramid.scene.data.SceneData`) as world-space
+    boxes: each moved or edited instance's bounds before and after, grown by its own largest extent plus
+    ``margin`` (the shadows and light it casts). None where the two differ in more than instances and meshes
+    (lights, materials, the world, the instance list: every record is dropped)."""
+    if old is None or new is None or len(old.instance_mesh) != len(new.instance_mesh):
+        return None
+    if not np.array_equal(old.instance_mesh, new.instance_mesh) or len(old.meshes) != len(new.meshes):
+        return None
+    if not _same_shading(old, new):
+        return None
+    boxes = []
+    for k in range(len(new.instance_mesh)):
+        mi = int(new.instance_mesh[k])
+        a, b = old.meshes[mi], new.meshes[mi]
+        same_mesh = a is b or (a.vertices.shape == b.vertices.shape and np.array_equal(a.vertices, b.vertices)
+                               and np.array_equal(a.triangles, b.triangles))
+        if same_mesh and np.array_equal(old.instance_matrix[k], new.instance_matrix[k]):
+            continue
+        for mesh, m in ((a, old.instance_matrix[k]), (b, new.instance_matrix[k])):
+            box = _bounds(mesh.vertices, m)
+            if box is None:
+                return None
+            lo, hi = box
+            grow = float(np.max(hi - lo)) + float(margin)
+            boxes.append((lo - grow, hi + grow))
+    return boxes
+
+
+def _bounds(vertices, matrix):
+    v = np.asarray(vertices, np.float64).reshape(-1, 3)
+    if len(v) == 0:
+        return None
+    m = np.asarray(matrix, np.float64)
+    w = v @ m[:3, :3].T + m[:3, 3]
+    if not np.isfinite(w).all():
+        return None
+    return w.min(axis=0), w.max(axis=0)
+
+
+def _same_shading(old, new) -> bool:
+    """Whether two exports light and shade alike: the same lights, materials, images (by identity: an export
+    hands back the pixels of images that did not change) and world."""
+    from ..scene.data import pack_lights, pack_materials
+
+    ow, nw = old.world, new.world
+    if ow is not nw and (tuple(ow.color) != tuple(nw.color) or ow.environment is not nw.environment
+                         or ow.projection != nw.projection
+                         or not np.array_equal(ow.direction_matrix, nw.direction_matrix)):
+        return False
+    if len(old.lights) != len(new.lights) or len(old.materials) != len(new.materials):
+        return False
+    if len(old.textures) != len(new.textures) or any(
+            a.pixels is not b.pixels for a, b in zip(old.textures, new.textures, strict=True)):
+        return False
+    zero = np.zeros(3)  # (compared as bytes: the packed rows hold integers in float bits)
+    return (pack_lights(old.lights, zero).tobytes() == pack_lights(new.lights, zero).tobytes()
+            and pack_materials(old.materials).tobytes() == pack_materials(new.materials).tobytes())
