@@ -212,6 +212,9 @@ def settings_from_args(args) -> dict:
         s["indirect"] = args.indirect
     if args.samples:
         s["indirect_samples"] = int(args.samples)
+    # Every render of the job (the warm-ups, the naive render, the sweep, the main one) is the same still
+    # frame: each is measured from scratch, not from the samples of the render before it.
+    s["reuse_frames"] = False
     return s
 
 

@@ -186,7 +186,8 @@ def _stamp(engine, st: dict):
                        ("Pyramid bvh", st["bvh"]), ("Pyramid primary", st["primary"]),
                        ("Pyramid naive ms", f"{st.get('naive_ms', nan):.1f}"),
                        ("Pyramid error E", f"{st.get('error_e', nan):.4f}"),
-                       ("Pyramid reused meshes", str(st["reused_meshes"]))):
+                       ("Pyramid reused meshes", str(st["reused_meshes"])),
+                       ("Pyramid reused frame", "yes" if st.get("reused_frame") else "no")):
         full.stamp_data_add_field(key, value)
     if st.get("warnings"):  # what was left out or stood in for, one per line (summary.json lists them)
         full.stamp_data_add_field("Pyramid warnings", "\n".join(st["warnings"]))

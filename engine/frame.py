@@ -2,7 +2,10 @@
 
 ``engine/final.py`` (the Blender glue) and the benchmarks call :class:`FrameRenderer`. It keeps what can be
 kept between frames of an animation: when the meshes are the same objects as last frame (the export reused
-them), only the top level of the BVH is rebuilt for the new instance matrices and camera.
+them), only the top level of the BVH is rebuilt for the new instance matrices and camera; and with Reuse
+Across Frames (``samplers/reuse.py``) the samples of the last frame lend their indirect light to the next
+frame's where they saw the same surface points (what moved is traced afresh, and a change of lights,
+materials, world or sampling settings starts over).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import numpy as np
 
 from ..core.errors import error_e, error_map
 from ..core.solve import solve_for_counts
+from ..samplers.reuse import MODE_REUSE as REUSING
 from .options import RenderOptions
 
 
@@ -66,12 +70,38 @@ class FrameRenderer:
 
         self._bvh = BVHCache()
         self.last_sampler = None
+        self._reuse = None  # FrameReuse, made on the first render that reuses (on the GL thread)
+        self._reuse_key = None  # the sampler settings its records were taken with
+        self._last_scene = None  # the scene of the last render, to tell what changed since
 
     def free(self):
         if self.last_sampler is not None:
             self.last_sampler.release()
             self.last_sampler = None
+        if self._reuse is not None:
+            self._reuse.release()
+            self._reuse = None
+        self._last_scene = None
         self._bvh.clear()
+
+    def _frame_reuse(self, scene, options: RenderOptions):
+        """The reuse across frames for this render (None without Reuse Across Frames or for a naive render),
+        told what changed since the last render."""
+        from ..gpu.context import get_context
+        from ..samplers.reuse import FrameReuse, changed_boxes
+
+        last, self._last_scene = self._last_scene, scene
+        if not options.reuse_frames or options.naive:
+            return None
+        if self._reuse is None:
+            self._reuse = FrameReuse(get_context())
+        key = (tuple(sorted(options.sampler_options().items())), options.config)
+        if key != self._reuse_key:
+            self._reuse.drop()
+            self._reuse_key = key
+        margin = float(options.ao_distance) if options.indirect == "ao" else 0.0
+        self._reuse.changed(changed_boxes(last, scene, margin))
+        return self._reuse
 
     def _scene_bvh(self, scene, origin, stats):
         t0 = time.perf_counter()
@@ -108,7 +138,7 @@ class FrameRenderer:
         say(0.05, "building the BVH")
         bvh = self._scene_bvh(scene, scene.camera.position, stats)
         check()
-        sampler = SceneSampler(scene, bvh=bvh, **options.sampler_options())
+        sampler = SceneSampler(scene, bvh=bvh, reuse=self._frame_reuse(scene, options), **options.sampler_options())
         self.last_sampler = sampler
         stats["primary"] = "raster" if sampler.raster_primary else "trace"  # how the final pass finds surfaces
         w, h = sampler.width, sampler.height
@@ -143,7 +173,8 @@ class FrameRenderer:
                 image, level_map, mask = result.image, result.level_map, result.sample_mask
                 stats.update(spp=result.spp, ms=result.timings_ms["total"], threshold=threshold,
                              mode=options.mode, samples_per_level=result.samples_per_level,
-                             nonfinite=result.nonfinite)
+                             nonfinite=result.nonfinite,
+                             reused_frame=bool(sampler.reuses and sampler.reuse.mode == REUSING))
         except Cancelled:
             raise RenderCancelled("render cancelled") from None
         finally:

@@ -24,6 +24,7 @@ class RenderOptions:
     shadows: bool = True
     demultiplex: bool = True
     error_pass: bool = False
+    reuse_frames: bool = True
 
     @classmethod
     def from_settings(cls, s) -> RenderOptions:
@@ -43,6 +44,7 @@ class RenderOptions:
             target_spp=float(s.target_spp), indirect=s.indirect, indirect_samples=int(s.indirect_samples),
             light_samples=int(s.light_samples), ao_distance=float(s.ao_distance), pattern=s.sample_pattern,
             shadows=bool(s.shadows), demultiplex=bool(s.demultiplex), error_pass=bool(s.error_pass),
+            reuse_frames=bool(s.reuse_frames),
         )
 
     def sampler_options(self) -> dict:

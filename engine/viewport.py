@@ -38,6 +38,7 @@ import numpy as np
 from ..core.budget import BudgetController
 from ..core.bvh import BVHCache
 from ..core.solve import TARGET_TOLERANCE
+from ..samplers.reuse import changed_boxes
 from .options import RenderOptions
 
 DEBOUNCE_S = 0.2  # a region size must hold this long before the render restarts at it
@@ -147,7 +148,7 @@ class ViewportSettings:
                 self.target_ms if self.options.mode == "time_budget" else None)
 
     def sampler_key(self) -> tuple:
-        return tuple(sorted(self.options.sampler_options().items()))
+        return (*sorted(self.options.sampler_options().items()), self.options.reuse_frames)
 
 
 @dataclass(frozen=True)
@@ -279,6 +280,7 @@ class ViewportSession:
         self._bvh = bvh_cache if bvh_cache is not None else BVHCache()
         self._sampler = None
         self._sampler_key = None
+        self._reuse = None  # FrameReuse (samplers/reuse.py): the last redraws' samples, for the next view's
         self._pyramid = None
         self._pyramid_key = None
         self._view: ViewState | None = None
@@ -333,6 +335,9 @@ class ViewportSession:
             if data is None:
                 raise ValueError(f"a {kind} update needs the exported scene")
             self.exports.append(None if changed is None else sorted(changed))
+            if self._reuse is not None:  # what moved is traced afresh; other changes drop every record
+                self._reuse.changed(changed_boxes(self.scene, data, self._reuse_margin())
+                                    if kind == "partial" else None)
             self.scene = data
             self.scene_version += 1
             self._release_sampler()
@@ -439,10 +444,12 @@ class ViewportSession:
             # A new sampler takes the BVH's origin; put it at the camera (float32 precision near the rays).
             bvh, how = self._bvh.get(self.scene, cam.position)
             self.bvh_updates.append(how)
-            self._sampler = SceneSampler(self.scene, bvh=bvh, ctx=self.ctx,
+            self._sampler = SceneSampler(self.scene, bvh=bvh, ctx=self.ctx, reuse=self._frame_reuse(),
                                          **self.settings.options.sampler_options())
             self._sampler_key = (self.scene_version, self.settings.sampler_key())
         elif self._sampler_key != (self.scene_version, self.settings.sampler_key()):
+            if self._sampler_key[1] != self.settings.sampler_key() and self._reuse is not None:
+                self._reuse.drop()  # the records hold light that other sampler settings would not give
             self._release_sampler()
             return self._prepare(view)
         else:
@@ -455,6 +462,29 @@ class ViewportSession:
                                        slice_ms=GL_SLICE_MS)
             self._pyramid_key = key
         return None
+
+    def _frame_reuse(self):
+        """The reuse across views (with Reuse Across Frames), made on first use; None without."""
+        if not self.settings.options.reuse_frames:
+            self._release_reuse()
+            return None
+        if self._reuse is None:
+            from ..gpu.context import get_context
+            from ..samplers.reuse import FrameReuse
+
+            self._reuse = FrameReuse(self.ctx or get_context())
+        return self._reuse
+
+    def _reuse_margin(self) -> float:
+        """How far beyond a moved object's bounds its change reaches the light of others (besides its own
+        size, which changed_boxes adds): the occlusion distance with ambient occlusion."""
+        opts = self.settings.options
+        return float(opts.ao_distance) if opts.indirect == "ao" else 0.0
+
+    def _release_reuse(self):
+        if self._reuse is not None:
+            self._reuse.release()
+            self._reuse = None
 
     def _threshold_for(self, w, h) -> float:
         opts = self.settings.options
@@ -717,6 +747,11 @@ class ViewportSession:
         return self._bvh.bvh
 
     @property
+    def reuse(self):
+        """The :class:`~pyramid.samplers.reuse.FrameReuse` between this session's views (None without)."""
+        return self._reuse
+
+    @property
     def bvh_cache(self) -> BVHCache:
         """The scene BVH kept between this session's renders (CPU only: it outlives :meth:`free`)."""
         return self._bvh
@@ -734,6 +769,7 @@ class ViewportSession:
     def free(self):
         """Release the GL objects (the viewport left Rendered shading)."""
         self._release_sampler()
+        self._release_reuse()
         self._image = self._result = self._reference = None
 
 

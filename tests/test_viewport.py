@@ -33,7 +33,9 @@ from pyramid.scene.camera import CameraError, viewport_camera
 from pyramid.scene.data import Camera
 
 W, H = 96, 72
-OPTIONS = RenderOptions(indirect="ao", indirect_samples=4, light_samples=2)
+# Without reuse across frames, so that a view the session rendered can be compared to the bit with the same
+# view rendered on its own (tests/test_reuse.py covers the session with reuse).
+OPTIONS = RenderOptions(indirect="ao", indirect_samples=4, light_samples=2, reuse_frames=False)
 
 
 class Tick:

@@ -105,6 +105,7 @@ class RENDER_PT_pyramid_sampling(PyramidButtonsPanel, bpy.types.Panel):  # noqa:
         sub = col.column()
         sub.active = NAMED[settings.preset].placement == "nested"
         sub.prop(settings, "guide")
+        col.prop(settings, "reuse_frames")
         col.separator()
         draw_refinement(col, settings)
         layout.prop(context.scene.render, "preview_pixel_size", text="Viewport Pixel Size")

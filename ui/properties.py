@@ -96,6 +96,15 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
         default=True,
         update=_redraw_viewports,
     )
+    reuse_frames: BoolProperty(
+        name="Reuse Across Frames",
+        description="Take the indirect light of the previous frame's samples (the last viewport redraw, or "
+                    "the last frame of an animation) where they saw the same surface points, instead of "
+                    "tracing it again; what moved and its surroundings are traced afresh, and a change of "
+                    "lights, materials or world starts over",
+        default=True,
+        update=_redraw_viewports,
+    )
     mode: EnumProperty(name="Refine By", description="Fixed threshold, or a threshold searched to a sample "
                        "budget", items=MODE_ITEMS, default="threshold", update=_redraw_viewports)
     threshold: FloatProperty(
