@@ -15,8 +15,11 @@ Per redraw: its milliseconds, and per stage (``--stages``, on by default: every 
 ``ctx.finish()`` around it, so the GL work is serialised while measured) the coarse grid and the level
 samples (the samples' own shading), each selection pass, the final pass of a preview or of the output,
 the readback, the session's preparation (BVH, sampler) and the export; the step's **fixed cost** is its
-time less the samples' shading. Per step: time to the first image, to the finished render, spp, and E of
-the finished image against the naive render of the same view (and, in Time Budget mode, per redraw). The
+time less the samples' shading. Per step: time to the first image, to the first image within E <= 1%
+(each full-size image's E computed after the step), to the finished render, spp, and E of the finished
+image against the naive render of the same view (and, in Time Budget mode, per redraw). The orbit, the
+move and the Time Budget step reuse the samples of the view before (Reuse Across Frames,
+``samplers/reuse.py``; ``--no-reuse`` renders each view from scratch). The
 upload into Blender's ``gpu`` texture and the draw happen in Blender's UI thread; ``bin/pyramid bench
 window`` measures those in a real window.
 """
@@ -59,6 +62,8 @@ def add_arguments(parser):
     parser.add_argument("--sizes", default="960x540,1920x1080", help="comma-separated viewport sizes WxH")
     parser.add_argument("--no-stages", dest="stages", action="store_false",
                         help="time only whole redraws (no ctx.finish() around each pass)")
+    parser.add_argument("--no-reuse", dest="reuse", action="store_false",
+                        help="without reuse across frames (samplers/reuse.py): each view from scratch")
     add_output_arguments(parser)
 
 
@@ -168,6 +173,7 @@ class _Run:
         from ..core.errors import error_e
 
         first_ms, stage_sum, rows, naive = None, dict(extra or {}), [], None
+        shown = []  # (row, image) of the redraws that showed a full-size image: their E, after the step
         for n in range(1, REDRAW_LIMIT + 1):
             stages.acc.clear()
             t0 = time.perf_counter()
@@ -192,6 +198,8 @@ class _Run:
                     naive, _ = session._pyramid.render_naive(*view.render_size)
                 row["error"] = _error_of(frame.image, naive)
                 t_edit += time.perf_counter() - tn  # (the measurement is not the step's time)
+            elif frame.image is not None:
+                shown.append((row, frame.image[..., :3].astype(np.float16)))
             rows.append(row)
             if not frame.redraw:
                 break
@@ -201,9 +209,13 @@ class _Run:
         if naive is None:
             naive, _ = session._pyramid.render_naive(*view.render_size)
         e = error_e(result.image[..., :3], naive[..., :3])
+        for row, image in shown:
+            row["error"] = _error_of(image.astype(np.float32), naive)
+        within = [r["since_edit_ms"] for r in rows if r.get("error") is not None and r["error"] <= 1.0]
         samples_ms = sum(stage_sum.get(k, 0.0) for k in SAMPLE_STAGES)
         summary = {"scene": self.name, "size": f"{self.w}x{self.h}", "step": step, "first_image_ms": first_ms,
                    "done_ms": total, "redraws": len(rows), "spp": result.spp, "error": e,
+                   "to_e1_ms": within[0] if within else None,
                    "samples_ms": samples_ms if self.args.stages else None,
                    "fixed_ms": total - samples_ms if self.args.stages else None,
                    "longest_redraw_ms": max(r["ms"] for r in rows), "stages": stage_sum}
@@ -240,6 +252,8 @@ def measure(name, w, h, args, progress) -> _Run:
         _ = inst.object.data
     cache = ExportCache()
     settings = ViewportSettings.from_scene(scene)
+    if not args.reuse:
+        settings = dataclasses.replace(settings, options=dataclasses.replace(settings.options, reuse_frames=False))
     view = _view_of_camera(scene, depsgraph, w, h)
 
     def export(changed):
@@ -322,7 +336,8 @@ def run(args) -> int:
 
 
 _STEP_COLUMNS = [("scene", "scene", ""), ("size", "viewport", ""), ("step", "step", ""),
-                 ("first_image_ms", "first image ms", ".0f"), ("done_ms", "finished ms", ".0f"),
+                 ("first_image_ms", "first image ms", ".0f"), ("to_e1_ms", "to E <= 1% ms", ".0f"),
+                 ("done_ms", "finished ms", ".0f"),
                  ("redraws", "redraws", ""), ("longest_redraw_ms", "longest redraw ms", ".0f"),
                  ("spp", "spp", ".3f"), ("error", "E (%)", ".2f"), ("samples_ms", "samples ms", ".0f"),
                  ("fixed_ms", "fixed cost ms", ".0f")]
