@@ -96,10 +96,13 @@ def test_animation_writes_each_frame_and_keeps_unchanged_meshes(tmp_path):
     assert not np.array_equal(frames[0]["Combined"], frames[2]["Combined"])  # the cube moved
     assert frames[0]["_meta"]["Pyramid bvh"] == "full"
     assert frames[0]["_meta"]["Pyramid primary"] == "raster"  # ~1000 triangles for 3072 pixels
+    assert frames[0]["_meta"]["Pyramid reused frame"] == "no"
     for f in frames[1:]:
         # Every mesh is the same as last frame: nothing re-exported, only the BVH's top level rebuilt.
         assert int(f["_meta"]["Pyramid reused meshes"]) == 3
         assert f["_meta"]["Pyramid bvh"] == "tlas"
+        # and the samples of the last frame lend their indirect light (the moved cube's surroundings aside)
+        assert f["_meta"]["Pyramid reused frame"] == "yes"
 
 
 @pytest.mark.parametrize("checks", [2, 5, 6])
