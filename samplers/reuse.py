@@ -169,16 +169,15 @@ class FrameReuse:
         self._prev[1].use(POINT_TEXTURE_UNIT)
         self._prev[2].use(NORMAL_TEXTURE_UNIT)
 
-    def read(self, previous: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """The records being written (or the previous frame's): (h, w, 4) float32 values and (h, w, 4)
-        uint32 points (tests)."""
+    def read(self, previous: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The records being written (or the previous frame's): (h, w, 4) float32 values, (h, w, 4) uint32
+        points and (h, w, 4) float16 normals (tests)."""
         if self._size is None:
             raise RuntimeError("no render has begun with this reuse yet")
         w, h = self._size
         pair = self._prev if previous else self._cur
-        value = np.frombuffer(pair[0].read(), np.float32).reshape(h, w, 4).copy()
-        point = np.frombuffer(pair[1].read(), np.uint32).reshape(h, w, 4).copy()
-        return value, point
+        return tuple(np.frombuffer(tex.read(), dtype).reshape(h, w, 4).copy()
+                     for tex, dtype in zip(pair, (np.float32, np.uint32, np.float16), strict=True))
 
     def release(self):
         for pair in (self._cur, self._prev):

@@ -5,7 +5,8 @@ reference of the GLSL traversal's triangle test, brute force over every triangle
 (geometric and interpolated normals, UVs, materials), point / sun / spot / area lights with shadow rays,
 GGX specular, ambient occlusion and the world term, the world's environment image and its reflection
 (``scene/environment.py``), and the final composite. Not modelled here: image textures, alpha clipping and
-the diffuse bounce (the GLSL has them; the Blender tests cover them).
+the diffuse bounce (the GLSL has them; the Blender tests cover them). Of reuse across frames
+(``samplers/reuse.py``), the rule that picks a sample's record of the previous frame (:meth:`reuse_lookup`).
 Transcendental functions differ in the last bits between numpy and llvmpipe, so comparisons use a
 tolerance and allow the rare shadow or AO ray that grazes an edge to flip.
 """
@@ -426,6 +427,79 @@ class SceneReferenceSampler:
             out[h, :3] = self._composite(s, d[h], self.mats[s["material"]], np.concatenate([D, S[:, None]], axis=1))
             out[h, 3] = 1.0
         return out
+
+    def reuse_lookup(self, x, y, records, uniforms, defines):
+        """Which record of the previous frame the samples at output positions (x, y) take
+        (scene_sampler.glsl: reuse_lookup, in float32): ``records`` the previous frame's (value, point,
+        normal) images (``FrameReuse.read(previous=True)`` and its normals), ``uniforms`` the ones the render
+        ran with (``FrameReuse.uniforms``), ``defines`` the REUSE_ constants. Returns (taken, value with the
+        age counted one more, point) per sample; samples without a surface take nothing."""
+        value_in, point_in, normal_in = records
+        u = {k: np.asarray(v, F32) for k, v in uniforms.items() if not isinstance(v, int)}
+        proj = u["reuse_projection"].reshape(4, 4).T
+        proj_now = u["reuse_projection_now"].reshape(4, 4).T
+        radius, plane, cos_n = (F32(defines[k]) for k in ("REUSE_RADIUS_PX", "REUSE_PLANE", "REUSE_NORMAL_COS"))
+        window, block_px = int(defines["REUSE_WINDOW"]), int(defines["REUSE_BLOCK"])
+        x, y = np.asarray(x, F32), np.asarray(y, F32)
+        n = len(x)
+        taken = np.zeros(n, bool)
+        value = np.zeros((n, 4), F32)
+        point = np.zeros((n, 4), np.uint32)
+        o, d, hit = self._primary(x, y)
+        h = np.flatnonzero(hit["instance"] >= 0)
+        if len(h) == 0 or uniforms["reuse_mode"] != 2:
+            return taken, value, point
+        s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
+        ids = surface_ids(s["instance"], s["material"])
+        pos = np.stack([x[h], y[h]], -1)
+        lo = u["reuse_box_lo"].reshape(-1, 3)[: uniforms["reuse_box_count"]]
+        hi = u["reuse_box_hi"].reshape(-1, 3)[: uniforms["reuse_box_count"]]
+
+        def changed(q):
+            return np.any(np.all(q[:, None] >= lo, -1) & np.all(q[:, None] <= hi, -1), -1) if len(lo) else \
+                np.zeros(len(q), bool)
+
+        def project(m, size, org, q):
+            c = (np.concatenate([q, np.ones((len(q), 1), F32)], -1) @ m.T).astype(F32)
+            return ((c[:, :2] / c[:, 3:4] * F32(0.5) + F32(0.5)) * size - org).astype(F32), c[:, 3] > 0
+
+        block = pos.astype(np.uint32) // np.uint32(block_px)
+        period = uniforms["reuse_period"]
+        ok = ~changed(s["p"])
+        if period > 0:
+            turn = hash_u32(block[:, 0] ^ hash_u32(block[:, 1])) + np.uint32(uniforms["reuse_phase"])
+            ok &= turn % np.uint32(period) != 0
+        q, front = project(proj, u["reuse_frame_size"], u["reuse_window_origin"], s["p"])
+        hgt, wid = value_in.shape[:2]
+        ok &= front & (q[:, 0] > -window) & (q[:, 1] > -window) & (q[:, 0] < wid + window) & (q[:, 1] < hgt + window)
+        cam = self.scene.camera
+        o1, d1, _t = cam.rays(pos[:, 0] + F32(1), pos[:, 1], self.origin)
+        t = _dot(s["p"] - o[h], d[h])
+        foot = np.sqrt(_dot(*(2 * [(o1 + d1 * t[:, None]) - (o[h] + d[h] * t[:, None])])))
+        best = np.full(len(h), radius * radius, F32)
+        q0 = np.floor(q).astype(np.int64)
+        size_now = np.asarray(cam.full_size, F32)
+        org_now = np.asarray(cam.window[:2], F32)
+        for dy in range(-window, window + 1):
+            for dx in range(-window, window + 1):
+                kx, ky = q0[:, 0] + dx, q0[:, 1] + dy
+                inside = ok & (kx >= 0) & (ky >= 0) & (kx < wid) & (ky < hgt)
+                kx, ky = np.clip(kx, 0, wid - 1), np.clip(ky, 0, hgt - 1)
+                v, r, nr = value_in[ky, kx], point_in[ky, kx], normal_in[ky, kx, :3].astype(F32)
+                rp = (r[:, :3].view(F32) + u["reuse_shift"]).astype(F32)
+                seen, front = project(proj_now, size_now, org_now, rp)
+                dq = seen - pos
+                d2 = _dot(dq, dq)
+                good = (inside & (v[:, 3] >= 0) & (v[:, 3] < u["reuse_max_age"]) & (r[:, 3] == ids) & front
+                        & (d2 < best) & (np.abs(_dot(rp - s["p"], s["n"])) <= plane * foot) & ~changed(rp)
+                        & (_dot(nr, s["n"]) >= cos_n))
+                best[good] = d2[good]
+                value[h[good]] = v[good]
+                point[h[good], :3] = rp[good].view(np.uint32)
+                point[h[good], 3] = ids[good]
+                taken[h[good]] = True
+        value[taken, 3] += 1
+        return taken, value, point
 
     def guide(self, width, height):
         """The geometry guide of every output pixel (scene_sampler.glsl: pyramid_guide; core/guide.py)."""

@@ -70,4 +70,5 @@ def test_bench_animation_reports_every_frame(tmp_path):
     assert d["rows"][0]["reuse_error"] == pytest.approx(d["rows"][0]["fresh_error"], abs=1e-6)
     assert info["speedup"] > 0 and info["matched_ms"] > 0
     report = tmp_path / "report"
-    assert (report / "animation.png").stat().st_size > 1000 and "speedup of reuse" in (report / "animation.md").read_text()
+    assert (report / "animation.png").stat().st_size > 1000
+    assert "speedup of reuse" in (report / "animation.md").read_text()

@@ -66,7 +66,7 @@ def test_records_lie_where_the_samples_on_surfaces_are(pair):
     p = pair()
     r = p.p_reuse.render(W, H, 1.0)
     assert p.reuse.mode == MODE_RECORD  # nothing to reuse yet
-    value, point = p.reuse.read()
+    value, point, _normal = p.reuse.read()
     _albedo, depth = p.with_reuse.read_aux()
     on_surface = depth < 1e9
     np.testing.assert_array_equal(value[..., 3] >= 0, r.sample_mask & on_surface)
@@ -83,7 +83,7 @@ def test_an_unchanged_view_reuses_every_sample_and_gives_the_same_image(pair):
     assert p.reuse.mode == MODE_REUSE
     np.testing.assert_array_equal(second.image, first.image)
     np.testing.assert_array_equal(second.sample_mask, first.sample_mask)
-    value, _point = p.reuse.read()
+    value, _point, _normal = p.reuse.read()
     ages = value[..., 3][value[..., 3] >= 0]
     assert ages.size and (ages == 1).all()
     np.testing.assert_array_equal(first.image, p.p_fresh.render(W, H, 1.0).image)
@@ -94,7 +94,7 @@ def test_every_block_traces_afresh_with_period_one(pair):
     p.p_reuse.render(W, H, 1.0)
     p.view(orbit(p.fresh.camera, 3.0))
     r = p.p_reuse.render(W, H, 1.0)
-    value, _point = p.reuse.read()
+    value, _point, _normal = p.reuse.read()
     assert (value[..., 3][value[..., 3] >= 0] == 0).all()
     np.testing.assert_array_equal(r.image, p.p_fresh.render(W, H, 1.0).image)
 
@@ -110,7 +110,7 @@ def test_a_camera_move_reuses_most_samples_within_a_bounded_error(pair):
     for f in range(6):
         p.view(orbit(cam0, 1.5 * f))
         r = p.p_reuse.render(W, H, 1.0)
-        value, _point = p.reuse.read()
+        value, _point, _normal = p.reuse.read()
         ages = value[..., 3][value[..., 3] >= 0]
         reused.append(float((ages > 0).mean()))
         naive, _ms = p.p_fresh.render_naive(W, H)
@@ -128,7 +128,7 @@ def test_records_are_never_passed_on_beyond_max_age(pair):
     ages = []
     for _ in range(6):
         p.p_reuse.render(W, H, 1.0)
-        value, _point = p.reuse.read()
+        value, _point, _normal = p.reuse.read()
         held = value[..., 3][value[..., 3] >= 0]
         assert held.min() == held.max()
         ages.append(int(held.max()))
@@ -194,7 +194,7 @@ def test_what_moved_is_traced_afresh(gl, pair):
             naive, _ms = pf.render_naive(W, H)
             errors[told] = error_e(r.image, naive)
             errors["fresh"] = error_e(pf.render(W, H, 1.0).image, naive)
-            value, point = p.reuse.read()
+            value, point, _normal = p.reuse.read()
             pts = point[..., :3].view(np.float32) + s.origin.astype(np.float32)
             inside = np.zeros(value.shape[:2], bool)
             for lo, hi in boxes:
@@ -273,3 +273,29 @@ def test_the_viewport_reuses_the_last_view_and_starts_over_when_shading_changes(
     finally:
         s.free()
     assert s.reuse is None
+
+
+def test_the_glsl_takes_the_records_the_numpy_twin_takes(pair):
+    """After a 2 degree orbit, every record the GLSL wrote (reused or traced) against the numpy twin's
+    reuse_lookup at the same pixel, from the previous frame's records and the render's uniforms: the same
+    choice (traced or reused, and which point) at 99.5% of the pixels at least (float32 ties between
+    records equally near, and the last bits of the projections, may differ)."""
+    from pyramid.samplers.reuse import DEFINES
+    from pyramid.samplers.scene_reference import SceneReferenceSampler
+
+    p = pair(period=4)
+    p.p_reuse.render(W, H, 1.0)
+    p.view(orbit(p.fresh.camera, 2.0))
+    p.p_reuse.render(W, H, 1.0)
+    uniforms = p.reuse.uniforms(p.with_reuse.origin)
+    prev = p.reuse.read(previous=True)
+    value, point, _normal = p.reuse.read()
+    ys, xs = np.nonzero(value[..., 3] >= 0)
+    twin = SceneReferenceSampler(p.with_reuse)
+    taken, v_ref, pt_ref = twin.reuse_lookup(xs + np.float32(0.5), ys + np.float32(0.5), prev, uniforms, DEFINES)
+    gl_taken = value[ys, xs, 3] > 0
+    assert gl_taken.mean() > 0.5 and (~gl_taken).any()  # reused, and traced (the refreshed blocks, what was hidden)
+    same = (taken == gl_taken) & np.where(taken, np.all(pt_ref == point[ys, xs], -1), True)
+    assert same.mean() >= 0.995, same.mean()
+    both = taken & gl_taken & same
+    np.testing.assert_array_equal(v_ref[both], value[ys, xs][both])
