@@ -99,8 +99,7 @@ class FrameRenderer:
         if key != self._reuse_key:
             self._reuse.drop()
             self._reuse_key = key
-        margin = float(options.ao_distance) if options.indirect == "ao" else 0.0
-        self._reuse.changed(changed_boxes(last, scene, margin))
+        self._reuse.changed(changed_boxes(last, scene, indirect=options.indirect, ao_distance=options.ao_distance))
         return self._reuse
 
     def _scene_bvh(self, scene, origin, stats):

@@ -335,9 +335,10 @@ class ViewportSession:
             if data is None:
                 raise ValueError(f"a {kind} update needs the exported scene")
             self.exports.append(None if changed is None else sorted(changed))
-            if self._reuse is not None:  # what moved is traced afresh; other changes drop every record
-                self._reuse.changed(changed_boxes(self.scene, data, self._reuse_margin())
-                                    if kind == "partial" else None)
+            if self._reuse is not None:  # what moved is traced afresh; what else changed may drop every record
+                opts = settings.options
+                boxes = changed_boxes(self.scene, data, indirect=opts.indirect, ao_distance=opts.ao_distance)
+                self._reuse.changed(boxes if kind == "partial" else None)
             self.scene = data
             self.scene_version += 1
             self._release_sampler()
@@ -474,12 +475,6 @@ class ViewportSession:
 
             self._reuse = FrameReuse(self.ctx or get_context())
         return self._reuse
-
-    def _reuse_margin(self) -> float:
-        """How far beyond a moved object's bounds its change reaches the light of others (besides its own
-        size, which changed_boxes adds): the occlusion distance with ambient occlusion."""
-        opts = self.settings.options
-        return float(opts.ao_distance) if opts.indirect == "ao" else 0.0
 
     def _release_reuse(self):
         if self._reuse is not None:

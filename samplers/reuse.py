@@ -187,17 +187,23 @@ class FrameReuse:
         self.drop()
 
 
-def changed_boxes(old, new, margin: float = 0.0):
-    """What changed between two exports of a scene (:class:`~pyramid.scene.data.SceneData`) as world-space
-    boxes: each moved or edited instance's bounds before and after, grown by its own largest extent plus
-    ``margin`` (the shadows and light it casts). None where the two differ in more than instances and meshes
-    (lights, materials, the world, the instance list: every record is dropped)."""
+def changed_boxes(old, new, *, indirect: str = "diffuse", ao_distance: float = 0.0):
+    """What changed between two exports of a scene (:class:`~pyramid.scene.data.SceneData`) for the indirect
+    light of ``indirect`` ("ao" or "diffuse", samplers/scene.py) as world-space boxes: each moved or edited
+    instance's bounds before and after, grown by its own largest extent (and by ``ao_distance`` with "ao":
+    nothing farther occludes). None where more changed (every record is dropped): the instance list, the
+    world, and with the diffuse bounce the lights, materials and images (what the bounce brings back).
+    Ambient occlusion sees none of those but the alpha of clipped materials, which lets its rays through."""
     if old is None or new is None or len(old.instance_mesh) != len(new.instance_mesh):
         return None
     if not np.array_equal(old.instance_mesh, new.instance_mesh) or len(old.meshes) != len(new.meshes):
         return None
-    if not _same_shading(old, new):
+    if not _same_world(old.world, new.world):
         return None
+    ao = indirect == "ao"
+    if (not ao or old.features()["alpha"] or new.features()["alpha"]) and not _same_shading(old, new, lights=not ao):
+        return None
+    margin = float(ao_distance) if ao else 0.0
     boxes = []
     for k in range(len(new.instance_mesh)):
         mi = int(new.instance_mesh[k])
@@ -227,21 +233,22 @@ def _bounds(vertices, matrix):
     return w.min(axis=0), w.max(axis=0)
 
 
-def _same_shading(old, new) -> bool:
-    """Whether two exports light and shade alike: the same lights, materials, images (by identity: an export
-    hands back the pixels of images that did not change) and world."""
+def _same_world(ow, nw) -> bool:
+    return ow is nw or (tuple(ow.color) == tuple(nw.color) and ow.environment is nw.environment
+                        and ow.projection == nw.projection and np.array_equal(ow.direction_matrix, nw.direction_matrix))
+
+
+def _same_shading(old, new, *, lights: bool = True) -> bool:
+    """Whether two exports shade alike: the same materials, images (by identity: an export hands back the
+    pixels of images that did not change) and, with ``lights``, lights."""
     from ..scene.data import pack_lights, pack_materials
 
-    ow, nw = old.world, new.world
-    if ow is not nw and (tuple(ow.color) != tuple(nw.color) or ow.environment is not nw.environment
-                         or ow.projection != nw.projection
-                         or not np.array_equal(ow.direction_matrix, nw.direction_matrix)):
+    if len(old.materials) != len(new.materials) or len(old.textures) != len(new.textures):
         return False
-    if len(old.lights) != len(new.lights) or len(old.materials) != len(new.materials):
-        return False
-    if len(old.textures) != len(new.textures) or any(
-            a.pixels is not b.pixels for a, b in zip(old.textures, new.textures, strict=True)):
+    if any(a.pixels is not b.pixels for a, b in zip(old.textures, new.textures, strict=True)):
         return False
     zero = np.zeros(3)  # (compared as bytes: the packed rows hold integers in float bits)
-    return (pack_lights(old.lights, zero).tobytes() == pack_lights(new.lights, zero).tobytes()
-            and pack_materials(old.materials).tobytes() == pack_materials(new.materials).tobytes())
+    if lights and (len(old.lights) != len(new.lights)
+                   or pack_lights(old.lights, zero).tobytes() != pack_lights(new.lights, zero).tobytes()):
+        return False
+    return pack_materials(old.materials).tobytes() == pack_materials(new.materials).tobytes()

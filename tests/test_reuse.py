@@ -154,19 +154,25 @@ def moved(data, k, offset):
     return dataclasses.replace(data, instance_matrix=m)
 
 
-def test_changed_boxes_name_what_moved_and_give_up_on_shading():
+def test_changed_boxes_name_what_moved_and_give_up_on_shading_the_indirect_light_sees():
     data = scene(W, H)
     assert changed_boxes(data, dataclasses.replace(data)) == []
     after = moved(data, 2, (0.5, 0.0, 0.0))  # the sphere (radius 0.6 at (0.1, -0.4, 0.6))
-    boxes = changed_boxes(data, after, margin=0.25)
+    boxes = changed_boxes(data, after, indirect="ao", ao_distance=0.25)
     assert len(boxes) == 2
     (lo0, hi0), (lo1, hi1) = boxes
     np.testing.assert_allclose(lo0, np.array([0.1, -0.4, 0.6]) - 0.6 - 1.2 - 0.25, atol=0.02)
     np.testing.assert_allclose(hi1, np.array([0.6, -0.4, 0.6]) + 0.6 + 1.2 + 0.25, atol=0.02)
+    np.testing.assert_allclose(changed_boxes(data, after)[0][0], lo0 + 0.25)  # the bounce: no occlusion distance
     lights = [dataclasses.replace(data.lights[0], intensity=data.lights[0].intensity * 2), *data.lights[1:]]
-    assert changed_boxes(data, dataclasses.replace(data, lights=lights)) is None
     mats = [dataclasses.replace(data.materials[0], roughness=0.9), *data.materials[1:]]
-    assert changed_boxes(data, dataclasses.replace(data, materials=mats)) is None
+    for edit in ({"lights": lights}, {"materials": mats}):
+        assert changed_boxes(data, dataclasses.replace(data, **edit)) is None  # what the bounce brings back
+        assert changed_boxes(data, dataclasses.replace(data, **edit), indirect="ao") == []  # occlusion sees none
+    clipped = [dataclasses.replace(data.materials[0], alpha=0.5), *data.materials[1:]]
+    assert changed_boxes(data, dataclasses.replace(data, materials=clipped), indirect="ao") is None
+    world = dataclasses.replace(data.world, color=(0.4, 0.4, 0.4))
+    assert changed_boxes(data, dataclasses.replace(data, world=world), indirect="ao") is None
     fewer = dataclasses.replace(data, instance_mesh=data.instance_mesh[:-1], instance_matrix=data.instance_matrix[:-1])
     assert changed_boxes(data, fewer) is None
     assert changed_boxes(None, data) is None
@@ -186,7 +192,7 @@ def test_what_moved_is_traced_afresh(gl, pair):
         fresh = SceneSampler(after, ctx=gl, bvh=s.bvh, **SAMPLING)
         ps, pf = GPUPyramid(s, CONFIG), GPUPyramid(fresh, CONFIG)
         try:
-            boxes = changed_boxes(data, after, margin=SAMPLING["ao_distance"])
+            boxes = changed_boxes(data, after, indirect="ao", ao_distance=SAMPLING["ao_distance"])
             if told:
                 p.reuse.changed(boxes)
             r = ps.render(W, H, 1.0)
@@ -242,7 +248,7 @@ def test_the_final_renderer_reuses_the_last_frame_unless_settings_change(gl):
         renderer.free()
 
 
-def test_the_viewport_reuses_the_last_view_and_starts_over_when_shading_changes(gl):
+def test_the_viewport_reuses_the_last_view_and_starts_over_when_the_world_changes(gl):
     from test_viewport import OPTIONS, Tick, run, view
 
     from pyramid.engine.viewport import SceneChanges, ViewportSession, ViewportSettings
@@ -264,6 +270,10 @@ def test_the_viewport_reuses_the_last_view_and_starts_over_when_shading_changes(
         brighter = dataclasses.replace(after.lights[0], intensity=after.lights[0].intensity * 2)
         lit = dataclasses.replace(after, lights=[brighter, *after.lights[1:]])
         assert s.sync(SceneChanges(shading=True), settings, lambda changed: lit) == "partial"
+        run(s, orbited)
+        assert s.reuse.mode == MODE_REUSE and s.reuse.boxes == 0  # ambient occlusion sees no light
+        sky = dataclasses.replace(lit, world=dataclasses.replace(lit.world, color=(0.5, 0.5, 0.6)))
+        assert s.sync(SceneChanges(shading=True), settings, lambda changed: sky) == "partial"
         run(s, orbited)
         assert s.reuse.mode == MODE_RECORD
         fewer = ViewportSettings(dataclasses.replace(settings.options, indirect_samples=2))
