@@ -52,7 +52,8 @@ uint surface_id(Surface s) {
 // traced: the point (relative to the BVH origin), its surface id and normal, so a value passed on from frame to
 // frame stays tied to the point that traced it. A sample takes the record of the previous frame whose point
 // this frame sees nearest its own position, within REUSE_RADIUS_PX pixels, on its surface (same id, within
-// REUSE_PLANE pixel footprints of its tangent plane, normals within acos(REUSE_NORMAL_COS)), younger than reuse_max_age and outside every box of what changed; otherwise, and
+// REUSE_PLANE pixel footprints of its tangent plane, normals within acos(REUSE_NORMAL_COS); and no farther
+// than the records' own spacing where the previous frame sampled densely), younger than reuse_max_age and outside every box of what changed; otherwise, and
 // in the blocks of REUSE_BLOCK pixels whose turn it is to refresh, it traces.
 layout(rgba32f, binding = SCENE_REUSE_VALUE_UNIT) restrict writeonly uniform image2D reuse_value_out;
 layout(rgba32ui, binding = SCENE_REUSE_POINT_UNIT) restrict writeonly uniform uimage2D reuse_point_out;
@@ -110,12 +111,15 @@ bool reuse_lookup(Surface s, vec2 pos, vec3 o, vec3 d, out vec4 value, out uvec4
     uint id = surface_id(s);
     ivec2 q0 = ivec2(floor(q));
     bool found = false;
+    int held = 0;  // records in the window: how densely the previous frame sampled here
     for (int dy = -REUSE_WINDOW; dy <= REUSE_WINDOW; ++dy) {
         for (int dx = -REUSE_WINDOW; dx <= REUSE_WINDOW; ++dx) {
             ivec2 k = q0 + ivec2(dx, dy);
             if (any(lessThan(k, ivec2(0))) || any(greaterThanEqual(k, size))) continue;
             vec4 v = texelFetch(reuse_value_in, k, 0);
-            if (v.a < 0.0 || v.a >= reuse_max_age) continue;
+            if (v.a < 0.0) continue;
+            ++held;
+            if (v.a >= reuse_max_age) continue;
             uvec4 r = texelFetch(reuse_point_in, k, 0);
             if (r.w != id) continue;
             vec3 p = uintBitsToFloat(r.xyz) + reuse_shift;
@@ -133,7 +137,10 @@ bool reuse_lookup(Surface s, vec2 pos, vec3 o, vec3 d, out vec4 value, out uvec4
             found = true;
         }
     }
-    return found;
+    // Where the previous frame sampled densely (its metric found detail), the records must lie as near
+    // as their spacing: about one per sqrt(window / held) pixels.
+    float spacing = sqrt(float((2 * REUSE_WINDOW + 1) * (2 * REUSE_WINDOW + 1)) / float(max(held, 1)));
+    return found && best <= spacing * spacing;
 }
 #endif
 

@@ -477,6 +477,7 @@ class SceneReferenceSampler:
         t = _dot(s["p"] - o[h], d[h])
         foot = np.sqrt(_dot(*(2 * [(o1 + d1 * t[:, None]) - (o[h] + d[h] * t[:, None])])))
         best = np.full(len(h), radius * radius, F32)
+        held = np.zeros(len(h), np.int64)
         q0 = np.floor(q).astype(np.int64)
         size_now = np.asarray(cam.full_size, F32)
         org_now = np.asarray(cam.window[:2], F32)
@@ -486,6 +487,7 @@ class SceneReferenceSampler:
                 inside = ok & (kx >= 0) & (ky >= 0) & (kx < wid) & (ky < hgt)
                 kx, ky = np.clip(kx, 0, wid - 1), np.clip(ky, 0, hgt - 1)
                 v, r, nr = value_in[ky, kx], point_in[ky, kx], normal_in[ky, kx, :3].astype(F32)
+                held += inside & (v[:, 3] >= 0)
                 rp = (r[:, :3].view(F32) + u["reuse_shift"]).astype(F32)
                 seen, front = project(proj_now, size_now, org_now, rp)
                 dq = seen - pos
@@ -498,6 +500,10 @@ class SceneReferenceSampler:
                 point[h[good], :3] = rp[good].view(np.uint32)
                 point[h[good], 3] = ids[good]
                 taken[h[good]] = True
+        spacing = np.sqrt(F32((2 * window + 1) ** 2) / np.maximum(held, 1).astype(F32)).astype(F32)
+        taken[h] &= best <= spacing * spacing
+        value[~taken] = 0
+        point[~taken] = 0
         value[taken, 3] += 1
         return taken, value, point
 
