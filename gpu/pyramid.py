@@ -515,6 +515,7 @@ class PyramidStepper:
         # The previews and the output of this render share its per-view work; with reuse_frames it takes part
         # in the sampler's reuse across frames (samplers/reuse.py), if it has one.
         pyramid.sampler.begin_frame(reuse=reuse_frames)
+        self.frame = pyramid.sampler.frame  # (another render may begin between its steps: resume_frame)
         self.width, self.height = width, height
         self.threshold = threshold
         self.sample_chunk = sample_chunk
@@ -561,6 +562,7 @@ class PyramidStepper:
             return False
         if self.test_break is not None and self.test_break():
             raise Cancelled("render cancelled")
+        self.p.sampler.resume_frame(self.frame)
         try:
             next(self._gen)
         except StopIteration:
@@ -746,6 +748,7 @@ class PyramidStepper:
         p = self.p
         if self.level < 0 and not self.looking:
             return np.zeros((self.height, self.width, p.sampler.output_channels), np.float32)
+        p.sampler.resume_frame(self.frame)
         lv = self.look if self.looking else self.levels[self.level]
         scale = max(1, int(min(lv.spacing // 4, self.width, self.height))) if self.looking else 1
         size = (-(-self.width // scale), -(-self.height // scale))
@@ -770,6 +773,7 @@ class PyramidStepper:
             raise RuntimeError("the pyramid has not finished: call step() until it returns False")
         if self._result is None:
             p = self.p
+            p.sampler.resume_frame(self.frame)
             cfg = p.config
             image, info = p._output(self.keys[-1], self.keys[output_level_index(cfg)][1], self.levels[-1],
                                     self.width, self.height)

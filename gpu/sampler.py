@@ -15,6 +15,7 @@ A sampler that runs on the GPU also has
   for a pass that runs ``pyramid_final`` on only some output pixels (the first look's reduced preview);
 - optionally ``gl_begin_frame(frame, reuse)``: a render begins; ``reuse`` is True for a pyramid render that
   may take part in reuse across frames (False for a naive render and the target-spp solver's counting);
+  and ``gl_resume_frame(frame)``: that render goes on after another one began;
 - optionally, for the geometry-guided pyramid (``core/guide.py``): ``uvec4 pyramid_guide(ivec2 pixel)`` in its
   GLSL with the define ``PYRAMID_HAS_GUIDE``, and the hooks ``gl_before_guide(ctx, frame)`` and
   ``gl_after_guide(ctx, frame)`` around the pass that draws it; or a numpy ``guide(width, height)``, which
@@ -59,6 +60,17 @@ class GLSampler:
         begin = getattr(self.sampler, "gl_begin_frame", None)
         if begin is not None:
             begin(self.frame, reuse)
+
+    def resume_frame(self, frame):
+        """Render ``frame``, begun earlier, goes on (another may have begun since: a naive reference in the
+        middle of a viewport's render); the sampler's per-render state is that render's again
+        (``gl_resume_frame``)."""
+        if frame == self.frame:
+            return
+        self.frame = frame
+        resume = getattr(self.sampler, "gl_resume_frame", None)
+        if resume is not None:
+            resume(frame)
 
     def bind(self, ctx, program):
         bind = getattr(self.sampler, "gl_bind", None)

@@ -109,6 +109,11 @@ class FrameReuse:
         self.frames += self.mode == MODE_REUSE
         return self.mode
 
+    def resume(self, mode: int):
+        """A render begun earlier (in ``mode``) goes on after one that took no part (a naive render): only a
+        render that takes part turns the records over, so the rest of it reads and writes the same ones."""
+        self.mode = mode
+
     @property
     def boxes(self) -> int:
         """How many boxes of what changed the current render's samples avoid."""

@@ -136,6 +136,7 @@ class SceneSampler:
         self.seed = int(seed) & 0xFFFFFFFF
         self.count_steps = bool(count_steps)
         self.reuse = reuse
+        self._reuse_modes: dict = {}  # render number -> the reuse mode its samples run in (the last few)
         if primary not in PRIMARY_MODES:
             raise ValueError(f"primary must be one of {PRIMARY_MODES}, not {primary!r}")
         self.width, self.height = int(self.camera.window[2]), int(self.camera.window[3])
@@ -234,7 +235,15 @@ class SceneSampler:
         """A render begins (``frame``): with ``reuse`` (a pyramid render, not a naive one or the solver's
         counting), the last render's reuse records become the previous frame's."""
         if self.reuses:
-            self.reuse.begin(self.camera, self.origin, (self.width, self.height), reuse)
+            self._reuse_modes[frame] = self.reuse.begin(self.camera, self.origin, (self.width, self.height), reuse)
+            while len(self._reuse_modes) > 8:
+                self._reuse_modes.pop(next(iter(self._reuse_modes)))
+
+    def gl_resume_frame(self, frame):
+        """Render ``frame`` goes on after another began (a naive one, which neither reads nor writes records):
+        its samples run in its own reuse mode again."""
+        if self.reuses:
+            self.reuse.resume(self._reuse_modes.get(frame, 0))
 
     def _textures(self) -> list:
         """The textures the shaders look up: the materials', then the environment's levels and irradiance

@@ -135,6 +135,28 @@ def test_records_are_never_passed_on_beyond_max_age(pair):
     assert ages == [0, 1, 2, 3, 0, 1]
 
 
+def test_a_naive_render_in_the_middle_of_a_render_leaves_its_reuse_on(pair):
+    """The viewport renders its naive reference (the Error overlay, a benchmark's per-redraw E) between the
+    steps of a render: the rest of that render still reuses and records."""
+    p = pair(period=0)
+    first = p.p_reuse.render(W, H, 1.0)
+    st = p.p_reuse.stepper(W, H, 1.0)
+    st.step()
+    p.p_reuse.render_naive(W, H)
+    assert p.reuse.mode == MODE_OFF
+    while st.step():
+        pass
+    r = st.result()
+    assert p.reuse.mode == MODE_REUSE
+    value, _point, _normal = p.reuse.read()
+    _albedo, depth = p.with_reuse.read_aux()
+    # the finer levels' samples, taken after the naive render, recorded (and reused) too
+    np.testing.assert_array_equal(value[..., 3] >= 0, r.sample_mask & (depth < 1e9))
+    ages = value[..., 3][value[..., 3] >= 0]
+    assert ages.size and (ages == 1).all()
+    np.testing.assert_array_equal(r.image, first.image)
+
+
 def test_the_naive_render_and_sample_counting_leave_the_records_alone(pair):
     p = pair(period=0)
     p.p_reuse.render(W, H, 1.0)
