@@ -73,7 +73,9 @@ def run(args) -> int:
     if args.scene in SCENES:
         return _run_procedural(args)
     try:
-        settings = settings_from_args(args)
+        # Every render of the job (the warm-ups, the naive render, the sweep, the main one) is the same still
+        # frame: each is measured from scratch, not from the samples of the render before it.
+        settings = {**settings_from_args(args), "reuse_frames": False}
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         home = ensure_installed(home=Path(args.blender_home), log=_log)
@@ -212,9 +214,6 @@ def settings_from_args(args) -> dict:
         s["indirect"] = args.indirect
     if args.samples:
         s["indirect_samples"] = int(args.samples)
-    # Every render of the job (the warm-ups, the naive render, the sweep, the main one) is the same still
-    # frame: each is measured from scratch, not from the samples of the render before it.
-    s["reuse_frames"] = False
     return s
 
 

@@ -5,13 +5,14 @@
         -- task SETTINGS.json FRAMES.txt OUTPUT_DIR
 
 ``probe`` (the job environment, once per session) checks what rendering needs and says what is missing: a
-Blender older than 4.2, the Pyramid extension not installed or not enabled in this Blender's user folder, numpy
-missing from Blender's Python, or no headless OpenGL 4.3 context (the extension's own
+Blender older than 4.2, the Pyramid extension not installed or not enabled in this Blender's user folder,
+numpy missing from Blender's Python, or no headless OpenGL 4.3 context (the extension's own
 ``gpu.context.get_context``, made in the extension's GL thread as a render would, so its ``GLUnavailable``
-message is what the task log shows). ``task`` (each chunk, after ``-E``/``-o``/``-s``/``-e`` and before ``-a``)
-checks the same, then sets the ``scene.pyramid`` values of SETTINGS.json, multilayer OpenEXR output (every
-pass), overwriting on and placeholders off, removes the chunk's own frame files if an earlier try left any (so
-a rerun replaces exactly its frames and no other chunk's), and writes the chunk's file names, relative to
+message is what the task log shows). ``task`` (each chunk, after ``-E``/``-o``/``-s``/``-e`` and before
+``-a``) checks the same, then sets the ``scene.pyramid`` values of SETTINGS.json (Reuse Across Frames off
+unless they turn it on: a frame renders the same in any chunk), multilayer OpenEXR output (every pass),
+overwriting on and placeholders off, removes the chunk's own frame files if an earlier try left any (so a
+rerun replaces exactly its frames and no other chunk's), and writes the chunk's file names, relative to
 OUTPUT_DIR, into FRAMES.txt for the task script to check after Blender exits.
 
 Any failure ends Blender with a message on stderr that starts with ``Pyramid:`` and exit status 1.
@@ -104,6 +105,9 @@ def task(settings_file: str, frames_file: str, output_dir: str):
         fail(f"cannot read the Pyramid settings {settings_file}: {exc}")
     if not isinstance(settings, dict):
         fail(f"the Pyramid settings must be a JSON object, not {settings!r}")
+    # A frame renders the same whatever chunk it falls in (a rerun on another node matches it): no reuse of
+    # the chunk's frame before unless the job's settings ask for it.
+    settings = {"reuse_frames": False, **settings}
     for key, value in settings.items():
         if key not in scene.pyramid.bl_rna.properties or key == "rna_type":
             fail(f"unknown Pyramid setting {key!r}")
