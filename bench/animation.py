@@ -25,6 +25,7 @@ from .common import (
     Progress,
     add_output_arguments,
     atomic_write,
+    centre_point,
     gl_renderer,
     markdown_table,
     pyplot,
@@ -75,13 +76,9 @@ def camera_path(camera, pivot, frames: int, degrees: float, dolly: float) -> lis
 
 def _pivot(sampler, pyramid, camera):
     """The point at the image centre (its depth from a naive render's Depth pass) and its distance."""
-    w, h = sampler.width, sampler.height
-    pyramid.render_naive(w, h)
+    pyramid.render_naive(sampler.width, sampler.height)
     _albedo, depth = sampler.read_aux()
-    d = depth[h // 2 - 2: h // 2 + 3, w // 2 - 2: w // 2 + 3]
-    d = d[d < 1e9]
-    dist = float(np.median(d)) if d.size else 5.0
-    return camera.position + dist * camera.forward, dist
+    return centre_point(depth, camera.position, camera.forward)
 
 
 def measure_scene(name, args, progress) -> tuple[list[dict], dict]:

@@ -14,6 +14,8 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
+
 DEMO_SCENES = ("interior", "outdoor", "highpoly")  # scene/demo.py's SCENES (that module imports bpy)
 
 
@@ -68,8 +70,6 @@ def write_png(path, pixels):
     """An 8-bit PNG of ``pixels`` ((h, w) or (h, w, c) uint8, top row first), written atomically. With 2 or 4
     channels the last is alpha, straight (not premultiplied) as PNG stores it: ``core.imageio.write_png``,
     which also takes a 2-D array."""
-    import numpy as np
-
     from ..core.imageio import write_png as write
 
     pixels = np.asarray(pixels)
@@ -192,6 +192,18 @@ class Progress:
         else:
             sys.stderr.write(line + "\n")
         sys.stderr.flush()
+
+
+def centre_point(depth, eye, forward) -> tuple:
+    """The world point at the image centre and its distance: the median camera-plane depth of the 5x5
+    pixels there (a sampler's Depth pass, ``read_aux``; 5 where they show no surface) along the camera's
+    unit ``forward`` from ``eye``."""
+    h, w = depth.shape
+    d = depth[h // 2 - 2: h // 2 + 3, w // 2 - 2: w // 2 + 3]
+    d = d[d < 1e9]
+    dist = float(np.median(d)) if d.size else 5.0
+    forward = np.asarray(forward, np.float64)
+    return np.asarray(eye, np.float64) + dist * forward / np.linalg.norm(forward), dist
 
 
 def timed(fn, repeats: int = 1):

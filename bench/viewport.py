@@ -37,6 +37,7 @@ from .common import (
     Progress,
     add_output_arguments,
     atomic_write,
+    centre_point,
     gl_renderer,
     markdown_table,
     pyplot,
@@ -131,13 +132,8 @@ def _orbit(view, pivot, degrees):
 def _centre_point(session, view):
     """The world point at the image centre of the finished render (its depth from the Albedo/Depth pass)."""
     _albedo, depth = session._sampler.read_aux()
-    h, w = depth.shape
-    d = depth[h // 2 - 2: h // 2 + 3, w // 2 - 2: w // 2 + 3]
-    d = d[d < 1e9]
-    dist = float(np.median(d)) if d.size else 5.0
     world_from_view = np.linalg.inv(np.reshape(view.view_matrix, (4, 4)))
-    eye, forward = world_from_view[:3, 3], -world_from_view[:3, 2]
-    return eye + dist * forward / np.linalg.norm(forward), dist
+    return centre_point(depth, world_from_view[:3, 3], -world_from_view[:3, 2])
 
 
 def _object_at(scene, point):
