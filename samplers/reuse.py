@@ -71,7 +71,8 @@ class FrameReuse:
         self.max_age = int(max_age)
         if self.max_age < 1:
             raise ValueError(f"max_age must be at least 1, got {max_age}")
-        self._cur = self._prev = None  # (value, point, normal) textures
+        self._cur = self._prev = None  # (value, point, normal) textures: _records
+        self._view_uniforms = None  # (origin bytes, uniforms) of the current render: _between_views
         self._size = None
         self._cur_view = None  # (camera, origin) of the records being written; None: nothing written
         self._prev_view = None
@@ -88,12 +89,7 @@ class FrameReuse:
         if not reuse:
             self.mode = MODE_OFF
             return self.mode
-        size = (int(size[0]), int(size[1]))
-        if size != self._size:
-            self.release()
-            self._cur = self._pair(size)
-            self._prev = self._pair(size)
-            self._size = size
+        self._allocate(size)
         if self._cur_view is not None:
             self._prev, self._cur = self._cur, self._prev
             self._prev_view, self._prev_boxes = self._cur_view, self._boxes
@@ -105,6 +101,7 @@ class FrameReuse:
         self.ctx.framebuffer(color_attachments=[self._cur[0]]).clear(0.0, 0.0, 0.0, -1.0)
         self._cur_view = (camera, np.asarray(origin, np.float64).copy())
         self.phase += 1
+        self._view_uniforms = None
         self.mode = MODE_REUSE if self._prev_view is not None else MODE_RECORD
         self.frames += self.mode == MODE_REUSE
         return self.mode
@@ -133,19 +130,38 @@ class FrameReuse:
         """Forget every record (lights, materials or the world changed)."""
         self._cur_view = self._prev_view = None
         self._boxes, self._prev_boxes = [], []
+        self._view_uniforms = None
 
-    def _pair(self, size):
+    def _allocate(self, size):
+        """The two frames' record images at ``size`` (made anew, holding nothing, when the size changed)."""
+        size = (int(size[0]), int(size[1]))
+        if size != self._size:
+            self.release()
+            self._cur, self._prev, self._size = self._records(size), self._records(size), size
+
+    def _records(self, size):
+        """One frame's record images: values, points, normals."""
         return (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 4, dtype="u4"),
                 self.ctx.texture(size, 4, dtype="f2"))
 
     def uniforms(self, origin) -> dict:
-        """The samples' uniforms for a render whose points are relative to ``origin``."""
+        """The samples' uniforms for a render whose points are relative to ``origin``. What depends on the
+        two views (their projections, the boxes) is worked out once per render: a render binds its samples'
+        program for every dispatch."""
         origin = np.asarray(origin, np.float64)
         out = {"reuse_mode": self.mode, "reuse_period": self.period, "reuse_phase": self.phase,
                "reuse_max_age": float(self.max_age), "reuse_value_in": VALUE_TEXTURE_UNIT,
                "reuse_point_in": POINT_TEXTURE_UNIT, "reuse_normal_in": NORMAL_TEXTURE_UNIT, "reuse_box_count": 0}
         if self.mode != MODE_REUSE:
             return out
+        key = origin.tobytes()
+        if self._view_uniforms is None or self._view_uniforms[0] != key:
+            self._view_uniforms = (key, self._between_views(origin))
+        out.update(self._view_uniforms[1])
+        return out
+
+    def _between_views(self, origin) -> dict:
+        """The uniforms that relate the previous frame's view and records to this one's."""
         camera, prev_origin = self._prev_view
         clip = np.linalg.inv(camera.ray_matrix(origin, dtype=np.float64))
         boxes = self._prev_boxes
@@ -153,20 +169,19 @@ class FrameReuse:
         hi = [tuple(float(v) for v in b[1] - origin) for b in boxes]
         pad = [(0.0, 0.0, 0.0)] * (MAX_BOXES - len(boxes))
         now = np.linalg.inv(self._cur_view[0].ray_matrix(origin, dtype=np.float64))
-        out.update(reuse_projection=tuple(clip.astype(np.float32).T.ravel().tolist()),
-                   reuse_projection_now=tuple(now.astype(np.float32).T.ravel().tolist()),
-                   reuse_frame_size=tuple(float(v) for v in camera.full_size),
-                   reuse_window_origin=(float(camera.window[0]), float(camera.window[1])),
-                   reuse_shift=tuple(float(v) for v in (prev_origin - origin)),
-                   reuse_box_count=len(boxes), reuse_box_lo=lo + pad, reuse_box_hi=hi + pad)
-        return out
+        return {"reuse_projection": tuple(clip.astype(np.float32).T.ravel().tolist()),
+                "reuse_projection_now": tuple(now.astype(np.float32).T.ravel().tolist()),
+                "reuse_frame_size": tuple(float(v) for v in camera.full_size),
+                "reuse_window_origin": (float(camera.window[0]), float(camera.window[1])),
+                "reuse_shift": tuple(float(v) for v in (prev_origin - origin)),
+                "reuse_box_count": len(boxes), "reuse_box_lo": lo + pad, "reuse_box_hi": hi + pad}
 
     def bind(self, size):
         """Bind the images the samples write and the previous frame's records they read (made at ``size``
         when no render has begun yet: a naive render binds them too, reading and writing nothing, so that
         its program sees the same texture formats as the pyramid's)."""
         if self._size is None:
-            self._cur, self._prev, self._size = self._pair(size), self._pair(size), (int(size[0]), int(size[1]))
+            self._allocate(size)
         self._cur[0].bind_to_image(VALUE_IMAGE_UNIT, read=False, write=True)
         self._cur[1].bind_to_image(POINT_IMAGE_UNIT, read=False, write=True)
         self._cur[2].bind_to_image(NORMAL_IMAGE_UNIT, read=False, write=True)
