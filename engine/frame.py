@@ -17,7 +17,7 @@ import numpy as np
 
 from ..core.errors import error_e, error_map
 from ..core.solve import solve_for_counts
-from ..samplers.reuse import MODE_REUSE as REUSING
+from ..samplers.reuse import MODE_REUSE, FrameReuse, changed_boxes
 from .options import RenderOptions
 
 
@@ -88,7 +88,6 @@ class FrameRenderer:
         """The reuse across frames for this render (None without Reuse Across Frames or for a naive render),
         told what changed since the last render."""
         from ..gpu.context import get_context
-        from ..samplers.reuse import FrameReuse, changed_boxes
 
         last, self._last_scene = self._last_scene, scene
         if not options.reuse_frames or options.naive:
@@ -173,7 +172,7 @@ class FrameRenderer:
                 stats.update(spp=result.spp, ms=result.timings_ms["total"], threshold=threshold,
                              mode=options.mode, samples_per_level=result.samples_per_level,
                              nonfinite=result.nonfinite,
-                             reused_frame=bool(sampler.reuses and sampler.reuse.mode == REUSING))
+                             reused_frame=bool(sampler.reuses and sampler.reuse.mode == MODE_REUSE))
         except Cancelled:
             raise RenderCancelled("render cancelled") from None
         finally:

@@ -38,7 +38,7 @@ import numpy as np
 from ..core.budget import BudgetController
 from ..core.bvh import BVHCache
 from ..core.solve import TARGET_TOLERANCE
-from ..samplers.reuse import changed_boxes
+from ..samplers.reuse import FrameReuse, changed_boxes
 from .options import RenderOptions
 
 DEBOUNCE_S = 0.2  # a region size must hold this long before the render restarts at it
@@ -471,7 +471,6 @@ class ViewportSession:
             return None
         if self._reuse is None:
             from ..gpu.context import get_context
-            from ..samplers.reuse import FrameReuse
 
             self._reuse = FrameReuse(self.ctx or get_context())
         return self._reuse
