@@ -259,10 +259,11 @@ class _TimedPass:
 
 def time_passes(pyramid, acc: dict) -> dict:
     """Every compiled pass of ``pyramid`` (a ``GPUPyramid``: its attributes ``p_*``) from now on timed alone
-    into ``acc`` ({pass name: ms summed over its draws and dispatches}); returns the passes it replaced."""
+    into ``acc`` ({pass name: ms summed over its draws and dispatches}, a pass's ``_stored`` variant under
+    the pass's name); returns the passes it replaced."""
     saved = {key: value for key, value in vars(pyramid).items() if key.startswith("p_") and value is not None}
     for key, value in saved.items():
-        setattr(pyramid, key, _TimedPass(key[2:], value, pyramid.ctx, acc))
+        setattr(pyramid, key, _TimedPass(key[2:].removesuffix("_stored"), value, pyramid.ctx, acc))
     return saved
 
 

@@ -231,6 +231,7 @@ class GPUPyramid:
             "GUIDE_NORMAL_COS": repr(float(guide_rule.NORMAL_COS)),
             "GUIDE_PLANE_TOLERANCE": repr(float(guide_rule.PLANE_TOLERANCE)),
             "GUIDE_NORMAL_SCALE": repr(float(np.float32(2.0 / 65535.0))),
+            "PYRAMID_FINAL_STORED": 0,
             **self.sampler.defines,
         }
         virtual = {"sampler.glsl": self.sampler.source}
@@ -263,6 +264,13 @@ class GPUPyramid:
         self.p_output = _Pass(ctx, "pass_output.glsl", {**common, **out_defs}, virtual)
         self.p_naive = _Pass(ctx, "pass_naive.glsl", {**common, "STORAGE_U8": False}, virtual)
         self.p_preview = _Pass(ctx, "pass_preview.glsl", common, virtual)
+        # The output and the previews again, compiled to composite from what an earlier final pass of the
+        # render stored, for a sampler that may allow it (gl_before_final; see _final_pass).
+        stored = {"PYRAMID_FINAL_STORED": 1}
+        self.p_output_stored = self.p_preview_stored = None
+        if self.sampler.stores_final:
+            self.p_output_stored = _Pass(ctx, "pass_output.glsl", {**common, **out_defs, **stored}, virtual)
+            self.p_preview_stored = _Pass(ctx, "pass_preview.glsl", {**common, **stored}, virtual)
         self.p_guide = _Pass(ctx, "pass_guide.glsl", common, virtual) if self.guide_source == "glsl" else None
         if self.p_fill is not None:
             _set(self.p_fill, "guide_in", UNIT["guide_in"])
@@ -413,6 +421,16 @@ class GPUPyramid:
         check_error(self.ctx, "the geometry guide")
         self._guide_view = self._view_key(width, height)
 
+    def _final_pass(self, name, *, every_pixel: bool = True) -> _Pass:
+        """Pass ``p_<name>``, which runs the sampler's final pass, ready to draw: the sampler's own work for it
+        done (``gl_before_final``), bound, and its variant ``p_<name>_stored`` where the sampler says that
+        what an earlier pass of the render stored suffices (the naive render has none: it is a render of
+        its own)."""
+        stored = self.sampler.before_final(self.ctx, every_pixel=every_pixel)
+        p = (getattr(self, f"p_{name}_stored", None) if stored else None) or getattr(self, f"p_{name}")
+        self.sampler.bind(self.ctx, p.program)
+        return p
+
     def _view_key(self, width, height):
         """What the guide depends on, where the sampler tells (``guide_key()``, an object compared by
         identity), else None (never reused)."""
@@ -430,10 +448,9 @@ class GPUPyramid:
         self._use(base_flags_key, "base_flags")
         self._texture("out_image", (width, height), 4, "f4")
         self._texture("out_info", (width, height), 1, "u1")
-        p = self.p_output
+        p = self._final_pass("output")
         _set(p, "out_size", (width, height))
         _set(p, "level_size", (finest.width, finest.height))
-        self.sampler.bind_final(self.ctx, p.program)
         fbo = self._fbo("out_image", "out_info")
         p.draw(fbo, pace=self.pace)
         image = np.empty((height, width, 4), np.float32)  # fresh each time: results never alias
@@ -475,8 +492,7 @@ class GPUPyramid:
         ctx.finish()
         t0 = time.perf_counter()
         self.sampler.begin_frame()
-        p = self.p_naive
-        self.sampler.bind_final(ctx, p.program)
+        p = self._final_pass("naive")
         fbo = self._fbo("naive_image")
         p.draw(fbo, pace=self.pace)
         image = np.empty((height, width, 4), np.float32)
@@ -755,12 +771,11 @@ class PyramidStepper:
         p._use(self.look_keys[0] if self.looking else self.keys[self.level][0], "level_values")
         key = "preview" if scale == 1 else "first_look"
         p._texture(key, size, 4, "f4")
-        pv = p.p_preview
+        pv = p._final_pass("preview", every_pixel=scale == 1)
         _set(pv, "level_size", (lv.width, lv.height))
         _set(pv, "spacing", float(lv.spacing))
         _set(pv, "out_scale", scale)
         _set(pv, "out_size", (self.width, self.height))
-        p.sampler.bind_final(p.ctx, pv.program, every_pixel=scale == 1)
         fbo = p._fbo(key)
         pv.draw(fbo, pace=p.pace)
         image = np.empty((size[1], size[0], 4), np.float32)

@@ -12,7 +12,9 @@ A sampler that runs on the GPU also has
   ``pyramid_final`` (the scene sampler rasterises the primary visibility there), done before ``gl_bind``.
   ``frame`` is a number unique to the render the pass belongs to (a pyramid render with its previews, or a
   naive render), so work that depends only on the view can be done once per render; ``every_pixel`` is False
-  for a pass that runs ``pyramid_final`` on only some output pixels (the first look's reduced preview);
+  for a pass that runs ``pyramid_final`` on only some output pixels (the first look's reduced preview). It
+  returns True when what an earlier pass of the render stored lets this one run the program compiled with
+  the define ``PYRAMID_FINAL_STORED`` 1 (0 otherwise), a smaller one that composites from what was stored;
 - optionally ``gl_begin_frame(frame, reuse)``: a render begins; ``reuse`` is True for a pyramid render that
   may take part in reuse across frames (False for a naive render and the target-spp solver's counting);
   and ``gl_resume_frame(frame)``: that render goes on after another one began;
@@ -51,6 +53,8 @@ class GLSampler:
         defines = getattr(sampler, "gl_defines", None) or {}
         self.defines = dict(defines() if callable(defines) else defines)
         self.frame = 0
+        # Whether its final pass may composite from what an earlier one of the render stored (gl_before_final)
+        self.stores_final = hasattr(sampler, "gl_before_final")
 
     def begin_frame(self, reuse: bool = False):
         """A new render starts: the next final passes belong to it (see ``gl_before_final``). ``reuse``: it
@@ -77,10 +81,8 @@ class GLSampler:
         if bind is not None:
             bind(ctx, program)
 
-    def bind_final(self, ctx, program, *, every_pixel: bool = True):
-        """:meth:`bind` for a pass that runs ``pyramid_final`` (the sampler's own work for it first), on every
-        output pixel or (``every_pixel`` False) on some."""
+    def before_final(self, ctx, *, every_pixel: bool = True) -> bool:
+        """The sampler's own work before a pass that runs ``pyramid_final`` on every output pixel or
+        (``every_pixel`` False) on some; True when the pass may run the ``PYRAMID_FINAL_STORED`` program."""
         before = getattr(self.sampler, "gl_before_final", None)
-        if before is not None:
-            before(ctx, self.frame, every_pixel)
-        self.bind(ctx, program)
+        return before is not None and bool(before(ctx, self.frame, every_pixel))

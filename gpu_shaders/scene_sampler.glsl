@@ -20,10 +20,11 @@ layout(rgba32f, binding = SCENE_AUX_UNIT) restrict uniform image2D scene_aux;
 // (surface_reflection), or the background's radiance where no surface is; a the material (-1: none). The
 // first final pass of a render finds the surfaces
 // and writes it and the albedo; the later ones of the same render and camera (a viewport's previews, then
-// the output) composite from the two (surfaces_cached = 1) instead of finding each pixel's surface again,
-// which is most of a final pass's cost.
+// the output) composite from the two instead of finding each pixel's surface again, which is most of a
+// final pass's cost: their programs are compiled with PYRAMID_FINAL_STORED 1 (gpu/pyramid.py), so they hold
+// none of the tracing code (on llvmpipe a fragment pays for the code of a branch it does not take, several
+// times the composite itself).
 layout(rgba32f, binding = SCENE_SHADING_UNIT) restrict uniform image2D scene_shading;
-uniform int surfaces_cached;
 // The same two images as textures, for the passes that composite from them (a texel fetch costs much less
 // than an image load on llvmpipe).
 uniform sampler2D scene_albedo_in;
@@ -289,18 +290,17 @@ uvec4 pyramid_guide(ivec2 pixel) {
 vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #if BVH_COUNT_STEPS
     return value;  // the count passes through; no Albedo/Depth
-#else
-    if (surfaces_cached != 0) {
+#elif PYRAMID_FINAL_STORED
 #if SCENE_DEMULTIPLEX
-        vec4 shading = texelFetch(scene_shading_in, pixel, 0);
-        if (shading.a < 0.0) return background_of(shading);
-        int m = int(shading.a);
-        return scene_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, material_vec(m, 2).x, material_emission(m),
-                             value, shading.rgb);
+    vec4 shading = texelFetch(scene_shading_in, pixel, 0);
+    if (shading.a < 0.0) return background_of(shading);
+    int m = int(shading.a);
+    return scene_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, material_vec(m, 2).x, material_emission(m),
+                         value, shading.rgb);
 #else
-        return value;
+    return value;
 #endif
-    }
+#else
     Surface s;
     vec4 base;
     vec4 shading = store_pixel_surface(pixel, s, base);

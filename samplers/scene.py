@@ -350,7 +350,6 @@ class SceneSampler:
             "pattern_seed": self.seed,
             "film_transparent": int(self.scene.film_transparent),
             "scene_visibility": VISIBILITY_UNIT,
-            "surfaces_cached": self._surfaces_cached,
             "scene_albedo_in": ALBEDO_UNIT,
             "scene_shading_in": SHADING_UNIT,
         }
@@ -370,7 +369,8 @@ class SceneSampler:
         later ones (a viewport's previews, then the output) composite from those images. Every new render
         (a frame of an animation, a benchmark's repeat) finds the surfaces again. A pass on only some pixels
         (``every_pixel`` False) finds its own and leaves the images as complete as they were (it writes the
-        same values a whole pass would)."""
+        same values a whole pass would). True when the images hold the surfaces of every pixel for this
+        pass: its program may be the one compiled with ``PYRAMID_FINAL_STORED``, which composites from them."""
         self._images(ctx)  # (a new size releases the images, and with them what they held)
         same = self._for_this_render(self._surfaces_for, frame)
         fresh = every_pixel and same
@@ -385,8 +385,9 @@ class SceneSampler:
         self._shading.use(SHADING_UNIT)
         if fresh:
             ctx.memory_barrier()  # the image stores of the first pass, before texel fetches read them
-            return
+            return True
         self._primary_visibility(ctx, frame)
+        return False
 
     def gl_before_guide(self, ctx, frame):
         """Before the guided pyramid's guide pass, which finds the surfaces as the first final pass would:
