@@ -63,9 +63,13 @@ class Pace:
     is one draw.
     """
 
-    FIRST_BAND_PIXELS = 256  # the first piece of every paced draw (a traced sample with a 32-ray diffuse
-    # bounce costs about 0.15 ms on llvmpipe: 256 of them about 40 ms); each next piece at most twice the last,
-    # since the cost per pixel changes across the image (a row of sky costs nothing, a row of floor a lot)
+    FIRST_BAND_PIXELS = 256  # the first piece of a pass's first paced draw (a traced sample with a 32-ray
+    # diffuse bounce costs about 0.15 ms on llvmpipe: 256 of them about 40 ms); each next piece at most twice
+    # the last, since the cost per pixel changes across the image (a row of sky costs nothing, a row of
+    # floor a lot). A later draw of the same pass starts from half the rate its last piece showed.
+    BLOCK = 4  # llvmpipe shades blocks of 4x4 pixels: a piece that cuts through one still shades all of it,
+    # so pieces end on multiples of 4 rows and columns (tiny pieces of part of a row made the geometry guide
+    # at 960x540 cost 60% more than one draw)
 
     def __init__(self, ctx, slice_ms: float | None = None):
         if slice_ms is not None and not slice_ms > 0:
@@ -80,22 +84,28 @@ class Pace:
             pass_.vao.render(vertices=3)
             return
         self.ctx.finish()  # the work queued before this pass is not this pass's cost
+        b = self.BLOCK
         row, col = y, x
-        pixels = self.FIRST_BAND_PIXELS
+        rate = getattr(pass_, "pace_rate", None)  # pixels per ms of its last piece
+        pixels = self.FIRST_BAND_PIXELS if rate is None else max(self.FIRST_BAND_PIXELS, 0.5 * rate * self.slice_ms)
         try:
             while row < y + h:
-                if pixels >= w and col == x:  # whole rows
-                    rect = (x, row, w, int(min(pixels // w, y + h - row)))
-                else:  # part of one row: the rows of an expensive pass are longer than a slice
-                    rect = (col, row, int(min(max(pixels, 1), x + w - col)), 1)
+                block_end = min(y + h, (row // b + 1) * b)  # the end of the block row that `row` is in
+                if col == x and pixels >= w * (block_end - row):  # whole rows, to a block row's end
+                    end = max(block_end, (row + int(pixels // w)) // b * b)
+                    rect = (x, row, w, min(end, y + h) - row)
+                else:  # part of one block row: the rows of an expensive pass are longer than a slice
+                    end = max((col // b + 1) * b, (col + int(pixels // (block_end - row))) // b * b)
+                    rect = (col, row, min(end, x + w) - col, block_end - row)
                 fbo.scissor = rect
                 t0 = time.perf_counter()
                 pass_.vao.render(vertices=3)
                 self.ctx.finish()
                 done = rect[2] * rect[3]
                 ms = (time.perf_counter() - t0) * 1000.0
-                pixels = int(max(1, min(2 * pixels, self.slice_ms * done / max(ms, 1e-3))))
-                if rect[3] > 1 or col + rect[2] >= x + w:
+                pass_.pace_rate = done / max(ms, 1e-3)
+                pixels = max(1, min(2 * pixels, self.slice_ms * pass_.pace_rate))
+                if col + rect[2] >= x + w:
                     row, col = row + rect[3], x
                 else:
                     col += rect[2]
@@ -397,7 +407,8 @@ class GPUPyramid:
             tex.write(np.ascontiguousarray(g).tobytes())
         else:
             sampler = self.sampler.sampler
-            rows = height if rows is None else max(1, int(rows))
+            block = Pace.BLOCK  # bands of whole blocks (see Pace)
+            rows = height if rows is None else -(-max(1, int(rows)) // block) * block
             y0 = 0
             while y0 < height:
                 before = getattr(sampler, "gl_before_guide", None)
@@ -413,6 +424,7 @@ class GPUPyramid:
                         self.ctx.finish()
                         ms = (time.perf_counter() - t0) * 1000.0
                         rows = int(min(max(1, rows * band_ms / max(ms, 1e-3)), 4 * rows))
+                        rows = -(-rows // block) * block
                     yield
             after = getattr(sampler, "gl_after_guide", None)
             if after is not None:
