@@ -16,8 +16,9 @@ What bounds the error:
 - blocks of pixels take turns to trace afresh (one frame in ``period``), and no value is passed on more
   than ``max_age`` frames;
 - what changed is given as boxes (:func:`changed_boxes`: the moved objects' old and new bounds, grown by a
-  margin for the shadows and light they cast): no record inside one is used, and nothing inside one is
-  taken. A change of lights, materials or world drops every record (:meth:`FrameReuse.drop`).
+  margin for the occlusion or light they cast): no record inside one is used, and nothing inside one is
+  taken. A change of the world drops every record (:meth:`FrameReuse.drop`), and so does a change of
+  lights or materials with the diffuse bounce.
 
 The caller decides what a frame is: :meth:`begin` (the pyramid's stepper calls it through the sampler for
 each render) turns the last render's records into the previous frame's. The naive render and the
@@ -210,8 +211,10 @@ class FrameReuse:
 def changed_boxes(old, new, *, indirect: str = "diffuse", ao_distance: float = 0.0):
     """What changed between two exports of a scene (:class:`~pyramid.scene.data.SceneData`) for the indirect
     light of ``indirect`` ("ao" or "diffuse", samplers/scene.py) as world-space boxes: each moved or edited
-    instance's bounds before and after, grown by its own largest extent (and by ``ao_distance`` with "ao":
-    nothing farther occludes). None where more changed (every record is dropped): the instance list, the
+    instance's bounds before and after, grown by ``ao_distance`` with "ao" (exact: an occlusion ray is no
+    longer, so a point outside the grown box cannot meet the object), and with the bounce by the object's own
+    largest extent (a heuristic: no distance bounds what a bounce brings back). None where more changed
+    (every record is dropped): the instance list, the
     world, and with the diffuse bounce the lights, materials and images (what the bounce brings back).
     Ambient occlusion sees none of those but the alpha of clipped materials, which lets its rays through."""
     if old is None or new is None or len(old.instance_mesh) != len(new.instance_mesh):
@@ -223,7 +226,6 @@ def changed_boxes(old, new, *, indirect: str = "diffuse", ao_distance: float = 0
     ao = indirect == "ao"
     if (not ao or old.features()["alpha"] or new.features()["alpha"]) and not _same_shading(old, new, lights=not ao):
         return None
-    margin = float(ao_distance) if ao else 0.0
     boxes = []
     for k in range(len(new.instance_mesh)):
         mi = int(new.instance_mesh[k])
@@ -237,7 +239,7 @@ def changed_boxes(old, new, *, indirect: str = "diffuse", ao_distance: float = 0
             if box is None:
                 return None
             lo, hi = box
-            grow = float(np.max(hi - lo)) + float(margin)
+            grow = float(ao_distance) if ao else float(np.max(hi - lo))
             boxes.append((lo - grow, hi + grow))
     return boxes
 

@@ -183,9 +183,10 @@ def test_changed_boxes_name_what_moved_and_give_up_on_shading_the_indirect_light
     boxes = changed_boxes(data, after, indirect="ao", ao_distance=0.25)
     assert len(boxes) == 2
     (lo0, hi0), (lo1, hi1) = boxes
-    np.testing.assert_allclose(lo0, np.array([0.1, -0.4, 0.6]) - 0.6 - 1.2 - 0.25, atol=0.02)
-    np.testing.assert_allclose(hi1, np.array([0.6, -0.4, 0.6]) + 0.6 + 1.2 + 0.25, atol=0.02)
-    np.testing.assert_allclose(changed_boxes(data, after)[0][0], lo0 + 0.25)  # the bounce: no occlusion distance
+    # occlusion: the bounds grown by the occlusion distance; the bounce: by the sphere's extent (1.2)
+    np.testing.assert_allclose(lo0, np.array([0.1, -0.4, 0.6]) - 0.6 - 0.25, atol=0.02)
+    np.testing.assert_allclose(hi1, np.array([0.6, -0.4, 0.6]) + 0.6 + 0.25, atol=0.02)
+    np.testing.assert_allclose(changed_boxes(data, after)[0][0], lo0 + 0.25 - 1.2, atol=1e-6)
     lights = [dataclasses.replace(data.lights[0], intensity=data.lights[0].intensity * 2), *data.lights[1:]]
     mats = [dataclasses.replace(data.materials[0], roughness=0.9), *data.materials[1:]]
     for edit in ({"lights": lights}, {"materials": mats}):
