@@ -293,6 +293,51 @@ def test_paced_passes_give_the_same_render_bit_for_bit(gl, slice_ms):
         paced.release()
 
 
+def test_paced_pieces_cover_the_pass_once_in_whole_blocks(gl):
+    """A paced pass is drawn in scissored pieces that cover its rectangle exactly once, each ending on
+    llvmpipe's 4x4 pixel blocks (a piece through a block shades all of it) except at the rectangle's own
+    edges; a later draw of the same pass starts from the rate its last one showed."""
+    from pyramid.gpu.pyramid import Pace
+
+    sampler = ImageSampler(zoneplate_source(), 203, 151)
+    pyr = GPUPyramid(sampler, DEFAULT, slice_ms=0.02)
+    try:
+        pyr.render(203, 151, 0.05)  # compiled, textures made
+        fbo = pyr._fbo("out_image", "out_info")
+        pass_ = pyr.p_output
+        pieces = []
+
+        class _Recording:  # the real vertex array, noting the scissor of each draw
+            def __init__(self, vao):
+                self.vao = vao
+
+            def render(self, **k):
+                pieces.append(fbo.scissor)
+                self.vao.render(**k)
+
+        vao = pass_.vao
+        pass_.vao = _Recording(vao)
+        try:
+            rect = (1, 3, 202, 147)
+            for _ in range(2):
+                pieces.clear()
+                fbo.viewport = rect
+                pyr.pace.draw(pass_, fbo, rect)
+                covered = np.zeros((151, 203), np.int32)
+                for x, y, w, h in pieces:
+                    covered[y:y + h, x:x + w] += 1
+                    for lo, size, edge_lo, edge_hi in ((x, w, 1, 203), (y, h, 3, 150)):
+                        assert lo == edge_lo or lo % Pace.BLOCK == 0
+                        assert lo + size == edge_hi or (lo + size) % Pace.BLOCK == 0
+                assert (covered[3:150, 1:203] == 1).all() and covered.sum() == 202 * 147
+                assert len(pieces) > 4
+                assert pass_.pace_rate > 0
+        finally:
+            pass_.vao = vao
+    finally:
+        pyr.release()
+
+
 def test_pace_refuses_a_slice_that_is_not_positive():
     from pyramid.gpu.pyramid import Pace
 

@@ -287,6 +287,20 @@ def test_visibility_raster_runs_once_per_render(gl):
         sampler.release()
 
 
+class _Drawn:
+    """A compiled pass of a GPU pyramid that notes its name in ``drawn`` each time it draws (and draws)."""
+
+    def __init__(self, inner, name, drawn):
+        self._inner, self._name, self._drawn = inner, name, drawn
+
+    def __getattr__(self, key):
+        return getattr(self._inner, key)
+
+    def draw(self, *a, **k):
+        self._drawn.append(self._name)
+        return self._inner.draw(*a, **k)
+
+
 @pytest.mark.parametrize("primary, demultiplex, transparent",
                          [("trace", True, False), ("raster", True, True), ("trace", False, True)])
 def test_final_passes_after_the_first_composite_from_the_surfaces_it_found(gl, primary, demultiplex, transparent):
@@ -303,13 +317,18 @@ def test_final_passes_after_the_first_composite_from_the_surfaces_it_found(gl, p
         plain = pyr.render(48, 36, 0.05)
         albedo, depth = sampler.read_aux()
         st = pyr.stepper(48, 36, 0.05, first_look=2)
-        cached = []
+        cached, drawn = [], []
+        for name in ("p_preview", "p_preview_stored", "p_output", "p_output_stored"):
+            setattr(pyr, name, _Drawn(getattr(pyr, name), name, drawn))
         while st.step():
             st.preview()
             cached.append(sampler._surfaces_cached)
         out = st.result()
         cached.append(sampler._surfaces_cached)
         assert cached[0] == 0 and cached[-1] == 1 and cached.count(0) <= 2  # the look, then the first full pass
+        # the passes after the first full one ran the programs without the tracing code
+        assert drawn[-1] == "p_output_stored" and "p_preview_stored" in drawn
+        assert [d.endswith("_stored") for d in drawn] == [c == 1 for c in cached]
         np.testing.assert_array_equal(out.image, plain.image)
         a2, d2 = sampler.read_aux()
         np.testing.assert_array_equal(a2, albedo)
