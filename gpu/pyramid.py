@@ -86,7 +86,7 @@ class Pace:
         self.ctx.finish()  # the work queued before this pass is not this pass's cost
         b = self.BLOCK
         row, col = y, x
-        rate = getattr(pass_, "pace_rate", None)  # pixels per ms of its last piece
+        rate = pass_.pace_rate
         pixels = self.FIRST_BAND_PIXELS if rate is None else max(self.FIRST_BAND_PIXELS, 0.5 * rate * self.slice_ms)
         try:
             while row < y + h:
@@ -136,6 +136,7 @@ class _Pass:
     def __init__(self, ctx, name, defines, virtual):
         self.program = cached_render(ctx, "fullscreen_vertex.glsl", name, defines, virtual)
         self.vao = ctx.vertex_array(self.program, [])
+        self.pace_rate = None  # pixels per ms of its last paced piece (Pace.draw), None before one
         for name_, unit in UNIT.items():
             _set(self.program, name_, unit)
 
@@ -408,7 +409,7 @@ class GPUPyramid:
         else:
             sampler = self.sampler.sampler
             block = Pace.BLOCK  # bands of whole blocks (see Pace)
-            rows = height if rows is None else -(-max(1, int(rows)) // block) * block
+            rows = height if rows is None else _groups(max(1, int(rows)), block) * block
             y0 = 0
             while y0 < height:
                 before = getattr(sampler, "gl_before_guide", None)
@@ -424,7 +425,7 @@ class GPUPyramid:
                         self.ctx.finish()
                         ms = (time.perf_counter() - t0) * 1000.0
                         rows = int(min(max(1, rows * band_ms / max(ms, 1e-3)), 4 * rows))
-                        rows = -(-rows // block) * block
+                        rows = _groups(rows, block) * block
                     yield
             after = getattr(sampler, "gl_after_guide", None)
             if after is not None:
