@@ -4,13 +4,16 @@ Read from a material's active output, followed through reroutes, muted nodes and
 (``scene/nodes.py``, which also folds inputs built from constant nodes such as Math, Mix or Color Ramp): a
 Principled BSDF gives base colour (a value or an Image Texture through the UVs), metallic, roughness,
 alpha (a value or the same image's alpha) and emission (colour times strength); an Emission shader gives
-emission, a Diffuse BSDF its colour. Anything else falls back to the material's viewport display settings
-(diffuse_color, metallic, roughness). Every node or input that is not
+emission, Diffuse and Glossy BSDFs their colour and roughness, Transparent a cut-out; Mix and Add Shader
+combine what their shaders give (``_shader``). Anything else falls back to the material's viewport display
+settings (diffuse_color, metallic, roughness). Every node or input that is not
 evaluated, and what stands in for it, is named in ``notes`` (one sentence per material and node), which the
 engine reports once per render.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -169,7 +172,7 @@ def _colour_value(node, name: str, stack: tuple, say: _Notes) -> tuple:
 def export_material(mat, textures: TextureTable, notes: list | None = None) -> Material:
     """One Blender material (or None) as a :class:`Material`; what is not evaluated is named in ``notes``.
     The active Material Output's Surface is followed through reroutes, muted nodes and node groups, and
-    inputs built from constant nodes are folded (``scene/nodes.py``)."""
+    inputs built from constant nodes are folded (``scene/nodes.py``); shaders are read by :func:`_shader`."""
     if mat is None:
         return Material()
     name = mat.name
@@ -178,25 +181,158 @@ def export_material(mat, textures: TextureTable, notes: list | None = None) -> M
     if compat.uses_nodes(mat):
         out = _active_output(mat.node_tree, "ShaderNodeOutputMaterial")
         src = source(out.inputs["Surface"]) if out is not None else None
-        shader = src.node if src is not None else None
-        stack = src.stack if src is not None else ()
-        if shader is not None and shader.bl_idname == "ShaderNodeBsdfPrincipled":
-            return _principled(name, shader, stack, textures, say)
-        if shader is not None and shader.bl_idname == "ShaderNodeEmission":
-            strength = _float_input(shader, "Strength", stack, say)
-            rgb = _colour_value(shader, "Color", stack, say)
-            return Material(name, base_color=(0.0, 0.0, 0.0), emission=tuple(c * strength for c in rgb),
-                            source="emission")
-        if shader is not None and shader.bl_idname == "ShaderNodeBsdfDiffuse":
-            base, tex = _colour_input(shader, shader.inputs["Color"], stack, textures, say)
-            return Material(name, base_color=base, texture=tex, roughness=1.0, source="diffuse",
-                            vertex_color=colour_attribute(shader.inputs["Color"], stack))
-        if shader is not None:
-            say.add(f"its surface shader {_node_name(shader)} is not evaluated; {viewport} is used")
+        if src is not None and not src.is_constant:
+            found = _shader(src, textures, say)
+            if found is not None:
+                return dataclasses.replace(found, name=name)
+            say.add(f"its surface shader {_node_name(src.node)} is not evaluated; {viewport} is used")
         else:
             say.add(f"no active Material Output with a linked Surface; {viewport} is used")
     return Material(name, base_color=_rgb(mat.diffuse_color), alpha=float(mat.diffuse_color[3]),
                     metallic=float(mat.metallic), roughness=float(mat.roughness), source="viewport")
+
+
+# Shaders read as the nearest diffuse surface of their colour (what they add beyond it is named).
+_AS_DIFFUSE = {"ShaderNodeBsdfTranslucent": "its light through the surface",
+               "ShaderNodeSubsurfaceScattering": "the light scattered under the surface",
+               "ShaderNodeBsdfSheen": "the sheen", "ShaderNodeBsdfToon": "the toon shading",
+               "ShaderNodeBsdfHair": "the hair shading", "ShaderNodeBsdfHairPrincipled": "the hair shading",
+               "ShaderNodeBsdfRayPortal": "the portal", "ShaderNodeBackground": "the background"}
+_GLOSSY = ("ShaderNodeBsdfGlossy", "ShaderNodeBsdfAnisotropic")
+_SEE_THROUGH = ("ShaderNodeBsdfGlass", "ShaderNodeBsdfRefraction")
+_FRESNEL = ("ShaderNodeFresnel", "ShaderNodeLayerWeight")  # a Mix Shader factor that picks the glossy rim
+
+
+def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Material | None:
+    """The shader at output ``src`` (a :class:`~pyramid.scene.nodes.Source`) as one Material, or None
+    where nothing stands in for it. Principled, Diffuse, Glossy and Emission are read; Transparent is a
+    cut-out (alpha 0); Glass and Refraction are left see-through (the engine traces no transmission);
+    Mix Shader blends the two shaders' parameters by its factor (a factor from an image's alpha with a
+    Transparent side is that image's alpha cut-out; from Fresnel or Layer Weight between a diffuse and a
+    glossy shader, the diffuse colour with the glossy roughness, as a Principled BSDF's specular is);
+    Add Shader adds emission to a surface (two surfaces: their colours added)."""
+    node, stack = src.node, src.stack
+    kind = node.bl_idname
+    if depth > 16:
+        return None
+    if kind == "ShaderNodeBsdfPrincipled":
+        return _principled("", node, stack, textures, say)
+    if kind == "ShaderNodeEmission":
+        strength = _float_input(node, "Strength", stack, say)
+        rgb = _colour_value(node, "Color", stack, say)
+        return Material(base_color=(0.0, 0.0, 0.0), emission=tuple(c * strength for c in rgb), source="emission")
+    if kind == "ShaderNodeBsdfDiffuse" or kind in _AS_DIFFUSE:
+        if kind in _AS_DIFFUSE:
+            say.add(f"{_node_name(node)} is read as a diffuse surface of its colour; {_AS_DIFFUSE[kind]} is "
+                    "left out")
+        colour = node.inputs.get("Color")
+        if colour is None:
+            return Material(roughness=1.0, source="diffuse")
+        base, tex = _colour_input(node, colour, stack, textures, say)
+        return Material(base_color=base, texture=tex, roughness=1.0, source="diffuse",
+                        vertex_color=colour_attribute(colour, stack))
+    if kind in _GLOSSY:
+        base, tex = _colour_input(node, node.inputs["Color"], stack, textures, say)
+        return Material(base_color=base, texture=tex, metallic=1.0, source="glossy",
+                        roughness=_float_input(node, "Roughness", stack, say),
+                        vertex_color=colour_attribute(node.inputs["Color"], stack))
+    if kind == "ShaderNodeBsdfTransparent":
+        return Material(alpha=0.0, source="transparent")
+    if kind in _SEE_THROUGH:
+        say.add(f"{_node_name(node)}: light through the surface is not traced; the surface is left "
+                "see-through (its reflection is left out)")
+        return Material(alpha=0.0, source="see-through")
+    if kind == "ShaderNodeMixShader":
+        return _mix_shader(node, stack, textures, say, depth)
+    if kind == "ShaderNodeAddShader":
+        parts = [_shader_input(node, node.inputs[i], stack, textures, say, depth) for i in (0, 1)]
+        if any(p is None for p in parts):
+            return next((p for p in parts if p is not None), None)
+        a, b = parts
+        if a.source == "emission" or b.source == "emission":
+            surface, light = (b, a) if a.source == "emission" else (a, b)
+            return dataclasses.replace(surface, emission=_add(surface.emission, light.emission))
+        say.add(f"{_node_name(node)} adds two surfaces; their colours are added into one surface")
+        out = _blend_materials(a, b, 0.5)
+        base = np.minimum(1.0, np.add(a.base_color, b.base_color))
+        return dataclasses.replace(out, base_color=_rgb(base), emission=_add(a.emission, b.emission))
+    return None
+
+
+def _shader_input(node, socket, stack, textures, say, depth) -> Material | None:
+    """The shader linked to ``socket`` (an unlinked shader input is no light: None)."""
+    src = source(socket, stack)
+    if src is None or src.is_constant:
+        return None
+    found = _shader(src, textures, say, depth + 1)
+    if found is None:
+        say.add(f"{_node_name(src.node)} is not evaluated; {_node_name(node)} leaves it out")
+    return found
+
+
+def _add(a, b) -> tuple:
+    return _rgb(np.add(a, b, dtype=np.float64))
+
+
+def _mix_shader(node, stack, textures, say, depth) -> Material | None:
+    a = _shader_input(node, node.inputs[1], stack, textures, say, depth)
+    b = _shader_input(node, node.inputs[2], stack, textures, say, depth)
+    if a is None or b is None:  # an unlinked side adds nothing: the other side, scaled by its weight
+        side = a if a is not None else b
+        return side
+    fac_socket = node.inputs[0]
+    fac = constant(fac_socket, stack)
+    if fac is not None:
+        return _blend_materials(a, b, min(1.0, max(0.0, float(as_float(fac)))), say, node)
+    feeder = source(fac_socket, stack)
+    fnode = feeder.node if feeder is not None else None
+    # An image's alpha between a cut-out and a surface: the surface, cut where that image's alpha is.
+    if fnode is not None and fnode.bl_idname == "ShaderNodeTexImage" and feeder.socket.name == "Alpha":
+        cut, surface = (a, b) if a.source == "transparent" else (b, a)
+        if cut.source == "transparent" and surface.texture != NO_TEXTURE and textures.add(fnode) == surface.texture:
+            return dataclasses.replace(surface, alpha=1.0, alpha_from_texture=True)
+    # A Fresnel-like factor from a diffuse to a glossy shader: a dielectric with the glossy roughness.
+    if fnode is not None and fnode.bl_idname in _FRESNEL and a.source == "diffuse" and b.source == "glossy":
+        return dataclasses.replace(a, roughness=b.roughness, source="diffuse+glossy")
+    say.linked_input(node, fac_socket, "its value", stack)
+    return _blend_materials(a, b, min(1.0, max(0.0, float(fac_socket.default_value))), say, node)
+
+
+def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = None, node=None) -> Material:
+    """``a`` and ``b`` mixed with weight ``f`` on ``b``: coverage (alpha) and emission by weight; colour,
+    metallic and roughness by the weight of each side's covered surface. One image and one colour attribute
+    can be kept: where the sides read different ones, the heavier side's (named)."""
+    wa, wb = (1.0 - f) * a.alpha, f * b.alpha
+    total = wa + wb
+    ka, kb = (wa / total, wb / total) if total > 0 else (1.0 - f, f)
+    heavier = a if ka >= kb else b
+
+
+    def only(attr):
+        va, vb = getattr(a, attr), getattr(b, attr)
+        if kb == 0 or va == vb:
+            return va
+        if ka == 0:
+            return vb
+        empty = NO_TEXTURE if attr == "texture" else None
+        if empty in (va, vb):
+            return va if va != empty else vb
+        if say is not None:
+            say.add(f"{_node_name(node)} mixes two shaders that read different {attr.replace('_', ' ')}s; the "
+                    "heavier side's is used")
+        return getattr(heavier, attr)
+
+    return Material(
+        base_color=_rgb(ka * np.asarray(a.base_color, np.float64) + kb * np.asarray(b.base_color, np.float64)),
+        alpha=(1.0 - f) * a.alpha + f * b.alpha,
+        metallic=ka * a.metallic + kb * b.metallic,
+        roughness=ka * a.roughness + kb * b.roughness,
+        emission=_rgb((1.0 - f) * np.asarray(a.emission, np.float64) + f * np.asarray(b.emission, np.float64)),
+        texture=only("texture"),
+        alpha_from_texture=heavier.alpha_from_texture,
+        vertex_color=only("vertex_color"),
+        source="mix",
+    )
 
 
 _UV_FEEDERS = ("ShaderNodeUVMap", "ShaderNodeTexCoord")  # what may give an image its UVs (the active map)

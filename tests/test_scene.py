@@ -60,14 +60,14 @@ def test_materials_textures_and_fallbacks(home):
     glow = mats["Glow"]
     assert glow["emission"] == pytest.approx((4.0, 2.0, 1.0))
     assert glow["alpha"] == pytest.approx(0.3) and glow["base_color"] == pytest.approx((0.1, 0.2, 0.3))
-    glass = mats["Glass"]  # a Glass BSDF: not modelled, so the viewport display colour
-    assert glass["source"] == "viewport" and glass["base_color"] == pytest.approx((0.2, 0.9, 0.4))
+    held = mats["Held"]  # a Holdout: not modelled, so the viewport display colour
+    assert held["source"] == "viewport" and held["base_color"] == pytest.approx((0.2, 0.9, 0.4))
     # Two faces (4 triangles) per material, in slot order (Mapped has no face).
     assert r["meshes"][0]["materials"] == [0, 1, 2, 3]
     # Whatever is not evaluated is named once, with the material, the node and what stands in for it.
     warnings = r["warnings"]
     assert len(warnings) == len(set(warnings))
-    assert ("material 'Glass': its surface shader 'Glass BSDF' (BsdfGlass) is not evaluated; the material's "
+    assert ("material 'Held': its surface shader 'Holdout' (Holdout) is not evaluated; the material's "
             "viewport display colour is used") in warnings
     assert any(w.startswith("material 'Mixed': 'Principled BSDF' (BsdfPrincipled) input 'Base Color' comes "
                             "from 'Noise Texture' (TexNoise)") for w in warnings), warnings
@@ -187,3 +187,36 @@ def test_node_groups_reroutes_muted_nodes_and_constant_nodes_are_followed(home):
     assert im["source"] == "principled" and im["texture"] == 0 and im["base_color"] == pytest.approx((1, 1, 1))
     assert im["roughness"] == pytest.approx(0.6)
     assert r["warnings"] == [], r["warnings"]
+
+
+def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_named(home):
+    """Surfaces built from shaders other than one Principled BSDF (tests/blender_scripts/export_probe.py,
+    "shaders"): a Mix Shader at 0.25 from a red Diffuse to a blue Glossy at roughness 0.2 blends them by
+    weight: base (0.75, 0, 0.25), metallic 0.25, roughness 0.75 x 1 + 0.25 x 0.2 = 0.8; an image's alpha
+    between Transparent and a Principled BSDF of that image is the image's alpha cut-out; Glass is left
+    see-through; Add Shader of a green Diffuse and a white Emission of strength 3 is that surface glowing 3;
+    a Fresnel factor from a Diffuse to a Glossy is the diffuse colour with the glossy roughness; Mix at 0.75
+    onto Transparent covers 0.75; Sheen is read as diffuse of its colour; a Holdout in a Mix is left out.
+    What is approximated or left out is named, per material and node."""
+    r = probe("shaders", home)
+    mats = {m["name"]: m for m in r["materials"]}
+    mc = mats["MixConst"]
+    assert mc["base_color"] == pytest.approx((0.75, 0.0, 0.25), abs=1e-6)
+    assert mc["metallic"] == pytest.approx(0.25) and mc["roughness"] == pytest.approx(0.8, abs=1e-6)
+    cut = mats["Cutout"]
+    assert cut["texture"] == 0 and cut["alpha_from_texture"] and cut["alpha"] == 1.0
+    assert mats["Glass"]["alpha"] == 0.0 and mats["Glass"]["source"] == "see-through"
+    glow = mats["Glow"]
+    assert glow["base_color"] == pytest.approx((0.0, 1.0, 0.0)) and glow["emission"] == pytest.approx((3, 3, 3))
+    fr = mats["Fresnel"]
+    assert fr["base_color"] == pytest.approx((0.2, 0.4, 0.6), abs=1e-6) and fr["metallic"] == 0.0
+    assert fr["roughness"] == pytest.approx(0.3, abs=1e-6)
+    assert mats["Half"]["alpha"] == pytest.approx(0.75) and mats["Half"]["base_color"] == pytest.approx((0.5,) * 3)
+    assert mats["Velvet"]["base_color"] == pytest.approx((0.3, 0.1, 0.1), abs=1e-6)
+    assert mats["Holdout"]["base_color"] == pytest.approx((0.1, 0.2, 0.3), abs=1e-6)
+    said = "\n".join(r["warnings"])
+    assert "material 'Glass': 'Glass BSDF'" in said and "see-through" in said
+    assert "material 'Velvet': 'Sheen BSDF'" in said and "sheen is left out" in said
+    assert "material 'Holdout': 'Holdout'" in said
+    for quiet in ("MixConst", "Cutout", "Glow", "Fresnel", "Half"):
+        assert f"material '{quiet}'" not in said, said

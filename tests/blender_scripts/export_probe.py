@@ -108,10 +108,10 @@ elif kind == "materials":
     nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
     emit = _scenes.principled("Glow", (0.1, 0.2, 0.3), **{"Emission Color": (1.0, 0.5, 0.25, 1.0),
                                                          "Emission Strength": 4.0, "Alpha": 0.3})
-    other = bpy.data.materials.new("Glass")
+    other = bpy.data.materials.new("Held")
     nt2 = _common.compat().enable_nodes(other)
-    glass = nt2.nodes.new("ShaderNodeBsdfGlass")
-    nt2.links.new(glass.outputs[0], nt2.nodes["Material Output"].inputs["Surface"])
+    held = nt2.nodes.new("ShaderNodeHoldout")
+    nt2.links.new(held.outputs[0], nt2.nodes["Material Output"].inputs["Surface"])
     other.diffuse_color = (0.2, 0.9, 0.4, 1.0)
     # Nodes the engine does not evaluate: a Mix node into Base Color, a Normal Map into Normal, and an image
     # behind a Mapping node; each must be named in the export's warnings.
@@ -370,6 +370,87 @@ elif kind == "node_graphs":
     for m in (material("Computed", mixed_colour), material("Imaged", image_colour)):
         bpy.context.object.data.materials.append(m)
     bpy.context.object.data.polygons.foreach_set("material_index", np.array([0, 0, 0, 1, 1, 1], np.int32))
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = dump(data)
+elif kind == "shaders":
+    # Materials whose surface is not one Principled BSDF: Mix and Add Shader over Diffuse, Glossy,
+    # Transparent, Emission, Glass and Sheen shaders (see test_scene.py for what each should give).
+    _scenes.camera()
+    img = bpy.data.images.new("Leaf", 2, 2, alpha=True)
+
+    def shader_material(name, build):
+        mat = bpy.data.materials.new(name)
+        nt = _common.compat().enable_nodes(mat)
+        for n in list(nt.nodes):
+            if n.bl_idname != "ShaderNodeOutputMaterial":
+                nt.nodes.remove(n)
+        nt.links.new(build(nt), nt.nodes["Material Output"].inputs["Surface"])
+        return mat
+
+    def bsdf(nt, kind, **inputs):
+        n = nt.nodes.new(kind)
+        for key, value in inputs.items():
+            n.inputs[key.replace("_", " ")].default_value = value
+        return n
+
+    def mix(nt, a, b, fac=None):
+        m = nt.nodes.new("ShaderNodeMixShader")
+        if fac is None:
+            pass
+        elif isinstance(fac, float):
+            m.inputs[0].default_value = fac
+        else:
+            nt.links.new(fac, m.inputs[0])
+        nt.links.new(a.outputs[0], m.inputs[1])
+        nt.links.new(b.outputs[0], m.inputs[2])
+        return m.outputs[0]
+
+    def mix_const(nt):
+        return mix(nt, bsdf(nt, "ShaderNodeBsdfDiffuse", Color=(1.0, 0.0, 0.0, 1.0)),
+                   bsdf(nt, "ShaderNodeBsdfGlossy", Color=(0.0, 0.0, 1.0, 1.0), Roughness=0.2), 0.25)
+
+    def cutout(nt):
+        tex = nt.nodes.new("ShaderNodeTexImage")
+        tex.image = img
+        p = bsdf(nt, "ShaderNodeBsdfPrincipled")
+        nt.links.new(tex.outputs["Color"], p.inputs["Base Color"])
+        return mix(nt, bsdf(nt, "ShaderNodeBsdfTransparent"), p, tex.outputs["Alpha"])
+
+    def glass(nt):
+        return bsdf(nt, "ShaderNodeBsdfGlass", Roughness=0.0).outputs[0]
+
+    def glow(nt):
+        add = nt.nodes.new("ShaderNodeAddShader")
+        nt.links.new(bsdf(nt, "ShaderNodeBsdfDiffuse", Color=(0.0, 1.0, 0.0, 1.0)).outputs[0], add.inputs[0])
+        nt.links.new(bsdf(nt, "ShaderNodeEmission", Color=(1.0, 1.0, 1.0, 1.0), Strength=3.0).outputs[0],
+                     add.inputs[1])
+        return add.outputs[0]
+
+    def fresnel(nt):
+        f = nt.nodes.new("ShaderNodeFresnel")
+        return mix(nt, bsdf(nt, "ShaderNodeBsdfDiffuse", Color=(0.2, 0.4, 0.6, 1.0)),
+                   bsdf(nt, "ShaderNodeBsdfGlossy", Roughness=0.3), f.outputs[0])
+
+    def half(nt):
+        return mix(nt, bsdf(nt, "ShaderNodeBsdfTransparent"),
+                   bsdf(nt, "ShaderNodeBsdfPrincipled", Base_Color=(0.5, 0.5, 0.5, 1.0)), 0.75)
+
+    def velvet(nt):
+        return bsdf(nt, "ShaderNodeBsdfSheen", Color=(0.3, 0.1, 0.1, 1.0)).outputs[0]
+
+    def holdout(nt):
+        return mix(nt, bsdf(nt, "ShaderNodeHoldout"), bsdf(nt, "ShaderNodeBsdfDiffuse", Color=(0.1, 0.2, 0.3, 1.0)),
+                   0.5)
+
+    bpy.ops.mesh.primitive_cube_add()
+    builds = {"MixConst": mix_const, "Cutout": cutout, "Glass": glass, "Glow": glow, "Fresnel": fresnel,
+              "Half": half, "Velvet": velvet, "Holdout": holdout}
+    for name, build in builds.items():
+        bpy.context.object.data.materials.append(shader_material(name, build))
+    bpy.context.object.data.polygons.foreach_set("material_index", np.arange(6, dtype=np.int32) % len(builds))
+    bpy.ops.mesh.primitive_plane_add(location=(0, 0, 3))
+    for name in list(builds)[6:]:
+        bpy.context.object.data.materials.append(bpy.data.materials[name])
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out = dump(data)
 elif kind == "world_notes":
