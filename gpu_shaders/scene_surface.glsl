@@ -104,7 +104,8 @@ vec4 material_base(int m, vec2 uv) {
 #if SCENE_HAS_TEXTURES
     int tex = floatBitsToInt(material_vec(m, 1).w);
     if (tex >= 0) {
-        vec4 t = texture_lookup(tex, uv);
+        vec4 lin = material_vec(m, 3);  // the UV transform (scene/data.py: pack_materials)
+        vec4 t = texture_lookup(tex, vec2(dot(lin.xy, uv), dot(lin.zw, uv)) + material_vec(m, 4).xy);
         base.rgb *= t.rgb;
         if (material_vec(m, 2).z > 0.5) base.a *= t.a;
     }

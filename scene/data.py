@@ -19,7 +19,7 @@ LIGHT_EMITTERS = 5  # the emissive triangles of the scene, one light sampled by 
 LIGHT_WORLD_PEAK = 6  # the environment's peak, sampled from its power table (scene/environment.py)
 LIGHT_VEC4 = 5
 EMITTER_VEC4 = 4
-MATERIAL_VEC4 = 3
+MATERIAL_VEC4 = 5
 TRIANGLE_ATTR_VEC4 = 4
 NO_TEXTURE = -1
 
@@ -60,6 +60,8 @@ class Material:
     texture: int = NO_TEXTURE  # base colour texture (index into SceneData.textures)
     alpha_from_texture: bool = False
     vertex_color: str | None = None  # the colour attribute that multiplies the base colour ("": the default)
+    uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # the texture's lookup: (a, b, c, d, e, f) maps the
+    # mesh's UV (u, v) to (a u + b v + c, d u + e v + f) (a Mapping node between the UVs and the image)
     source: str = "default"  # "principled", "emission", "viewport" (fallback) or "default"
 
 
@@ -270,8 +272,9 @@ def pack_triangle_attributes(meshes: list) -> np.ndarray:
 
 
 def pack_materials(materials: list) -> np.ndarray:
-    """(N, 3, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
-    alpha from texture, base times the vertex colour)."""
+    """(N, 5, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
+    alpha from texture, base times the vertex colour), the texture's UV transform (a, b, d, e) and (c, f, 0,
+    0) (``Material.uv_transform``)."""
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
     for i, m in enumerate(mats):
@@ -280,6 +283,9 @@ def pack_materials(materials: list) -> np.ndarray:
         out[i, 1, 3] = np.array([m.texture], np.int32).view(F32)[0]
         out[i, 2] = (m.metallic, m.roughness, 1.0 if m.alpha_from_texture else 0.0,
                      1.0 if m.vertex_color is not None else 0.0)
+        a, b, c, d, e, f = m.uv_transform
+        out[i, 3] = (a, b, d, e)
+        out[i, 4, :2] = (c, f)
     return out
 
 

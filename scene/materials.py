@@ -228,12 +228,12 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
         colour = node.inputs.get("Color")
         if colour is None:
             return Material(roughness=1.0, source="diffuse")
-        base, tex = _colour_input(node, colour, stack, textures, say)
-        return Material(base_color=base, texture=tex, roughness=1.0, source="diffuse",
+        base, tex, uv = _colour_input(node, colour, stack, textures, say)
+        return Material(base_color=base, texture=tex, uv_transform=uv, roughness=1.0, source="diffuse",
                         vertex_color=colour_attribute(colour, stack))
     if kind in _GLOSSY:
-        base, tex = _colour_input(node, node.inputs["Color"], stack, textures, say)
-        return Material(base_color=base, texture=tex, metallic=1.0, source="glossy",
+        base, tex, uv = _colour_input(node, node.inputs["Color"], stack, textures, say)
+        return Material(base_color=base, texture=tex, uv_transform=uv, metallic=1.0, source="glossy",
                         roughness=_float_input(node, "Roughness", stack, say),
                         vertex_color=colour_attribute(node.inputs["Color"], stack))
     if kind == "ShaderNodeBsdfTransparent":
@@ -322,20 +322,76 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
                     "heavier side's is used")
         return getattr(heavier, attr)
 
+    texture = only("texture")
     return Material(
         base_color=_rgb(ka * np.asarray(a.base_color, np.float64) + kb * np.asarray(b.base_color, np.float64)),
         alpha=(1.0 - f) * a.alpha + f * b.alpha,
         metallic=ka * a.metallic + kb * b.metallic,
         roughness=ka * a.roughness + kb * b.roughness,
         emission=_rgb((1.0 - f) * np.asarray(a.emission, np.float64) + f * np.asarray(b.emission, np.float64)),
-        texture=only("texture"),
+        texture=texture,
+        uv_transform=a.uv_transform if texture == a.texture else b.uv_transform,
         alpha_from_texture=heavier.alpha_from_texture,
         vertex_color=only("vertex_color"),
         source="mix",
     )
 
 
-_UV_FEEDERS = ("ShaderNodeUVMap", "ShaderNodeTexCoord")  # what may give an image its UVs (the active map)
+IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # Material.uv_transform of the mesh's own UVs
+
+
+def _is_uvs(src) -> bool:
+    """Whether output ``src`` is the mesh's UVs (a UV Map node, or Texture Coordinate's UV output)."""
+    node = src.node
+    return node.bl_idname == "ShaderNodeUVMap" or (node.bl_idname == "ShaderNodeTexCoord" and src.socket.name == "UV")
+
+
+def _mapping_values(node, stack: tuple, say: _Notes) -> dict:
+    """A Mapping node's Location, Rotation and Scale (their values where linked, named)."""
+    values = {}
+    for key in ("Location", "Rotation", "Scale"):
+        if key in node.inputs:
+            v = constant(node.inputs[key], stack)
+            if v is None:
+                say.linked_input(node, node.inputs[key], "its value", stack)
+                v = tuple(node.inputs[key].default_value)
+            values[key] = v
+    values.setdefault("Location", (0.0, 0.0, 0.0))
+    return values
+
+
+def uv_transform(image_node, stack: tuple, say: _Notes) -> tuple:
+    """An Image Texture's lookup as ``Material.uv_transform``: the identity on the mesh's UVs (the Vector
+    unlinked, a UV Map node or Texture Coordinate's UV), or a Mapping node's Point, Texture or Vector
+    transform of them, exact since a UV has z = 0; anything else is named and the UVs are used."""
+    vector = image_node.inputs.get("Vector")
+    src = source(vector, stack) if vector is not None else None
+    if src is None or src.is_constant:
+        return IDENTITY_UV
+    linear, offset = np.eye(3), np.zeros(3)
+    feeder = src.node
+    stand_in = "the mesh's active UV map is used"
+    if feeder.bl_idname == "ShaderNodeMapping":
+        kind = feeder.vector_type
+        if kind == "NORMAL":
+            say.add(f"{_node_name(feeder)} of type Normal is not evaluated on UVs; {stand_in}")
+            return IDENTITY_UV
+        values = _mapping_values(feeder, src.stack, say)
+        linear = mapping_direction_matrix(kind, values["Rotation"], values["Scale"])
+        loc = np.asarray([float(v) for v in values["Location"]], np.float64)
+        offset = loc if kind == "POINT" else (-(linear @ loc) if kind == "TEXTURE" else np.zeros(3))
+        inner = source(feeder.inputs["Vector"], src.stack)
+        if inner is None or inner.is_constant:
+            say.add(f"{_node_name(feeder)} input 'Vector' is not linked (one point for the whole surface); "
+                    f"{stand_in}")
+            return IDENTITY_UV
+        src, feeder = inner, inner.node
+    if not _is_uvs(src):
+        say.add(f"{_node_name(image_node)} input 'Vector' comes from {_node_name(feeder)} output "
+                f"{src.socket.name!r}, which is not evaluated; {stand_in}")
+        return IDENTITY_UV
+    return (float(linear[0, 0]), float(linear[0, 1]), float(offset[0]),
+            float(linear[1, 0]), float(linear[1, 1]), float(offset[1]))
 
 
 _COLOR_ATTRIBUTE = ("ShaderNodeVertexColor", "ShaderNodeAttribute")
@@ -354,26 +410,22 @@ def colour_attribute(socket, stack: tuple = ()) -> str | None:
 
 
 def _colour_input(node, socket, stack: tuple, textures: TextureTable, say: _Notes):
-    """(base colour, texture index) of a colour input: a constant, or an Image Texture (white base)."""
+    """(base colour, texture index, UV transform) of a colour input: a constant, or an Image Texture
+    (white base) with its lookup's :func:`uv_transform`."""
     v = constant(socket, stack)
     if v is not None:
-        return tuple(as_colour(v)[:3]), NO_TEXTURE
+        return tuple(as_colour(v)[:3]), NO_TEXTURE, IDENTITY_UV
     src = source(socket, stack)
     image_node = src.node if src is not None else None
     if colour_attribute(socket, stack) is not None:
-        return (1.0, 1.0, 1.0), NO_TEXTURE  # the vertex colour (Material.vertex_color) is the colour
+        return (1.0, 1.0, 1.0), NO_TEXTURE, IDENTITY_UV  # the vertex colour (Material.vertex_color) is the colour
     if image_node is not None and image_node.bl_idname == "ShaderNodeTexImage":
         tex = textures.add(image_node)
         if tex != NO_TEXTURE:
-            vector = image_node.inputs.get("Vector")
-            feeder = _feeder(vector, src.stack) if vector is not None else None
-            if feeder is not None and feeder.bl_idname not in _UV_FEEDERS:
-                say.add(f"{_node_name(image_node)} input 'Vector' comes from {_node_name(feeder)}, which is not "
-                        "evaluated; the mesh's active UV map is used")
-            return (1.0, 1.0, 1.0), tex
+            return (1.0, 1.0, 1.0), tex, uv_transform(image_node, src.stack, say)
     else:
         say.linked_input(node, socket, "its value", stack)
-    return _rgb(socket.default_value), NO_TEXTURE
+    return _rgb(socket.default_value), NO_TEXTURE, IDENTITY_UV
 
 
 # Principled BSDF inputs the engine reads (the others are named when they are linked).
@@ -381,7 +433,7 @@ _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Co
 
 
 def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -> Material:
-    base, tex = _colour_input(node, node.inputs["Base Color"], stack, textures, say)
+    base, tex, uv = _colour_input(node, node.inputs["Base Color"], stack, textures, say)
     vertex_color = colour_attribute(node.inputs["Base Color"], stack)
     alpha_socket = node.inputs["Alpha"]
     alpha_value = constant(alpha_socket, stack)
@@ -405,6 +457,7 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
         roughness=_float_input(node, "Roughness", stack, say),
         emission=emission,
         texture=tex,
+        uv_transform=uv,
         alpha_from_texture=alpha_from_texture,
         vertex_color=vertex_color,
         source="principled",
@@ -498,15 +551,8 @@ def _direction_matrix(node, stack: tuple, say: _Notes) -> np.ndarray:
     feeder = src.node
     if feeder.bl_idname == "ShaderNodeMapping":
         inputs = feeder.inputs
-        values = {}
-        for key in ("Location", "Rotation", "Scale"):
-            if key in inputs:
-                v = constant(inputs[key], src.stack)
-                if v is None:
-                    say.linked_input(feeder, inputs[key], "its value", src.stack)
-                    v = tuple(inputs[key].default_value)
-                values[key] = v
-        loc = values.get("Location", (0.0, 0.0, 0.0))
+        values = _mapping_values(feeder, src.stack, say)
+        loc = values["Location"]
         if feeder.vector_type == "POINT" and any(abs(float(v)) > 0 for v in loc):
             say.add(f"{_node_name(feeder)} input 'Location' moves the lookup point; the environment is "
                     "looked up by direction only, so it is left out")

@@ -72,7 +72,7 @@ def test_materials_textures_and_fallbacks(home):
     assert any(w.startswith("material 'Mixed': 'Principled BSDF' (BsdfPrincipled) input 'Base Color' comes "
                             "from 'Noise Texture' (TexNoise)") for w in warnings), warnings
     assert any(w.startswith("material 'Mixed'") and "'Normal' is linked and not evaluated" in w for w in warnings)
-    assert any(w.startswith("material 'Mapped'") and "input 'Vector' comes from 'Mapping' (Mapping)" in w
+    assert any(w.startswith("material 'Mapped'") and "'Mapping' (Mapping) input 'Vector' is not linked" in w
                for w in warnings), warnings
     assert not any("'Tex'" in w or "'Glow'" in w for w in warnings), warnings  # those are evaluated
     # A byte image in sRGB (what bpy.data.images.new makes): stored values are display-encoded, so the
@@ -220,3 +220,19 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     assert "material 'Holdout': 'Holdout'" in said
     for quiet in ("MixConst", "Cutout", "Glow", "Fresnel", "Half"):
         assert f"material '{quiet}'" not in said, said
+
+
+@pytest.mark.parametrize("vector_type", ["POINT", "TEXTURE", "VECTOR"])
+def test_an_image_behind_a_mapping_node_is_looked_up_where_cycles_looks_it_up(home, vector_type):
+    """An 8x8 image of random colours (Closest) on a plane through a Mapping node of each type that applies
+    to UVs (location, a rotation about z, a non-uniform scale), seen straight down through pixel centres:
+    the Pyramid's albedo equals Cycles' Diffuse Color pass at every pixel (float32 rounding at cell edges
+    allowed for 1% of them), and without the node the image differs almost everywhere (the transform is
+    what made them agree). Nothing is named: the Mapping is evaluated."""
+    r = run_script("export_probe.py", "uv_mapping", vector_type, home=home, env={"PYTHONPATH": str(ROOT.parent)})
+    cycles, mapped, unmapped = (np.array(r[k]) for k in ("cycles", "pyramid", "unmapped"))
+    assert cycles.shape == mapped.shape == (96, 96, 3)
+    agree = np.abs(cycles - mapped).max(axis=-1) < 1e-3
+    assert agree.mean() >= 0.99, agree.mean()
+    assert (np.abs(cycles - unmapped).max(axis=-1) < 1e-3).mean() < 0.25  # (cells near the origin may coincide)
+    assert r["warnings"] == [], r["warnings"]

@@ -453,6 +453,77 @@ elif kind == "shaders":
         bpy.context.object.data.materials.append(bpy.data.materials[name])
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out = dump(data)
+elif kind == "uv_mapping":
+    # An 8x8 checker of random colours on a plane through a Mapping node (Point: location, a rotation about
+    # z and a non-uniform scale), seen straight down by an orthographic camera: the Pyramid's albedo beside
+    # Cycles' Diffuse Color pass (the base colour where metallic is 0), and the same without the Mapping.
+    import tempfile
+
+    import OpenImageIO as oiio
+
+    from pyramid.core.config import DEFAULT
+    from pyramid.gpu.pyramid import GPUPyramid
+    from pyramid.samplers.scene import SceneSampler
+
+    w, h = 96, 96
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 2.0
+    bpy.ops.mesh.primitive_plane_add(size=2.0)
+    rng = np.random.default_rng(7)
+    cells = rng.uniform(0.05, 0.95, (8, 8, 3))
+    px = np.ones((8, 8, 4), np.float32)
+    px[..., :3] = cells
+    image = bpy.data.images.new("Cells", 8, 8, float_buffer=True)
+    image.pixels.foreach_set(px.ravel())
+    mat = _scenes.principled("Mapped", (1.0, 1.0, 1.0), **{"Specular IOR Level": 0.0})  # DiffCol: the base
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    tex.interpolation = "Closest"
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.vector_type = sys.argv[2] if len(sys.argv) > 2 else "POINT"
+    if "Location" in mapping.inputs:  # (a Vector mapping has none in 5.x)
+        mapping.inputs["Location"].default_value = (0.1, -0.2, 0.0)
+    mapping.inputs["Rotation"].default_value = (0.0, 0.0, 0.4)
+    mapping.inputs["Scale"].default_value = (1.5, 0.75, 1.0)
+    uvmap = nt.nodes.new("ShaderNodeUVMap")
+    nt.links.new(uvmap.outputs["UV"], mapping.inputs["Vector"])
+    nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+    nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
+    bpy.context.object.data.materials.append(mat)
+    scene.world = _scenes.world((1.0, 1.0, 1.0))
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.cycles.filter_width = 0.01  # rays through the pixel centres, as the sampler's
+    scene.view_layers[0].use_pass_diffuse_color = True
+    _common.compat().set_multilayer_exr(scene.render.image_settings)
+    tmp = Path(tempfile.mkdtemp())
+    scene.render.filepath = str(tmp / "cycles.exr")
+    bpy.ops.render.render(write_still=True)
+    diffcol = None
+    for part in range(oiio.ImageBuf(scene.render.filepath).nsubimages):  # 5.x writes one part per pass
+        buf = oiio.ImageBuf(scene.render.filepath, part, 0)
+        names = list(buf.spec().channelnames)
+        picked = [i for i, n in enumerate(names) if ".DiffCol." in n or ".Diffuse Color." in n]  # 4.x, 5.x
+        if picked:
+            pixels = buf.get_pixels(oiio.FLOAT)  # rows top to bottom
+            diffcol = np.stack([pixels[..., i] for i in picked[:3]], axis=-1)
+
+    def albedo():
+        data = export_scene(bpy.context.evaluated_depsgraph_get())
+        sampler = SceneSampler(data)
+        pyr = GPUPyramid(sampler, DEFAULT)
+        pyr.render_naive(w, h)
+        a, _ = sampler.read_aux()
+        pyr.release()
+        sampler.release()
+        return a[::-1], data  # rows top to bottom, as the file's
+
+    mapped, data = albedo()
+    out = {"cycles": diffcol.tolist(), "pyramid": mapped.tolist(), "warnings": list(data.warnings),
+           "uv_transform": list(data.materials[0].uv_transform)}
+    nt.links.new(uvmap.outputs["UV"], tex.inputs["Vector"])
+    out["unmapped"] = albedo()[0].tolist()
 elif kind == "world_notes":
     # What the world export reads of an Environment Texture's vector, and what it names instead.
     _scenes.camera()
