@@ -76,6 +76,7 @@ class Pace:
             raise ValueError(f"slice_ms must be positive or None, got {slice_ms!r}")
         self.ctx = ctx
         self.slice_ms = slice_ms
+        self._dispatch_rates = {}  # (program id, "rows") -> work-group rows per ms of its last paced band
 
     def draw(self, pass_, fbo, rect):
         """``pass_.vao`` over ``rect`` (x, y, w, h) of ``fbo`` (viewport and target already set)."""
@@ -113,16 +114,45 @@ class Pace:
         finally:
             fbo.scissor = None
 
+    def dispatch(self, program, groups_x: int, groups_y: int, *, row_uniform: str = "group_row0"):
+        """``program.run(groups_x, groups_y, 1)``; when pacing, in bands of work-group rows (the program
+        offsets its rows by the uniform ``row_uniform``), each finished before the next and followed by a
+        yield of the GIL, sized as :meth:`draw` sizes its pieces. A compute dispatch on llvmpipe runs
+        before the call returns, so one over a large level holds the GIL throughout."""
+        rate_key = (id(program), "rows")
+        if self.slice_ms is None or groups_y <= 1:
+            _set(program, row_uniform, 0)
+            program.run(groups_x, groups_y, 1)
+            return
+        self.ctx.finish()
+        rate = self._dispatch_rates.get(rate_key)  # work-group rows per ms of the last band
+        rows = 1 if rate is None else max(1, int(0.5 * rate * self.slice_ms))
+        row = 0
+        try:
+            while row < groups_y:
+                n = min(rows, groups_y - row)
+                _set(program, row_uniform, row)
+                t0 = time.perf_counter()
+                program.run(groups_x, n, 1)
+                self.ctx.finish()
+                rate = n / max((time.perf_counter() - t0) * 1000.0, 1e-3)
+                self._dispatch_rates[rate_key] = rate
+                row += n
+                rows = max(1, min(2 * n, int(self.slice_ms * rate)))
+                time.sleep(0)  # let the other threads take the GIL
+        finally:
+            _set(program, row_uniform, 0)
+
     def read_into(self, fbo, out: np.ndarray, *, attachment: int = 0, dtype: str = "f4"):
         """``out`` ((h, w, c), rows bottom to top) from ``fbo``'s colour attachment (moderngl ``dtype``: "f4"
-        float, "u1" an 8-bit integer texture), in bands of about 1M texels (a copy of a few ms each) when
-        pacing."""
+        float, "u1" an 8-bit integer texture), in bands of about 256K texels (a copy of a few ms each; 1M
+        texels took up to 38 ms at 1920x1080) when pacing."""
         h, w = out.shape[:2]
         c = out.shape[2] if out.ndim == 3 else 1
         if self.slice_ms is None:
             fbo.read_into(out, viewport=(0, 0, w, h), components=c, attachment=attachment, dtype=dtype)
             return
-        rows = max(1, (1 << 20) // max(w, 1))
+        rows = max(1, (1 << 18) // max(w, 1))
         for y0 in range(0, h, rows):
             n = min(rows, h - y0)
             fbo.read_into(out[y0:y0 + n], viewport=(0, y0, w, n), components=c, attachment=attachment,
@@ -675,7 +705,7 @@ class PyramidStepper:
             _set(m, "coarse_size", csize)
             _set(m, "area_weight", float(area_weight(fine.spacing, cfg)))
             _set(m, "level_index", coarse.index)
-            m.draw(p._fbo(mkey))
+            m.draw(p._fbo(mkey), pace=p.pace)
             p._use(mkey, "metric_in")
             if p.p_cells is not None:
                 ckey = ("cells", k)
@@ -683,7 +713,7 @@ class PyramidStepper:
                 c = p.p_cells
                 _set(c, "coarse_size", csize)
                 _set(c, "threshold", float(self.threshold))
-                c.draw(p._fbo(ckey))
+                c.draw(p._fbo(ckey), pace=p.pace)
                 p._use(ckey, "cells_in")
             sel = p.p_select
             _set(sel, "coarse_size", csize)
@@ -691,7 +721,7 @@ class PyramidStepper:
             _set(sel, "threshold", float(self.threshold))
             _set(sel, "level_index", fine.index)
             extra = 1 if p.p_fill is not None else 0  # nested: the virtual row and column too
-            sel.draw(p._fbo(*keys[k]), (a, a, fine.width + extra, fine.height + extra))
+            sel.draw(p._fbo(*keys[k]), (a, a, fine.width + extra, fine.height + extra), pace=p.pace)
             ctx.memory_barrier()
             self.counters.bind_to_storage_buffer(0)
             list_tex.bind_to_image(5, read=False, write=True)
@@ -744,7 +774,7 @@ class PyramidStepper:
                 _set(p.p_fill, "fine_size", (fine.width, fine.height))
                 if p.guide_source is not None:
                     p._use("guide", "guide_in")
-                p.p_fill.run(_groups(fine.width // 2, 8), _groups(fine.height // 2, 8), 1)
+                p.pace.dispatch(p.p_fill, _groups(fine.width // 2, 8), _groups(fine.height // 2, 8))
                 ctx.memory_barrier()
             p._apron(keys[k], fine)
             if k < len(levels) - 1:

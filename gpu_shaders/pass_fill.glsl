@@ -12,6 +12,7 @@ layout(local_size_x = 8, local_size_y = 8) in;
 layout(binding = 0, STORAGE_FORMAT) uniform image2D fine_values;
 layout(binding = 1, r8ui) uniform uimage2D fine_flags;
 uniform ivec2 fine_size;
+uniform int group_row0;  // the first work-group row of this dispatch (Pace.dispatch runs a level in bands)
 #if GUIDED
 #include "guide.glsl"
 #endif
@@ -20,7 +21,7 @@ vec4 at(ivec2 q) { return imageLoad(fine_values, q + APRON); }
 uint flags_at(ivec2 q) { return imageLoad(fine_flags, q + APRON).r; }
 
 void main() {
-    ivec2 p = 2 * ivec2(gl_GlobalInvocationID.xy) + 1;
+    ivec2 p = 2 * (ivec2(gl_GlobalInvocationID.xy) + ivec2(0, int(gl_WorkGroupSize.y) * group_row0)) + 1;
     if (p.x >= fine_size.x || p.y >= fine_size.y) return;
     if ((flags_at(p) & FLAG_SAMPLED) != 0u) return;
     uint fu = flags_at(p + ivec2(0, -1)), fd = flags_at(p + ivec2(0, 1));

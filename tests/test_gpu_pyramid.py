@@ -338,6 +338,40 @@ def test_paced_pieces_cover_the_pass_once_in_whole_blocks(gl):
         pyr.release()
 
 
+def test_paced_dispatch_runs_every_work_group_row_once(gl):
+    """A paced compute pass (the nested fill, whose dispatch on llvmpipe holds Python's GIL until it is
+    done) runs in bands of work-group rows that cover the dispatch exactly once, in order, more than one
+    band at a tiny slice; the render stays bit for bit the one-dispatch render (the test above)."""
+    sampler = ImageSampler(zoneplate_source(), 400, 300)
+    pyr = GPUPyramid(sampler, DEFAULT, slice_ms=0.02)
+    try:
+        pyr.render(400, 300, 0.05)
+        bands = []
+        prog = pyr.p_fill
+
+        class _Recording:  # the real program, noting each dispatch's first row and row count
+            def __getattr__(self, name):
+                return getattr(prog, name)
+
+            def __getitem__(self, name):
+                return prog[name]
+
+            def get(self, name, default=None):
+                return prog.get(name, default)
+
+            def run(self, gx, gy, gz):
+                bands.append((prog["group_row0"].value, gx, gy))
+                prog.run(gx, gy, gz)
+
+        pyr.pace.dispatch(_Recording(), 13, 29)
+        assert len(bands) > 1
+        assert [b[0] for b in bands] == list(np.cumsum([0] + [b[2] for b in bands[:-1]]))
+        assert sum(b[2] for b in bands) == 29 and all(b[1] == 13 for b in bands)
+        assert prog["group_row0"].value == 0  # left as a one-dispatch run expects it
+    finally:
+        pyr.release()
+
+
 def test_pace_refuses_a_slice_that_is_not_positive():
     from pyramid.gpu.pyramid import Pace
 
