@@ -1,5 +1,5 @@
 """bench/fidelity.py, run as a user runs it (``bin/pyramid bench fidelity``, in a process of its own: it
-registers the extension in the bpy module), on two corpus scenes at a small size: real Cycles references
+registers the extension in the bpy module), on three corpus scenes at a small size: real Cycles references
 (cached), the Pyramid renders, FLIP over the covered pixels and the report."""
 
 import json
@@ -21,16 +21,17 @@ def _bench(tmp_path, *extra):
 
 
 def test_bench_fidelity_compares_with_cycles_and_reports(tmp_path):
-    d, stdout = _bench(tmp_path, "--only", "node_groups,vertex_colours")
+    d, stdout = _bench(tmp_path, "--only", "node_groups,vertex_colours,shader_mixes")
     rows = {r["scene"]: r for r in d["rows"]}
-    assert list(rows) == ["node_groups", "vertex_colours"]
+    assert list(rows) == ["node_groups", "vertex_colours", "shader_mixes"]
     for r in rows.values():
         assert 0.0 < r["flip"] < 1.0 and 0.0 < r["flip_naive"] < 1.0
         assert 0.2 < r["covered"] < 1.0 and 0 < r["spp"] <= 1.0 and r["cycles_ms"] > 0
-    # Both export without a warning: the node groups are followed, the colour attribute is read.
-    assert rows["node_groups"]["warnings"] == [] and rows["vertex_colours"]["warnings"] == []
+    # All export without a warning: the node groups are followed, the colour attribute is read, and the Mix,
+    # Add, Fresnel, cut-out and Mapping nodes are evaluated.
+    assert all(r["warnings"] == [] for r in rows.values()), {k: r["warnings"] for k, r in rows.items()}
     s = d["summary"]
-    assert s["rendered"] == 2 and s["mean_flip"] == pytest.approx(np.mean([r["flip"] for r in rows.values()]))
+    assert s["rendered"] == 3 and s["mean_flip"] == pytest.approx(np.mean([r["flip"] for r in rows.values()]))
     assert "mean FLIP" in stdout
     report = tmp_path / "report"
     text = (report / "fidelity.md").read_text()
