@@ -130,6 +130,38 @@ def _checker_image(name="Checker", n=64, cells=8):
     return image
 
 
+def bare_material(name):
+    """A new material whose node tree holds only its Material Output: (material, tree, the output's Surface)."""
+    from .. import compat
+
+    mat = _bpy().data.materials.new(name)
+    nt = compat.enable_nodes(mat)
+    for n in list(nt.nodes):
+        if n.bl_idname != "ShaderNodeOutputMaterial":
+            nt.nodes.remove(n)
+    return mat, nt, nt.nodes["Material Output"].inputs["Surface"]
+
+
+def shader_node(nt, kind, **inputs):
+    """A new node of ``kind`` in tree ``nt`` with input defaults (``Base_Color`` names "Base Color")."""
+    n = nt.nodes.new(kind)
+    for key, value in inputs.items():
+        n.inputs[key.replace("_", " ")].default_value = value
+    return n
+
+
+def mix_shader(nt, fac, a, b):
+    """A Mix Shader from node ``a`` to node ``b``: ``fac`` a value, an output socket, or None (its default)."""
+    m = nt.nodes.new("ShaderNodeMixShader")
+    if isinstance(fac, float):
+        m.inputs[0].default_value = fac
+    elif fac is not None:
+        nt.links.new(fac, m.inputs[0])
+    nt.links.new(a.outputs[0], m.inputs[1])
+    nt.links.new(b.outputs[0], m.inputs[2])
+    return m
+
+
 # -- the scenes ------------------------------------------------------------------------------------
 
 def hdri_metal():
@@ -333,45 +365,20 @@ def shader_mixes():
     _uniform_world((0.5, 0.55, 0.65), 0.8)
     _sun(energy=2.5, rotation=(0.5, 0.3, 2.2))
 
-    def nodes_material(name):
-        mat = bpy.data.materials.new(name)
-        mat.use_nodes = True
-        nt = mat.node_tree
-        for n in list(nt.nodes):
-            if n.bl_idname != "ShaderNodeOutputMaterial":
-                nt.nodes.remove(n)
-        return mat, nt, nt.nodes["Material Output"].inputs["Surface"]
-
-    def node(nt, kind, **inputs):
-        n = nt.nodes.new(kind)
-        for key, value in inputs.items():
-            n.inputs[key.replace("_", " ")].default_value = value
-        return n
-
-    def mix(nt, fac, a, b):
-        m = nt.nodes.new("ShaderNodeMixShader")
-        if isinstance(fac, float):
-            m.inputs[0].default_value = fac
-        else:
-            nt.links.new(fac, m.inputs[0])
-        nt.links.new(a.outputs[0], m.inputs[1])
-        nt.links.new(b.outputs[0], m.inputs[2])
-        return m
-
     floor = _material("Tiled", (1, 1, 1), Roughness=0.7)
     nt = floor.node_tree
-    tex = node(nt, "ShaderNodeTexImage")
+    tex = shader_node(nt, "ShaderNodeTexImage")
     tex.image = _checker_image("Tiles")
-    mapping = node(nt, "ShaderNodeMapping", Rotation=(0.0, 0.0, 0.35), Scale=(4.0, 4.0, 1.0))
-    nt.links.new(node(nt, "ShaderNodeTexCoord").outputs["UV"], mapping.inputs["Vector"])
+    mapping = shader_node(nt, "ShaderNodeMapping", Rotation=(0.0, 0.0, 0.35), Scale=(4.0, 4.0, 1.0))
+    nt.links.new(shader_node(nt, "ShaderNodeTexCoord").outputs["UV"], mapping.inputs["Vector"])
     nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
     nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
     _object(bpy.ops.mesh.primitive_plane_add, floor, size=10)
 
-    mat, nt, surface = nodes_material("FresnelMix")
-    m = mix(nt, node(nt, "ShaderNodeFresnel", IOR=1.5).outputs[0],
-            node(nt, "ShaderNodeBsdfDiffuse", Color=(0.8, 0.35, 0.1, 1.0)),
-            node(nt, "ShaderNodeBsdfGlossy", Roughness=0.2))
+    mat, nt, surface = bare_material("FresnelMix")
+    m = mix_shader(nt, shader_node(nt, "ShaderNodeFresnel", IOR=1.5).outputs[0],
+                   shader_node(nt, "ShaderNodeBsdfDiffuse", Color=(0.8, 0.35, 0.1, 1.0)),
+                   shader_node(nt, "ShaderNodeBsdfGlossy", Roughness=0.2))
     nt.links.new(m.outputs[0], surface)
     _object(bpy.ops.mesh.primitive_uv_sphere_add, mat, smooth=True, radius=0.7, location=(-1.4, 0.3, 0.7))
 
@@ -384,24 +391,28 @@ def shader_mixes():
     leaf_image = bpy.data.images.new("Leaf", n, n, alpha=True)
     leaf_image.pixels.foreach_set(px.ravel())
     leaf_image.pack()
-    mat, nt, surface = nodes_material("Leaf")
-    leaf_tex = node(nt, "ShaderNodeTexImage")
+    mat, nt, surface = bare_material("Leaf")
+    leaf_tex = shader_node(nt, "ShaderNodeTexImage")
     leaf_tex.image = leaf_image
-    bsdf = node(nt, "ShaderNodeBsdfPrincipled", Roughness=0.6)
+    bsdf = shader_node(nt, "ShaderNodeBsdfPrincipled", Roughness=0.6)
     nt.links.new(leaf_tex.outputs["Color"], bsdf.inputs["Base Color"])
-    nt.links.new(mix(nt, leaf_tex.outputs["Alpha"], node(nt, "ShaderNodeBsdfTransparent"), bsdf).outputs[0], surface)
+    cut = mix_shader(nt, leaf_tex.outputs["Alpha"], shader_node(nt, "ShaderNodeBsdfTransparent"), bsdf)
+    nt.links.new(cut.outputs[0], surface)
     _object(bpy.ops.mesh.primitive_plane_add, mat, size=1.6, location=(0.1, 0.6, 1.0), rotation=(1.3, 0.0, 0.3))
 
-    mat, nt, surface = nodes_material("Lit")
+    mat, nt, surface = bare_material("Lit")
     add = nt.nodes.new("ShaderNodeAddShader")
-    nt.links.new(node(nt, "ShaderNodeBsdfDiffuse", Color=(0.2, 0.3, 0.8, 1.0)).outputs[0], add.inputs[0])
-    nt.links.new(node(nt, "ShaderNodeEmission", Color=(0.3, 0.5, 1.0, 1.0), Strength=0.6).outputs[0], add.inputs[1])
+    glow = shader_node(nt, "ShaderNodeEmission", Color=(0.3, 0.5, 1.0, 1.0), Strength=0.6)
+    nt.links.new(shader_node(nt, "ShaderNodeBsdfDiffuse", Color=(0.2, 0.3, 0.8, 1.0)).outputs[0], add.inputs[0])
+    nt.links.new(glow.outputs[0], add.inputs[1])
     nt.links.new(add.outputs[0], surface)
     _object(bpy.ops.mesh.primitive_cube_add, mat, size=1.0, location=(1.5, 0.2, 0.5), rotation=(0, 0, 0.5))
 
-    mat, nt, surface = nodes_material("TwoLayers")
-    m = mix(nt, 0.3, node(nt, "ShaderNodeBsdfPrincipled", Base_Color=(0.9, 0.9, 0.85, 1.0), Roughness=0.8),
-            node(nt, "ShaderNodeBsdfPrincipled", Base_Color=(0.9, 0.7, 0.3, 1.0), Metallic=1.0, Roughness=0.3))
+    mat, nt, surface = bare_material("TwoLayers")
+    m = mix_shader(nt, 0.3,
+                   shader_node(nt, "ShaderNodeBsdfPrincipled", Base_Color=(0.9, 0.9, 0.85, 1.0), Roughness=0.8),
+                   shader_node(nt, "ShaderNodeBsdfPrincipled", Base_Color=(0.9, 0.7, 0.3, 1.0), Metallic=1.0,
+                               Roughness=0.3))
     nt.links.new(m.outputs[0], surface)
     _object(bpy.ops.mesh.primitive_cylinder_add, mat, radius=0.4, depth=1.2, location=(0.3, -0.8, 0.6))
     _camera((0, -6, 2.8), (0, 0, 0.6))

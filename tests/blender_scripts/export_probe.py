@@ -325,12 +325,10 @@ elif kind == "node_graphs":
     outer.links.new(gi2.outputs["Rough"], node.inputs["Rough"])
     outer.links.new(node.outputs["BSDF"], go2.inputs["BSDF"])
 
+    from pyramid.bench.fidelity_corpus import bare_material
+
     def material(name, colour_node):
-        mat = bpy.data.materials.new(name)
-        nt = _common.compat().enable_nodes(mat)
-        for n in list(nt.nodes):
-            if n.bl_idname != "ShaderNodeOutputMaterial":
-                nt.nodes.remove(n)
+        mat, nt, _ = bare_material(name)
         g = nt.nodes.new("ShaderNodeGroup")
         g.node_tree = outer
         math_node = nt.nodes.new("ShaderNodeMath")
@@ -378,32 +376,16 @@ elif kind == "shaders":
     _scenes.camera()
     img = bpy.data.images.new("Leaf", 2, 2, alpha=True)
 
+    from pyramid.bench.fidelity_corpus import bare_material, mix_shader
+    from pyramid.bench.fidelity_corpus import shader_node as bsdf
+
     def shader_material(name, build):
-        mat = bpy.data.materials.new(name)
-        nt = _common.compat().enable_nodes(mat)
-        for n in list(nt.nodes):
-            if n.bl_idname != "ShaderNodeOutputMaterial":
-                nt.nodes.remove(n)
-        nt.links.new(build(nt), nt.nodes["Material Output"].inputs["Surface"])
+        mat, nt, surface = bare_material(name)
+        nt.links.new(build(nt), surface)
         return mat
 
-    def bsdf(nt, kind, **inputs):
-        n = nt.nodes.new(kind)
-        for key, value in inputs.items():
-            n.inputs[key.replace("_", " ")].default_value = value
-        return n
-
     def mix(nt, a, b, fac=None):
-        m = nt.nodes.new("ShaderNodeMixShader")
-        if fac is None:
-            pass
-        elif isinstance(fac, float):
-            m.inputs[0].default_value = fac
-        else:
-            nt.links.new(fac, m.inputs[0])
-        nt.links.new(a.outputs[0], m.inputs[1])
-        nt.links.new(b.outputs[0], m.inputs[2])
-        return m.outputs[0]
+        return mix_shader(nt, fac, a, b).outputs[0]
 
     def mix_const(nt):
         return mix(nt, bsdf(nt, "ShaderNodeBsdfDiffuse", Color=(1.0, 0.0, 0.0, 1.0)),
