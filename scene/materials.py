@@ -197,7 +197,7 @@ _AS_DIFFUSE = {"ShaderNodeBsdfTranslucent": "its light through the surface",
                "ShaderNodeSubsurfaceScattering": "the light scattered under the surface",
                "ShaderNodeBsdfSheen": "the sheen", "ShaderNodeBsdfToon": "the toon shading",
                "ShaderNodeBsdfHair": "the hair shading", "ShaderNodeBsdfHairPrincipled": "the hair shading",
-               "ShaderNodeBsdfRayPortal": "the portal", "ShaderNodeBackground": "the background"}
+               "ShaderNodeBsdfRayPortal": "the portal"}
 _GLOSSY = ("ShaderNodeBsdfGlossy", "ShaderNodeBsdfAnisotropic")
 _SEE_THROUGH = ("ShaderNodeBsdfGlass", "ShaderNodeBsdfRefraction")
 _FRESNEL = ("ShaderNodeFresnel", "ShaderNodeLayerWeight")  # a Mix Shader factor that picks the glossy rim
@@ -277,9 +277,8 @@ def _add(a, b) -> tuple:
 def _mix_shader(node, stack, textures, say, depth) -> Material | None:
     a = _shader_input(node, node.inputs[1], stack, textures, say, depth)
     b = _shader_input(node, node.inputs[2], stack, textures, say, depth)
-    if a is None or b is None:  # an unlinked side adds nothing: the other side, scaled by its weight
-        side = a if a is not None else b
-        return side
+    if a is None or b is None:  # one side unlinked or not evaluated (named): the other side, at full weight
+        return a if a is not None else b
     fac_socket = node.inputs[0]
     fac = constant(fac_socket, stack)
     if fac is not None:
@@ -306,7 +305,6 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
     total = wa + wb
     ka, kb = (wa / total, wb / total) if total > 0 else (1.0 - f, f)
     heavier = a if ka >= kb else b
-
 
     def only(attr):
         va, vb = getattr(a, attr), getattr(b, attr)
