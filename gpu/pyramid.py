@@ -76,7 +76,7 @@ class Pace:
             raise ValueError(f"slice_ms must be positive or None, got {slice_ms!r}")
         self.ctx = ctx
         self.slice_ms = slice_ms
-        self._dispatch_rates = {}  # (program id, "rows") -> work-group rows per ms of its last paced band
+        self._dispatch_rates = {}  # id(program) -> work-group rows per ms of its last paced band (a hint)
 
     def draw(self, pass_, fbo, rect):
         """``pass_.vao`` over ``rect`` (x, y, w, h) of ``fbo`` (viewport and target already set)."""
@@ -119,13 +119,12 @@ class Pace:
         offsets its rows by the uniform ``row_uniform``), each finished before the next and followed by a
         yield of the GIL, sized as :meth:`draw` sizes its pieces. A compute dispatch on llvmpipe runs
         before the call returns, so one over a large level holds the GIL throughout."""
-        rate_key = (id(program), "rows")
         if self.slice_ms is None or groups_y <= 1:
             _set(program, row_uniform, 0)
             program.run(groups_x, groups_y, 1)
             return
         self.ctx.finish()
-        rate = self._dispatch_rates.get(rate_key)  # work-group rows per ms of the last band
+        rate = self._dispatch_rates.get(id(program))
         rows = 1 if rate is None else max(1, int(0.5 * rate * self.slice_ms))
         row = 0
         try:
@@ -136,7 +135,7 @@ class Pace:
                 program.run(groups_x, n, 1)
                 self.ctx.finish()
                 rate = n / max((time.perf_counter() - t0) * 1000.0, 1e-3)
-                self._dispatch_rates[rate_key] = rate
+                self._dispatch_rates[id(program)] = rate
                 row += n
                 rows = max(1, min(2 * n, int(self.slice_ms * rate)))
                 time.sleep(0)  # let the other threads take the GIL
