@@ -265,7 +265,7 @@ vec3 indirect_light(Surface s, vec2 pos) {
         // what the bounce point sends back: its diffuse colour (no specular at a bounce) and its emission,
         // unless the emitters are a light (then direct_light counted it already)
 #if SCENE_HAS_EMITTERS
-        bounced += surface_base(b).rgb * (1.0 - material_vec(b.material, 2).x) * Db;
+        bounced += surface_base(b).rgb * (1.0 - surface_metal_rough(b).x) * Db;
 #else
         bounced += scene_composite(b, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
 #endif

@@ -190,7 +190,8 @@ vec4 scene_sample(vec2 pos) {
 #else
     if (!scene_trace(o, d, 0.0, tmax, s)) return scene_background(d);
 #endif
-    float roughness = material_vec(s.material, 2).y;
+    vec2 mr = surface_metal_rough(s);
+    float roughness = mr.y;
     vec3 D;
     float S;
     direct_light(s, -d, roughness, pos, -1, D, S);
@@ -199,7 +200,7 @@ vec4 scene_sample(vec2 pos) {
     return vec4(D, S);
 #else
     vec4 base = surface_base(s);
-    return scene_composite(s, base, vec4(D, S), surface_reflection(s, d, base.rgb, material_vec(s.material, 2).x, roughness, pos));
+    return scene_composite(s, base, vec4(D, S), surface_reflection(s, d, base.rgb, mr.x, roughness, pos));
 #endif
 }
 
@@ -245,10 +246,11 @@ vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base) {
     if (primary_surface(pixel, o, d, tmax, s)) {
         base = surface_base(s);
 #if SCENE_DEMULTIPLEX
-        vec2 mr = material_vec(s.material, 2).xy;  // metallic, roughness
-        shading = vec4(surface_reflection(s, d, base.rgb, mr.x, mr.y, vec2(pixel) + 0.5), float(s.material));
+        vec2 mr = surface_metal_rough(s);
+        shading = vec4(surface_reflection(s, d, base.rgb, mr.x, mr.y, vec2(pixel) + 0.5),
+                       encode_material(s.material, mr.x));
 #else
-        shading = vec4(0.0, 0.0, 0.0, float(s.material));
+        shading = vec4(0.0, 0.0, 0.0, encode_material(s.material, 0.0));
 #endif
         aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
     } else {
@@ -294,8 +296,8 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #if SCENE_DEMULTIPLEX
     vec4 shading = texelFetch(scene_shading_in, pixel, 0);
     if (shading.a < 0.0) return background_of(shading);
-    int m = int(shading.a);
-    return scene_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, material_vec(m, 2).x, material_emission(m),
+    int m = decoded_material(shading.a);
+    return scene_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, decoded_metallic(shading.a), material_emission(m),
                          value, shading.rgb);
 #else
     return value;
@@ -305,7 +307,9 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
     vec4 base;
     vec4 shading = store_pixel_surface(pixel, s, base);
 #if SCENE_DEMULTIPLEX
-    return shading.a < 0.0 ? background_of(shading) : scene_composite(s, base, value, shading.rgb);
+    return shading.a < 0.0 ? background_of(shading)
+                           : scene_compose(base.rgb, decoded_metallic(shading.a), material_emission(s.material), value,
+                                           shading.rgb);
 #else
     return value;  // the pyramid carried the colour itself
 #endif

@@ -133,9 +133,42 @@ vec3 material_emission(int m) {
 #endif
 }
 
+// Metallic (x) and roughness (y) of material m at uv: its values, or where it reads them from an image
+// (scene/data.py: Material.mr_texture), that image's channels (0-3 r, g, b, a; 4 the colour's luminance;
+// 7 none: the value) through its own UV transform, times their scales.
+float texel_channel(vec4 t, int c) { return c == 4 ? luminance(t.rgb) : t[min(c, 3)]; }
+
+vec2 material_metal_rough(int m, vec2 uv) {
+    vec2 mr = material_vec(m, 2).xy;
+#if SCENE_HAS_TEXTURES
+    vec4 h = material_vec(m, 4);
+    int tex = floatBitsToInt(h.z);
+    if (tex >= 0) {
+        vec4 lin = material_vec(m, 5);
+        vec4 off = material_vec(m, 6);
+        vec4 t = texture_lookup(tex, vec2(dot(lin.xy, uv), dot(lin.zw, uv)) + off.xy);
+        int channels = int(h.w);
+        int cr = channels & 7, cm = channels >> 3;
+        if (cr != 7) mr.y = clamp(off.z * texel_channel(t, cr), 0.0, 1.0);
+        if (cm != 7) mr.x = clamp(off.w * texel_channel(t, cm), 0.0, 1.0);
+    }
+#endif
+    return mr;
+}
+
+vec2 surface_metal_rough(Surface s) { return material_metal_rough(s.material, s.uv); }
+
+// A surface pixel's material and metallic in one float of the stored shading image (its alpha): the
+// material index plus half the metallic (exact for index 0; a material index below 2^15 leaves 8 bits or
+// more for it); a < 0 is no surface. Every final pass composites with the decoded value, so a pass that
+// finds the surface and one that reads it stored give the same image.
+float encode_material(int m, float metallic) { return float(m) + 0.5 * clamp(metallic, 0.0, 1.0); }
+int decoded_material(float a) { return int(a); }
+float decoded_metallic(float a) { return 2.0 * fract(a); }
+
 // scene_compose at surface s.
 vec4 scene_composite(Surface s, vec4 base, vec4 light, vec3 reflection) {
-    return scene_compose(base.rgb, material_vec(s.material, 2).x, material_emission(s.material), light, reflection);
+    return scene_compose(base.rgb, surface_metal_rough(s).x, material_emission(s.material), light, reflection);
 }
 
 Surface surface_at(vec3 o, vec3 d, Hit h) {

@@ -19,7 +19,7 @@ LIGHT_EMITTERS = 5  # the emissive triangles of the scene, one light sampled by 
 LIGHT_WORLD_PEAK = 6  # the environment's peak, sampled from its power table (scene/environment.py)
 LIGHT_VEC4 = 5
 EMITTER_VEC4 = 4
-MATERIAL_VEC4 = 5
+MATERIAL_VEC4 = 7
 TRIANGLE_ATTR_VEC4 = 4
 NO_TEXTURE = -1
 
@@ -62,6 +62,10 @@ class Material:
     vertex_color: str | None = None  # the colour attribute that multiplies the base colour ("": the default)
     uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # the texture's lookup: (a, b, c, d, e, f) maps the
     # mesh's UV (u, v) to (a u + b v + c, d u + e v + f) (a Mapping node between the UVs and the image)
+    mr_texture: int = NO_TEXTURE  # an image that metallic and/or roughness read (an ORM map), or none
+    mr_channels: tuple = (7, 7)  # its channel for (roughness, metallic): 0-3 r, g, b, a; 4 luminance; 7 none
+    mr_scale: tuple = (1.0, 1.0)  # (roughness, metallic) = scale x channel where a channel is read
+    mr_uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # that image's lookup (as uv_transform)
     source: str = "default"  # "principled", "emission", "viewport" (fallback) or "default"
 
 
@@ -231,10 +235,10 @@ class SceneData:
             "sun": LIGHT_SUN in types,
             "spot": LIGHT_SPOT in types,
             "area": bool(types & {LIGHT_AREA_RECT, LIGHT_AREA_DISK}),
-            "textures": any(m.texture != NO_TEXTURE for m in mats) and bool(self.textures),
+            "textures": any(t != NO_TEXTURE for m in mats for t in (m.texture, m.mr_texture)) and bool(self.textures),
             "alpha": any(m.alpha < 1.0 or m.alpha_from_texture for m in mats),
             "emission": any(max(m.emission) > 0.0 for m in mats),
-            "metallic": any(m.metallic > 0.0 for m in mats),
+            "metallic": any(m.metallic > 0.0 or m.mr_channels[1] != 7 for m in mats),
             "smooth": any(m.normals is not None for m in self.meshes),
             "uv": any(m.uv is not None for m in self.meshes),
             "colors": any(m.vertex_color is not None for m in mats) and any(m.colors is not None for m in self.meshes),
@@ -272,9 +276,11 @@ def pack_triangle_attributes(meshes: list) -> np.ndarray:
 
 
 def pack_materials(materials: list) -> np.ndarray:
-    """(N, 5, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
+    """(N, 7, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
     alpha from texture, base times the vertex colour), the texture's UV transform (a, b, d, e) and (c, f, 0,
-    0) (``Material.uv_transform``)."""
+    0) (``Material.uv_transform``); the metallic/roughness image (``c, f, mr_texture`` index bits, channels
+    ``roughness + 8 metallic``), its UV transform (a, b, d, e) and (c, f, roughness scale, metallic
+    scale)."""
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
     for i, m in enumerate(mats):
@@ -286,6 +292,11 @@ def pack_materials(materials: list) -> np.ndarray:
         a, b, c, d, e, f = m.uv_transform
         out[i, 3] = (a, b, d, e)
         out[i, 4, :2] = (c, f)
+        out[i, 4, 2] = np.array([m.mr_texture], np.int32).view(F32)[0]
+        out[i, 4, 3] = m.mr_channels[0] + 8 * m.mr_channels[1]
+        a, b, c, d, e, f = m.mr_uv_transform
+        out[i, 5] = (a, b, d, e)
+        out[i, 6] = (c, f, *m.mr_scale)
     return out
 
 

@@ -233,9 +233,9 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
                         vertex_color=colour_attribute(colour, stack))
     if kind in _GLOSSY:
         base, tex, uv = _colour_input(node, node.inputs["Color"], stack, textures, say)
+        (roughness,), read = _metal_rough(node, stack, textures, say, ("Roughness",))
         return Material(base_color=base, texture=tex, uv_transform=uv, metallic=1.0, source="glossy",
-                        roughness=_float_input(node, "Roughness", stack, say),
-                        vertex_color=colour_attribute(node.inputs["Color"], stack))
+                        roughness=roughness, **read, vertex_color=colour_attribute(node.inputs["Color"], stack))
     if kind == "ShaderNodeBsdfTransparent":
         return Material(alpha=0.0, source="transparent")
     if kind in _SEE_THROUGH:
@@ -312,15 +312,15 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
             return va
         if ka == 0:
             return vb
-        empty = NO_TEXTURE if attr == "texture" else None
+        empty = NO_TEXTURE if attr.endswith("texture") else None
         if empty in (va, vb):
             return va if va != empty else vb
         if say is not None:
-            say.add(f"{_node_name(node)} mixes two shaders that read different {attr.replace('_', ' ')}s; the "
-                    "heavier side's is used")
+            what = {"texture": "images", "mr_texture": "metallic/roughness images"}.get(attr, "colour attributes")
+            say.add(f"{_node_name(node)} mixes two shaders that read different {what}; the heavier side's is used")
         return getattr(heavier, attr)
 
-    texture = only("texture")
+    texture, mr_texture = only("texture"), only("mr_texture")
     return Material(
         base_color=_rgb(ka * np.asarray(a.base_color, np.float64) + kb * np.asarray(b.base_color, np.float64)),
         alpha=(1.0 - f) * a.alpha + f * b.alpha,
@@ -329,10 +329,17 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         emission=_rgb((1.0 - f) * np.asarray(a.emission, np.float64) + f * np.asarray(b.emission, np.float64)),
         texture=texture,
         uv_transform=a.uv_transform if texture == a.texture else b.uv_transform,
+        **_mr_fields(a if mr_texture == a.mr_texture else b),
         alpha_from_texture=heavier.alpha_from_texture,
         vertex_color=only("vertex_color"),
         source="mix",
     )
+
+
+def _mr_fields(m: Material) -> dict:
+    """The metallic/roughness image fields of ``m`` (they travel together)."""
+    return {"mr_texture": m.mr_texture, "mr_channels": m.mr_channels, "mr_scale": m.mr_scale,
+            "mr_uv_transform": m.mr_uv_transform}
 
 
 IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # Material.uv_transform of the mesh's own UVs
@@ -426,6 +433,71 @@ def _colour_input(node, socket, stack: tuple, textures: TextureTable, say: _Note
     return _rgb(socket.default_value), NO_TEXTURE, IDENTITY_UV
 
 
+# Separate nodes whose outputs pick one channel of an image's colour, by output name.
+_SEPARATE = {"ShaderNodeSeparateColor": ("Red", "Green", "Blue"), "ShaderNodeSeparateRGB": ("R", "G", "B"),
+             "ShaderNodeSeparateXYZ": ("X", "Y", "Z")}
+CHANNEL_ALPHA, CHANNEL_LUMINANCE, CHANNEL_NONE = 3, 4, 7  # Material.mr_channels beside 0-2 (r, g, b)
+
+
+def _image_channel(socket, stack: tuple, depth: int = 0):
+    """Where a float input reads one channel of an Image Texture: (image node, its group stack, channel,
+    scale), or None. Read: the image's Color (its luminance, Blender's implicit conversion) or Alpha, a
+    Separate Color (RGB) / RGB / XYZ output of its Color, and a Math Multiply (unclamped) by a constant."""
+    src = source(socket, stack)
+    if src is None or src.is_constant or depth > 8:
+        return None
+    node, kind = src.node, src.node.bl_idname
+    if kind == "ShaderNodeTexImage":
+        return node, src.stack, CHANNEL_ALPHA if src.socket.name == "Alpha" else CHANNEL_LUMINANCE, 1.0
+    if kind in _SEPARATE:
+        names = _SEPARATE[kind]
+        if (kind == "ShaderNodeSeparateColor" and node.mode != "RGB") or src.socket.name not in names:
+            return None
+        inner = source(node.inputs[0], src.stack)
+        if inner is None or inner.is_constant or inner.node.bl_idname != "ShaderNodeTexImage" \
+                or inner.socket.name != "Color":
+            return None
+        return inner.node, inner.stack, names.index(src.socket.name), 1.0
+    if kind == "ShaderNodeMath" and node.operation == "MULTIPLY" and not node.use_clamp:
+        for i in (0, 1):
+            factor = constant(node.inputs[1 - i], src.stack)
+            found = _image_channel(node.inputs[i], src.stack, depth + 1) if factor is not None else None
+            if found is not None:
+                return (*found[:3], found[3] * float(as_float(factor)))
+    return None
+
+
+def _metal_rough(node, stack: tuple, textures: TextureTable, say: _Notes, names: tuple):
+    """The float inputs ``names`` (Roughness, then Metallic) of a shader: their values (a linked input's
+    own value where an image is read or nothing is), and the ``Material`` fields of the one image they read
+    per pixel (:func:`_image_channel`; an input reading a second image is named and keeps its value)."""
+    values, reads = [], []
+    for name in names:
+        socket = node.inputs[name]
+        v = constant(socket, stack)
+        found = _image_channel(socket, stack) if v is None else None
+        if v is None and found is None:
+            say.linked_input(node, socket, "its value", stack)
+        values.append(float(as_float(v)) if v is not None else float(socket.default_value))
+        reads.append(found)
+    fields = {}
+    first = next((r for r in reads if r is not None), None)
+    tex = textures.add(first[0]) if first is not None else NO_TEXTURE
+    if tex != NO_TEXTURE:
+        channels, scales = [CHANNEL_NONE, CHANNEL_NONE], [1.0, 1.0]
+        for i, r in enumerate(reads):
+            if r is None:
+                continue
+            if textures.add(r[0]) != tex:
+                say.add(f"{_node_name(node)} input {names[i]!r} reads a second image ({_node_name(r[0])}); its "
+                        "value is used")
+                continue
+            channels[i], scales[i] = r[2], r[3]
+        fields = {"mr_texture": tex, "mr_channels": tuple(channels), "mr_scale": tuple(scales),
+                  "mr_uv_transform": uv_transform(first[0], first[1], say)}
+    return values, fields
+
+
 # Principled BSDF inputs the engine reads (the others are named when they are linked).
 _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Color", "Emission Strength")
 
@@ -447,12 +519,14 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
             say.add(f"{_node_name(node)} input {socket.name!r} is linked and not evaluated; it is left out")
     strength = _float_input(node, "Emission Strength", stack, say)
     emission = tuple(c * strength for c in _colour_value(node, "Emission Color", stack, say))
+    (roughness, metallic), read = _metal_rough(node, stack, textures, say, ("Roughness", "Metallic"))
     return Material(
         name,
         base_color=base,
         alpha=alpha,
-        metallic=_float_input(node, "Metallic", stack, say),
-        roughness=_float_input(node, "Roughness", stack, say),
+        metallic=metallic,
+        roughness=roughness,
+        **read,
         emission=emission,
         texture=tex,
         uv_transform=uv,

@@ -236,3 +236,21 @@ def test_an_image_behind_a_mapping_node_is_looked_up_where_cycles_looks_it_up(ho
     assert agree.mean() >= 0.99, agree.mean()
     assert (np.abs(cycles - unmapped).max(axis=-1) < 1e-3).mean() < 0.25  # (cells near the origin may coincide)
     assert r["warnings"] == [], r["warnings"]
+
+
+def test_metallic_and_roughness_read_per_pixel_from_an_image_render_as_the_same_values_would(home):
+    """An occlusion-roughness-metallic image through a Separate Color node (Green x 0.8 by a Math node into
+    Roughness, Blue into Metallic) on a plane of two faces, its left texel metallic at roughness 0.4 and its
+    right texel dielectric at 0.8, renders exactly as the same plane with those values as two constant
+    materials, one per face: the naive render pixel for pixel and the pyramid's too (its final pass reads
+    the metallic from the stored surface images), and the metallic half looks unlike the other."""
+    r = probe("orm", home)
+    m = r["material"]
+    assert m["mr_texture"] == 0 and m["mr_channels"] == [1, 2] and m["mr_scale"] == pytest.approx([0.8, 1.0])
+    assert r["warnings"] == [] and r["faces"] == 2
+    for kind in ("", "_pyramid"):
+        textured, constant = np.array(r["textured" + kind]), np.array(r["constant" + kind])
+        assert textured.shape == (48, 64, 3)
+        assert np.abs(textured - constant).max() < 1e-5, kind
+    naive = np.array(r["textured"])
+    assert np.abs(naive[24, 10] - naive[24, 54]).max() > 0.2  # the metallic left against the dielectric right

@@ -506,6 +506,65 @@ elif kind == "uv_mapping":
            "uv_transform": list(data.materials[0].uv_transform)}
     nt.links.new(uvmap.outputs["UV"], tex.inputs["Vector"])
     out["unmapped"] = albedo()[0].tolist()
+elif kind == "orm":
+    # Metallic and roughness read per pixel from an image (an occlusion-roughness-metallic map through a
+    # Separate Color node, roughness scaled by a Math node): a plane of two faces whose left texel is
+    # metallic 1 at roughness 0.4 (0.5 x 0.8) and right texel dielectric at roughness 0.8 (1.0 x 0.8),
+    # beside the same plane with one constant material per face. Both rendered naive and by the pyramid.
+    from pyramid.core.config import DEFAULT
+    from pyramid.gpu.pyramid import GPUPyramid
+    from pyramid.samplers.scene import SceneSampler
+
+    w, h = 64, 48
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    _scenes.camera(location=(0, -0.8, 5), rotation=(0.15, 0, 0), ortho=True).data.ortho_scale = 2.2
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=2, y_subdivisions=1, size=2.0)
+    plane = bpy.context.object
+    scene.world = _scenes.world((0.4, 0.45, 0.5))
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 3.0
+    sun.rotation_euler = (0.5, 0.3, 0.0)
+    scene.collection.objects.link(sun)
+    px = np.ones((1, 2, 4), np.float32)
+    px[0, 0, :3], px[0, 1, :3] = (1.0, 0.5, 1.0), (1.0, 1.0, 0.0)
+    image = bpy.data.images.new("ORM", 2, 1, float_buffer=True)
+    image.colorspace_settings.name = "Non-Color"  # (before the pixels: a change of colour space clears them)
+    image.pixels.foreach_set(px.ravel())
+    mat = _scenes.principled("Textured", (0.8, 0.5, 0.3))
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.interpolation = image, "Closest"
+    sep = nt.nodes.new("ShaderNodeSeparateColor")
+    nt.links.new(tex.outputs["Color"], sep.inputs["Color"])
+    scale = nt.nodes.new("ShaderNodeMath")
+    scale.operation = "MULTIPLY"
+    scale.inputs[1].default_value = 0.8
+    nt.links.new(sep.outputs["Green"], scale.inputs[0])
+    bsdf = nt.nodes["Principled BSDF"]
+    nt.links.new(scale.outputs[0], bsdf.inputs["Roughness"])
+    nt.links.new(sep.outputs["Blue"], bsdf.inputs["Metallic"])
+
+    def render():
+        data = export_scene(bpy.context.evaluated_depsgraph_get())
+        sampler = SceneSampler(data)
+        pyr = GPUPyramid(sampler, DEFAULT)
+        naive, _ = pyr.render_naive(w, h)
+        img = pyr.render(w, h, 0.5).image
+        pyr.release()
+        sampler.release()
+        return naive[..., :3].tolist(), img[..., :3].tolist(), data
+
+    plane.data.materials.append(mat)
+    out["textured"], out["textured_pyramid"], data = render()
+    out["material"] = data.materials[0].__dict__
+    out["warnings"] = list(data.warnings)
+    plane.data.materials.clear()
+    plane.data.materials.append(_scenes.principled("Left", (0.8, 0.5, 0.3), Metallic=1.0, Roughness=0.4))
+    plane.data.materials.append(_scenes.principled("Right", (0.8, 0.5, 0.3), Metallic=0.0, Roughness=0.8))
+    xs = [p.center.x for p in plane.data.polygons]
+    plane.data.polygons.foreach_set("material_index", np.array([0 if x < 0 else 1 for x in xs], np.int32))
+    out["faces"] = len(xs)
+    out["constant"], out["constant_pyramid"], _ = render()
 elif kind == "world_notes":
     # What the world export reads of an Environment Texture's vector, and what it names instead.
     _scenes.camera()
