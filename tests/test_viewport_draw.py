@@ -2,11 +2,13 @@
 extension's session renders a bpy scene in the GL thread, ui/draw.py draws its frames into a GPUOffScreen
 that is read back, and Blender's own colour management is applied to what was drawn.
 
-Tolerances: the offscreen buffer is RGBA32F and the image is drawn 1:1, so drawn pixels equal the session's
-image within 1e-4 (Blender's textures filter bilinearly, and the interpolated texture coordinates land a
-hair off the texel centres, so neighbours bleed in by up to ~2e-5 of their difference); blending an overlay
-at 0.6 opacity is compared with core.overlays.composite within the same 1e-4; colours through Blender's
-Standard view transform into an 8-bit PNG within 1.5/255 of the sRGB encoding (rounding).
+Tolerances: the offscreen buffer is RGBA32F, the image and overlay textures are half floats (RGBA16F, as
+Blender's own viewport display) and the image is drawn 1:1, so drawn pixels equal the session's image
+within one half-float step (2^-10 of the value: 4.x truncates to half, 5.x rounds) plus 1e-4 (Blender's textures filter bilinearly, and the
+interpolated texture coordinates land a hair off the texel centres, so neighbours bleed in by up to ~2e-5
+of their difference); blending an overlay at 0.6 opacity is compared with core.overlays.composite within
+the same; colours through Blender's Standard view transform into an 8-bit PNG within 1.5/255 of the sRGB
+encoding (rounding).
 """
 
 from __future__ import annotations
@@ -20,6 +22,11 @@ from pyramid.core import overlays
 from pyramid.core.colour import linear_to_srgb, srgb_to_linear
 
 pytestmark = pytest.mark.blender
+
+
+def drawn_as(got, want) -> bool:
+    """Whether ``got`` is ``want`` through a half-float texture drawn 1:1 (see the module's tolerances)."""
+    return bool(np.all(np.abs(got - want) <= 1e-4 + 2.0**-10 * np.abs(want)))
 
 
 @pytest.fixture(scope="module", params=ALL)
@@ -49,7 +56,7 @@ def test_the_session_renders_coarse_first_in_blender(drawn):
 def test_the_image_is_drawn_as_rendered(drawn):
     img, px = drawn["image"], drawn["drawn_image"]
     assert px.shape == img.shape == (60, 80, 4)
-    assert np.abs(px - img).max() < 1e-4
+    assert drawn_as(px, img)
     assert img[..., :3].std() > 0.05  # a real picture, not a constant
 
 
@@ -58,15 +65,15 @@ def test_overlays_over_and_instead_of_the_image(drawn, kind):
     img = drawn["image"]
     over = drawn[f"{kind}_over_overlay"]
     want = overlays.composite(img, over, "over", 0.6)
-    assert np.abs(drawn[f"{kind}_over_drawn"][..., :3] - want[..., :3]).max() < 1e-4
+    assert drawn_as(drawn[f"{kind}_over_drawn"][..., :3], want[..., :3])
     instead = drawn[f"{kind}_instead_overlay"]
     want = overlays.composite(img, instead, "instead")
     got = drawn[f"{kind}_instead_drawn"]
-    assert np.abs(got[..., :3] - want[..., :3]).max() < 1e-4
+    assert drawn_as(got[..., :3], want[..., :3])
     if kind == "levels":  # every pixel has a level: three greys, white the coarsest
         assert set(np.unique(np.round(got[..., 0], 3))) <= {0.0, 0.5, 1.0}
     else:  # sampled pixels orange, the others black
-        orange = np.all(np.abs(got[..., :3] - (1.0, 0.35, 0.1)) < 1e-4, axis=-1)
+        orange = np.all(np.abs(got[..., :3] - (1.0, 0.35, 0.1)) < 1e-3, axis=-1)
         assert 0.05 < orange.mean() < 0.6 and np.all(got[~orange][..., :3] < 1e-4)
 
 
@@ -98,7 +105,7 @@ def test_blender_colour_management_brings_the_overlay_colours_back(drawn):
     """Drawn into a scene-linear buffer the overlay is converted to linear; Blender's Standard view
     transform (save_render) then gives its display colours back."""
     ov = drawn["managed_overlay"]
-    assert np.abs(drawn["managed_linear"][..., :3] - srgb_to_linear(ov[..., :3])).max() < 1e-4
+    assert drawn_as(drawn["managed_linear"][..., :3], srgb_to_linear(ov[..., :3]))
     png = read_png(drawn["managed_png"])
     assert np.abs(png[..., :3] - ov[..., :3] * 255.0).max() <= 1.5
     # The rendered image itself is scene-linear: the view transform encodes it as sRGB.
@@ -111,7 +118,7 @@ def test_pixel_size_two_draws_blocks_over_the_whole_region(drawn):
     small, px = drawn["px2_image"], drawn["px2_drawn"]
     assert small.shape == (30, 40, 4) and px.shape == (60, 80, 4)
     blocks = np.repeat(np.repeat(small, 2, 0), 2, 1)
-    assert np.abs(px - blocks).max() < 1e-4
+    assert drawn_as(px, blocks)
 
 
 def test_depsgraph_edits_re_export_only_what_changed(drawn):

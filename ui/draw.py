@@ -48,8 +48,13 @@ def _check_rgba(image) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
-def make_texture(image):
-    """A ``gpu.types.GPUTexture`` (RGBA32F) holding ``image`` (h, w, 1|3|4) float, rows bottom to top."""
+IMAGE_FORMAT = "RGBA16F"  # the viewport's image and overlay textures: half floats, as Blender's own viewport
+# display keeps renders (a 1920x1080 upload took 29 ms as RGBA32F on llvmpipe, 9 to 23 ms as RGBA16F, in
+# Blender's UI thread); 11 bits of mantissa are far below what a display shows
+
+
+def make_texture(image, texture_format: str = IMAGE_FORMAT):
+    """A ``gpu.types.GPUTexture`` (``texture_format``) holding ``image`` (h, w, 1|3|4) float, rows bottom to top."""
     import gpu
 
     a = _check_rgba(image)
@@ -58,7 +63,7 @@ def make_texture(image):
     if w > limit or h > limit:
         raise ValueError(f"a {w}x{h} image is larger than this GPU's textures ({limit} pixels per side)")
     buf = gpu.types.Buffer("FLOAT", a.size, a.reshape(-1))
-    return gpu.types.GPUTexture((w, h), format="RGBA32F", data=buf)
+    return gpu.types.GPUTexture((w, h), format=texture_format, data=buf)
 
 
 def upscale_nearest(image: np.ndarray, factor: int) -> np.ndarray:
