@@ -228,14 +228,14 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
         colour = node.inputs.get("Color")
         if colour is None:
             return Material(roughness=1.0, source="diffuse")
-        base, tex, uv = _colour_input(node, colour, stack, textures, say)
+        base, tex, uv, attribute = _colour_input(node, colour, stack, textures, say)
         return Material(base_color=base, texture=tex, uv_transform=uv, roughness=1.0, source="diffuse",
-                        vertex_color=colour_attribute(colour, stack))
+                        vertex_color=attribute)
     if kind in _GLOSSY:
-        base, tex, uv = _colour_input(node, node.inputs["Color"], stack, textures, say)
+        base, tex, uv, attribute = _colour_input(node, node.inputs["Color"], stack, textures, say)
         (roughness,), read = _metal_rough(node, stack, textures, say, ("Roughness",))
         return Material(base_color=base, texture=tex, uv_transform=uv, metallic=1.0, source="glossy",
-                        roughness=roughness, **read, vertex_color=colour_attribute(node.inputs["Color"], stack))
+                        roughness=roughness, **read, vertex_color=attribute)
     if kind == "ShaderNodeBsdfTransparent":
         return Material(alpha=0.0, source="transparent")
     if kind in _SEE_THROUGH:
@@ -414,23 +414,62 @@ def colour_attribute(socket, stack: tuple = ()) -> str | None:
     return node.layer_name
 
 
-def _colour_input(node, socket, stack: tuple, textures: TextureTable, say: _Notes):
-    """(base colour, texture index, UV transform) of a colour input: a constant, or an Image Texture
-    (white base) with its lookup's :func:`uv_transform`."""
+def _colour_input(node, socket, stack: tuple, textures: TextureTable, say: _Notes, depth: int = 0):
+    """(base colour, texture index, UV transform, colour attribute) of a colour input: a constant; an Image
+    Texture (white base) with its lookup's :func:`uv_transform`; a colour attribute (white base); or a
+    Multiply of those by each other or by a constant colour (:func:`_multiply`), which the shading's
+    base x image x attribute product holds exactly."""
     v = constant(socket, stack)
     if v is not None:
-        return tuple(as_colour(v)[:3]), NO_TEXTURE, IDENTITY_UV
+        return tuple(as_colour(v)[:3]), NO_TEXTURE, IDENTITY_UV, None
     src = source(socket, stack)
-    image_node = src.node if src is not None else None
-    if colour_attribute(socket, stack) is not None:
-        return (1.0, 1.0, 1.0), NO_TEXTURE, IDENTITY_UV  # the vertex colour (Material.vertex_color) is the colour
-    if image_node is not None and image_node.bl_idname == "ShaderNodeTexImage":
-        tex = textures.add(image_node)
+    found = src.node if src is not None else None
+    attribute = colour_attribute(socket, stack)
+    if attribute is not None:
+        return (1.0, 1.0, 1.0), NO_TEXTURE, IDENTITY_UV, attribute
+    if found is not None and found.bl_idname == "ShaderNodeTexImage" and src.socket.name == "Color":
+        tex = textures.add(found)
         if tex != NO_TEXTURE:
-            return (1.0, 1.0, 1.0), tex, uv_transform(image_node, src.stack, say)
+            return (1.0, 1.0, 1.0), tex, uv_transform(found, src.stack, say), None
+    elif found is not None and depth < 8 and _multiply(found) is not None:
+        return _multiplied(found, src.stack, textures, say, depth)
     else:
         say.linked_input(node, socket, "its value", stack)
-    return _rgb(socket.default_value), NO_TEXTURE, IDENTITY_UV
+    return _rgb(socket.default_value), NO_TEXTURE, IDENTITY_UV, None
+
+
+def _multiply(node):
+    """A colour Multiply node's (factor socket, A socket, B socket, clamps), or None for anything else (a Mix
+    node of colours in Multiply mode, or the legacy MixRGB)."""
+    if node.bl_idname == "ShaderNodeMix" and node.data_type == "RGBA" and node.blend_type == "MULTIPLY":
+        ident = {s.identifier: s for s in node.inputs}
+        return ident["Factor_Float"], ident["A_Color"], ident["B_Color"], node.clamp_result
+    if node.bl_idname == "ShaderNodeMixRGB" and node.blend_type == "MULTIPLY":
+        return node.inputs["Fac"], node.inputs["Color1"], node.inputs["Color2"], node.use_clamp
+    return None
+
+
+def _multiplied(node, stack: tuple, textures: TextureTable, say: _Notes, depth: int):
+    """A Multiply (mix(A, A x B, factor)) as one base colour, image and attribute: at factor 1 the product
+    of both sides, at another constant factor A times ((1 - f) + f B) where B is a constant colour.
+    Anything else (a linked factor, a clamped result, two images) is named, and A alone is used."""
+    fac_socket, a_socket, b_socket, clamps = _multiply(node)
+    fac = constant(fac_socket, stack)
+    f = None if fac is None else float(as_float(fac))
+    if f is not None and getattr(node, "clamp_factor", True):
+        f = min(max(f, 0.0), 1.0)
+    a = _colour_input(node, a_socket, stack, textures, say, depth + 1)
+    b_value = constant(b_socket, stack)
+    if f is not None and not clamps and b_value is not None:
+        scale = (1.0 - f) + f * np.asarray(as_colour(b_value)[:3], np.float64)
+        return _rgb(np.asarray(a[0], np.float64) * scale), *a[1:]
+    b = _colour_input(node, b_socket, stack, textures, say, depth + 1) if f == 1.0 and not clamps else None
+    if b is None or NO_TEXTURE not in (a[1], b[1]) or None not in (a[3], b[3]):
+        say.add(f"{_node_name(node)} (Multiply) is not evaluated as it is set (a linked factor, a clamped result "
+                "or two images or attributes); its input A is used")
+        return a
+    tex, uv = (a[1], a[2]) if a[1] != NO_TEXTURE else (b[1], b[2])
+    return _rgb(np.asarray(a[0], np.float64) * np.asarray(b[0], np.float64)), tex, uv, a[3] or b[3]
 
 
 # Separate nodes whose outputs pick one channel of an image's colour, by output name.
@@ -503,8 +542,7 @@ _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Co
 
 
 def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -> Material:
-    base, tex, uv = _colour_input(node, node.inputs["Base Color"], stack, textures, say)
-    vertex_color = colour_attribute(node.inputs["Base Color"], stack)
+    base, tex, uv, vertex_color = _colour_input(node, node.inputs["Base Color"], stack, textures, say)
     alpha_socket = node.inputs["Alpha"]
     alpha_value = constant(alpha_socket, stack)
     alpha_node = _feeder(alpha_socket, stack) if alpha_value is None else None

@@ -218,7 +218,14 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     assert "material 'Glass': 'Glass BSDF'" in said and "see-through" in said
     assert "material 'Velvet': 'Sheen BSDF'" in said and "sheen is left out" in said
     assert "material 'Holdout': 'Holdout'" in said
-    for quiet in ("MixConst", "Cutout", "Glow", "Fresnel", "Half"):
+    # An image times a colour (Mix Multiply, or the legacy MixRGB) is the base colour times the image: at
+    # factor 1 the colour, at 0.5 (1 - 0.5) + 0.5 x colour; times a colour attribute, both; a Screen is
+    # not a product: named, the base colour's own value used.
+    for name, base in (("Tinted", (0.5, 0.25, 1.0)), ("Faded", (0.75, 0.625, 1.0)), ("Legacy", (0.2, 0.4, 0.6))):
+        assert mats[name]["texture"] == 0 and mats[name]["base_color"] == pytest.approx(base, abs=1e-6), name
+    assert mats["Painted"]["texture"] == 0 and mats["Painted"]["vertex_color"] == "Col"
+    assert mats["Screened"]["texture"] == -1 and "material 'Screened'" in said
+    for quiet in ("MixConst", "Cutout", "Glow", "Fresnel", "Half", "Tinted", "Faded", "Legacy", "Painted"):
         assert f"material '{quiet}'" not in said, said
 
 

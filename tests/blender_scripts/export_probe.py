@@ -424,9 +424,39 @@ elif kind == "shaders":
         return mix(nt, bsdf(nt, "ShaderNodeHoldout"), bsdf(nt, "ShaderNodeBsdfDiffuse", Color=(0.1, 0.2, 0.3, 1.0)),
                    0.5)
 
+    def multiplied(blend="MULTIPLY", fac=1.0, b=(0.5, 0.25, 1.0, 1.0), legacy=False, attribute=False):
+        def build(nt):
+            tex = nt.nodes.new("ShaderNodeTexImage")
+            tex.image = img
+            if legacy:
+                m = nt.nodes.new("ShaderNodeMixRGB")
+                m.blend_type = blend
+                m.inputs["Fac"].default_value = fac
+                a_in, b_in, out_socket = m.inputs["Color1"], m.inputs["Color2"], m.outputs["Color"]
+            else:
+                m = nt.nodes.new("ShaderNodeMix")
+                m.data_type, m.blend_type = "RGBA", blend
+                ids = {x.identifier: x for x in m.inputs}
+                ids["Factor_Float"].default_value = fac
+                a_in, b_in = ids["A_Color"], ids["B_Color"]
+                out_socket = next(x for x in m.outputs if x.identifier == "Result_Color")
+            nt.links.new(tex.outputs["Color"], a_in)
+            if attribute:
+                col = nt.nodes.new("ShaderNodeVertexColor")
+                col.layer_name = "Col"
+                nt.links.new(col.outputs["Color"], b_in)
+            else:
+                b_in.default_value = b
+            p = bsdf(nt, "ShaderNodeBsdfPrincipled")
+            nt.links.new(out_socket, p.inputs["Base Color"])
+            return p.outputs[0]
+        return build
+
     bpy.ops.mesh.primitive_cube_add()
     builds = {"MixConst": mix_const, "Cutout": cutout, "Glass": glass, "Glow": glow, "Fresnel": fresnel,
-              "Half": half, "Velvet": velvet, "Holdout": holdout}
+              "Half": half, "Velvet": velvet, "Holdout": holdout, "Tinted": multiplied(),
+              "Faded": multiplied(fac=0.5), "Legacy": multiplied(legacy=True, b=(0.2, 0.4, 0.6, 1.0)),
+              "Painted": multiplied(attribute=True), "Screened": multiplied(blend="SCREEN")}
     for name, build in builds.items():
         bpy.context.object.data.materials.append(shader_material(name, build))
     bpy.context.object.data.polygons.foreach_set("material_index", np.arange(6, dtype=np.int32) % len(builds))
