@@ -4,11 +4,11 @@ that is read back, and Blender's own colour management is applied to what was dr
 
 Tolerances: the offscreen buffer is RGBA32F, the image and overlay textures are half floats (RGBA16F, as
 Blender's own viewport display) and the image is drawn 1:1, so drawn pixels equal the session's image
-within one half-float step (2^-10 of the value: 4.x truncates to half, 5.x rounds) plus 1e-4 (Blender's textures filter bilinearly, and the
-interpolated texture coordinates land a hair off the texel centres, so neighbours bleed in by up to ~2e-5
-of their difference); blending an overlay at 0.6 opacity is compared with core.overlays.composite within
-the same; colours through Blender's Standard view transform into an 8-bit PNG within 1.5/255 of the sRGB
-encoding (rounding).
+within one half-float step (2^-10 of the value: 4.x truncates to half, 5.x rounds) plus 1e-4 (Blender's
+textures filter bilinearly, and the interpolated texture coordinates land a hair off the texel centres, so
+neighbours bleed in by up to ~2e-5 of their difference); blending an overlay at 0.6 opacity is compared
+with core.overlays.composite within the same; colours through Blender's Standard view transform into an
+8-bit PNG within 1.5/255 of the sRGB encoding (rounding).
 """
 
 from __future__ import annotations
