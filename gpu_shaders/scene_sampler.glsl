@@ -128,9 +128,9 @@ bool reuse_lookup(Surface s, vec2 pos, vec3 o, vec3 d, out vec4 value, out uvec4
             if (!reuse_project(reuse_projection_now, frame_size, window_origin, p, seen)) continue;
             vec2 dq = seen - pos;
             float d2 = dot(dq, dq);
-            if (d2 >= best || abs(dot(p - s.p, s.n)) > REUSE_PLANE * foot || reuse_changed(p)) continue;
+            if (d2 >= best || abs(dot(p - s.p, s.nb)) > REUSE_PLANE * foot || reuse_changed(p)) continue;
             vec3 n = texelFetch(reuse_normal_in, k, 0).xyz;
-            if (dot(n, s.n) < REUSE_NORMAL_COS) continue;
+            if (dot(n, s.nb) < REUSE_NORMAL_COS) continue;
             best = d2;
             value = v;
             point = uvec4(floatBitsToUint(p), id);
@@ -157,7 +157,7 @@ vec3 reused_indirect_light(Surface s, vec2 pos, vec3 o, vec3 d) {
     } else {
         value = vec4(indirect_light(s, pos), 0.0);
         point = uvec4(floatBitsToUint(s.p), surface_id(s));
-        normal = s.n;
+        normal = s.nb;
     }
     if (reuse_mode != 0 && fract(pos) == vec2(0.5)) {
         ivec2 pixel = ivec2(pos);
@@ -286,7 +286,7 @@ uvec4 pyramid_guide(ivec2 pixel) {
     vec4 base;
     if (store_pixel_surface(pixel, s, base).a < 0.0) return uvec4(0xFFFFFFFFu, 0u, 0u, 0u);
     vec3 r = s.p - camera_position;
-    return uvec4(surface_id(s), floatBitsToUint(length(r)), floatBitsToUint(dot(s.n, r)), guide_encode_normal(s.n));
+    return uvec4(surface_id(s), floatBitsToUint(length(r)), floatBitsToUint(dot(s.nb, r)), guide_encode_normal(s.nb));
 }
 
 vec4 pyramid_final(ivec2 pixel, vec4 value) {

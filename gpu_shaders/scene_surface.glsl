@@ -41,6 +41,7 @@ struct Surface {
     vec3 p;        // hit position
     vec3 ng;       // geometric normal, facing the incoming ray
     vec3 n;        // shading normal, same side as ng
+    vec3 nb;       // the shading normal before a Normal Map: the surface's shape (the guide's and reuse's)
     vec2 uv;
     int material;
     int instance;
@@ -171,6 +172,48 @@ vec4 scene_composite(Surface s, vec4 base, vec4 light, vec3 reflection) {
     return scene_compose(base.rgb, surface_metal_rough(s).x, material_emission(s.material), light, reflection);
 }
 
+#if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES
+// The shading normal of s through its material's tangent-space Normal Map (scene/data.py:
+// Material.normal_texture), combined in the object's own space as Cycles combines it (so a non-uniform
+// scale bends it as there): the image's colour as a normal in the frame of the triangle's UV tangent (from
+// its corners' positions and UVs, made orthogonal to the shading normal; per triangle, where Blender
+// interpolates MikkTSpace tangents per corner), blended by the strength as Blender's node blends it, then
+// carried to world space as normals are; left as it was where it would face away from the viewer.
+vec3 normal_mapped(Surface s, Hit h, vec2 uv0, vec2 uv1, vec2 uv2) {
+    vec4 v = material_vec(s.material, 8);
+    int tex = floatBitsToInt(v.z);
+    if (tex < 0) return s.n;
+    ivec2 px = bvh_triangle_texel(h.instance, h.primitive);
+    vec3 p0 = imageLoad(bvh_records, px).xyz;
+    vec3 e1 = imageLoad(bvh_records, px + ivec2(1, 0)).xyz - p0;
+    vec3 e2 = imageLoad(bvh_records, px + ivec2(2, 0)).xyz - p0;
+    vec2 d1 = uv1 - uv0, d2 = uv2 - uv0;
+    float det = d1.x * d2.y - d2.x * d1.y;
+    if (!(abs(det) > 1e-20)) return s.n;  // no UV area: no tangent frame
+    vec4 r0, r1, r2;
+    bvh_instance_rows(h.instance, r0, r1, r2);  // world -> local rows
+    mat3 world_to_local = transpose(mat3(r0.xyz, r1.xyz, r2.xyz));
+    vec3 n = transpose(inverse(world_to_local)) * s.n;  // the shading normal in the object's space
+    if (!(dot(n, n) > 0.0)) return s.n;
+    n = normalize(n);
+    vec3 t = (e1 * d2.y - e2 * d1.y) / det;
+    vec3 b = (e2 * d1.x - e1 * d2.x) / det;
+    t = t - n * dot(n, t);
+    if (!(dot(t, t) > 0.0)) return s.n;
+    t = normalize(t);
+    vec3 bt = cross(n, t) * (dot(cross(n, t), b) < 0.0 ? -1.0 : 1.0);
+    vec4 lin = material_vec(s.material, 7);
+    vec3 c = texture_lookup(tex, vec2(dot(lin.xy, s.uv), dot(lin.zw, s.uv)) + v.xy).rgb * 2.0 - 1.0;
+    vec3 mapped = c.x * t + c.y * bt + c.z * n;
+    if (!(dot(mapped, mapped) > 0.0)) return s.n;
+    mapped = mix(n, normalize(mapped), max(v.w, 0.0));
+    mapped = transpose(world_to_local) * mapped;  // to world space, as normals go
+    if (!(dot(mapped, mapped) > 0.0)) return s.n;
+    mapped = normalize(mapped);
+    return dot(mapped, s.ng) > 0.0 ? mapped : s.n;
+}
+#endif
+
 Surface surface_at(vec3 o, vec3 d, Hit h) {
     Surface s;
     s.t = h.t;
@@ -208,6 +251,10 @@ Surface surface_at(vec3 o, vec3 d, Hit h) {
     }
     s.ng = ng;
     s.n = n;
+    s.nb = n;
+#if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES
+    s.n = normal_mapped(s, h, vec2(a0.w, a3.x), vec2(a1.w, a3.y), vec2(a2.w, a3.z));
+#endif
     return s;
 }
 

@@ -205,6 +205,7 @@ class SceneSampler:
             "SCENE_HAS_EMITTERS": int(self.emitters is not None),
             "SCENE_HAS_COLORS": int(f["colors"]),
             "SCENE_HAS_SMOOTH": int(f["smooth"]),
+            "SCENE_HAS_NORMAL_MAP": int(f["normal_map"]),
             "SCENE_EMPTY": int(empty),
             "SCENE_SHADOWS": int(self.shadows and not empty),
             "SCENE_LIGHT_SAMPLES": self.light_samples,

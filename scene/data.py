@@ -19,7 +19,7 @@ LIGHT_EMITTERS = 5  # the emissive triangles of the scene, one light sampled by 
 LIGHT_WORLD_PEAK = 6  # the environment's peak, sampled from its power table (scene/environment.py)
 LIGHT_VEC4 = 5
 EMITTER_VEC4 = 4
-MATERIAL_VEC4 = 7
+MATERIAL_VEC4 = 9
 TRIANGLE_ATTR_VEC4 = 4
 NO_TEXTURE = -1
 
@@ -66,6 +66,9 @@ class Material:
     mr_channels: tuple = (7, 7)  # its channel for (roughness, metallic): 0-3 r, g, b, a; 4 luminance; 7 none
     mr_scale: tuple = (1.0, 1.0)  # (roughness, metallic) = scale x channel where a channel is read
     mr_uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # that image's lookup (as uv_transform)
+    normal_texture: int = NO_TEXTURE  # a tangent-space Normal Map's image, or none
+    normal_strength: float = 1.0  # the Normal Map node's Strength
+    normal_uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # that image's lookup (as uv_transform)
     source: str = "default"  # "principled", "emission", "viewport" (fallback) or "default"
 
 
@@ -235,7 +238,9 @@ class SceneData:
             "sun": LIGHT_SUN in types,
             "spot": LIGHT_SPOT in types,
             "area": bool(types & {LIGHT_AREA_RECT, LIGHT_AREA_DISK}),
-            "textures": any(t != NO_TEXTURE for m in mats for t in (m.texture, m.mr_texture)) and bool(self.textures),
+            "textures": any(t != NO_TEXTURE for m in mats for t in (m.texture, m.mr_texture, m.normal_texture))
+            and bool(self.textures),
+            "normal_map": any(m.normal_texture != NO_TEXTURE for m in mats),
             "alpha": any(m.alpha < 1.0 or m.alpha_from_texture for m in mats),
             "emission": any(max(m.emission) > 0.0 for m in mats),
             "metallic": any(m.metallic > 0.0 or m.mr_channels[1] != 7 for m in mats),
@@ -276,11 +281,11 @@ def pack_triangle_attributes(meshes: list) -> np.ndarray:
 
 
 def pack_materials(materials: list) -> np.ndarray:
-    """(N, 7, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
+    """(N, 9, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
     alpha from texture, base times the vertex colour), the texture's UV transform (a, b, d, e) and (c, f, 0,
     0) (``Material.uv_transform``); the metallic/roughness image (``c, f, mr_texture`` index bits, channels
     ``roughness + 8 metallic``), its UV transform (a, b, d, e) and (c, f, roughness scale, metallic
-    scale)."""
+    scale); the Normal Map's UV transform (a, b, d, e) and (c, f, image index bits, strength)."""
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
     for i, m in enumerate(mats):
@@ -297,6 +302,9 @@ def pack_materials(materials: list) -> np.ndarray:
         a, b, c, d, e, f = m.mr_uv_transform
         out[i, 5] = (a, b, d, e)
         out[i, 6] = (c, f, *m.mr_scale)
+        a, b, c, d, e, f = m.normal_uv_transform
+        out[i, 7] = (a, b, d, e)
+        out[i, 8] = (c, f, np.array([m.normal_texture], np.int32).view(F32)[0], m.normal_strength)
     return out
 
 

@@ -230,10 +230,11 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
             return Material(roughness=1.0, source="diffuse")
         base, tex, uv, attribute = _colour_input(node, colour, stack, textures, say)
         return Material(base_color=base, texture=tex, uv_transform=uv, roughness=1.0, source="diffuse",
-                        vertex_color=attribute)
+                        vertex_color=attribute, **_normal_map(node, stack, textures, say))
     if kind in _GLOSSY:
         base, tex, uv, attribute = _colour_input(node, node.inputs["Color"], stack, textures, say)
         (roughness,), read = _metal_rough(node, stack, textures, say, ("Roughness",))
+        read.update(_normal_map(node, stack, textures, say))
         return Material(base_color=base, texture=tex, uv_transform=uv, metallic=1.0, source="glossy",
                         roughness=roughness, **read, vertex_color=attribute)
     if kind == "ShaderNodeBsdfTransparent":
@@ -316,11 +317,12 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         if empty in (va, vb):
             return va if va != empty else vb
         if say is not None:
-            what = {"texture": "images", "mr_texture": "metallic/roughness images"}.get(attr, "colour attributes")
+            what = {"texture": "images", "mr_texture": "metallic/roughness images",
+                    "normal_texture": "normal maps"}.get(attr, "colour attributes")
             say.add(f"{_node_name(node)} mixes two shaders that read different {what}; the heavier side's is used")
         return getattr(heavier, attr)
 
-    texture, mr_texture = only("texture"), only("mr_texture")
+    texture, mr_texture, normal_texture = only("texture"), only("mr_texture"), only("normal_texture")
     return Material(
         base_color=_rgb(ka * np.asarray(a.base_color, np.float64) + kb * np.asarray(b.base_color, np.float64)),
         alpha=(1.0 - f) * a.alpha + f * b.alpha,
@@ -330,10 +332,17 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         texture=texture,
         uv_transform=a.uv_transform if texture == a.texture else b.uv_transform,
         **_mr_fields(a if mr_texture == a.mr_texture else b),
+        **_normal_fields(a if normal_texture == a.normal_texture else b),
         alpha_from_texture=heavier.alpha_from_texture,
         vertex_color=only("vertex_color"),
         source="mix",
     )
+
+
+def _normal_fields(m: Material) -> dict:
+    """The Normal Map fields of ``m`` (they travel together)."""
+    return {"normal_texture": m.normal_texture, "normal_strength": m.normal_strength,
+            "normal_uv_transform": m.normal_uv_transform}
 
 
 def _mr_fields(m: Material) -> dict:
@@ -537,8 +546,43 @@ def _metal_rough(node, stack: tuple, textures: TextureTable, say: _Notes, names:
     return values, fields
 
 
+def _normal_map(node, stack: tuple, textures: TextureTable, say: _Notes) -> dict:
+    """The ``Material`` fields of a shader's Normal input: a tangent-space Normal Map node reading an Image
+    Texture's colour, with its Strength; anything else linked there is named and the surface's own normal
+    kept."""
+    socket = node.inputs.get("Normal")
+    src = source(socket, stack) if socket is not None else None
+    if src is None or src.is_constant:
+        return {}
+    nm = src.node
+    reason = None
+    if nm.bl_idname != "ShaderNodeNormalMap":
+        reason = f"{_node_name(nm)} is not read"
+    elif nm.space != "TANGENT":
+        reason = f"{_node_name(nm)} is in {nm.space.lower().replace('_', ' ')} space; only tangent space is read"
+    else:
+        colour = source(nm.inputs["Color"], src.stack)
+        image = colour.node if colour is not None and not colour.is_constant else None
+        if image is None or image.bl_idname != "ShaderNodeTexImage" or colour.socket.name != "Color":
+            reason = f"{_node_name(nm)} reads no image's colour"
+        else:
+            tex = textures.add(image)
+            if tex == NO_TEXTURE:
+                return {}  # (the image's missing pixels are named by the texture table)
+            strength = constant(nm.inputs["Strength"], src.stack)
+            if strength is None:
+                say.linked_input(nm, nm.inputs["Strength"], "its value", src.stack)
+                strength = nm.inputs["Strength"].default_value
+            return {"normal_texture": tex, "normal_strength": float(as_float(strength)),
+                    "normal_uv_transform": uv_transform(image, colour.stack, say)}
+    say.add(f"{_node_name(node)} input 'Normal' is linked and not evaluated ({reason}); the surface's own "
+            "normal is used")
+    return {}
+
+
 # Principled BSDF inputs the engine reads (the others are named when they are linked).
-_PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Color", "Emission Strength")
+_PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Color", "Emission Strength",
+                    "Normal")
 
 
 def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -> Material:
@@ -558,6 +602,7 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
     strength = _float_input(node, "Emission Strength", stack, say)
     emission = tuple(c * strength for c in _colour_value(node, "Emission Color", stack, say))
     (roughness, metallic), read = _metal_rough(node, stack, textures, say, ("Roughness", "Metallic"))
+    read.update(_normal_map(node, stack, textures, say))
     return Material(
         name,
         base_color=base,

@@ -261,3 +261,18 @@ def test_metallic_and_roughness_read_per_pixel_from_an_image_render_as_the_same_
         assert np.abs(textured - constant).max() < 1e-5, kind
     naive = np.array(r["textured"])
     assert np.abs(naive[24, 10] - naive[24, 54]).max() > 0.2  # the metallic left against the dielectric right
+
+
+def test_a_tangent_space_normal_map_shades_as_in_cycles(home):
+    """A Normal Map node reading an image of four tangent-space normals (flat; 30 degrees towards +u and
+    towards +v; 45 degrees towards -u) on a plane scaled non-uniformly (1 x 0.25), lit by a sun alone: the
+    Pyramid's naive render matches Cycles' at each texel within 0.02 (4.6% of the flat texel's 0.43: the
+    engine's single specular lobe, which Cycles' Specular IOR Level 0 leaves out, is most of it), including
+    the texel tilted across the squashed axis, which the scale bends nearly edge-on to the sun as Cycles
+    combines the map in the object's space; without the map every texel shades alike."""
+    r = probe("normal_map", home)
+    cycles, mapped, flat = (np.array(r[k])[8, [8, 24, 40, 56], 0] for k in ("cycles", "pyramid", "flat"))
+    assert r["warnings"] == [] and r["material"]["normal_texture"] == 0
+    assert np.abs(mapped - cycles).max() < 0.02, (mapped, cycles)
+    assert cycles[2] < 0.1 * cycles[0]  # the bent texel: the reference itself shows it
+    assert np.ptp(flat) < 1e-6 and np.abs(flat - cycles).max() > 0.3

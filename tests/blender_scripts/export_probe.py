@@ -11,6 +11,7 @@ import numpy as np
 
 bpy = _common.start()
 import _scenes  # noqa: E402
+from mathutils import Vector  # noqa: E402
 
 from pyramid.scene.export import ExportCache, export_scene  # noqa: E402
 
@@ -595,6 +596,67 @@ elif kind == "orm":
     plane.data.polygons.foreach_set("material_index", np.array([0 if x < 0 else 1 for x in xs], np.int32))
     out["faces"] = len(xs)
     out["constant"], out["constant_pyramid"], _ = render()
+elif kind == "normal_map":
+    # A tangent-space Normal Map on a plane seen straight down through pixel centres, lit by a sun alone:
+    # four texels (Closest), each a normal tilted another way (flat; 30 degrees towards +u; 30 degrees
+    # towards +v; 45 degrees towards -u). Cycles' Combined (diffuse only: Specular IOR Level 0) beside the
+    # Pyramid's naive render, and the Pyramid's without the Normal Map.
+    import tempfile
+
+    import OpenImageIO as oiio
+
+    from pyramid.core.config import DEFAULT
+    from pyramid.gpu.pyramid import GPUPyramid
+    from pyramid.samplers.scene import SceneSampler
+
+    w, h = 64, 16
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 2.0
+    bpy.ops.mesh.primitive_plane_add(size=2.0)
+    bpy.context.object.scale = (1.0, 0.25, 1.0)  # 2 x 0.5, what the frame shows: a non-uniform scale
+    normals = np.array([(0.0, 0.0, 1.0), (0.5, 0.0, 0.866), (0.0, 0.5, 0.866), (-0.7071, 0.0, 0.7071)])
+    px = np.ones((1, 4, 4), np.float32)
+    px[0, :, :3] = 0.5 * normals + 0.5
+    image = bpy.data.images.new("Bumps", 4, 1, float_buffer=True)
+    image.colorspace_settings.name = "Non-Color"
+    image.pixels.foreach_set(px.ravel())
+    mat = _scenes.principled("Bumpy", (0.8, 0.8, 0.8), Roughness=1.0, **{"Specular IOR Level": 0.0})
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.interpolation = image, "Closest"
+    nmap = nt.nodes.new("ShaderNodeNormalMap")
+    nt.links.new(tex.outputs["Color"], nmap.inputs["Color"])
+    nt.links.new(nmap.outputs["Normal"], nt.nodes["Principled BSDF"].inputs["Normal"])
+    bpy.context.object.data.materials.append(mat)
+    scene.world = _scenes.world((0.0, 0.0, 0.0))
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy, sun.data.angle = 2.0, 0.0
+    sun.rotation_euler = (0.35, -0.45, 0.0)
+    scene.collection.objects.link(sun)
+    bpy.context.view_layer.update()
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 16
+    scene.cycles.filter_width = 0.01
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
+    bpy.ops.render.render(write_still=True)
+    cycles = oiio.ImageBuf(scene.render.filepath).get_pixels(oiio.FLOAT)[::-1, :, :3]  # rows bottom to top
+
+    def naive():
+        data = export_scene(bpy.context.evaluated_depsgraph_get())
+        sampler = SceneSampler(data)
+        pyr = GPUPyramid(sampler, DEFAULT)
+        img, _ = pyr.render_naive(w, h)
+        pyr.release()
+        sampler.release()
+        return img[..., :3], data
+
+    mapped, data = naive()
+    out = {"cycles": cycles.tolist(), "pyramid": mapped.tolist(), "warnings": list(data.warnings),
+           "material": data.materials[0].__dict__, "normals": normals.tolist(),
+           "to_sun": list(sun.matrix_world.to_3x3() @ Vector((0.0, 0.0, 1.0)))}
+    nt.links.remove(nmap.outputs["Normal"].links[0])
+    out["flat"] = naive()[0].tolist()
 elif kind == "world_notes":
     # What the world export reads of an Environment Texture's vector, and what it names instead.
     _scenes.camera()
