@@ -418,8 +418,80 @@ def shader_mixes():
     _camera((0, -6, 2.8), (0, 0, 0.6))
 
 
+def _data_image(name, px):
+    """A float image of ``px`` ((h, w, 4), rows bottom to top) read as data (Non-Color), packed."""
+    bpy = _bpy()
+    h, w = px.shape[:2]
+    image = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True)
+    image.colorspace_settings.name = "Non-Color"  # (before the pixels: a change of colour space clears them)
+    image.pixels.foreach_set(np.ascontiguousarray(px, np.float32).ravel())
+    image.pack()
+    return image
+
+
+def pbr_maps():
+    """Materials as texture libraries and glTF imports make them: a base colour image tinted by a Multiply,
+    an occlusion-roughness-metallic image split by Separate Color (roughness scaled by a Math node), and a
+    tangent-space Normal Map of bumps, on a floor, a sphere and a cube under a sun and a sky colour."""
+    bpy = _bpy()
+    _start()
+    _uniform_world((0.5, 0.6, 0.75), 0.7)
+    _sun(energy=3.0, rotation=(0.7, 0.2, 2.6))
+    n = 128
+    y, x = (np.mgrid[0:n, 0:n] + 0.5) / n
+    # bumps: height sin(2 pi 6 x) sin(2 pi 6 y) / 24; the normal from its slope, in tangent space
+    k = 2 * np.pi * 6
+    hx, hy = np.cos(k * x) * np.sin(k * y) * k / 24, np.sin(k * x) * np.cos(k * y) * k / 24
+    nrm = np.stack([-hx, -hy, np.ones_like(hx)], -1)
+    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    normal_px = np.ones((n, n, 4))
+    normal_px[..., :3] = 0.5 * nrm + 0.5
+    orm_px = np.ones((n, n, 4))
+    orm_px[..., 1] = 0.25 + 0.7 * (np.floor(x * 4) % 2)  # roughness stripes (before the Math node's 0.9)
+    orm_px[..., 2] = (np.floor(x * 2) + np.floor(y * 2)) % 2  # metallic in a 2x2 checker
+    normal_image, orm_image = _data_image("Bumps", normal_px), _data_image("ORM", orm_px)
+    colour_image = _checker_image("Albedo", cells=4)
+
+    def pbr(name, tint):
+        mat = _material(name, (1, 1, 1))
+        nt = mat.node_tree
+        bsdf = nt.nodes["Principled BSDF"]
+        colour = shader_node(nt, "ShaderNodeTexImage")
+        colour.image = colour_image
+        tinted = shader_node(nt, "ShaderNodeMix")
+        tinted.data_type, tinted.blend_type = "RGBA", "MULTIPLY"
+        ids = {s.identifier: s for s in tinted.inputs}
+        ids["Factor_Float"].default_value = 1.0
+        ids["B_Color"].default_value = (*tint, 1.0)
+        nt.links.new(colour.outputs["Color"], ids["A_Color"])
+        nt.links.new(next(s for s in tinted.outputs if s.identifier == "Result_Color"), bsdf.inputs["Base Color"])
+        orm = shader_node(nt, "ShaderNodeTexImage")
+        orm.image = orm_image
+        split = shader_node(nt, "ShaderNodeSeparateColor")
+        nt.links.new(orm.outputs["Color"], split.inputs["Color"])
+        scale = shader_node(nt, "ShaderNodeMath")
+        scale.operation = "MULTIPLY"
+        scale.inputs[1].default_value = 0.9
+        nt.links.new(split.outputs["Green"], scale.inputs[0])
+        nt.links.new(scale.outputs[0], bsdf.inputs["Roughness"])
+        nt.links.new(split.outputs["Blue"], bsdf.inputs["Metallic"])
+        bumps = shader_node(nt, "ShaderNodeTexImage")
+        bumps.image = normal_image
+        nmap = shader_node(nt, "ShaderNodeNormalMap", Strength=1.0)
+        nt.links.new(bumps.outputs["Color"], nmap.inputs["Color"])
+        nt.links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
+        return mat
+
+    _object(bpy.ops.mesh.primitive_plane_add, pbr("PbrFloor", (0.9, 0.85, 0.8)), size=8)
+    _object(bpy.ops.mesh.primitive_uv_sphere_add, pbr("PbrBall", (0.9, 0.6, 0.4)), smooth=True, radius=0.8,
+            location=(-1.0, 0.3, 0.8))
+    _object(bpy.ops.mesh.primitive_cube_add, pbr("PbrBox", (0.5, 0.7, 0.9)), size=1.2, location=(1.2, 0.0, 0.6),
+            rotation=(0, 0, 0.5))
+    _camera((0, -6, 2.8), (0, 0, 0.6))
+
+
 SCENES = {f.__name__: f for f in (hdri_metal, hdri_sun, lamps, node_groups, textures, emission, gltf,
-                                  vertex_colours, shader_mixes)}
+                                  vertex_colours, shader_mixes, pbr_maps)}
 
 
 def build_corpus(folder, names=None) -> list[Path]:
