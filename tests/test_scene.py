@@ -276,3 +276,18 @@ def test_a_tangent_space_normal_map_shades_as_in_cycles(home):
     assert np.abs(mapped - cycles).max() < 0.02, (mapped, cycles)
     assert cycles[2] < 0.1 * cycles[0]  # the bent texel: the reference itself shows it
     assert np.ptp(flat) < 1e-6 and np.abs(flat - cycles).max() > 0.3
+
+
+def test_a_gltf_import_with_pbr_maps_is_read_whole(home):
+    """Materials with a tinted base colour image, a metallic-roughness image and a normal map, written as
+    glTF and read back by Blender's importer: the importer's node trees are read without a warning, the
+    tint as the base colour, roughness (x 0.9) and metallic from the green and blue channels of one image,
+    and the normal map from another."""
+    r = probe("gltf_pbr", home)
+    mats = {m["name"]: m for m in r["materials"]}
+    assert r["warnings"] == [], r["warnings"]
+    assert set(mats) == {"PbrFloor", "PbrBall", "PbrBox"}
+    ball = mats["PbrBall"]
+    assert ball["base_color"] == pytest.approx((0.9, 0.6, 0.4), abs=1e-6) and ball["texture"] != -1
+    assert ball["mr_channels"] == [1, 2] and ball["mr_scale"] == pytest.approx([0.9, 1.0])
+    assert ball["normal_texture"] not in (-1, ball["texture"], ball["mr_texture"])

@@ -657,6 +657,22 @@ elif kind == "normal_map":
            "to_sun": list(sun.matrix_world.to_3x3() @ Vector((0.0, 0.0, 1.0)))}
     nt.links.remove(nmap.outputs["Normal"].links[0])
     out["flat"] = naive()[0].tolist()
+elif kind == "gltf_pbr":
+    # The corpus's PBR-map scene written as glTF and read back through Blender's bundled importer: the node
+    # trees the importer builds (base colour factor, metallic-roughness image, normal map) as exported.
+    import tempfile
+
+    from pyramid.bench import fidelity_corpus
+
+    fidelity_corpus.pbr_maps()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = str(Path(tmp) / "pbr.glb")
+        bpy.ops.export_scene.gltf(filepath=path, export_format="GLB")
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        bpy.ops.import_scene.gltf(filepath=path)
+    scene = bpy.context.scene
+    _scenes.camera()
+    out = dump(export_scene(bpy.context.evaluated_depsgraph_get()))
 elif kind == "world_notes":
     # What the world export reads of an Environment Texture's vector, and what it names instead.
     _scenes.camera()
