@@ -22,6 +22,9 @@ EMITTER_VEC4 = 4
 MATERIAL_VEC4 = 9
 TRIANGLE_ATTR_VEC4 = 4
 NO_TEXTURE = -1
+# Material.mr_channels: which channel of its image a value reads (0-2 r, g, b; scene_surface.glsl:
+# texel_channel), or none (the value itself)
+CHANNEL_ALPHA, CHANNEL_LUMINANCE, CHANNEL_NONE = 3, 4, 7
 
 
 @dataclass
@@ -63,7 +66,7 @@ class Material:
     uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # the texture's lookup: (a, b, c, d, e, f) maps the
     # mesh's UV (u, v) to (a u + b v + c, d u + e v + f) (a Mapping node between the UVs and the image)
     mr_texture: int = NO_TEXTURE  # an image that metallic and/or roughness read (an ORM map), or none
-    mr_channels: tuple = (7, 7)  # its channel for (roughness, metallic): 0-3 r, g, b, a; 4 luminance; 7 none
+    mr_channels: tuple = (CHANNEL_NONE, CHANNEL_NONE)  # its channel (CHANNEL_*) for (roughness, metallic)
     mr_scale: tuple = (1.0, 1.0)  # (roughness, metallic) = scale x channel where a channel is read
     mr_uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # that image's lookup (as uv_transform)
     normal_texture: int = NO_TEXTURE  # a tangent-space Normal Map's image, or none
@@ -243,7 +246,7 @@ class SceneData:
             "normal_map": any(m.normal_texture != NO_TEXTURE for m in mats),
             "alpha": any(m.alpha < 1.0 or m.alpha_from_texture for m in mats),
             "emission": any(max(m.emission) > 0.0 for m in mats),
-            "metallic": any(m.metallic > 0.0 or m.mr_channels[1] != 7 for m in mats),
+            "metallic": any(m.metallic > 0.0 or m.mr_channels[1] != CHANNEL_NONE for m in mats),
             "smooth": any(m.normals is not None for m in self.meshes),
             "uv": any(m.uv is not None for m in self.meshes),
             "colors": any(m.vertex_color is not None for m in mats) and any(m.colors is not None for m in self.meshes),

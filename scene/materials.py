@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import compat
 from ..core.colour import srgb_to_linear
-from .data import NO_TEXTURE, Material, Texture
+from .data import CHANNEL_ALPHA, CHANNEL_LUMINANCE, CHANNEL_NONE, NO_TEXTURE, Material, Texture
 from .nodes import as_colour, as_float, constant, socket_value, source
 
 MAX_TEXTURE_SIZE = 4096  # larger images are decimated to this (texture memory on the GPU is one buffer)
@@ -484,7 +484,6 @@ def _multiplied(node, stack: tuple, textures: TextureTable, say: _Notes, depth: 
 # Separate nodes whose outputs pick one channel of an image's colour, by output name.
 _SEPARATE = {"ShaderNodeSeparateColor": ("Red", "Green", "Blue"), "ShaderNodeSeparateRGB": ("R", "G", "B"),
              "ShaderNodeSeparateXYZ": ("X", "Y", "Z")}
-CHANNEL_ALPHA, CHANNEL_LUMINANCE, CHANNEL_NONE = 3, 4, 7  # Material.mr_channels beside 0-2 (r, g, b)
 
 
 def _image_channel(socket, stack: tuple, depth: int = 0):
