@@ -2,10 +2,11 @@
 
 Every object instance that evaluates to a mesh is taken: mesh objects with their modifiers, curves, text,
 surfaces and metaballs (they arrive as evaluated meshes), geometry-nodes and particle instances, collection
-instances; hidden and render-disabled objects are not in a render depsgraph at all. Each distinct evaluated
-mesh is read once with bulk ``foreach_get`` into numpy and shared by all its instances (the two-level BVH
-keeps one BLAS per mesh). Between frames of an animation a mesh whose evaluated positions and topology did
-not change is taken from the previous frame's export (``ExportCache``), so its BLAS is kept too.
+instances; point clouds as one small sphere instanced per point (``point_matrices``); hidden and
+render-disabled objects are not in a render depsgraph at all. Each distinct evaluated mesh is read once
+with bulk ``foreach_get`` into numpy and shared by all its instances (the two-level BVH keeps one BLAS per
+mesh). Between frames of an animation a mesh whose evaluated positions and topology did not change is
+taken from the previous frame's export (``ExportCache``), so its BLAS is kept too.
 """
 
 from __future__ import annotations
@@ -37,6 +38,66 @@ def _attribute(mesh, name, field, dtype, count, width=1):
     buf = np.empty(count * width, dtype)
     attr.data.foreach_get(field, buf)
     return buf.reshape(count, width) if width > 1 else buf
+
+
+POINT_RADIUS = 0.01  # a point cloud's point without a radius attribute (Blender's default)
+POINT_SPHERE_LEVELS = 2  # each point of a point cloud is an icosphere of 20 x 4^levels triangles
+MAX_POINTS = 1 << 20  # points read per point cloud (each is an instance of the sphere)
+
+
+def icosphere(levels: int) -> tuple[np.ndarray, np.ndarray]:
+    """A unit icosphere: (vertices (V, 3) float32, triangles (T, 3) int32, counter-clockwise outside),
+    each of the icosahedron's 20 faces split into 4^levels."""
+    t = (1.0 + 5.0 ** 0.5) / 2.0
+    v = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
+         (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
+    f = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
+         (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5), (2, 4, 11),
+         (6, 2, 10), (8, 6, 7), (9, 8, 1)]
+    verts = [np.asarray(x, np.float64) / np.linalg.norm(x) for x in v]
+
+    def mid(a, b, middle):
+        key = (min(a, b), max(a, b))
+        if key not in middle:
+            m = verts[a] + verts[b]
+            verts.append(m / np.linalg.norm(m))
+            middle[key] = len(verts) - 1
+        return middle[key]
+
+    for _ in range(levels):
+        middle: dict = {}
+        split = []
+        for a, b, c in f:
+            ab, bc, ca = mid(a, b, middle), mid(b, c, middle), mid(c, a, middle)
+            split += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+        f = split
+    return np.asarray(verts, np.float32), np.asarray(f, np.int32)
+
+
+def point_sphere(material: int) -> MeshData:
+    """The mesh each point of a point cloud is an instance of: a smooth unit icosphere of ``material``."""
+    verts, tris = icosphere(POINT_SPHERE_LEVELS)
+    normals = np.take(verts, tris, axis=0)  # a unit sphere's normal is its position
+    return MeshData(verts, tris, np.full(len(tris), material, np.int32), None, normals, "point sphere")
+
+
+def point_matrices(pointcloud, matrix_world) -> tuple[np.ndarray, int]:
+    """(P, 4, 4) float64: each point's sphere instance (its position, scaled by its radius) in world space,
+    and how many points were left out (beyond MAX_POINTS, or without a positive finite radius)."""
+    n = len(pointcloud.points)
+    pos = _attribute(pointcloud, "position", "vector", np.float32, n, 3)
+    if pos is None:
+        return np.zeros((0, 4, 4)), n
+    radius = _attribute(pointcloud, "radius", "value", np.float32, n)
+    radius = np.full(n, POINT_RADIUS, np.float32) if radius is None else radius
+    keep = np.isfinite(radius) & (radius > 0) & np.isfinite(pos).all(axis=1)
+    keep[MAX_POINTS:] = False
+    local = np.zeros((int(keep.sum()), 4, 4))
+    r = radius[keep].astype(np.float64)
+    local[:, 0, 0] = local[:, 1, 1] = local[:, 2, 2] = r
+    local[:, :3, 3] = pos[keep]
+    local[:, 3, 3] = 1.0
+    return np.asarray(matrix_world, np.float64) @ local, n - len(local)
 
 
 def _triangulate(mesh, positions=None, corner_vert=None):
@@ -240,6 +301,7 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
     warnings = []
     notes: list[str] = []  # what the materials and the world use that is not evaluated
     slots_of: dict = {}
+    sphere_of: dict = {}  # material -> the point-sphere mesh of point clouds with that material
     reused = 0
     new_cache = {}
 
@@ -265,6 +327,20 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
             light = export_light(obj.data, inst.matrix_world, obj.name)
             if light is not None:
                 lights.append(light)
+            continue
+        if otype == "POINTCLOUD" and inst.show_self and obj.data is not None:
+            mats = [slot.material for slot in obj.material_slots] or list(obj.data.materials)
+            material = material_id(mats[0] if mats else None)
+            idx = sphere_of.get(material)
+            if idx is None:
+                idx = sphere_of[material] = len(meshes)
+                meshes.append(point_sphere(material))
+            spheres, left_out = point_matrices(obj.data, inst.matrix_world)
+            if left_out:
+                warnings.append(f"point cloud {obj.name!r}: {left_out} of its {len(obj.data.points)} points were "
+                                f"left out (more than {MAX_POINTS}, or no positive finite radius or position)")
+            instance_mesh.extend([idx] * len(spheres))
+            matrices.extend(spheres)
             continue
         if otype != "MESH" or not inst.show_self:
             continue

@@ -291,3 +291,17 @@ def test_a_gltf_import_with_pbr_maps_is_read_whole(home):
     assert ball["base_color"] == pytest.approx((0.9, 0.6, 0.4), abs=1e-6) and ball["texture"] != -1
     assert ball["mr_channels"] == [1, 2] and ball["mr_scale"] == pytest.approx([0.9, 1.0])
     assert ball["normal_texture"] not in (-1, ball["texture"], ball["mr_texture"])
+
+
+def test_a_point_cloud_renders_as_spheres_where_cycles_draws_them(home):
+    """A 4x4 grid turned into a point cloud by geometry nodes (Mesh to Points, radius 0.3): the export
+    instances one sphere mesh per point, scaled by the radius, and the Pyramid covers the pixels Cycles'
+    exact spheres cover (an icosphere of 320 triangles lies inside the sphere: 2% less coverage; pixels
+    that differ 2% at most, all on the outlines)."""
+    r = probe("pointcloud", home)
+    assert len(r["instance_mesh"]) == 16 and [m["triangles"] for m in r["meshes"]] == [320]
+    assert r["sphere_scale"] == pytest.approx([0.3] * 16, abs=1e-6) and r["warnings"] == []
+    ours, cycles = np.array(r["pyramid_alpha"]), np.array(r["cycles_alpha"])
+    assert cycles.mean() > 0.3
+    assert ours.mean() == pytest.approx(cycles.mean(), rel=0.03)
+    assert (np.abs(ours - cycles) > 0.5).mean() < 0.02

@@ -673,6 +673,51 @@ elif kind == "gltf_pbr":
     scene = bpy.context.scene
     _scenes.camera()
     out = dump(export_scene(bpy.context.evaluated_depsgraph_get()))
+elif kind == "pointcloud":
+    # A 3x3 grid turned into a point cloud by geometry nodes (Mesh to Points, radius 0.3), seen by an
+    # orthographic camera on a transparent film: the export (one sphere instanced per point), and the
+    # Pyramid's coverage beside Cycles', which renders the points as exact spheres.
+    import tempfile
+
+    import OpenImageIO as oiio
+
+    from pyramid.core.config import DEFAULT
+    from pyramid.gpu.pyramid import GPUPyramid
+    from pyramid.samplers.scene import SceneSampler
+
+    w, h = 96, 96
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 3.0
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=3, y_subdivisions=3, size=2.0)
+    grid = bpy.context.object
+    tree = bpy.data.node_groups.new("points", "GeometryNodeTree")
+    tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    gi, go = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    to_points = tree.nodes.new("GeometryNodeMeshToPoints")
+    to_points.inputs["Radius"].default_value = 0.3
+    tree.links.new(gi.outputs["Geometry"], to_points.inputs["Mesh"])
+    tree.links.new(to_points.outputs["Points"], go.inputs["Geometry"])
+    grid.modifiers.new("points", "NODES").node_group = tree
+    grid.data.materials.append(_scenes.principled("Dots", (0.8, 0.2, 0.1)))
+    scene.world = _scenes.world((0.5, 0.5, 0.5))
+    scene.render.film_transparent = True
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = dump(data)
+    out["sphere_scale"] = [float(np.linalg.norm(m[:3, 0])) for m in data.instance_matrix]
+    sampler = SceneSampler(data)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    img, _ = pyr.render_naive(w, h)
+    pyr.release()
+    sampler.release()
+    out["pyramid_alpha"] = img[..., 3].tolist()
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.cycles.filter_width = 0.01
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
+    bpy.ops.render.render(write_still=True)
+    out["cycles_alpha"] = oiio.ImageBuf(scene.render.filepath).get_pixels(oiio.FLOAT)[::-1, :, 3].tolist()
 elif kind == "world_notes":
     # What the world export reads of an Environment Texture's vector, and what it names instead.
     _scenes.camera()
