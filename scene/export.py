@@ -2,11 +2,12 @@
 
 Every object instance that evaluates to a mesh is taken: mesh objects with their modifiers, curves, text,
 surfaces and metaballs (they arrive as evaluated meshes), geometry-nodes and particle instances, collection
-instances; point clouds as one small sphere instanced per point (``point_matrices``); hidden and
-render-disabled objects are not in a render depsgraph at all. Each distinct evaluated mesh is read once
-with bulk ``foreach_get`` into numpy and shared by all its instances (the two-level BVH keeps one BLAS per
-mesh). Between frames of an animation a mesh whose evaluated positions and topology did not change is
-taken from the previous frame's export (``ExportCache``), so its BLAS is kept too.
+instances; point clouds as one small sphere instanced per point (``point_matrices``) and curves (hair)
+as tubes (``curve_tubes``); hidden and render-disabled objects are not in a render depsgraph at all. Each
+distinct evaluated mesh is read once with bulk ``foreach_get`` into numpy and shared by all its instances
+(the two-level BVH keeps one BLAS per mesh). Between frames of an animation a mesh whose evaluated
+positions and topology did not change is taken from the previous frame's export (``ExportCache``), so its
+BLAS is kept too.
 """
 
 from __future__ import annotations
@@ -98,6 +99,93 @@ def point_matrices(pointcloud, matrix_world) -> tuple[np.ndarray, int]:
     local[:, :3, 3] = pos[keep]
     local[:, 3, 3] = 1.0
     return np.asarray(matrix_world, np.float64) @ local, n - len(local)
+
+
+CURVE_RADIUS = 0.01  # a curves object's point without a radius attribute
+TUBE_SIDES = 6  # each segment of a curve is a prism of this many sides around it
+MAX_CURVE_SEGMENTS = 1 << 20  # segments read per curves object
+
+
+CURVE_STEPS = 4  # a Catmull-Rom curve's segment between two points is drawn as this many straight pieces
+CURVE_POLY = 1  # Blender's curve_type of a polyline (0 is Catmull-Rom, its default)
+
+
+def _curve_segments(pos, radius, offsets, kinds):
+    """The straight pieces (start, end, start radius, end radius) that stand for curves whose points are
+    ``pos`` (P, 3) with curve c from ``offsets[c]`` to ``offsets[c + 1]``: polylines as they are, other
+    curves (Catmull-Rom, as Blender's hair curves are by default; Bezier and NURBS through their control
+    points) sampled CURVE_STEPS times per segment on the uniform Catmull-Rom spline through their points,
+    whose ends repeat the end points. Radii are interpolated linearly along each segment."""
+    n = len(pos)
+    first = np.zeros(n, bool)
+    first[offsets[:-1][offsets[:-1] < n]] = True
+    last = np.zeros(n, bool)
+    last[offsets[1:] - 1] = True
+    start = np.nonzero(~last)[0]  # every point but a curve's last starts a segment
+    curve = np.searchsorted(offsets, start, side="right") - 1
+    poly = np.zeros(len(start), bool) if kinds is None else kinds[curve] == CURVE_POLY
+    p1, p2 = pos[start], pos[start + 1]
+    p0 = np.where(first[start][:, None], p1, pos[np.maximum(start - 1, 0)])
+    p3 = np.where(last[start + 1][:, None], p2, pos[np.minimum(start + 2, n - 1)])
+    r1, r2 = radius[start], radius[start + 1]
+    steps = np.linspace(0.0, 1.0, CURVE_STEPS + 1)
+
+    def spline(t):  # (S, 3) at parameter t of each segment (a polyline's: straight)
+        t2, t3 = t * t, t * t * t
+        cr = 0.5 * ((2 * p1) + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t2 + (3 * p1 - p0 - 3 * p2 + p3) * t3)
+        return np.where(poly[:, None], p1 + (p2 - p1) * t, cr)
+
+    points = np.stack([spline(t) for t in steps], 1)  # (S, steps + 1, 3)
+    radii = r1[:, None] + (r2 - r1)[:, None] * steps[None]
+    return (points[:, :-1].reshape(-1, 3), points[:, 1:].reshape(-1, 3), radii[:, :-1].ravel(),
+            radii[:, 1:].ravel())
+
+
+def curve_tubes(curves, material: int) -> tuple[MeshData | None, int]:
+    """A curves object (hair) as one mesh of tubes: each straight piece of a curve (``_curve_segments``) a
+    prism of TUBE_SIDES sides around it, its radius at each end the curve's there (smooth normals pointing
+    out from the axis). Returns the mesh (None without pieces) and how many pieces were left out (beyond
+    MAX_CURVE_SEGMENTS, or not finite)."""
+    n = len(curves.points)
+    pos = _attribute(curves, "position", "vector", np.float32, n, 3)
+    offsets = np.empty(len(curves.curves) + 1, np.int32)
+    curves.curve_offset_data.foreach_get("value", offsets)
+    if pos is None or n < 2:
+        return None, 0
+    radius = _attribute(curves, "radius", "value", np.float32, n)
+    radius = np.full(n, CURVE_RADIUS, np.float32) if radius is None else radius
+    kinds = _attribute(curves, "curve_type", "value", np.int8, len(curves.curves))
+    a, b, ra, rb = _curve_segments(pos.astype(np.float64), radius.astype(np.float64), offsets, kinds)
+    axis = b - a
+    length = np.linalg.norm(axis, axis=1)
+    ok = (np.isfinite(a).all(1) & np.isfinite(b).all(1) & np.isfinite(ra) & np.isfinite(rb) & (length > 0)
+          & (ra >= 0) & (rb >= 0))
+    ok[MAX_CURVE_SEGMENTS:] = False
+    left_out = len(a) - int(ok.sum())
+    a, b, ra, rb, axis, length = a[ok], b[ok], ra[ok], rb[ok], axis[ok], length[ok]
+    if not len(a):
+        return None, left_out
+    t = axis / length[:, None]
+    helper = np.where(np.abs(t[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    u = np.cross(t, helper)
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    v = np.cross(t, u)
+    ang = 2.0 * np.pi * np.arange(TUBE_SIDES) / TUBE_SIDES
+    # A regular k-gon of circumradius R is 2 k R sin(pi / k) / pi wide on average over directions: R is
+    # chosen so that the prism is as wide as the curve's diameter, seen from anywhere around it.
+    widen = np.pi / (TUBE_SIDES * np.sin(np.pi / TUBE_SIDES))
+    ring = widen * (np.cos(ang)[None, :, None] * u[:, None, :] + np.sin(ang)[None, :, None] * v[:, None, :])
+    verts = np.concatenate([a[:, None] + ra[:, None, None] * ring, b[:, None] + rb[:, None, None] * ring], 1)
+    k, segs = TUBE_SIDES, len(a)
+    i = np.arange(k)
+    j = (i + 1) % k
+    quad = np.stack([np.stack([i, j, k + j], 1), np.stack([i, k + j, k + i], 1)], 1).reshape(-1, 3)  # (2k, 3)
+    tris = (quad[None] + (2 * k * np.arange(segs))[:, None, None]).reshape(-1, 3)
+    normal = np.concatenate([ring, ring], 1).reshape(-1, 3) / widen
+    verts = verts.reshape(-1, 3)
+    mesh = MeshData(verts.astype(np.float32), tris.astype(np.int32), np.full(len(tris), material, np.int32),
+                    None, np.take(normal, tris, axis=0).astype(np.float32), curves.name)
+    return mesh, left_out
 
 
 def _triangulate(mesh, positions=None, corner_vert=None):
@@ -341,6 +429,17 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
                                 f"left out (more than {MAX_POINTS}, or no positive finite radius or position)")
             instance_mesh.extend([idx] * len(spheres))
             matrices.extend(spheres)
+            continue
+        if otype == "CURVES" and inst.show_self and obj.data is not None:
+            mats = [slot.material for slot in obj.material_slots] or list(obj.data.materials)
+            tubes, left_out = curve_tubes(obj.data, material_id(mats[0] if mats else None))
+            if left_out:
+                warnings.append(f"curves {obj.name!r}: {left_out} segment(s) were left out (more than "
+                                f"{MAX_CURVE_SEGMENTS}, or not finite)")
+            if tubes is not None:
+                instance_mesh.append(len(meshes))
+                meshes.append(tubes)
+                matrices.append(np.array(inst.matrix_world, dtype=np.float64))
             continue
         if otype != "MESH" or not inst.show_self:
             continue

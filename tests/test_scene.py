@@ -305,3 +305,18 @@ def test_a_point_cloud_renders_as_spheres_where_cycles_draws_them(home):
     assert cycles.mean() > 0.3
     assert ours.mean() == pytest.approx(cycles.mean(), rel=0.03)
     assert (np.abs(ours - cycles) > 0.5).mean() < 0.02
+
+
+def test_hair_curves_render_as_tubes_along_cycles_curves(home):
+    """A curves object of five curves of four points (Catmull-Rom, Blender's default) lying in the ground
+    plane, radius 0.06, seen from above: the export is one mesh of tubes (15 segments x 4 straight pieces x
+    12 triangles), and the Pyramid covers the pixels Cycles' curves cover: along the same smooth path (2% of
+    pixels differ at most) and as wide within 10% (a hexagonal prism, sized to the curve's diameter on
+    average, is 0.87 to 1.0 of its widest depending on the side it is seen from)."""
+    r = probe("hair", home)
+    assert len(r["instance_mesh"]) == 1 and [m["triangles"] for m in r["meshes"]] == [15 * 4 * 12]
+    assert r["warnings"] == [] and r["meshes"][0]["normals"]
+    ours, cycles = np.array(r["pyramid_alpha"]), np.array(r["cycles_alpha"])
+    assert 0.05 < cycles.mean() < 0.3
+    assert ours.mean() == pytest.approx(cycles.mean(), rel=0.1)
+    assert (np.abs(ours - cycles) > 0.5).mean() < 0.02

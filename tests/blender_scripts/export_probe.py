@@ -718,6 +718,49 @@ elif kind == "pointcloud":
     scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
     bpy.ops.render.render(write_still=True)
     out["cycles_alpha"] = oiio.ImageBuf(scene.render.filepath).get_pixels(oiio.FLOAT)[::-1, :, 3].tolist()
+elif kind == "hair":
+    # A curves object (hair) of five curves of four points lying in the ground plane, radius 0.06, seen from
+    # above by an orthographic camera on a transparent film: the export (one mesh of tubes) and the
+    # Pyramid's coverage beside Cycles'.
+    import tempfile
+
+    import OpenImageIO as oiio
+
+    from pyramid.core.config import DEFAULT
+    from pyramid.gpu.pyramid import GPUPyramid
+    from pyramid.samplers.scene import SceneSampler
+
+    w, h = 96, 96
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 3.0
+    curves = bpy.data.hair_curves.new("Hair")
+    curves.add_curves([4] * 5)
+    t = np.linspace(-1.0, 1.0, 4)
+    pts = np.array([(x, 0.5 * np.sin(2.0 * x + c), 0.0) for c in range(5) for x in t], np.float32)
+    pts[:, 1] += np.repeat(np.linspace(-1.0, 1.0, 5), 4)
+    curves.attributes["position"].data.foreach_set("vector", pts.ravel())
+    radius = curves.attributes.new("radius", "FLOAT", "POINT")
+    radius.data.foreach_set("value", np.full(len(pts), 0.06, np.float32))
+    hair = bpy.data.objects.new("Hair", curves)
+    scene.collection.objects.link(hair)
+    curves.materials.append(_scenes.principled("Strands", (0.3, 0.2, 0.1)))
+    scene.world = _scenes.world((0.5, 0.5, 0.5))
+    scene.render.film_transparent = True
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = dump(data)
+    sampler = SceneSampler(data)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    img, _ = pyr.render_naive(w, h)
+    pyr.release()
+    sampler.release()
+    out["pyramid_alpha"] = img[..., 3].tolist()
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.cycles.filter_width = 0.01
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
+    bpy.ops.render.render(write_still=True)
+    out["cycles_alpha"] = oiio.ImageBuf(scene.render.filepath).get_pixels(oiio.FLOAT)[::-1, :, 3].tolist()
 elif kind == "world_notes":
     # What the world export reads of an Environment Texture's vector, and what it names instead.
     _scenes.camera()
