@@ -37,6 +37,35 @@ def dump(data):
     }
 
 
+def naive_render(data, w, h):
+    """The Pyramid's naive render of exported ``data`` at w x h: (h, w, 4), rows bottom to top."""
+    from pyramid.core.config import DEFAULT
+    from pyramid.gpu.pyramid import GPUPyramid
+    from pyramid.samplers.scene import SceneSampler
+
+    sampler = SceneSampler(data)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    img, _ = pyr.render_naive(w, h)
+    pyr.release()
+    sampler.release()
+    return img
+
+
+def cycles_render(samples: int = 1):
+    """The scene rendered by Cycles through pixel centres: (h, w, 4) float, rows bottom to top."""
+    import tempfile
+
+    import OpenImageIO as oiio
+
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = samples
+    scene.cycles.filter_width = 0.01  # rays through the pixel centres, as the sampler's
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
+    bpy.ops.render.render(write_still=True)
+    return oiio.ImageBuf(scene.render.filepath).get_pixels(oiio.FLOAT)[::-1]
+
+
 if kind == "kinds":
     _scenes.camera()
     bpy.ops.mesh.primitive_cube_add(location=(0, 0, 0))
@@ -601,14 +630,6 @@ elif kind == "normal_map":
     # four texels (Closest), each a normal tilted another way (flat; 30 degrees towards +u; 30 degrees
     # towards +v; 45 degrees towards -u). Cycles' Combined (diffuse only: Specular IOR Level 0) beside the
     # Pyramid's naive render, and the Pyramid's without the Normal Map.
-    import tempfile
-
-    import OpenImageIO as oiio
-
-    from pyramid.core.config import DEFAULT
-    from pyramid.gpu.pyramid import GPUPyramid
-    from pyramid.samplers.scene import SceneSampler
-
     w, h = 64, 16
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
     _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 2.0
@@ -634,22 +655,11 @@ elif kind == "normal_map":
     sun.rotation_euler = (0.35, -0.45, 0.0)
     scene.collection.objects.link(sun)
     bpy.context.view_layer.update()
-    scene.render.engine = "CYCLES"
-    scene.cycles.samples = 16
-    scene.cycles.filter_width = 0.01
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
-    bpy.ops.render.render(write_still=True)
-    cycles = oiio.ImageBuf(scene.render.filepath).get_pixels(oiio.FLOAT)[::-1, :, :3]  # rows bottom to top
+    cycles = cycles_render(16)[..., :3]
 
     def naive():
         data = export_scene(bpy.context.evaluated_depsgraph_get())
-        sampler = SceneSampler(data)
-        pyr = GPUPyramid(sampler, DEFAULT)
-        img, _ = pyr.render_naive(w, h)
-        pyr.release()
-        sampler.release()
-        return img[..., :3], data
+        return naive_render(data, w, h)[..., :3], data
 
     mapped, data = naive()
     out = {"cycles": cycles.tolist(), "pyramid": mapped.tolist(), "warnings": list(data.warnings),
@@ -677,14 +687,6 @@ elif kind == "pointcloud":
     # A 3x3 grid turned into a point cloud by geometry nodes (Mesh to Points, radius 0.3), seen by an
     # orthographic camera on a transparent film: the export (one sphere instanced per point), and the
     # Pyramid's coverage beside Cycles', which renders the points as exact spheres.
-    import tempfile
-
-    import OpenImageIO as oiio
-
-    from pyramid.core.config import DEFAULT
-    from pyramid.gpu.pyramid import GPUPyramid
-    from pyramid.samplers.scene import SceneSampler
-
     w, h = 96, 96
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
     _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 3.0
@@ -705,31 +707,12 @@ elif kind == "pointcloud":
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out = dump(data)
     out["sphere_scale"] = [float(np.linalg.norm(m[:3, 0])) for m in data.instance_matrix]
-    sampler = SceneSampler(data)
-    pyr = GPUPyramid(sampler, DEFAULT)
-    img, _ = pyr.render_naive(w, h)
-    pyr.release()
-    sampler.release()
-    out["pyramid_alpha"] = img[..., 3].tolist()
-    scene.render.engine = "CYCLES"
-    scene.cycles.samples = 1
-    scene.cycles.filter_width = 0.01
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
-    bpy.ops.render.render(write_still=True)
-    out["cycles_alpha"] = oiio.ImageBuf(scene.render.filepath).get_pixels(oiio.FLOAT)[::-1, :, 3].tolist()
+    out["pyramid_alpha"] = naive_render(data, w, h)[..., 3].tolist()
+    out["cycles_alpha"] = cycles_render()[..., 3].tolist()
 elif kind == "hair":
     # A curves object (hair) of five curves of four points lying in the ground plane, radius 0.06, seen from
     # above by an orthographic camera on a transparent film: the export (one mesh of tubes) and the
     # Pyramid's coverage beside Cycles'.
-    import tempfile
-
-    import OpenImageIO as oiio
-
-    from pyramid.core.config import DEFAULT
-    from pyramid.gpu.pyramid import GPUPyramid
-    from pyramid.samplers.scene import SceneSampler
-
     w, h = 96, 96
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
     _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 3.0
@@ -748,19 +731,8 @@ elif kind == "hair":
     scene.render.film_transparent = True
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out = dump(data)
-    sampler = SceneSampler(data)
-    pyr = GPUPyramid(sampler, DEFAULT)
-    img, _ = pyr.render_naive(w, h)
-    pyr.release()
-    sampler.release()
-    out["pyramid_alpha"] = img[..., 3].tolist()
-    scene.render.engine = "CYCLES"
-    scene.cycles.samples = 1
-    scene.cycles.filter_width = 0.01
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
-    bpy.ops.render.render(write_still=True)
-    out["cycles_alpha"] = oiio.ImageBuf(scene.render.filepath).get_pixels(oiio.FLOAT)[::-1, :, 3].tolist()
+    out["pyramid_alpha"] = naive_render(data, w, h)[..., 3].tolist()
+    out["cycles_alpha"] = cycles_render()[..., 3].tolist()
 elif kind == "world_notes":
     # What the world export reads of an Environment Texture's vector, and what it names instead.
     _scenes.camera()
