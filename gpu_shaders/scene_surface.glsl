@@ -173,16 +173,22 @@ vec4 scene_composite(Surface s, vec4 base, vec4 light, vec3 reflection) {
 }
 
 #if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES
-// The shading normal of s through its material's tangent-space Normal Map (scene/data.py:
-// Material.normal_texture), combined in the object's own space as Cycles combines it (so a non-uniform
-// scale bends it as there): the image's colour as a normal in the frame of the triangle's UV tangent (from
-// its corners' positions and UVs, made orthogonal to the shading normal; per triangle, where Blender
-// interpolates MikkTSpace tangents per corner), blended by the strength as Blender's node blends it, then
-// carried to world space as normals are; left as it was where it would face away from the viewer.
+// The shading normal of s through its material's tangent-space Normal Map and Bump from an image
+// (scene/data.py: Material.normal_texture, bump_texture), both in the frame of the triangle's UVs (from its
+// corners' positions and UVs; per triangle, where Blender interpolates MikkTSpace tangents per corner):
+// - the Normal Map, combined in the object's own space as Cycles combines it (so a non-uniform scale bends
+//   it as there): the image's colour as a normal in the UV tangent frame made orthogonal to the shading
+//   normal, blended by its strength as Blender's node blends it, carried to world space as normals are;
+// - then the Bump: the normal tilted against the height's gradient on the surface (central differences one
+//   texel apart, carried to world space as gradients are) times the node's distance, N - distance grad h,
+//   as Cycles' bump does for a height that varies linearly across a pixel, blended by its strength.
+// Left as it was where the result would face away from the viewer.
 vec3 normal_mapped(Surface s, Hit h, vec2 uv0, vec2 uv1, vec2 uv2) {
     vec4 v = material_vec(s.material, 8);
     int tex = floatBitsToInt(v.z);
-    if (tex < 0) return s.n;
+    vec4 bump = material_vec(s.material, 11);
+    int btex = floatBitsToInt(bump.x);
+    if (tex < 0 && btex < 0) return s.n;
     ivec2 px = bvh_triangle_texel(h.instance, h.primitive);
     vec3 p0 = imageLoad(bvh_records, px).xyz;
     vec3 e1 = imageLoad(bvh_records, px + ivec2(1, 0)).xyz - p0;
@@ -193,24 +199,50 @@ vec3 normal_mapped(Surface s, Hit h, vec2 uv0, vec2 uv1, vec2 uv2) {
     vec4 r0, r1, r2;
     bvh_instance_rows(h.instance, r0, r1, r2);  // world -> local rows
     mat3 world_to_local = transpose(mat3(r0.xyz, r1.xyz, r2.xyz));
-    vec3 n = transpose(inverse(world_to_local)) * s.n;  // the shading normal in the object's space
-    if (!(dot(n, n) > 0.0)) return s.n;
-    n = normalize(n);
-    vec3 t = (e1 * d2.y - e2 * d1.y) / det;
-    vec3 b = (e2 * d1.x - e1 * d2.x) / det;
-    t = t - n * dot(n, t);
-    if (!(dot(t, t) > 0.0)) return s.n;
-    t = normalize(t);
-    vec3 bt = cross(n, t) * (dot(cross(n, t), b) < 0.0 ? -1.0 : 1.0);
-    vec4 lin = material_vec(s.material, 7);
-    vec3 c = texture_lookup(tex, vec2(dot(lin.xy, s.uv), dot(lin.zw, s.uv)) + v.xy).rgb * 2.0 - 1.0;
-    vec3 mapped = c.x * t + c.y * bt + c.z * n;
-    if (!(dot(mapped, mapped) > 0.0)) return s.n;
-    mapped = mix(n, normalize(mapped), max(v.w, 0.0));
-    mapped = transpose(world_to_local) * mapped;  // to world space, as normals go
-    if (!(dot(mapped, mapped) > 0.0)) return s.n;
-    mapped = normalize(mapped);
-    return dot(mapped, s.ng) > 0.0 ? mapped : s.n;
+    vec3 out_n = s.n;
+    if (tex >= 0) {
+        vec3 n = transpose(inverse(world_to_local)) * s.n;  // the shading normal in the object's space
+        vec3 t = (e1 * d2.y - e2 * d1.y) / det;
+        vec3 b = (e2 * d1.x - e1 * d2.x) / det;
+        if (dot(n, n) > 0.0) {
+            n = normalize(n);
+            t = t - n * dot(n, t);
+        }
+        if (dot(n, n) > 0.0 && dot(t, t) > 0.0) {
+            t = normalize(t);
+            vec3 bt = cross(n, t) * (dot(cross(n, t), b) < 0.0 ? -1.0 : 1.0);
+            vec4 lin = material_vec(s.material, 7);
+            vec3 c = texture_lookup(tex, vec2(dot(lin.xy, s.uv), dot(lin.zw, s.uv)) + v.xy).rgb * 2.0 - 1.0;
+            vec3 mapped = c.x * t + c.y * bt + c.z * n;
+            if (dot(mapped, mapped) > 0.0) {
+                mapped = transpose(world_to_local) * mix(n, normalize(mapped), max(v.w, 0.0));
+                if (dot(mapped, mapped) > 0.0) out_n = normalize(mapped);
+            }
+        }
+    }
+    if (btex >= 0) {
+        vec4 lin = material_vec(s.material, 9);
+        vec4 off = material_vec(s.material, 10);  // (c, f, distance, strength)
+        vec2 q = vec2(dot(lin.xy, s.uv), dot(lin.zw, s.uv)) + off.xy;
+        vec2 step = 1.0 / vec2(scene_texture[btex].yz);  // one texel
+        int ch = int(bump.y);
+        float hu = (texel_channel(texture_lookup(btex, q + vec2(step.x, 0.0)), ch)
+                    - texel_channel(texture_lookup(btex, q - vec2(step.x, 0.0)), ch)) / (2.0 * step.x);
+        float hv = (texel_channel(texture_lookup(btex, q + vec2(0.0, step.y)), ch)
+                    - texel_channel(texture_lookup(btex, q - vec2(0.0, step.y)), ch)) / (2.0 * step.y);
+        vec2 g = vec2(hu * lin.x + hv * lin.z, hu * lin.y + hv * lin.w);  // d h / d (mesh u, v)
+        vec3 nt = cross(e1, e2);
+        float nn = dot(nt, nt);
+        vec3 gu = (d1.x * cross(e2, nt) + d2.x * cross(nt, e1)) / nn;  // the surface gradients of u, v
+        vec3 gv = (d1.y * cross(e2, nt) + d2.y * cross(nt, e1)) / nn;
+        vec3 grad = transpose(world_to_local) * (g.x * gu + g.y * gv);
+        vec3 bumped = out_n - off.z * grad;
+        if (dot(bumped, bumped) > 0.0) {
+            bumped = mix(out_n, normalize(bumped), max(off.w, 0.0));
+            if (dot(bumped, bumped) > 0.0) out_n = normalize(bumped);
+        }
+    }
+    return dot(out_n, s.ng) > 0.0 ? out_n : s.n;
 }
 #endif
 

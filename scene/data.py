@@ -19,7 +19,7 @@ LIGHT_EMITTERS = 5  # the emissive triangles of the scene, one light sampled by 
 LIGHT_WORLD_PEAK = 6  # the environment's peak, sampled from its power table (scene/environment.py)
 LIGHT_VEC4 = 5
 EMITTER_VEC4 = 4
-MATERIAL_VEC4 = 9
+MATERIAL_VEC4 = 12
 TRIANGLE_ATTR_VEC4 = 4
 NO_TEXTURE = -1
 # Material.mr_channels: which channel of its image a value reads (0-2 r, g, b; scene_surface.glsl:
@@ -72,6 +72,12 @@ class Material:
     normal_texture: int = NO_TEXTURE  # a tangent-space Normal Map's image, or none
     normal_strength: float = 1.0  # the Normal Map node's Strength
     normal_uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # that image's lookup (as uv_transform)
+    bump_texture: int = NO_TEXTURE  # a Bump node's height image, or none
+    bump_channel: int = CHANNEL_LUMINANCE  # the height's channel of it (CHANNEL_*)
+    bump_distance: float = 0.0  # height units to world units: the node's Distance (negative: Invert) times
+    # the scale of the height's Math multiply
+    bump_strength: float = 1.0
+    bump_uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # that image's lookup (as uv_transform)
     source: str = "default"  # "principled", "emission", "viewport" (fallback) or "default"
 
 
@@ -241,9 +247,10 @@ class SceneData:
             "sun": LIGHT_SUN in types,
             "spot": LIGHT_SPOT in types,
             "area": bool(types & {LIGHT_AREA_RECT, LIGHT_AREA_DISK}),
-            "textures": any(t != NO_TEXTURE for m in mats for t in (m.texture, m.mr_texture, m.normal_texture))
+            "textures": any(t != NO_TEXTURE for m in mats
+                            for t in (m.texture, m.mr_texture, m.normal_texture, m.bump_texture))
             and bool(self.textures),
-            "normal_map": any(m.normal_texture != NO_TEXTURE for m in mats),
+            "normal_map": any(t != NO_TEXTURE for m in mats for t in (m.normal_texture, m.bump_texture)),
             "alpha": any(m.alpha < 1.0 or m.alpha_from_texture for m in mats),
             "emission": any(max(m.emission) > 0.0 for m in mats),
             "metallic": any(m.metallic > 0.0 or m.mr_channels[1] != CHANNEL_NONE for m in mats),
@@ -284,11 +291,12 @@ def pack_triangle_attributes(meshes: list) -> np.ndarray:
 
 
 def pack_materials(materials: list) -> np.ndarray:
-    """(N, 9, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
+    """(N, 12, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
     alpha from texture, base times the vertex colour), the texture's UV transform (a, b, d, e) and (c, f, 0,
     0) (``Material.uv_transform``); the metallic/roughness image (``c, f, mr_texture`` index bits, channels
     ``roughness + 8 metallic``), its UV transform (a, b, d, e) and (c, f, roughness scale, metallic
-    scale); the Normal Map's UV transform (a, b, d, e) and (c, f, image index bits, strength)."""
+    scale); the Normal Map's UV transform (a, b, d, e) and (c, f, image index bits, strength); the Bump's
+    UV transform (a, b, d, e), (c, f, distance, strength) and (image index bits, channel, 0, 0)."""
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
     for i, m in enumerate(mats):
@@ -308,6 +316,10 @@ def pack_materials(materials: list) -> np.ndarray:
         a, b, c, d, e, f = m.normal_uv_transform
         out[i, 7] = (a, b, d, e)
         out[i, 8] = (c, f, np.array([m.normal_texture], np.int32).view(F32)[0], m.normal_strength)
+        a, b, c, d, e, f = m.bump_uv_transform
+        out[i, 9] = (a, b, d, e)
+        out[i, 10] = (c, f, m.bump_distance, m.bump_strength)
+        out[i, 11, :2] = (np.array([m.bump_texture], np.int32).view(F32)[0], m.bump_channel)
     return out
 
 

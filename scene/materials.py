@@ -317,12 +317,13 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         if empty in (va, vb):
             return va if va != empty else vb
         if say is not None:
-            what = {"texture": "images", "mr_texture": "metallic/roughness images",
-                    "normal_texture": "normal maps"}.get(attr, "colour attributes")
+            what = {"texture": "images", "mr_texture": "metallic/roughness images", "normal_texture": "normal maps",
+                    "bump_texture": "bump images"}.get(attr, "colour attributes")
             say.add(f"{_node_name(node)} mixes two shaders that read different {what}; the heavier side's is used")
         return getattr(heavier, attr)
 
     texture, mr_texture, normal_texture = only("texture"), only("mr_texture"), only("normal_texture")
+    bump_texture = only("bump_texture")
     return Material(
         base_color=_rgb(ka * np.asarray(a.base_color, np.float64) + kb * np.asarray(b.base_color, np.float64)),
         alpha=(1.0 - f) * a.alpha + f * b.alpha,
@@ -333,10 +334,17 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         uv_transform=a.uv_transform if texture == a.texture else b.uv_transform,
         **_mr_fields(a if mr_texture == a.mr_texture else b),
         **_normal_fields(a if normal_texture == a.normal_texture else b),
+        **_bump_fields(a if bump_texture == a.bump_texture else b),
         alpha_from_texture=heavier.alpha_from_texture,
         vertex_color=only("vertex_color"),
         source="mix",
     )
+
+
+def _bump_fields(m: Material) -> dict:
+    """The Bump fields of ``m`` (they travel together)."""
+    return {"bump_texture": m.bump_texture, "bump_channel": m.bump_channel, "bump_distance": m.bump_distance,
+            "bump_strength": m.bump_strength, "bump_uv_transform": m.bump_uv_transform}
 
 
 def _normal_fields(m: Material) -> dict:
@@ -546,15 +554,27 @@ def _metal_rough(node, stack: tuple, textures: TextureTable, say: _Notes, names:
 
 
 def _normal_map(node, stack: tuple, textures: TextureTable, say: _Notes) -> dict:
-    """The ``Material`` fields of a shader's Normal input: a tangent-space Normal Map node reading an Image
-    Texture's colour, with its Strength; anything else linked there is named and the surface's own normal
-    kept."""
+    """The ``Material`` fields of a shader's Normal input (:func:`_normal_input`)."""
     socket = node.inputs.get("Normal")
-    src = source(socket, stack) if socket is not None else None
-    if src is None or src.is_constant:
+    return _normal_input(node, socket, stack, textures, say) if socket is not None else {}
+
+
+def _normal_input(node, socket, stack: tuple, textures: TextureTable, say: _Notes, depth: int = 0) -> dict:
+    """The ``Material`` fields of a Normal input: a tangent-space Normal Map node reading an Image Texture's
+    colour, with its Strength; a Bump node whose Height reads an image (:func:`_bump`), over such a Normal
+    Map or none; anything else linked there is named and the surface's own normal kept."""
+    src = source(socket, stack)
+    if src is None or src.is_constant or depth > 2:
         return {}
     nm = src.node
     reason = None
+    if nm.bl_idname == "ShaderNodeBump":
+        fields = _bump(nm, src.stack, textures, say)
+        below = _normal_input(nm, nm.inputs["Normal"], src.stack, textures, say, depth + 1)
+        if "bump_texture" in below:
+            say.add(f"{_node_name(nm)} input 'Normal' is another Bump; only the outer one is read")
+            below = {k: v for k, v in below.items() if not k.startswith("bump_")}
+        return {**below, **fields}
     if nm.bl_idname != "ShaderNodeNormalMap":
         reason = f"{_node_name(nm)} is not read"
     elif nm.space != "TANGENT":
@@ -568,15 +588,31 @@ def _normal_map(node, stack: tuple, textures: TextureTable, say: _Notes) -> dict
             tex = textures.add(image)
             if tex == NO_TEXTURE:
                 return {}  # (the image's missing pixels are named by the texture table)
-            strength = constant(nm.inputs["Strength"], src.stack)
-            if strength is None:
-                say.linked_input(nm, nm.inputs["Strength"], "its value", src.stack)
-                strength = nm.inputs["Strength"].default_value
-            return {"normal_texture": tex, "normal_strength": float(as_float(strength)),
+            return {"normal_texture": tex, "normal_strength": _float_input(nm, "Strength", src.stack, say),
                     "normal_uv_transform": uv_transform(image, colour.stack, say)}
-    say.add(f"{_node_name(node)} input 'Normal' is linked and not evaluated ({reason}); the surface's own "
-            "normal is used")
+    say.add(f"{_node_name(node)} input {socket.name!r} is linked and not evaluated ({reason}); the surface's "
+            "own normal is used")
     return {}
+
+
+def _bump(node, stack: tuple, textures: TextureTable, say: _Notes) -> dict:
+    """The ``Material`` fields of a Bump node whose Height reads one channel of an image
+    (:func:`_image_channel`), with its Strength, Distance and Invert; a constant height bumps nothing, and
+    any other height is named."""
+    height = node.inputs["Height"]
+    found = _image_channel(height, stack)
+    if found is None:
+        if constant(height, stack) is None:
+            say.linked_input(node, height, "no bump (the surface's own normal)", stack)
+        return {}
+    image, image_stack, channel, scale = found
+    tex = textures.add(image)
+    if tex == NO_TEXTURE:
+        return {}
+    distance = _float_input(node, "Distance", stack, say) * scale * (-1.0 if node.invert else 1.0)
+    return {"bump_texture": tex, "bump_channel": channel, "bump_distance": distance,
+            "bump_strength": _float_input(node, "Strength", stack, say),
+            "bump_uv_transform": uv_transform(image, image_stack, say)}
 
 
 # Principled BSDF inputs the engine reads (the others are named when they are linked).

@@ -320,3 +320,24 @@ def test_hair_curves_render_as_tubes_along_cycles_curves(home):
     assert 0.05 < cycles.mean() < 0.3
     assert ours.mean() == pytest.approx(cycles.mean(), rel=0.1)
     assert (np.abs(ours - cycles) > 0.5).mean() < 0.02
+
+
+def test_a_bump_from_an_image_tilts_the_normal_as_in_cycles(home):
+    """A Bump node (Distance 0.5) whose Height is an image ramping from 0 to 1 across u (64 texels, linear)
+    on a plane of two faces, the right one inverted, lit by a sun alone: the height's gradient on the
+    surface is 0.5 x (64 / 63) x 0.5 per unit, so the normal tilts by atan 0.254 towards -x on the left and
+    +x on the right. The Pyramid's shading relative to the unbumped plane is that tilt's within 0.01, and
+    its naive render is Cycles' within 0.02 (the engine's specular lobe, which Cycles' Specular IOR Level 0
+    leaves out); nothing is named."""
+    r = probe("bump", home)
+    assert r["warnings"] == []
+    assert [(m["bump_distance"], m["bump_channel"]) for m in r["materials"]] == [(0.5, 4), (-0.5, 4)]
+    to_sun = np.array(r["to_sun"])
+    slope = 0.5 * (64 / 63) * 0.5
+    cols = [8, 16, 24, 40, 48, 56]
+    ours, cycles, flat = (np.array(r[k])[8, cols, 0] for k in ("pyramid", "cycles", "flat"))
+    for col, got, ref, base in zip(cols, ours, cycles, flat, strict=True):
+        n = np.array([-slope if col < 32 else slope, 0.0, 1.0])
+        want = max(0.0, n @ to_sun / np.linalg.norm(n)) / to_sun[2]
+        assert got / base == pytest.approx(want, abs=0.01), col
+        assert abs(got - ref) < 0.02, col

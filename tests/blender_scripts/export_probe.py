@@ -683,6 +683,52 @@ elif kind == "gltf_pbr":
     scene = bpy.context.scene
     _scenes.camera()
     out = dump(export_scene(bpy.context.evaluated_depsgraph_get()))
+elif kind == "bump":
+    # A Bump node whose Height is an image: a ramp in u (64 x 1 texels, linear), on a plane seen straight
+    # down and lit by a sun alone; left half of the plane's ramp rising, right half falling (two images, two
+    # faces). Cycles' Combined (diffuse only) beside the Pyramid's naive render, and without the bump.
+    w, h = 64, 16
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 2.0
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=2, y_subdivisions=1, size=2.0)
+    plane = bpy.context.object
+    ramp = np.ones((1, 64, 4), np.float32)
+    ramp[0, :, :3] = (np.arange(64) / 63.0)[:, None]
+
+    def bumped(name, invert):
+        image = bpy.data.images.new(name + "Height", 64, 1, float_buffer=True)
+        image.colorspace_settings.name = "Non-Color"
+        image.pixels.foreach_set(ramp.ravel())
+        mat = _scenes.principled(name, (0.8, 0.8, 0.8), Roughness=1.0, **{"Specular IOR Level": 0.0})
+        nt = mat.node_tree
+        tex = nt.nodes.new("ShaderNodeTexImage")
+        tex.image, tex.extension = image, "EXTEND"
+        bump = nt.nodes.new("ShaderNodeBump")
+        bump.invert = invert
+        bump.inputs["Distance"].default_value = 0.5
+        nt.links.new(tex.outputs["Color"], bump.inputs["Height"])
+        nt.links.new(bump.outputs["Normal"], nt.nodes["Principled BSDF"].inputs["Normal"])
+        return mat, bump
+
+    (rise, rise_bump), (fall, fall_bump) = bumped("Rise", False), bumped("Fall", True)
+    plane.data.materials.append(rise)
+    plane.data.materials.append(fall)
+    xs = [q.center.x for q in plane.data.polygons]
+    plane.data.polygons.foreach_set("material_index", np.array([0 if x < 0 else 1 for x in xs], np.int32))
+    scene.world = _scenes.world((0.0, 0.0, 0.0))
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy, sun.data.angle = 2.0, 0.0
+    sun.rotation_euler = (0.0, -0.5, 0.0)
+    scene.collection.objects.link(sun)
+    bpy.context.view_layer.update()
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = {"pyramid": naive_render(data, w, h)[..., :3].tolist(), "warnings": list(data.warnings),
+           "materials": [m.__dict__ for m in data.materials],
+           "to_sun": list(sun.matrix_world.to_3x3() @ Vector((0.0, 0.0, 1.0)))}
+    out["cycles"] = cycles_render(16)[..., :3].tolist()
+    for b in (rise_bump, fall_bump):
+        b.inputs["Distance"].default_value = 0.0
+    out["flat"] = naive_render(export_scene(bpy.context.evaluated_depsgraph_get()), w, h)[..., :3].tolist()
 elif kind == "pointcloud":
     # A 3x3 grid turned into a point cloud by geometry nodes (Mesh to Points, radius 0.3), seen by an
     # orthographic camera on a transparent film: the export (one sphere instanced per point), and the
