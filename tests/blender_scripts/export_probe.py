@@ -37,6 +37,23 @@ def dump(data):
     }
 
 
+def top_view(w, h, width):
+    """A w x h frame looking straight down at the origin through an orthographic camera ``width`` wide."""
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = width
+
+
+def sun_alone(rotation):
+    """A black world and a hard sun (energy 2) of ``rotation``: the only light, for shading checks."""
+    scene.world = _scenes.world((0.0, 0.0, 0.0))
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy, sun.data.angle = 2.0, 0.0
+    sun.rotation_euler = rotation
+    scene.collection.objects.link(sun)
+    bpy.context.view_layer.update()
+    return sun
+
+
 def naive_render(data, w, h):
     """The Pyramid's naive render of exported ``data`` at w x h: (h, w, 4), rows bottom to top."""
     from pyramid.core.config import DEFAULT
@@ -508,8 +525,7 @@ elif kind == "uv_mapping":
     from pyramid.samplers.scene import SceneSampler
 
     w, h = 96, 96
-    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
-    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 2.0
+    top_view(w, h, 2.0)
     bpy.ops.mesh.primitive_plane_add(size=2.0)
     rng = np.random.default_rng(7)
     cells = rng.uniform(0.05, 0.95, (8, 8, 3))
@@ -631,8 +647,7 @@ elif kind == "normal_map":
     # towards +v; 45 degrees towards -u). Cycles' Combined (diffuse only: Specular IOR Level 0) beside the
     # Pyramid's naive render, and the Pyramid's without the Normal Map.
     w, h = 64, 16
-    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
-    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 2.0
+    top_view(w, h, 2.0)
     bpy.ops.mesh.primitive_plane_add(size=2.0)
     bpy.context.object.scale = (1.0, 0.25, 1.0)  # 2 x 0.5, what the frame shows: a non-uniform scale
     normals = np.array([(0.0, 0.0, 1.0), (0.5, 0.0, 0.866), (0.0, 0.5, 0.866), (-0.7071, 0.0, 0.7071)])
@@ -649,12 +664,7 @@ elif kind == "normal_map":
     nt.links.new(tex.outputs["Color"], nmap.inputs["Color"])
     nt.links.new(nmap.outputs["Normal"], nt.nodes["Principled BSDF"].inputs["Normal"])
     bpy.context.object.data.materials.append(mat)
-    scene.world = _scenes.world((0.0, 0.0, 0.0))
-    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
-    sun.data.energy, sun.data.angle = 2.0, 0.0
-    sun.rotation_euler = (0.35, -0.45, 0.0)
-    scene.collection.objects.link(sun)
-    bpy.context.view_layer.update()
+    sun = sun_alone((0.35, -0.45, 0.0))
     cycles = cycles_render(16)[..., :3]
 
     def naive():
@@ -688,8 +698,7 @@ elif kind == "bump":
     # down and lit by a sun alone; left half of the plane's ramp rising, right half falling (two images, two
     # faces). Cycles' Combined (diffuse only) beside the Pyramid's naive render, and without the bump.
     w, h = 64, 16
-    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
-    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 2.0
+    top_view(w, h, 2.0)
     bpy.ops.mesh.primitive_grid_add(x_subdivisions=2, y_subdivisions=1, size=2.0)
     plane = bpy.context.object
     ramp = np.ones((1, 64, 4), np.float32)
@@ -715,12 +724,7 @@ elif kind == "bump":
     plane.data.materials.append(fall)
     xs = [q.center.x for q in plane.data.polygons]
     plane.data.polygons.foreach_set("material_index", np.array([0 if x < 0 else 1 for x in xs], np.int32))
-    scene.world = _scenes.world((0.0, 0.0, 0.0))
-    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
-    sun.data.energy, sun.data.angle = 2.0, 0.0
-    sun.rotation_euler = (0.0, -0.5, 0.0)
-    scene.collection.objects.link(sun)
-    bpy.context.view_layer.update()
+    sun = sun_alone((0.0, -0.5, 0.0))
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out = {"pyramid": naive_render(data, w, h)[..., :3].tolist(), "warnings": list(data.warnings),
            "materials": [m.__dict__ for m in data.materials],
@@ -734,8 +738,7 @@ elif kind == "pointcloud":
     # orthographic camera on a transparent film: the export (one sphere instanced per point), and the
     # Pyramid's coverage beside Cycles', which renders the points as exact spheres.
     w, h = 96, 96
-    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
-    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 3.0
+    top_view(w, h, 3.0)
     bpy.ops.mesh.primitive_grid_add(x_subdivisions=3, y_subdivisions=3, size=2.0)
     grid = bpy.context.object
     tree = bpy.data.node_groups.new("points", "GeometryNodeTree")
@@ -760,8 +763,7 @@ elif kind == "hair":
     # above by an orthographic camera on a transparent film: the export (one mesh of tubes) and the
     # Pyramid's coverage beside Cycles'.
     w, h = 96, 96
-    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
-    _scenes.camera(location=(0, 0, 5), rotation=(0, 0, 0), ortho=True).data.ortho_scale = 3.0
+    top_view(w, h, 3.0)
     curves = bpy.data.hair_curves.new("Hair")
     curves.add_curves([4] * 5)
     t = np.linspace(-1.0, 1.0, 4)
