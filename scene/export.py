@@ -350,6 +350,11 @@ def _same(a, b) -> bool:
     return True
 
 
+def _object_materials(obj) -> list:
+    """An evaluated object's materials: its slots' (object or data links), else its data's own."""
+    return [slot.material for slot in obj.material_slots] or list(obj.data.materials)
+
+
 def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None,
                  size: tuple[int, int] | None = None, changed=None, with_camera: bool = True) -> SceneData:
     """Read the evaluated scene of ``depsgraph`` (a render depsgraph inside the engine).
@@ -417,8 +422,7 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
                 lights.append(light)
             continue
         if otype == "POINTCLOUD" and inst.show_self and obj.data is not None:
-            mats = [slot.material for slot in obj.material_slots] or list(obj.data.materials)
-            material = material_id(mats[0] if mats else None)
+            material = material_id(next(iter(_object_materials(obj)), None))
             idx = sphere_of.get(material)
             if idx is None:
                 idx = sphere_of[material] = len(meshes)
@@ -431,8 +435,7 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
             matrices.extend(spheres)
             continue
         if otype == "CURVES" and inst.show_self and obj.data is not None:
-            mats = [slot.material for slot in obj.material_slots] or list(obj.data.materials)
-            tubes, left_out = curve_tubes(obj.data, material_id(mats[0] if mats else None))
+            tubes, left_out = curve_tubes(obj.data, material_id(next(iter(_object_materials(obj)), None)))
             if left_out:
                 warnings.append(f"curves {obj.name!r}: {left_out} segment(s) were left out (more than "
                                 f"{MAX_CURVE_SEGMENTS}, or not finite)")
@@ -450,8 +453,7 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
         skey = (data.as_pointer(), owner)
         slots = slots_of.get(skey)
         if slots is None:
-            mats = [s.material for s in obj.material_slots] or list(data.materials)
-            slots = tuple(material_id(m) for m in mats) or (material_id(None),)
+            slots = tuple(material_id(m) for m in _object_materials(obj)) or (material_id(None),)
             slots_of[skey] = slots
         mkey = (data.as_pointer(), slots)
         idx = mesh_of_pointer.get(mkey)
