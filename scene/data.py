@@ -299,27 +299,30 @@ def pack_materials(materials: list) -> np.ndarray:
     UV transform (a, b, d, e), (c, f, distance, strength) and (image index bits, channel, 0, 0)."""
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
+
+    def bits(index) -> np.float32:  # an int32 index as the float with its bits (floatBitsToInt in GLSL)
+        return np.array([index], np.int32).view(F32)[0]
+
+    def uv(k, transform):  # a UV transform (a, b, c, d, e, f) as (a, b, d, e) in vec4 k and (c, f) in k + 1
+        a, b, c, d, e, f = transform
+        out[i, k] = (a, b, d, e)
+        out[i, k + 1, :2] = (c, f)
+
     for i, m in enumerate(mats):
         out[i, 0] = (*m.base_color[:3], m.alpha)
         out[i, 1, :3] = m.emission[:3]
-        out[i, 1, 3] = np.array([m.texture], np.int32).view(F32)[0]
+        out[i, 1, 3] = bits(m.texture)
         out[i, 2] = (m.metallic, m.roughness, 1.0 if m.alpha_from_texture else 0.0,
                      1.0 if m.vertex_color is not None else 0.0)
-        a, b, c, d, e, f = m.uv_transform
-        out[i, 3] = (a, b, d, e)
-        out[i, 4, :2] = (c, f)
-        out[i, 4, 2] = np.array([m.mr_texture], np.int32).view(F32)[0]
-        out[i, 4, 3] = m.mr_channels[0] + 8 * m.mr_channels[1]
-        a, b, c, d, e, f = m.mr_uv_transform
-        out[i, 5] = (a, b, d, e)
-        out[i, 6] = (c, f, *m.mr_scale)
-        a, b, c, d, e, f = m.normal_uv_transform
-        out[i, 7] = (a, b, d, e)
-        out[i, 8] = (c, f, np.array([m.normal_texture], np.int32).view(F32)[0], m.normal_strength)
-        a, b, c, d, e, f = m.bump_uv_transform
-        out[i, 9] = (a, b, d, e)
-        out[i, 10] = (c, f, m.bump_distance, m.bump_strength)
-        out[i, 11, :2] = (np.array([m.bump_texture], np.int32).view(F32)[0], m.bump_channel)
+        uv(3, m.uv_transform)
+        out[i, 4, 2:] = (bits(m.mr_texture), m.mr_channels[0] + 8 * m.mr_channels[1])
+        uv(5, m.mr_uv_transform)
+        out[i, 6, 2:] = m.mr_scale
+        uv(7, m.normal_uv_transform)
+        out[i, 8, 2:] = (bits(m.normal_texture), m.normal_strength)
+        uv(9, m.bump_uv_transform)
+        out[i, 10, 2:] = (m.bump_distance, m.bump_strength)
+        out[i, 11, :2] = (bits(m.bump_texture), m.bump_channel)
     return out
 
 

@@ -332,31 +332,18 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         emission=_rgb((1.0 - f) * np.asarray(a.emission, np.float64) + f * np.asarray(b.emission, np.float64)),
         texture=texture,
         uv_transform=a.uv_transform if texture == a.texture else b.uv_transform,
-        **_mr_fields(a if mr_texture == a.mr_texture else b),
-        **_normal_fields(a if normal_texture == a.normal_texture else b),
-        **_bump_fields(a if bump_texture == a.bump_texture else b),
+        **_image_fields(a if mr_texture == a.mr_texture else b, "mr_"),
+        **_image_fields(a if normal_texture == a.normal_texture else b, "normal_"),
+        **_image_fields(a if bump_texture == a.bump_texture else b, "bump_"),
         alpha_from_texture=heavier.alpha_from_texture,
         vertex_color=only("vertex_color"),
         source="mix",
     )
 
 
-def _bump_fields(m: Material) -> dict:
-    """The Bump fields of ``m`` (they travel together)."""
-    return {"bump_texture": m.bump_texture, "bump_channel": m.bump_channel, "bump_distance": m.bump_distance,
-            "bump_strength": m.bump_strength, "bump_uv_transform": m.bump_uv_transform}
-
-
-def _normal_fields(m: Material) -> dict:
-    """The Normal Map fields of ``m`` (they travel together)."""
-    return {"normal_texture": m.normal_texture, "normal_strength": m.normal_strength,
-            "normal_uv_transform": m.normal_uv_transform}
-
-
-def _mr_fields(m: Material) -> dict:
-    """The metallic/roughness image fields of ``m`` (they travel together)."""
-    return {"mr_texture": m.mr_texture, "mr_channels": m.mr_channels, "mr_scale": m.mr_scale,
-            "mr_uv_transform": m.mr_uv_transform}
+def _image_fields(m: Material, prefix: str) -> dict:
+    """The fields of ``m`` that travel with one of its images (``mr_``, ``normal_``, ``bump_``)."""
+    return {f.name: getattr(m, f.name) for f in dataclasses.fields(m) if f.name.startswith(prefix)}
 
 
 IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # Material.uv_transform of the mesh's own UVs
