@@ -200,7 +200,8 @@ vec4 scene_sample(vec2 pos) {
     return vec4(D, S);
 #else
     vec4 base = surface_base(s);
-    return scene_composite(s, base, vec4(D, S), surface_reflection(s, d, base.rgb, mr.x, roughness, pos));
+    vec3 reflection = surface_reflection(s, d, base.rgb, mr.x, roughness, pos);
+    return scene_compose(base.rgb, mr.x, material_emission(s.material), vec4(D, S), reflection);  // (mr looked up once)
 #endif
 }
 

@@ -99,14 +99,20 @@ vec4 texture_lookup(int index, vec2 uv) {
 }
 #endif
 
+// The lookup of one of material m's images at the mesh's uv: its UV transform, (a, b, d, e) in vec4 k and
+// (c, f) in vec4 k + 1 (scene/data.py: pack_materials).
+vec2 material_uv(int m, int k, vec2 uv) {
+    vec4 lin = material_vec(m, k);
+    return vec2(dot(lin.xy, uv), dot(lin.zw, uv)) + material_vec(m, k + 1).xy;
+}
+
 // Base colour (rgb) and alpha of a material at uv.
 vec4 material_base(int m, vec2 uv) {
     vec4 base = material_vec(m, 0);
 #if SCENE_HAS_TEXTURES
     int tex = floatBitsToInt(material_vec(m, 1).w);
     if (tex >= 0) {
-        vec4 lin = material_vec(m, 3);  // the UV transform (scene/data.py: pack_materials)
-        vec4 t = texture_lookup(tex, vec2(dot(lin.xy, uv), dot(lin.zw, uv)) + material_vec(m, 4).xy);
+        vec4 t = texture_lookup(tex, material_uv(m, 3, uv));
         base.rgb *= t.rgb;
         if (material_vec(m, 2).z > 0.5) base.a *= t.a;
     }
@@ -145,9 +151,8 @@ vec2 material_metal_rough(int m, vec2 uv) {
     vec4 h = material_vec(m, 4);
     int tex = floatBitsToInt(h.z);
     if (tex >= 0) {
-        vec4 lin = material_vec(m, 5);
         vec4 off = material_vec(m, 6);
-        vec4 t = texture_lookup(tex, vec2(dot(lin.xy, uv), dot(lin.zw, uv)) + off.xy);
+        vec4 t = texture_lookup(tex, material_uv(m, 5, uv));
         int channels = int(h.w);
         int cr = channels & 7, cm = channels >> 3;
         if (cr != 7) mr.y = clamp(off.z * texel_channel(t, cr), 0.0, 1.0);
@@ -211,8 +216,7 @@ vec3 normal_mapped(Surface s, Hit h, vec2 uv0, vec2 uv1, vec2 uv2) {
         if (dot(n, n) > 0.0 && dot(t, t) > 0.0) {
             t = normalize(t);
             vec3 bt = cross(n, t) * (dot(cross(n, t), b) < 0.0 ? -1.0 : 1.0);
-            vec4 lin = material_vec(s.material, 7);
-            vec3 c = texture_lookup(tex, vec2(dot(lin.xy, s.uv), dot(lin.zw, s.uv)) + v.xy).rgb * 2.0 - 1.0;
+            vec3 c = texture_lookup(tex, material_uv(s.material, 7, s.uv)).rgb * 2.0 - 1.0;
             vec3 mapped = c.x * t + c.y * bt + c.z * n;
             if (dot(mapped, mapped) > 0.0) {
                 mapped = transpose(world_to_local) * mix(n, normalize(mapped), max(v.w, 0.0));
@@ -223,7 +227,7 @@ vec3 normal_mapped(Surface s, Hit h, vec2 uv0, vec2 uv1, vec2 uv2) {
     if (btex >= 0) {
         vec4 lin = material_vec(s.material, 9);
         vec4 off = material_vec(s.material, 10);  // (c, f, distance, strength)
-        vec2 q = vec2(dot(lin.xy, s.uv), dot(lin.zw, s.uv)) + off.xy;
+        vec2 q = material_uv(s.material, 9, s.uv);
         vec2 step = 1.0 / vec2(scene_texture[btex].yz);  // one texel
         int ch = int(bump.y);
         float hu = (texel_channel(texture_lookup(btex, q + vec2(step.x, 0.0)), ch)
