@@ -16,7 +16,7 @@ class RenderOptions:
     mode: str = "threshold"
     threshold: float = 0.5
     target_spp: float = 0.35
-    indirect: str = "ao"
+    indirect: str = "diffuse"
     indirect_samples: int = 16
     light_samples: int = 8
     ao_distance: float = 2.0

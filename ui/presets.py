@@ -19,7 +19,7 @@ PRESETS = {
     "balanced": ("Balanced", "The project's method at a threshold that keeps the error near 1%: nested grids, "
                  "area-weighted threshold, float levels", {
                      "naive": False, "preset": "default", "start": "4", "metric": "P3", "stencil": "8",
-                     "mode": "threshold", "threshold": 0.5, "demultiplex": True, "indirect": "ao",
+                     "mode": "threshold", "threshold": 0.5, "demultiplex": True, "indirect": "diffuse",
                      "indirect_samples": 16, "light_samples": 4, "sample_pattern": "shared", "shadows": True}),
     "fast": ("Fast", "Interactive: a coarser start, a 4-neighbour stencil, fewer indirect rays, and the "
              "threshold adapted to hold 50 ms per viewport frame", {

@@ -121,7 +121,7 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
         update=_redraw_viewports,
     )
     indirect: EnumProperty(name="Indirect Light", description="The expensive channel, taken through the "
-                           "pyramid", items=INDIRECT_ITEMS, default="ao", update=_redraw_viewports)
+                           "pyramid", items=INDIRECT_ITEMS, default="diffuse", update=_redraw_viewports)
     indirect_samples: IntProperty(
         name="Indirect Samples",
         description="Rays per sample for ambient occlusion or the diffuse bounce (the sample is their mean)",
