@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import PyramidConfig
+from .denoise import denoise
 from .guide import check_guide, level_guide, same_surface
 from .levels import Level, build_levels, output_level_index
 from .metrics import F32, area_weight, level_metric, pad_bad, pad_level
@@ -78,7 +79,7 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
         states.append(state)
     image, level_map, mask = _to_output(states, levels, config, width, height)
     bad = ~np.isfinite(image).all(axis=-1)
-    image = apply_final(sampler, image)
+    image = apply_final(sampler, denoised(sampler, image, config.supersample))
     return PyramidResult(
         image=image,
         level_map=level_map,
@@ -98,7 +99,19 @@ def render_naive(sampler, width: int, height: int) -> np.ndarray:
     """One sample at every output pixel centre: the renderer the pyramid is measured against."""
     lv = Level(index=0, spacing=1.0, height=height, width=width, placement="centre")
     x, y = lv.grid_positions()
-    return apply_final(sampler, call_sampler(sampler, x.ravel(), y.ravel()).reshape(height, width, -1))
+    values = call_sampler(sampler, x.ravel(), y.ravel()).reshape(height, width, -1)
+    return apply_final(sampler, denoised(sampler, values))
+
+
+def denoised(sampler, values: np.ndarray, supersample: int = 0) -> np.ndarray:
+    """The 1:1 values through the light filter the sampler asks for (``denoise_steps``, core/denoise.py;
+    it reads the sampler's guide), or as they are: no filter asked for, no guide, or a supersampled output
+    (gpu/pyramid.py: GPUPyramid.denoise_steps)."""
+    steps = tuple(getattr(sampler, "denoise_steps", ()))
+    if not steps or supersample != 0 or not hasattr(sampler, "guide"):
+        return values
+    h, w = values.shape[:2]
+    return denoise(values, check_guide(sampler.guide(w, h), w, h), steps)
 
 
 def sampler_guide(sampler, width: int, height: int, config: PyramidConfig) -> np.ndarray | None:

@@ -26,11 +26,13 @@ import time
 
 import numpy as np
 
+from ..core import denoise
 from ..core import guide as guide_rule
 from ..core.config import POLY_TERMS, PyramidConfig
+from ..core.guide import check_guide
 from ..core.levels import Level, build_levels, output_level_index
 from ..core.metrics import area_weight, stencil_offsets, stencil_radius
-from ..core.reference import BOX_WEIGHT, _check_threshold, sampler_guide
+from ..core.reference import BOX_WEIGHT, _check_threshold
 from ..core.result import LevelState, PyramidResult
 from .context import check_error, get_context, parking_framebuffer
 from .sampler import GLSampler
@@ -248,14 +250,21 @@ class GPUPyramid:
         suffix = {1: "r", 2: "rg", 4: "rgba"}[self._components]
         # Level textures carry an apron as wide as the furthest tap past the edge (see coarse_fetch.glsl).
         self.apron = stencil_radius(config)
-        # The geometry guide (core/guide.py): drawn by the sampler's GLSL (pyramid_guide), or its numpy guide.
+        # The light filter the sampler asks for (core/denoise.py: its a-trous steps; none: no filter). It
+        # reads the geometry guide, and runs where the finest level is the output (no supersampling).
+        self.denoise_steps = tuple(getattr(sampler, "denoise_steps", ())) if config.supersample == 0 else ()
+        # The geometry guide (core/guide.py): drawn by the sampler's GLSL (pyramid_guide), or its numpy guide;
+        # for the guided pyramid and for the light filter.
         self.guide_source = None
         self._guide_view = None  # (sampler's guide_key(), width, height) of the guide texture
-        if config.guide:
+        if config.guide or self.denoise_steps:
             if self.sampler.defines.get("PYRAMID_HAS_GUIDE"):
                 self.guide_source = "glsl"
             elif hasattr(sampler, "guide"):
                 self.guide_source = "numpy"
+        self.guided = config.guide and self.guide_source is not None
+        if self.guide_source is None:
+            self.denoise_steps = ()
         common = {
             "APRON": self.apron,
             "LIST_WIDTH_LOG2": LIST_WIDTH_LOG2,
@@ -267,7 +276,7 @@ class GPUPyramid:
             "VALUE_SPACE_LOG": config.value_space == "log",
             "BORDER_EXTRAPOLATE": config.border == "extrapolate",
             "PLACEMENT_NESTED": config.placement == "nested",
-            "GUIDED": self.guide_source is not None,
+            "GUIDED": self.guided,
             "GUIDE_NORMAL_COS": repr(float(guide_rule.NORMAL_COS)),
             "GUIDE_PLANE_TOLERANCE": repr(float(guide_rule.PLANE_TOLERANCE)),
             "GUIDE_NORMAL_SCALE": repr(float(np.float32(2.0 / 65535.0))),
@@ -312,6 +321,14 @@ class GPUPyramid:
             self.p_output_stored = _Pass(ctx, "pass_output.glsl", {**common, **out_defs, **stored}, virtual)
             self.p_preview_stored = _Pass(ctx, "pass_preview.glsl", {**common, **stored}, virtual)
         self.p_guide = _Pass(ctx, "pass_guide.glsl", common, virtual) if self.guide_source == "glsl" else None
+        # The light filter (core/denoise.py), and the naive render's samples alone for it.
+        self.p_denoise = self.p_naive_light = None
+        if self.denoise_steps:
+            self.p_denoise = _Pass(ctx, "pass_denoise.glsl", {
+                **common, "LIGHT_FLOOR": repr(float(denoise.LIGHT_FLOOR)),
+                "NORMAL_SQUARINGS": denoise.NORMAL_SQUARINGS}, {})
+            self.p_naive_light = _Pass(ctx, "pass_naive.glsl", {**common, "STORAGE_U8": False, "NAIVE_LIGHT": 1},
+                                       virtual)
         if self.p_fill is not None:
             _set(self.p_fill, "guide_in", UNIT["guide_in"])
         check_error(ctx, "compiling the pyramid passes")
@@ -433,7 +450,7 @@ class GPUPyramid:
         self._guide_view = None
         tex = self._texture("guide", (width, height), 4, "u4")
         if self.guide_source == "numpy":
-            g = sampler_guide(self.sampler.sampler, width, height, self.config)
+            g = check_guide(self.sampler.sampler.guide(width, height), width, height)
             tex.write(np.ascontiguousarray(g).tobytes())
         else:
             sampler = self.sampler.sampler
@@ -484,8 +501,33 @@ class GPUPyramid:
         view, held = self._view_key(width, height), self._guide_view
         return view is not None and held is not None and held[0] is view[0] and held[1:] == view[1:]
 
+    def _denoised(self, values_key, lv: Level, width, height):
+        """The key of the 1:1 level's values after the light filter (``denoise_steps``; a texture laid out
+        as the level, apron included), or ``values_key`` itself where there is no filter."""
+        if not self.denoise_steps or (lv.width, lv.height) != (width, height):
+            return values_key
+        if self._guide_drawn_for(width, height):
+            self._use("guide", "guide_in")
+        else:  # a render that drew none (a single level), or another view's
+            for _ in self._guide(width, height):
+                pass
+        size = self._tex(values_key).size
+        _set(self.p_denoise, "out_size", (width, height))
+        src = values_key
+        for i, step in enumerate(self.denoise_steps):
+            dst = ("denoised", i % 2)
+            self._texture(dst, size, self._components, "f4")
+            fbo = self._fbo(dst)
+            self._use(src, "level_values")
+            _set(self.p_denoise, "denoise_step", int(step))
+            _set(self.p_denoise, "light_sigma", float(denoise.light_sigma(i)))
+            self.p_denoise.draw(fbo, (self.apron, self.apron, width, height), pace=self.pace)
+            src = dst
+        check_error(self.ctx, "the light filter")
+        return src
+
     def _output(self, finest_keys, base_flags_key, finest: Level, width, height):
-        self._use(finest_keys[0], "level_values")
+        self._use(self._denoised(finest_keys[0], finest, width, height), "level_values")
         self._use(finest_keys[1], "level_flags")
         self._use(base_flags_key, "base_flags")
         self._texture("out_image", (width, height), 4, "f4")
@@ -534,14 +576,31 @@ class GPUPyramid:
         ctx.finish()
         t0 = time.perf_counter()
         self.sampler.begin_frame()
-        p = self._final_pass("naive")
-        fbo = self._fbo("naive_image")
-        p.draw(fbo, pace=self.pace)
-        image = np.empty((height, width, 4), np.float32)
-        self.pace.read_into(fbo, image)
+        if self.denoise_steps:
+            image = self._naive_denoised(width, height)
+        else:
+            p = self._final_pass("naive")
+            fbo = self._fbo("naive_image")
+            p.draw(fbo, pace=self.pace)
+            image = np.empty((height, width, 4), np.float32)
+            self.pace.read_into(fbo, image)
         ms = (time.perf_counter() - t0) * 1000.0
         check_error(ctx, "the naive pass")
         return image[:, :, : self.sampler.output_channels], ms
+
+    def _naive_denoised(self, width, height) -> np.ndarray:
+        """The naive render through the light filter: every pixel's sample into a texture laid out as a 1:1
+        level, filtered, then the output pass (as the pyramid's finest level)."""
+        a = self.apron
+        size = (width + 2 * a, height + 2 * a)
+        self._texture("naive_light", size, self._components, "f4")
+        flags = self._texture("naive_flags", size, 1, "u1")
+        flags.write(bytes(size[0] * size[1]))  # no pixel is bad, none has a level
+        self.sampler.bind(self.ctx, self.p_naive_light.program)
+        self.p_naive_light.draw(self._fbo("naive_light"), (a, a, width, height), pace=self.pace)
+        finest = Level(index=0, spacing=1.0, height=height, width=width, placement=self.config.placement)
+        image, _ = self._output(("naive_light", "naive_flags"), "naive_flags", finest, width, height)
+        return image
 
 
 class PyramidStepper:
@@ -674,7 +733,7 @@ class PyramidStepper:
         reuse = self.reuse_guide and p._guide_drawn_for(self.width, self.height)
         if reuse:
             p._use("guide", "guide_in")
-        if not reuse and p.guide_source is not None and len(levels) > 1:
+        if not reuse and p.guided and len(levels) > 1:
             # Before the coarsest level shows: the scene's guide pass also stores the surfaces that the
             # level's preview would otherwise find (and the output's after it). In bands of about a sample
             # chunk's pixels when stepping in chunks, sized from their own time (a guide pixel costs a small
@@ -688,7 +747,7 @@ class PyramidStepper:
         for k in range(1, len(levels)):
             coarse, fine = levels[k - 1], levels[k]
             csize = (coarse.width, coarse.height)
-            if p.guide_source is not None:
+            if p.guided:
                 guided = fine.spacing >= 1  # finer than 1:1 has no guide of its own
                 p._use("guide", "guide_in")  # again: a preview may have bound other things since a yield
                 for prog in (p.p_metric, p.p_select, p.p_fill):
@@ -771,7 +830,7 @@ class PyramidStepper:
                 p._tex(keys[k][0]).bind_to_image(0, read=True, write=True)
                 p._tex(keys[k][1]).bind_to_image(1, read=True, write=True)
                 _set(p.p_fill, "fine_size", (fine.width, fine.height))
-                if p.guide_source is not None:
+                if p.guided:
                     p._use("guide", "guide_in")
                 p.pace.dispatch(p.p_fill, _groups(fine.width // 2, 8), _groups(fine.height // 2, 8))
                 ctx.memory_barrier()

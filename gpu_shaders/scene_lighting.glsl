@@ -30,10 +30,12 @@ vec2 pattern_point(int k, int n, vec2 r) {
     return fract(u + r);
 }
 
-// The rotation of a sample's pattern: shared by all pixels, or hashed from the sample position.
+// The rotation of a sample's pattern: shared by all pixels, or hashed from the sample position in the
+// frame (a border render's pixels get the full frame's rotations).
 vec2 pattern_rotation(vec2 pos, uint stream) {
 #if SCENE_PATTERN_PER_PIXEL
-    uint h = hash_u32(floatBitsToUint(pos.x) ^ hash_u32(floatBitsToUint(pos.y) ^ hash_u32(pattern_seed + stream)));
+    vec2 f = pos + window_origin;
+    uint h = hash_u32(floatBitsToUint(f.x) ^ hash_u32(floatBitsToUint(f.y) ^ hash_u32(pattern_seed + stream)));
     uint h2 = hash_u32(h ^ 0x9e3779b9u);
 #else
     uint h = hash_u32(pattern_seed + stream);

@@ -90,7 +90,9 @@ class SceneSampler:
         Occluders farther than this do not darken (AO).
     pattern : str
         ``"shared"``: every pixel uses the same stratified directions (no noise; a fixed pattern whose error
-        the pyramid interpolates smoothly); ``"per_pixel"``: rotated by a hash of the sample position.
+        the pyramid interpolates smoothly, seen as faint copies of objects and soft shadows drawn as a few
+        hard ones); ``"per_pixel"``: rotated by a hash of the sample position (decorrelated: noise instead,
+        which the light filter of :mod:`pyramid.core.denoise` removes before the output, when demultiplexed).
     shadows : bool
     demultiplex : bool
         True: the pyramid carries the light and albedo is applied per output pixel (paper section "Channel
@@ -167,6 +169,14 @@ class SceneSampler:
         self._aux = self._shading = None  # the Albedo/Depth and shading images (output size)
         self._surfaces_for = None  # (render number, camera) whose surfaces the two images hold
         self._surfaces_cached = 0
+
+    @property
+    def denoise_steps(self) -> tuple:
+        """The light filter's a-trous steps (core/denoise.py) the pyramid runs before the output: with the
+        per-pixel pattern's decorrelated noise, on the demultiplexed light; else none."""
+        from ..core.denoise import STEPS
+
+        return STEPS if self.pattern == "per_pixel" and self.demultiplex and not self.count_steps else ()
 
     # -- GPU --------------------------------------------------------------------------------------
     @property

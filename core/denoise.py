@@ -1,0 +1,96 @@
+"""The filter of the expensive channel's light (the numpy side of ``gpu_shaders/pass_denoise.glsl``, which
+performs the same float32 operations in the same order).
+
+A sampler whose rays are decorrelated between pixels (the scene sampler's per-pixel pattern: each sample's
+directions rotated by a hash of its position) has noise where a shared set of directions had ghosts: faint
+copies of every object along each shared direction, and a soft shadow drawn as a few hard ones (issue
+"scenes made by others"). The noise is removed before the output by an edge-avoiding a-trous wavelet filter
+(Dammertz et al. 2010, "Edge-Avoiding A-Trous Wavelet Transform for fast Global Illumination Filtering")
+guided by the geometry guide (:mod:`pyramid.core.guide`). Each step averages the 5 x 5 taps of a B3 spline,
+``step`` pixels apart, over the taps that lie on the pixel's own surface (the guide's same-surface rule:
+object and material, normal, plane offset), so light never leaks across an outline, a crease or a depth
+step. Within a surface each tap also weighs
+
+- by how close its normal is to the pixel's: their cosine to the power :data:`NORMAL_POWER` (SVGF's normal
+  weight), so the shading of a curved surface keeps its shape;
+- by how close its light is to the pixel's: exp(-|L_p - L_q| / (sigma max(L_p, L_q, 0) + LIGHT_FLOOR))
+  of the luminance L (the colour weight of Dammertz et al., relative), sigma = LIGHT_SIGMA / 2^i at the
+  i-th step (each step leaves less noise, and the wider steps reach farther across an edge), so a hard
+  shadow's edge or a spot light's cone, which are not noise, stay sharp.
+
+It filters the light, not the colour: albedo and textures are applied per pixel after it (the
+demultiplexed final pass), so texture detail stays sharp. Only the first three channels are filtered (the
+diffuse light); a fourth, the specular light of the lights, keeps its highlights (a blurred highlight is
+a larger error than the noise of its soft lights' shadow rays). Pixels where no surface is, and
+non-finite values, are left as they are, and a non-finite neighbour is not a tap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .guide import NONE, check_guide, decode_normal, same_surface
+
+F32 = np.float32
+TAPS = (F32(1 / 16), F32(4 / 16), F32(6 / 16), F32(4 / 16), F32(1 / 16))  # B3 spline at offsets -2..2
+NORMAL_SQUARINGS = 6  # the normal weight's power is 2**6 = 64 (NORMAL_POWER), taken by squaring
+NORMAL_POWER = 2**NORMAL_SQUARINGS  # a tap 10 degrees off weighs 0.38, 20 degrees off 0.02
+LIGHT_SIGMA = F32(0.3)  # at the first step a tap with 30% less light than the pixel weighs exp(-1)
+LIGHT_FLOOR = F32(1e-4)  # (where both are black)
+LUMA = (F32(0.2126), F32(0.7152), F32(0.0722))  # Rec. 709 (of the first three channels)
+CHANNELS = 3  # the channels filtered; the others pass through
+STEPS = (1, 2, 4)  # the a-trous steps, in output pixels: taps up to 14 pixels away
+
+
+def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS) -> np.ndarray:
+    """``values`` (H, W, C) float32 filtered over the surfaces of ``guide`` (H, W, 4) uint32, one a-trous
+    pass per entry of ``steps``; a new array."""
+    v = np.array(values, F32)
+    h, w = v.shape[:2]
+    check_guide(guide, w, h)
+    nc = min(CHANNELS, v.shape[2])
+    hit = guide[..., 0] != NONE
+    normal = decode_normal(guide[..., 3])
+    for i, step in enumerate(steps):
+        sigma = light_sigma(i)
+        luma = _luminance(v)
+        centre_ok = hit & np.isfinite(v[..., :nc]).all(-1)
+        acc = np.zeros((h, w, nc), F32)
+        wsum = np.zeros((h, w), F32)
+        for a in range(-2, 3):
+            for b in range(-2, 3):
+                ys, xs = np.arange(h) + a * step, np.arange(w) + b * step
+                iy, ix = np.clip(ys, 0, h - 1), np.clip(xs, 0, w - 1)
+                inside = ((ys >= 0) & (ys < h))[:, None] & ((xs >= 0) & (xs < w))[None, :]
+                nb = v[iy][:, ix, :nc]
+                ok = inside & np.isfinite(nb).all(-1) & same_surface(guide, guide[iy][:, ix])
+                nq = normal[iy][:, ix]
+                c = (normal[..., 0] * nq[..., 0] + normal[..., 1] * nq[..., 1]) + normal[..., 2] * nq[..., 2]
+                c = np.maximum(c, F32(0))
+                for _ in range(NORMAL_SQUARINGS):
+                    c = c * c
+                lq = luma[iy][:, ix]
+                with np.errstate(invalid="ignore", over="ignore"):
+                    scale = sigma * np.maximum(np.maximum(luma, lq), F32(0)) + LIGHT_FLOOR
+                    wl = np.exp(-np.abs(luma - lq) / scale).astype(F32)
+                k = (F32(TAPS[a + 2] * TAPS[b + 2]) * c) * wl
+                acc += np.where(ok[..., None], k[..., None] * np.where(ok[..., None], nb, F32(0)), F32(0))
+                wsum += np.where(ok, k, F32(0))
+        out = v.copy()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[..., :nc] = np.where(centre_ok[..., None], acc / wsum[..., None], v[..., :nc])
+        v = out
+    return v
+
+
+def light_sigma(i: int) -> np.float32:
+    """The light weight's sigma at the i-th step (from 0)."""
+    return F32(LIGHT_SIGMA / F32(2**i))
+
+
+def _luminance(v: np.ndarray) -> np.ndarray:
+    """The luminance the light weight compares (pass_denoise.glsl: light_luminance): Rec. 709 of the first
+    three channels, or the first channel of fewer."""
+    if v.shape[2] < 3:
+        return v[..., 0].astype(F32)
+    return ((v[..., 0] * LUMA[0] + v[..., 1] * LUMA[1]) + v[..., 2] * LUMA[2]).astype(F32)

@@ -1,0 +1,61 @@
+#version 430
+// One a-trous step of the light filter (core/denoise.py, the same float32 operations in the same order):
+// the B3-spline mean of the 5 x 5 taps `denoise_step` pixels apart that lie on the pixel's own surface (the
+// geometry guide's same-surface rule), each also weighed by the cosine between its normal and the pixel's to
+// the power 2**NORMAL_SQUARINGS and by exp(-|L_p - L_q| / (light_sigma max(L_p, L_q, 0) + LIGHT_FLOOR)) of
+// the luminance of their light (light_sigma: LIGHT_SIGMA / 2^i at the i-th step), over the first three
+// channels (the diffuse light; the fourth passes through). A fragment pass over the 1:1 level's pixels,
+// drawn into the same place of a texture laid out like it (apron included): pixel q of the output is texel
+// q + APRON.
+#include "common.glsl"
+#include "guide.glsl"
+
+layout(location = 0) out vec4 out_value;
+uniform sampler2D level_values;
+uniform ivec2 out_size;
+uniform int denoise_step;
+uniform float light_sigma;
+
+float tap(int i) {
+    return i == 0 ? 0.375 : (abs(i) == 1 ? 0.25 : 0.0625);
+}
+
+float light_luminance(vec4 v) {
+#if PYRAMID_CHANNELS >= 3
+    precise float l = (v.x * 0.2126 + v.y * 0.7152) + v.z * 0.0722;
+    return l;
+#else
+    return v.x;
+#endif
+}
+
+void main() {
+    ivec2 q = ivec2(gl_FragCoord.xy) - APRON;
+    vec4 c = texelFetch(level_values, q + APRON, 0);
+    uvec4 g = texelFetch(guide_in, q, 0);
+    out_value = c;
+    if (g.x == GUIDE_NONE || !finite_v(c)) return;
+    vec3 np_ = guide_normal(g.w);
+    float lp = light_luminance(c);
+    precise vec3 acc = vec3(0.0);
+    precise float wsum = 0.0;
+    for (int a = -2; a <= 2; ++a) {
+        for (int b = -2; b <= 2; ++b) {
+            ivec2 r = q + ivec2(b, a) * denoise_step;
+            if (r.x < 0 || r.y < 0 || r.x >= out_size.x || r.y >= out_size.y) continue;
+            vec4 n = texelFetch(level_values, r + APRON, 0);
+            uvec4 gr = texelFetch(guide_in, r, 0);
+            if (!finite_v(n) || !same_surface(g, gr)) continue;
+            vec3 nq = guide_normal(gr.w);
+            precise float c = max((np_.x * nq.x + np_.y * nq.y) + np_.z * nq.z, 0.0);
+            for (int i = 0; i < NORMAL_SQUARINGS; ++i) c = c * c;
+            float lq = light_luminance(n);
+            precise float scale = light_sigma * max(max(lp, lq), 0.0) + LIGHT_FLOOR;
+            float wl = exp(-abs(lp - lq) / scale);
+            precise float k = ((tap(a) * tap(b)) * c) * wl;
+            acc += k * n.rgb;
+            wsum += k;
+        }
+    }
+    out_value = vec4(acc / wsum, c.a);
+}

@@ -1,0 +1,152 @@
+"""The light filter (core/denoise.py) on hard cases, the GLSL pass against it, and the scene sampler's
+decorrelated pattern through it.
+
+Tolerances: the numpy filter and pass_denoise.glsl perform the same float32 operations but for exp, whose
+last bits differ between numpy and llvmpipe, so they agree to 1e-5 (relative to light of order 1). A light
+that is constant on a surface stays so to float32 rounding (1e-6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_guide import GUIDED, PLAIN, GuidedImage, H, W, flat_guide, grid
+from test_scene_sampler import scene as demo_scene
+
+from pyramid.core.denoise import STEPS, denoise
+from pyramid.core.guide import NONE
+from pyramid.core.reference import render_naive, render_reference
+from pyramid.gpu.pyramid import GPUPyramid
+from pyramid.samplers.scene import SceneSampler
+
+
+class NoisyImage(GuidedImage):
+    """A guided image that asks for the light filter."""
+
+    denoise_steps = STEPS
+
+
+def noisy_case(seed=1):
+    """Two objects side by side (columns from 50 on are the second), each lit by its own smooth light with
+    10% noise; a hard shadow edge (light 1 to 0.25) across the first at row 30; a column of background."""
+    x, y = grid()
+    sid = np.ones((H, W), np.uint32)
+    sid[:, 50:] = 2
+    sid[:, 20] = NONE
+    smooth = np.where(sid == 2, 0.2 + 0.002 * y, np.where(y >= 30, 0.25, 1.0)).astype(np.float32)
+    rng = np.random.default_rng(seed)
+    noise = 1.0 + 0.1 * rng.standard_normal((H, W)).astype(np.float32)
+    v = (smooth * noise).astype(np.float32)
+    image = np.stack([v, 0.8 * v, 0.6 * v, 0.5 * v], -1).astype(np.float32)
+    return NoisyImage(image, flat_guide(sid)), image, smooth, sid
+
+
+def test_constant_light_stays_constant_and_surfaces_do_not_mix():
+    x, y = grid()
+    sid = np.where(x < 40, 1, 2).astype(np.uint32)
+    v = np.where(sid == 1, 0.3, 0.9).astype(np.float32)
+    image = np.stack([v, v, v], -1)
+    out = denoise(image, flat_guide(sid))
+    np.testing.assert_allclose(out, image, rtol=1e-6)
+
+
+def test_noise_is_removed_and_edges_kept():
+    _, image, smooth, sid = noisy_case()
+    out = denoise(image, flat_guide(sid))
+    lit = (sid == 1) & (np.abs(grid()[1] - 30) > 3)  # the first object, away from the shadow edge
+    before = np.abs(image[..., 0] - smooth)[lit].mean()
+    after = np.abs(out[..., 0] - smooth)[lit].mean()
+    assert after < 0.35 * before, (before, after)
+    # The second object's light does not leak into the first (or back) at their shared border.
+    np.testing.assert_allclose(out[:, 49, 0].mean(), smooth[:, 49].mean(), rtol=0.05)
+    np.testing.assert_allclose(out[:, 50, 0].mean(), smooth[:, 50].mean(), rtol=0.05)
+    # The shadow edge stays sharp: one row either side keeps within 15% of its side's light.
+    cols = sid[0] == 1
+    assert abs(out[29, cols, 0].mean() / 1.0 - 1) < 0.15
+    assert abs(out[30, cols, 0].mean() / 0.25 - 1) < 0.15
+    # The background column is untouched; the fourth channel (the specular light) passes through.
+    np.testing.assert_array_equal(out[:, 20], image[:, 20])
+    np.testing.assert_allclose(out[..., 2], 0.6 * out[..., 0], rtol=1e-5)
+    np.testing.assert_array_equal(out[..., 3], image[..., 3])
+
+
+def test_non_finite_values_stay_put_and_do_not_spread():
+    _, image, _, sid = noisy_case()
+    image = image.copy()
+    image[10, 10] = np.nan
+    image[40, 60, 1] = np.inf
+    out = denoise(image, flat_guide(sid))
+    assert np.isnan(out[10, 10]).all() and np.isinf(out[40, 60, 1])
+    bad = ~np.isfinite(out).all(-1)
+    assert bad.sum() == 2
+
+
+def test_normals_apart_weigh_less():
+    """A ridge of two planes 16 degrees apart (one surface by the guide's rule): the filter keeps the two
+    lights (0.2 and 0.8, no noise) apart where a plain mean over the same taps would blend them."""
+    x, y = grid()
+    sid = np.ones((H, W), np.uint32)
+    angle = np.radians(np.where(x < 50, -8.0, 8.0))
+    n = np.stack([np.sin(angle), np.zeros_like(angle), np.cos(angle)], -1).astype(np.float32)
+    from pyramid.core.guide import encode_guide
+
+    g = encode_guide(sid, np.full((H, W), 5.0, np.float32), np.full((H, W), -5.0, np.float32), n)
+    v = np.where(x < 50, 0.45, 0.55).astype(np.float32)  # close lights: only the normals tell them apart
+    out = denoise(np.stack([v, v, v], -1), g)
+    assert abs(out[30, 49, 0] - 0.45) < 0.02 and abs(out[30, 50, 0] - 0.55) < 0.02
+
+
+@pytest.mark.parametrize("threshold", [0.0, 0.05])
+def test_gpu_filter_matches_numpy(gl, threshold):
+    sampler, *_ = noisy_case()
+    for cfg in (GUIDED, PLAIN):  # the filter reads the guide with or without the guided pyramid
+        ref = render_reference(sampler, W, H, cfg, threshold)
+        pyr = GPUPyramid(sampler, cfg)
+        gpu = pyr.render(W, H, threshold)
+        assert gpu.samples_per_level == ref.samples_per_level
+        np.testing.assert_allclose(gpu.image, ref.image, atol=1e-5)
+        naive, _ = pyr.render_naive(W, H)
+        np.testing.assert_allclose(naive, render_naive(sampler, W, H), atol=1e-5)
+        pyr.release()
+    # And the filter did run: the naive render is not the image.
+    assert np.abs(naive - sampler.source).mean() > 0.01
+
+
+def test_supersampled_output_is_not_filtered(gl):
+    sampler, image, *_ = noisy_case()
+    cfg = GUIDED.replace(supersample=1)
+    pyr = GPUPyramid(sampler, cfg)
+    assert pyr.denoise_steps == ()
+    ref = render_reference(sampler, W, H, cfg, 0.0)
+    np.testing.assert_allclose(pyr.render(W, H, 0.0).image, ref.image, atol=1e-5)
+    pyr.release()
+
+
+def test_decorrelated_scene_loses_its_noise(gl):
+    """The demo scene at 240x180, its ambient occlusion with 8 rays a sample and 2 shadow rays a soft light,
+    per-pixel directions, against 256 and 64 shared rays (converged within about 1%). Through the filter
+    the error where the converged light is smooth (nothing changes by 0.02 within 2 pixels) is under 0.6
+    of the unfiltered render's (measured 0.38), and over the whole image under 0.8 (measured 0.56): the
+    light weights keep contact shadows and outlines, which a filter by the geometry alone blurs into an
+    error larger than the noise (measured 1.6 of the unfiltered render's over the whole image)."""
+    sc = demo_scene(240, 180)
+    truth_s = SceneSampler(sc, indirect="ao", indirect_samples=256, light_samples=64, ao_distance=1.5)
+    truth, _ = GPUPyramid(truth_s, GUIDED).render_naive(240, 180)
+    s = SceneSampler(sc, indirect="ao", indirect_samples=8, light_samples=2, ao_distance=1.5, pattern="per_pixel",
+                     bvh=truth_s.bvh)
+    pyr = GPUPyramid(s, GUIDED)
+    assert pyr.denoise_steps == STEPS
+    filtered, _ = pyr.render_naive(240, 180)
+    pyr.denoise_steps = ()
+    raw, _ = pyr.render_naive(240, 180)
+    pyr.release()
+    s.release()
+    truth_s.release()
+    t = truth[..., :3].mean(-1)
+    pad = np.pad(t, 2, mode="edge")
+    window = np.stack([pad[2 + a : 182 + a, 2 + b : 242 + b] for a in range(-2, 3) for b in range(-2, 3)])
+    smooth = (window.max(0) - window.min(0)) < 0.02
+    assert smooth.mean() > 0.3
+    err_f = np.abs(filtered[..., :3] - truth[..., :3]).mean(-1)
+    err_r = np.abs(raw[..., :3] - truth[..., :3]).mean(-1)
+    assert err_f[smooth].mean() < 0.6 * err_r[smooth].mean(), (err_f[smooth].mean(), err_r[smooth].mean())
+    assert err_f.mean() < 0.8 * err_r.mean(), (err_f.mean(), err_r.mean())
