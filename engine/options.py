@@ -20,7 +20,7 @@ class RenderOptions:
     indirect_samples: int = 16
     light_samples: int = 8
     ao_distance: float = 2.0
-    pattern: str = "shared"
+    pattern: str = "per_pixel"
     shadows: bool = True
     demultiplex: bool = True
     error_pass: bool = False

@@ -69,11 +69,13 @@ def test_percentage_and_film_transparent(tmp_path):
 @pytest.mark.parametrize("crop", [True, False])
 def test_border_render_matches_the_same_pixels_of_a_full_render(tmp_path, crop):
     """Naive mode (one ray per pixel, deterministic): the border's pixels equal the full frame's within
-    float32 rounding of the camera rays (1e-5)."""
-    _, full = render(tmp_path, "full.exr", settings={"naive": True})
+    float32 rounding of the camera rays (1e-5). With the shared pattern: the decorrelated one's light filter
+    sees only the border's own pixels, so within its reach (14 pixels) of the border's edge it differs."""
+    settings = {"naive": True, "sample_pattern": "shared"}
+    _, full = render(tmp_path, "full.exr", settings=settings)
     border = {"use_border": True, "use_crop_to_border": crop, "border_min_x": 0.25, "border_max_x": 0.75,
               "border_min_y": 0.125, "border_max_y": 0.5}
-    _, part = render(tmp_path, "part.exr", settings={"naive": True}, render=border)
+    _, part = render(tmp_path, "part.exr", settings=settings, render=border)
     a = read_exr(full)["Combined"]
     b = read_exr(part)["Combined"]
     # Blender's border: x from int(0.25*64)=16 to 48, y (bottom-up) from 6 to 24, i.e. rows 24..42 top-down.
@@ -185,12 +187,15 @@ def test_empty_scene_renders_the_world(tmp_path):
 
 
 def test_nan_vertex_is_dropped_and_the_rest_renders(tmp_path):
-    _, ref = render(tmp_path, "ref.exr", settings={"naive": True})
-    result, out = render(tmp_path, settings={"naive": True}, edit="nan_vertex")
+    # No indirect light (a bounce or occlusion ray from anywhere may see the cube), no light filter (it carries
+    # a difference up to 14 pixels along a surface).
+    settings = {"naive": True, "indirect": "none", "sample_pattern": "shared"}
+    _, ref = render(tmp_path, "ref.exr", settings=settings)
+    result, out = render(tmp_path, settings=settings, edit="nan_vertex")
     assert result["error"] is None
     a, b = read_exr(ref)["Combined"], read_exr(out)["Combined"]
     assert np.isfinite(b).all()
-    # Only pixels that saw the cube (3 of its 12 triangles use the NaN vertex) can differ.
+    # Only pixels that saw the cube or its shadow (3 of its 12 triangles use the NaN vertex) can differ.
     assert 0 < (np.abs(a - b).max(-1) > 1e-6).mean() < 0.1
 
 

@@ -20,7 +20,7 @@ PRESETS = {
                  "area-weighted threshold, float levels", {
                      "naive": False, "preset": "default", "start": "4", "metric": "P3", "stencil": "8",
                      "mode": "threshold", "threshold": 0.5, "demultiplex": True, "indirect": "diffuse",
-                     "indirect_samples": 16, "light_samples": 4, "sample_pattern": "shared", "shadows": True}),
+                     "indirect_samples": 16, "light_samples": 4, "sample_pattern": "per_pixel", "shadows": True}),
     "fast": ("Fast", "Interactive: a coarser start, a 4-neighbour stencil, fewer indirect rays, and the "
              "threshold adapted to hold 50 ms per viewport frame", {
                  "naive": False, "preset": "default", "start": "8", "metric": "P3", "stencil": "4",

@@ -53,9 +53,12 @@ OVERLAY_MODE_ITEMS = (
     ("instead", "Instead", "Show the overlay instead of the image"),
 )
 PATTERN_ITEMS = (
-    ("shared", "Shared", "Every pixel uses the same stratified directions: no noise, a smooth image that the "
-                         "pyramid interpolates well (a fixed pattern instead of noise)"),
-    ("per_pixel", "Per Pixel", "Directions rotated by a per-pixel hash: unbiased across pixels, noisy"),
+    ("per_pixel", "Decorrelated", "Directions rotated by a per-pixel hash, and the noise filtered out of the "
+                                  "light before the output, guided by the surfaces (soft shadows and "
+                                  "bounced light as Cycles shows them)"),
+    ("shared", "Shared", "Every pixel uses the same stratified directions: no noise, fewer samples, but faint "
+                         "copies of objects along the shared directions and soft shadows drawn as a few hard "
+                         "ones"),
 )
 
 
@@ -140,8 +143,8 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
         default=2.0, min=0.001, soft_max=100.0, unit="LENGTH",
         update=_redraw_viewports,
     )
-    sample_pattern: EnumProperty(name="Pattern", description="How the indirect rays of a pixel are chosen",
-                                 items=PATTERN_ITEMS, default="shared", update=_redraw_viewports)
+    sample_pattern: EnumProperty(name="Pattern", description="How the indirect and shadow rays of a pixel are chosen",
+                                 items=PATTERN_ITEMS, default="per_pixel", update=_redraw_viewports)
     shadows: BoolProperty(name="Shadows", description="Trace shadow rays to the lights", default=True,
                           update=_redraw_viewports)
     error_pass: BoolProperty(
