@@ -14,9 +14,11 @@ step. Within a surface each tap also weighs
 - by how close its normal is to the pixel's: their cosine to the power :data:`NORMAL_POWER` (SVGF's normal
   weight), so the shading of a curved surface keeps its shape;
 - by how close its light is to the pixel's: exp(-|L_p - L_q| / (sigma max(L_p, L_q, 0) + LIGHT_FLOOR))
-  of the luminance L (the colour weight of Dammertz et al., relative), sigma = LIGHT_SIGMA / 2^i at the
-  i-th step (each step leaves less noise, and the wider steps reach farther across an edge), so a hard
-  shadow's edge or a spot light's cone, which are not noise, stay sharp.
+  of the luminance L (the colour weight of Dammertz et al., relative), sigma = LIGHT_SIGMA / sqrt(2)^i at
+  the i-th step (each step leaves less noise, and the wider steps reach farther across an edge), so a hard
+  shadow's edge or a spot light's cone, which are not noise, stay sharp. (Halving sigma each step kept
+  edges a little better but left more of the pyramid's interpolated noise: at 640x400 the interior needed
+  about 1.2x the samples for E <= 1% against the filtered naive render, with no better FLIP on the corpus.)
 
 It filters the light, not the colour: albedo and textures are applied per pixel after it (the
 demultiplexed final pass), so texture detail stays sharp. Only the first three channels are filtered (the
@@ -35,7 +37,7 @@ F32 = np.float32
 TAPS = (F32(1 / 16), F32(4 / 16), F32(6 / 16), F32(4 / 16), F32(1 / 16))  # B3 spline at offsets -2..2
 NORMAL_SQUARINGS = 6  # the normal weight's power is 2**6 = 64 (NORMAL_POWER), taken by squaring
 NORMAL_POWER = 2**NORMAL_SQUARINGS  # a tap 10 degrees off weighs 0.38, 20 degrees off 0.02
-LIGHT_SIGMA = F32(0.3)  # at the first step a tap with 30% less light than the pixel weighs exp(-1)
+LIGHT_SIGMA = F32(0.5)  # at the first step a tap with half the light of the pixel weighs exp(-1)
 LIGHT_FLOOR = F32(1e-4)  # (where both are black)
 LUMA = (F32(0.2126), F32(0.7152), F32(0.0722))  # Rec. 709 (of the first three channels)
 CHANNELS = 3  # the channels filtered; the others pass through
@@ -84,8 +86,8 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS) -> np.ndarray:
 
 
 def light_sigma(i: int) -> np.float32:
-    """The light weight's sigma at the i-th step (from 0)."""
-    return F32(LIGHT_SIGMA / F32(2**i))
+    """The light weight's sigma at the i-th step (from 0): LIGHT_SIGMA / sqrt(2)^i, 0.5, 0.354, 0.25."""
+    return F32(LIGHT_SIGMA / F32(np.sqrt(F32(2)) ** i))
 
 
 def _luminance(v: np.ndarray) -> np.ndarray:

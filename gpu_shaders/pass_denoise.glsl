@@ -3,7 +3,7 @@
 // the B3-spline mean of the 5 x 5 taps `denoise_step` pixels apart that lie on the pixel's own surface (the
 // geometry guide's same-surface rule), each also weighed by the cosine between its normal and the pixel's to
 // the power 2**NORMAL_SQUARINGS and by exp(-|L_p - L_q| / (light_sigma max(L_p, L_q, 0) + LIGHT_FLOOR)) of
-// the luminance of their light (light_sigma: LIGHT_SIGMA / 2^i at the i-th step), over the first three
+// the luminance of their light (light_sigma: LIGHT_SIGMA / sqrt(2)^i at the i-th step), over the first three
 // channels (the diffuse light; the fourth passes through). A fragment pass over the 1:1 level's pixels,
 // drawn into the same place of a texture laid out like it (apron included): pixel q of the output is texel
 // q + APRON.
