@@ -27,8 +27,9 @@ class RenderOptions:
     reuse_frames: bool = True
 
     @classmethod
-    def from_settings(cls, s) -> RenderOptions:
-        """From a ``PyramidSceneSettings`` (or any object with the same attributes)."""
+    def from_settings(cls, s, *, viewport: bool = False) -> RenderOptions:
+        """From a ``PyramidSceneSettings`` (or any object with the same attributes); ``viewport``: for the
+        viewport, which has a sample pattern of its own."""
         base = NAMED.get(s.preset)
         if base is None:
             raise ValueError(f"unknown method {s.preset!r}")
@@ -42,7 +43,8 @@ class RenderOptions:
         return cls(
             naive=bool(s.naive), config=config, mode=s.mode, threshold=float(s.threshold),
             target_spp=float(s.target_spp), indirect=s.indirect, indirect_samples=int(s.indirect_samples),
-            light_samples=int(s.light_samples), ao_distance=float(s.ao_distance), pattern=s.sample_pattern,
+            light_samples=int(s.light_samples), ao_distance=float(s.ao_distance),
+            pattern=s.viewport_sample_pattern if viewport else s.sample_pattern,
             shadows=bool(s.shadows), demultiplex=bool(s.demultiplex), error_pass=bool(s.error_pass),
             reuse_frames=bool(s.reuse_frames),
         )

@@ -137,7 +137,7 @@ class ViewportSettings:
     @classmethod
     def from_scene(cls, scene) -> ViewportSettings:
         s = scene.pyramid
-        return cls(RenderOptions.from_settings(s), float(s.target_ms), s.overlay, s.overlay_mode,
+        return cls(RenderOptions.from_settings(s, viewport=True), float(s.target_ms), s.overlay, s.overlay_mode,
                    float(s.overlay_opacity), bool(s.show_legend), bool(s.show_stats),
                    bool(scene.render.film_transparent))
 

@@ -271,6 +271,22 @@ def test_settings_are_saved_in_the_blend(tmp_path):
         assert r["loaded"][key] == pytest.approx(value) if isinstance(value, float) else r["loaded"][key] == value
 
 
+def test_final_renders_decorrelate_and_the_viewport_keeps_the_shared_pattern(tmp_path):
+    """A new file's defaults: final renders take decorrelated rays through the light filter, the viewport
+    the shared pattern (it needs fewer samples for the same error and no filter pass)."""
+    r = run_script("settings_roundtrip.py", str(tmp_path / "settings.blend"))
+    assert r["fresh"]["sample_pattern"] == "per_pixel" and r["fresh"]["viewport_sample_pattern"] == "shared"
+    from types import SimpleNamespace
+
+    from pyramid.engine.options import RenderOptions
+
+    s = SimpleNamespace(**RenderOptions().__dict__)
+    s.__dict__.update(preset="default", start="4", metric="P3", stencil="8", guide=True,
+                      sample_pattern="per_pixel", viewport_sample_pattern="shared")
+    assert RenderOptions.from_settings(s).pattern == "per_pixel"
+    assert RenderOptions.from_settings(s, viewport=True).pattern == "shared"
+
+
 def test_target_spp_mode_finds_the_threshold(tmp_path):
     _, out = render(tmp_path, settings={"mode": "target_spp", "target_spp": 0.4})
     meta = read_exr(out)["_meta"]

@@ -124,6 +124,7 @@ class RENDER_PT_pyramid_channels(PyramidButtonsPanel, bpy.types.Panel):  # noqa:
         col.active = settings.indirect != "none"
         col.prop(settings, "indirect_samples")
         col.prop(settings, "sample_pattern")
+        col.prop(settings, "viewport_sample_pattern")
         sub = col.column()
         sub.active = settings.indirect == "ao"
         sub.prop(settings, "ao_distance")

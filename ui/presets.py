@@ -15,18 +15,20 @@ PRESETS = {
               "P3 against 8 neighbours, one global threshold searched for 1/2 sample per pixel", {
                   "naive": False, "preset": "paper", "start": "4", "metric": "P3", "stencil": "8",
                   "mode": "target_spp", "target_spp": 0.5, "demultiplex": True, "indirect": "ao",
-                  "indirect_samples": 16, "light_samples": 8, "sample_pattern": "shared", "shadows": True}),
+                  "indirect_samples": 16, "light_samples": 8, "sample_pattern": "shared",
+                  "viewport_sample_pattern": "shared", "shadows": True}),
     "balanced": ("Balanced", "The project's method at a threshold that keeps the error near 1%: nested grids, "
                  "area-weighted threshold, float levels", {
                      "naive": False, "preset": "default", "start": "4", "metric": "P3", "stencil": "8",
                      "mode": "threshold", "threshold": 0.5, "demultiplex": True, "indirect": "diffuse",
-                     "indirect_samples": 16, "light_samples": 4, "sample_pattern": "per_pixel", "shadows": True}),
+                     "indirect_samples": 16, "light_samples": 4, "sample_pattern": "per_pixel",
+                     "viewport_sample_pattern": "shared", "shadows": True}),
     "fast": ("Fast", "Interactive: a coarser start, a 4-neighbour stencil, fewer indirect rays, and the "
              "threshold adapted to hold 50 ms per viewport frame", {
                  "naive": False, "preset": "default", "start": "8", "metric": "P3", "stencil": "4",
                  "mode": "time_budget", "target_ms": 50.0, "threshold": 1.0, "demultiplex": True,
                  "indirect": "ao", "indirect_samples": 4, "light_samples": 1, "sample_pattern": "shared",
-                 "shadows": True}),
+                 "viewport_sample_pattern": "shared", "shadows": True}),
 }
 PRESET_ITEMS = tuple((key, label, tip) for key, (label, tip, _values) in PRESETS.items())
 

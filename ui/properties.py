@@ -143,8 +143,14 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
         default=2.0, min=0.001, soft_max=100.0, unit="LENGTH",
         update=_redraw_viewports,
     )
-    sample_pattern: EnumProperty(name="Pattern", description="How the indirect and shadow rays of a pixel are chosen",
-                                 items=PATTERN_ITEMS, default="per_pixel", update=_redraw_viewports)
+    sample_pattern: EnumProperty(name="Render Pattern", description="How the indirect and shadow rays of a pixel "
+                                 "are chosen in final renders (F12, batch)", items=PATTERN_ITEMS,
+                                 default="per_pixel", update=_redraw_viewports)
+    viewport_sample_pattern: EnumProperty(
+        name="Viewport Pattern",
+        description="How the indirect and shadow rays of a pixel are chosen in the viewport (Shared: fewer "
+                    "samples for the same error, no filter pass)",
+        items=PATTERN_ITEMS, default="shared", update=_redraw_viewports)
     shadows: BoolProperty(name="Shadows", description="Trace shadow rays to the lights", default=True,
                           update=_redraw_viewports)
     error_pass: BoolProperty(

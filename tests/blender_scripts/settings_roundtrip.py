@@ -7,7 +7,8 @@ import _common
 bpy = _common.start()
 values = {"naive": True, "preset": "paper", "start": "8", "metric": "P5", "stencil": "12", "mode": "target_spp",
           "threshold": 0.125, "target_spp": 0.42, "indirect": "diffuse", "indirect_samples": 24,
-          "light_samples": 3, "ao_distance": 0.75, "sample_pattern": "shared", "shadows": False,
+          "light_samples": 3, "ao_distance": 0.75, "sample_pattern": "shared",
+          "viewport_sample_pattern": "per_pixel", "shadows": False,
           "error_pass": True}
 for k, v in values.items():
     setattr(bpy.context.scene.pyramid, k, v)
