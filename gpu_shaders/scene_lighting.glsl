@@ -281,11 +281,16 @@ vec3 indirect_light(Surface s, vec2 pos) {
 // lobe (one glossy bounce; the lobe is not sampled): the world, from the level the roughness blurs it to,
 // or the surface the ray hits, whose diffuse light stands for its radiance there (its direct light, one
 // shadow ray per light, and the world's irradiance unoccluded), plus its emission. One ray shows a sharp
-// image of what it hits, right for a smooth surface only: from roughness REFLECTION_SHARP to
-// REFLECTION_ROUGH that gives way to the blurred world alone (no ray), which a rough lobe averages over.
+// image of what it hits, right for a smooth surface only: from roughness REFLECTION_SHARP on, the hit gives
+// way to the blurred world, which a rough lobe averages over, but never entirely (REFLECTION_ROUGH lies past
+// the largest roughness, 1, where the hit keeps 0.29): for a rough lobe the mirror ray stands for what
+// occludes the world in it (the floor in the lower half of a metal sphere, an object beside a metal
+// floor), which the blurred world alone shows as sky. (Ending the blend at 0.4, the fidelity corpus gave
+// FLIP 0.284 on its metals scene and 0.254 under a sunny HDRI; with it 0.257 and 0.213; the interior's
+// rough walls 0.147 -> 0.115.)
 // Defines: SCENE_REFLECTIONS (the world or an emitter has light to reflect).
 const float REFLECTION_SHARP = 0.1;
-const float REFLECTION_ROUGH = 0.4;
+const float REFLECTION_ROUGH = 1.5;
 vec3 surface_reflection(Surface s, vec3 d, vec3 base, float metallic, float roughness, vec2 pos) {
 #if SCENE_REFLECTIONS
     float nv = max(dot(s.n, -d), 1e-4);

@@ -36,7 +36,7 @@ from .scene import INDIRECT_MODES, normal_matrices
 
 F32 = np.float32
 PI = F32(3.14159265358979)
-REFLECTION_SHARP, REFLECTION_ROUGH = 0.1, 0.4  # scene_lighting.glsl: surface_reflection
+REFLECTION_SHARP, REFLECTION_ROUGH = 0.1, 1.5  # scene_lighting.glsl: surface_reflection
 NO_DEPTH = F32(1e10)
 
 
