@@ -44,6 +44,15 @@ CHANNELS = 3  # the channels filtered; the others pass through
 STEPS = (1, 2, 4)  # the a-trous steps, in output pixels: taps up to 14 pixels away
 
 
+def filter_steps(sampler, supersample: int, has_guide: bool) -> tuple:
+    """The a-trous steps a pyramid runs for ``sampler``: those it asks for (``denoise_steps``) where there
+    is a guide to read (``has_guide``) and the finest level is the output (no supersampling), else none. The
+    rule of both the GPU pyramid and the numpy reference."""
+    if supersample != 0 or not has_guide:
+        return ()
+    return tuple(getattr(sampler, "denoise_steps", ()))
+
+
 def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS) -> np.ndarray:
     """``values`` (H, W, C) float32 filtered over the surfaces of ``guide`` (H, W, 4) uint32, one a-trous
     pass per entry of ``steps``; a new array."""
@@ -76,8 +85,9 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS) -> np.ndarray:
                     scale = sigma * np.maximum(np.maximum(luma, lq), F32(0)) + LIGHT_FLOOR
                     wl = np.exp(-np.abs(luma - lq) / scale).astype(F32)
                 k = (F32(TAPS[a + 2] * TAPS[b + 2]) * c) * wl
-                acc += np.where(ok[..., None], k[..., None] * np.where(ok[..., None], nb, F32(0)), F32(0))
-                wsum += np.where(ok, k, F32(0))
+                k = np.where(ok, k, F32(0))
+                acc += k[..., None] * np.where(ok[..., None], nb, F32(0))
+                wsum += k
         out = v.copy()
         with np.errstate(invalid="ignore", divide="ignore"):
             out[..., :nc] = np.where(centre_ok[..., None], acc / wsum[..., None], v[..., :nc])

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import PyramidConfig
-from .denoise import denoise
+from .denoise import denoise, filter_steps
 from .guide import check_guide, level_guide, same_surface
 from .levels import Level, build_levels, output_level_index
 from .metrics import F32, area_weight, level_metric, pad_bad, pad_level
@@ -107,8 +107,8 @@ def denoised(sampler, values: np.ndarray, supersample: int = 0) -> np.ndarray:
     """The 1:1 values through the light filter the sampler asks for (``denoise_steps``, core/denoise.py;
     it reads the sampler's guide), or as they are: no filter asked for, no guide, or a supersampled output
     (gpu/pyramid.py: GPUPyramid.denoise_steps)."""
-    steps = tuple(getattr(sampler, "denoise_steps", ()))
-    if not steps or supersample != 0 or not hasattr(sampler, "guide"):
+    steps = filter_steps(sampler, supersample, hasattr(sampler, "guide"))
+    if not steps:
         return values
     h, w = values.shape[:2]
     return denoise(values, check_guide(sampler.guide(w, h), w, h), steps)

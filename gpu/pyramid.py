@@ -252,19 +252,18 @@ class GPUPyramid:
         self.apron = stencil_radius(config)
         # The light filter the sampler asks for (core/denoise.py: its a-trous steps; none: no filter). It
         # reads the geometry guide, and runs where the finest level is the output (no supersampling).
-        self.denoise_steps = tuple(getattr(sampler, "denoise_steps", ())) if config.supersample == 0 else ()
+        glsl_guide = bool(self.sampler.defines.get("PYRAMID_HAS_GUIDE"))
+        self.denoise_steps = denoise.filter_steps(sampler, config.supersample, glsl_guide or hasattr(sampler, "guide"))
         # The geometry guide (core/guide.py): drawn by the sampler's GLSL (pyramid_guide), or its numpy guide;
         # for the guided pyramid and for the light filter.
         self.guide_source = None
         self._guide_view = None  # (sampler's guide_key(), width, height) of the guide texture
         if config.guide or self.denoise_steps:
-            if self.sampler.defines.get("PYRAMID_HAS_GUIDE"):
+            if glsl_guide:
                 self.guide_source = "glsl"
             elif hasattr(sampler, "guide"):
                 self.guide_source = "numpy"
         self.guided = config.guide and self.guide_source is not None
-        if self.guide_source is None:
-            self.denoise_steps = ()
         common = {
             "APRON": self.apron,
             "LIST_WIDTH_LOG2": LIST_WIDTH_LOG2,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.denoise import STEPS as DENOISE_STEPS
 from ..gpu.raster import raster_suitable
 from ..scene.data import (
     LIGHT_VEC4,
@@ -174,9 +175,7 @@ class SceneSampler:
     def denoise_steps(self) -> tuple:
         """The light filter's a-trous steps (core/denoise.py) the pyramid runs before the output: with the
         per-pixel pattern's decorrelated noise, on the demultiplexed light; else none."""
-        from ..core.denoise import STEPS
-
-        return STEPS if self.pattern == "per_pixel" and self.demultiplex and not self.count_steps else ()
+        return DENOISE_STEPS if self.pattern == "per_pixel" and self.demultiplex and not self.count_steps else ()
 
     # -- GPU --------------------------------------------------------------------------------------
     @property
