@@ -89,6 +89,10 @@ class PyramidConfig:
         surface, and a finer pixel is interpolated only from coarser samples on its own surface, or sampled
         where there is none. Samplers without geometry (images, fractals) render as without it. Levels finer
         than 1:1 are not guided (the guide has one surface per output pixel).
+    filter_levels : bool
+        Where the sampler asks for the light filter (a scene with decorrelated rays; :mod:`pyramid.core.denoise`),
+        also filter each finished level but the finest, before the next level's metric and interpolation read
+        it, so the metric does not refine for noise alone. No effect where there is no filter.
     """
 
     start: int = 4
@@ -105,6 +109,7 @@ class PyramidConfig:
     area_power: float = 1.0
     box_correction: bool = True
     guide: bool = False
+    filter_levels: bool = True
 
     def __post_init__(self):
         _check_choice("start", self.start, STARTS)

@@ -20,6 +20,14 @@ step. Within a surface each tap also weighs
   edges a little better but left more of the pyramid's interpolated noise: at 640x400 the interior needed
   about 1.2x the samples for E <= 1% against the filtered naive render, with no better FLIP on the corpus.)
 
+The pyramid filters each level but the finest too, by :data:`LEVEL_STEPS` (level pixels apart, over the
+guide at the level's pixels), once it is finished and before the next level's metric and interpolation
+read it. Left noisy, a coarse level's noise is what the metric sees, and it refines smooth light for its
+noise alone; and what the finer levels interpolate from it is noise a few pixels wide, which the final
+filter's taps only partly reach. (At 480x300 the interior reached E <= 1% against the filtered naive render
+with 0.091 samples a pixel, where it took 0.165 with the final filter alone; two steps a level blurred more
+than they removed: E 0.93% became 1.36% at the same threshold.)
+
 It filters the light, not the colour: albedo and textures are applied per pixel after it (the
 demultiplexed final pass), so texture detail stays sharp. Only the first three channels are filtered (the
 diffuse light); a fourth, the specular light of the lights, keeps its highlights (a blurred highlight is
@@ -42,6 +50,7 @@ LIGHT_FLOOR = F32(1e-4)  # (where both are black)
 LUMA = (F32(0.2126), F32(0.7152), F32(0.0722))  # Rec. 709 (of the first three channels)
 CHANNELS = 3  # the channels filtered; the others pass through
 STEPS = (1, 2, 4)  # the a-trous steps, in output pixels: taps up to 14 pixels away
+LEVEL_STEPS = (1,)  # the steps of a level before the finest, in its pixels
 
 
 def filter_steps(sampler, supersample: int, has_guide: bool) -> tuple:
@@ -51,6 +60,14 @@ def filter_steps(sampler, supersample: int, has_guide: bool) -> tuple:
     if supersample != 0 or not has_guide:
         return ()
     return tuple(getattr(sampler, "denoise_steps", ()))
+
+
+def level_filter_steps(steps: tuple, spacing: float, filter_levels: bool = True) -> tuple:
+    """The a-trous steps of a finished level of ``spacing`` output pixels that is not the finest, in a
+    pyramid whose output filter runs ``steps`` (:func:`filter_steps`): :data:`LEVEL_STEPS` where there is a
+    filter, the configuration filters levels (``PyramidConfig.filter_levels``) and the level has a guide of
+    its own (spacing >= 1), else none."""
+    return LEVEL_STEPS if steps and filter_levels and spacing >= 1 else ()
 
 
 def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS) -> np.ndarray:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import PyramidConfig
-from .denoise import denoise, filter_steps
+from .denoise import denoise, filter_steps, level_filter_steps
 from .guide import check_guide, level_guide, same_surface
 from .levels import Level, build_levels, output_level_index
 from .metrics import F32, area_weight, level_metric, pad_bad, pad_level
@@ -55,9 +55,13 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
     threshold = _check_threshold(threshold)
     levels = build_levels(width, height, config)
     guide = sampler_guide(sampler, width, height, config)
+    steps = filter_steps(sampler, config.supersample, hasattr(sampler, "guide"))
+    filter_guide = guide if guide is not None or not steps else check_guide(sampler.guide(width, height), width, height)
     states = []
     counts = []
     state = _sample_all(sampler, levels[0], config)
+    if len(levels) > 1:
+        _filter_level(state, filter_guide, steps, config)
     counts.append(levels[0].size)
     states.append(state)
     for fine in levels[1:]:
@@ -73,6 +77,8 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
         else:
             state = _refine_nested(sampler, coarse, fine, metric, threshold, config, guide if guided else None)
         state.metric = metric
+        if fine is not levels[-1]:
+            _filter_level(state, filter_guide, steps, config)
         counts.append(int(state.sampled.sum()))
         if not keep_levels and len(states) - 1 != output_level_index(config):
             states[-1] = None  # only the 1:1 level is needed again (for the sample mask when supersampling)
@@ -120,6 +126,16 @@ def sampler_guide(sampler, width: int, height: int, config: PyramidConfig) -> np
     if not config.guide or not hasattr(sampler, "guide"):
         return None
     return check_guide(sampler.guide(width, height), width, height)
+
+
+def _filter_level(state: LevelState, guide, steps: tuple, config: PyramidConfig) -> None:
+    """A finished level that is not the finest through the light filter's level steps, in place, before the
+    next level reads it (core/denoise.py: level_filter_steps; gpu/pyramid.py: GPUPyramid._filter_level)."""
+    lv = state.level
+    level_steps = level_filter_steps(steps, lv.spacing, config.filter_levels)
+    if level_steps:
+        g = level_guide(guide, lv.spacing, lv.height, lv.width)
+        state.values = quantize(denoise(state.values, g, level_steps), config.storage)
 
 
 def _check_threshold(threshold) -> float:

@@ -510,20 +510,43 @@ class GPUPyramid:
         else:  # a render that drew none (a single level), or another view's
             for _ in self._guide(width, height):
                 pass
+        return self._filtered(values_key, lv, self.denoise_steps, "f4")
+
+    def _filtered(self, values_key, lv: Level, steps, dtype):
+        """The key of a texture laid out as ``lv``'s ``values_key`` (apron included, but for the apron's
+        values) holding its values after the light filter's a-trous ``steps`` (in level pixels; the guide
+        bound and drawn), in textures of ``dtype``."""
         size = self._tex(values_key).size
-        _set(self.p_denoise, "out_size", (width, height))
+        _set(self.p_denoise, "out_size", (lv.width, lv.height))
+        _set(self.p_denoise, "guide_stride", max(1, int(lv.spacing)))
         src = values_key
-        for i, step in enumerate(self.denoise_steps):
-            dst = ("denoised", i % 2)
-            self._texture(dst, size, self._components, "f4")
+        for i, step in enumerate(steps):
+            dst = ("denoised", i % 2, dtype)
+            self._texture(dst, size, self._components, dtype)
             fbo = self._fbo(dst)
             self._use(src, "level_values")
             _set(self.p_denoise, "denoise_step", int(step))
             _set(self.p_denoise, "light_sigma", float(denoise.light_sigma(i)))
-            self.p_denoise.draw(fbo, (self.apron, self.apron, width, height), pace=self.pace)
+            self.p_denoise.draw(fbo, (self.apron, self.apron, lv.width, lv.height), pace=self.pace)
             src = dst
         check_error(self.ctx, "the light filter")
         return src
+
+    def _filter_level(self, keys, lv: Level):
+        """Level ``lv`` (its textures ``keys``; the guide drawn), finished, through the light filter's level
+        steps in place, before a finer level reads it (core/denoise.py: level_filter_steps)."""
+        steps = denoise.level_filter_steps(self.denoise_steps, lv.spacing, self.config.filter_levels)
+        if not steps:
+            return
+        self._use("guide", "guide_in")
+        key = self._filtered(keys[0], lv, steps, "f1" if self.config.storage == "u8" else "f4")
+        t = self._textures
+        t[keys[0]], t[key] = t[key], t[keys[0]]
+        parking_framebuffer(self.ctx).use()  # never leave a released framebuffer current
+        for k in [k for k in self._fbos if keys[0] in k or key in k]:
+            self._fbos.pop(k).release()
+        self._apron(keys, lv)
+        check_error(self.ctx, "the light filter of a level")
 
     def _output(self, finest_keys, base_flags_key, finest: Level, width, height):
         self._use(self._denoised(finest_keys[0], finest, width, height), "level_values")
@@ -732,14 +755,17 @@ class PyramidStepper:
         reuse = self.reuse_guide and p._guide_drawn_for(self.width, self.height)
         if reuse:
             p._use("guide", "guide_in")
-        if not reuse and p.guided and len(levels) > 1:
-            # Before the coarsest level shows: the scene's guide pass also stores the surfaces that the
+        if not reuse and (p.guided or p.denoise_steps) and len(levels) > 1:
+            # Before the coarsest level shows (the guided metric and the light filter of the levels read it):
+            # the scene's guide pass also stores the surfaces that the
             # level's preview would otherwise find (and the output's after it). In bands of about a sample
             # chunk's pixels when stepping in chunks, sized from their own time (a guide pixel costs a small
             # fraction of a sample); the first band in the piece that finished the level.
             rows = max(1, self.sample_chunk // self.width) if self.sample_chunk is not None else None
             yield from p._guide(self.width, self.height, rows, self.chunk_ms)
         self.looking = False  # (the first look's preview holds until the whole level is sampled)
+        if len(levels) > 1:
+            p._filter_level(keys[0], levels[0])
         self.level = 0
         self._work_done = levels[0].size
         yield
@@ -835,6 +861,7 @@ class PyramidStepper:
                 ctx.memory_barrier()
             p._apron(keys[k], fine)
             if k < len(levels) - 1:
+                p._filter_level(keys[k], fine)
                 yield
 
     def _timed(self, samples: int, call):

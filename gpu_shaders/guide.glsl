@@ -27,12 +27,18 @@ vec3 guide_normal(uint q) {
     return n;
 }
 
-bool same_surface(uvec4 a, uvec4 b) {
-    vec3 na = guide_normal(a.w), nb = guide_normal(b.w);
-    precise float d = (na.x * nb.x + na.y * nb.y) + na.z * nb.z;
+// same_surface of two guide texels whose normals' cosine `d` is known: (na.x nb.x + na.y nb.y) + na.z nb.z
+// of their guide_normal (a pass that also weighs by it decodes each normal once).
+bool same_surface_cos(uvec4 a, uvec4 b, float d) {
     precise float dn = sqrt(max(2.0 - 2.0 * d, 0.0));
     precise float tol = (GUIDE_PLANE_TOLERANCE + dn) * max(uintBitsToFloat(a.y), uintBitsToFloat(b.y));
     precise float gap = abs(uintBitsToFloat(a.z) - uintBitsToFloat(b.z));
     bool close = d >= GUIDE_NORMAL_COS && gap <= tol;
     return a.x == b.x && (a.x == GUIDE_NONE || close);
+}
+
+bool same_surface(uvec4 a, uvec4 b) {
+    vec3 na = guide_normal(a.w), nb = guide_normal(b.w);
+    precise float d = (na.x * nb.x + na.y * nb.y) + na.z * nb.z;
+    return same_surface_cos(a, b, d);
 }

@@ -4,9 +4,10 @@
 // geometry guide's same-surface rule), each also weighed by the cosine between its normal and the pixel's to
 // the power 2**NORMAL_SQUARINGS and by exp(-|L_p - L_q| / (light_sigma max(L_p, L_q, 0) + LIGHT_FLOOR)) of
 // the luminance of their light (light_sigma: LIGHT_SIGMA / sqrt(2)^i at the i-th step), over the first three
-// channels (the diffuse light; the fourth passes through). A fragment pass over the 1:1 level's pixels,
-// drawn into the same place of a texture laid out like it (apron included): pixel q of the output is texel
-// q + APRON.
+// channels (the diffuse light; the fourth passes through). A fragment pass over a level's pixels (the 1:1
+// level before the output, or a coarser one before the next level reads it, its guide every
+// `guide_stride` output pixels), drawn into the same place of a texture laid out like it (apron
+// included): pixel q of the level is texel q + APRON.
 #include "common.glsl"
 #include "guide.glsl"
 
@@ -15,6 +16,7 @@ uniform sampler2D level_values;
 uniform ivec2 out_size;
 uniform int denoise_step;
 uniform float light_sigma;
+uniform int guide_stride;  // output pixels per pixel of the filtered level (1: the 1:1 level)
 
 float tap(int i) {
     return i == 0 ? 0.375 : (abs(i) == 1 ? 0.25 : 0.0625);
@@ -32,7 +34,7 @@ float light_luminance(vec4 v) {
 void main() {
     ivec2 q = ivec2(gl_FragCoord.xy) - APRON;
     vec4 c = texelFetch(level_values, q + APRON, 0);
-    uvec4 g = texelFetch(guide_in, q, 0);
+    uvec4 g = texelFetch(guide_in, q * guide_stride, 0);
     out_value = c;
     if (g.x == GUIDE_NONE || !finite_v(c)) return;
     vec3 np_ = guide_normal(g.w);
@@ -43,11 +45,13 @@ void main() {
         for (int b = -2; b <= 2; ++b) {
             ivec2 r = q + ivec2(b, a) * denoise_step;
             if (r.x < 0 || r.y < 0 || r.x >= out_size.x || r.y >= out_size.y) continue;
+            uvec4 gr = texelFetch(guide_in, r * guide_stride, 0);
+            if (gr.x != g.x) continue;  // another object or material (same_surface's first rule)
             vec4 n = texelFetch(level_values, r + APRON, 0);
-            uvec4 gr = texelFetch(guide_in, r, 0);
-            if (!finite_v(n) || !same_surface(g, gr)) continue;
             vec3 nq = guide_normal(gr.w);
-            precise float c = max((np_.x * nq.x + np_.y * nq.y) + np_.z * nq.z, 0.0);
+            precise float d = (np_.x * nq.x + np_.y * nq.y) + np_.z * nq.z;
+            if (!finite_v(n) || !same_surface_cos(g, gr, d)) continue;
+            precise float c = max(d, 0.0);
             for (int i = 0; i < NORMAL_SQUARINGS; ++i) c = c * c;
             float lq = light_luminance(n);
             precise float scale = light_sigma * max(max(lp, lq), 0.0) + LIGHT_FLOOR;
