@@ -82,6 +82,7 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     w, h = sampler.width, sampler.height
     thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
     rows, naive_ms = _sweep(name, pyramid, w, h, thresholds, args.repeats, progress)
+    noise_e = _naive_noise(data, bvh, options, pyramid, w, h)
     if args.work:
         _step_work(rows, data, bvh, options, pyramid, thresholds, w, h)
     progress.step(f"{name}: naive {naive_ms:.0f} ms")
@@ -101,7 +102,8 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     info = {"scene": name, "width": w, "height": h, "export_ms": export_ms, "bvh_ms": bvh_ms,
             "triangles": data.triangle_count, "unique_triangles": data.unique_triangle_count,
             "instances": int(len(data.instance_mesh)), "meshes": len(data.meshes), "lights": len(data.lights),
-            "naive_ms": naive_ms, "options": {k: v for k, v in options.__dict__.items() if k != "config"},
+            "naive_ms": naive_ms, "naive_noise_e": noise_e,
+            "options": {k: v for k, v in options.__dict__.items() if k != "config"},
             "config": options.config.spec(), "ablation": ablation, **rays}
     best = _within_e1(rows)
     top = _best_at_e1(name, "", options.config, rows)
@@ -124,10 +126,12 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
 
 def _variants(config):
     """The ablation (issue "geometry-guided pyramid"): the default configuration without the geometry
-    guide (the method before it), the default, and the default from a coarser first level (1/8), which
-    the guide makes safe (a thin object the coarse level misses is sampled anyway)."""
-    return [("no guide", config.replace(guide=False)), ("guide (default)", config),
-            ("guide, start 8", config.replace(start=8))]
+    guide (the method before it), without the light filter of the levels before the finest (the metric
+    then sees their noise), the default, and the default from a coarser first level (1/8), which the guide
+    makes safe (a thin object the coarse level misses is sampled anyway)."""
+    return [("no guide", config.replace(guide=False)),
+            ("no level filter", config.replace(filter_levels=False)), ("default", config),
+            ("start 8", config.replace(start=8))]
 
 
 def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label=""):
@@ -180,6 +184,27 @@ def _best_at_e1(name, label, config, rows) -> dict:
         out.update(speedup=top["speedup"], threshold=top["threshold"], spp=top["spp"], error=top["error"],
                    overhead=top["overhead"], min_spp=min(r["spp"] for r in best))
     return out
+
+
+def _naive_noise(data, bvh, options, pyramid, w, h) -> float:
+    """E between the naive render and another naive render as valid as it: the same scene with the next
+    pattern seed (every sample's ray directions rotated anew). It is the part of E that the naive image's own
+    noise accounts for: a render as close to the truth as the naive one, but with other rays, has about
+    this E against it. (Where the rays are decorrelated between pixels, the light filter leaves some noise
+    in both; with the shared pattern it is the difference of their ghost copies.)"""
+    from ..core.errors import error_e
+    from ..gpu.pyramid import GPUPyramid
+    from ..samplers.scene import SceneSampler
+
+    other = SceneSampler(data, bvh=bvh, seed=pyramid.sampler.sampler.seed + 1, **options.sampler_options())
+    op = GPUPyramid(other, options.config)
+    try:
+        image, _ = op.render_naive(w, h)
+    finally:
+        op.release()
+        other.release()
+    naive, _ = pyramid.render_naive(w, h)
+    return error_e(image[..., :3], naive[..., :3])
 
 
 def _step_work(rows, data, bvh, options, pyramid, thresholds, w, h):
@@ -268,7 +293,8 @@ def run(args) -> int:
         print(f"{info['scene']}: export {info['export_ms']:.0f} ms, BVH {info['bvh_ms']:.0f} ms, "
               f"{info['triangles']} triangles, naive {info['naive_ms']:.0f} ms, GLSL "
               f"{info['glsl_rays_per_s'] / 1e6:.2f} Mrays/s, Embree {info.get('embree_rays_per_s', 0) / 1e6:.2f} "
-              f"Mrays/s, BVHTree {info.get('bvhtree_rays_per_s', 0) / 1e3:.1f} krays/s")
+              f"Mrays/s, BVHTree {info.get('bvhtree_rays_per_s', 0) / 1e3:.1f} krays/s, E naive vs naive with "
+              f"other rays {info['naive_noise_e']:.3f}%")
     print(markdown_table(rows, _COLUMNS))
     ablation = [a for info in infos for a in info["ablation"]]
     if ablation:
@@ -317,11 +343,14 @@ def _report(folder: Path, payload: dict):
              f"Resolution {payload['resolution'][0]}x{payload['resolution'][1]}; naive and pyramid timed in the "
              "same process on the same compiled shaders, alternating (best of the repeats). Wall-clock ratios "
              "swing with the load of other processes on a shared machine; the CPU-time columns count only "
-             "this process's threads (llvmpipe renders on them).", ""]
+             "this process's threads (llvmpipe renders on them). `E naive vs naive, other rays`: E between "
+             "the naive image and a naive render with the next pattern seed (other ray directions), the part "
+             "of E that the naive image's own noise accounts for.", ""]
     summary_cols = [("scene", "scene", ""), ("triangles", "triangles", ""), ("instances", "instances", ""),
                     ("export_ms", "export ms", ".0f"), ("bvh_ms", "BVH ms", ".0f"),
                     ("glsl_rays_per_s", "GLSL rays/s", ".3g"), ("embree_rays_per_s", "Embree rays/s", ".3g"),
                     ("bvhtree_rays_per_s", "BVHTree rays/s", ".3g"), ("naive_ms", "naive ms", ".0f"),
+                    ("naive_noise_e", "E naive vs naive, other rays (%)", ".3f"),
                     ("best_speedup_at_e1", "best speedup at E<=1%", ".2f"),
                     ("overhead_at_best", "overhead there", ".2f"),
                     ("speedup_at_e1_overhead13", "best speedup at E<=1%, overhead<=1.3", ".2f"),
@@ -331,7 +360,9 @@ def _report(folder: Path, payload: dict):
     if ablation:
         lines += ["## Ablation", "",
                   "Each configuration swept over the same thresholds against the same naive render: which change "
-                  "buys how much. `no guide` is the method before the geometry guide; `guide, start 8` starts "
+                  "buys how much. `no guide` is the method before the geometry guide; `no level filter` "
+                  "filters the light of the finest level only (where the scene's rays are decorrelated), so "
+                  "the metric sees the coarser levels' noise; `start 8` starts "
                   "from 1/8 resolution, which the guide makes safe (geometry the coarse level misses is sampled "
                   "all the same).", "", markdown_table(ablation, _ABLATION_COLUMNS), ""]
     if any("work" in r for r in payload["rows"]):

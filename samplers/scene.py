@@ -99,7 +99,7 @@ class SceneSampler:
         True: the pyramid carries the light and albedo is applied per output pixel (paper section "Channel
         Demultiplexing"); False: the sample is the finished colour and the pyramid interpolates that.
     seed : int
-        Rotation of the shared pattern (a new seed is a new, equally valid pattern).
+        Rotation of the pattern, shared or per pixel (a new seed is a new, equally valid pattern).
     bvh : SceneBVH, optional
         A BVH already built for ``scene`` with the camera position as origin (frames of an animation).
     count_steps : bool
