@@ -22,11 +22,16 @@ step. Within a surface each tap also weighs
 
 The pyramid filters each level but the finest too, by :data:`LEVEL_STEPS` (level pixels apart, over the
 guide at the level's pixels), once it is finished and before the next level's metric and interpolation
-read it. Left noisy, a coarse level's noise is what the metric sees, and it refines smooth light for its
-noise alone; and what the finer levels interpolate from it is noise a few pixels wide, which the final
-filter's taps only partly reach. (At 480x300 the interior reached E <= 1% against the filtered naive render
-with 0.091 samples a pixel, where it took 0.165 with the final filter alone; two steps a level blurred more
-than they removed: E 0.93% became 1.36% at the same threshold.)
+read it, with a light weight that is the stricter the farther apart its taps lie (:func:`light_sigma`).
+Left noisy, a coarse level's noise is what the metric sees, and it refines smooth light for its noise
+alone; and what the finer levels interpolate from it is noise a few pixels wide, which the final filter's
+taps only partly reach. Measured at 480x300 (``bin/pyramid bench scene``), the fewest samples a pixel for
+E <= 1% against the filtered naive render:
+
+- the interior (noisy soft light): 0.079 with it, 0.165 with the final filter alone;
+- the high-polygon scene (light with little noise and much detail): 0.082 with it, 0.066 without; with
+  the output's sigma at every level it took 0.113, and the interior 0.091;
+- two steps a level blurred more than they removed (the interior's E 0.93% became 1.36% at one threshold).
 
 It filters the light, not the colour: albedo and textures are applied per pixel after it (the
 demultiplexed final pass), so texture detail stays sharp. Only the first three channels are filtered (the
@@ -70,9 +75,10 @@ def level_filter_steps(steps: tuple, spacing: float, filter_levels: bool = True)
     return LEVEL_STEPS if steps and filter_levels and spacing >= 1 else ()
 
 
-def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS) -> np.ndarray:
+def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float = 1.0) -> np.ndarray:
     """``values`` (H, W, C) float32 filtered over the surfaces of ``guide`` (H, W, 4) uint32, one a-trous
-    pass per entry of ``steps``; a new array."""
+    pass per entry of ``steps`` (in pixels of ``values``, a level of ``spacing`` output pixels: see
+    :func:`light_sigma`); a new array."""
     v = np.array(values, F32)
     h, w = v.shape[:2]
     check_guide(guide, w, h)
@@ -80,7 +86,7 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS) -> np.ndarray:
     hit = guide[..., 0] != NONE
     normal = decode_normal(guide[..., 3])
     for i, step in enumerate(steps):
-        sigma = light_sigma(i)
+        sigma = light_sigma(i, spacing)
         luma = _luminance(v)
         centre_ok = hit & np.isfinite(v[..., :nc]).all(-1)
         acc = np.zeros((h, w, nc), F32)
@@ -112,9 +118,11 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS) -> np.ndarray:
     return v
 
 
-def light_sigma(i: int) -> np.float32:
-    """The light weight's sigma at the i-th step (from 0): LIGHT_SIGMA / sqrt(2)^i, 0.5, 0.354, 0.25."""
-    return F32(LIGHT_SIGMA / F32(np.sqrt(F32(2)) ** i))
+def light_sigma(i: int, spacing: float = 1.0) -> np.float32:
+    """The light weight's sigma at the i-th step (from 0) of a level of ``spacing`` output pixels:
+    LIGHT_SIGMA / sqrt(2)^i / spacing (the output: 0.5, 0.354, 0.25). A coarser level's taps lie farther
+    apart, and the light's true differences between them grow with that distance where its noise does not."""
+    return F32(F32(LIGHT_SIGMA / F32(np.sqrt(F32(2)) ** i)) / F32(spacing))
 
 
 def _luminance(v: np.ndarray) -> np.ndarray:

@@ -135,7 +135,7 @@ def _filter_level(state: LevelState, guide, steps: tuple, config: PyramidConfig)
     level_steps = level_filter_steps(steps, lv.spacing, config.filter_levels)
     if level_steps:
         g = level_guide(guide, lv.spacing, lv.height, lv.width)
-        state.values = quantize(denoise(state.values, g, level_steps), config.storage)
+        state.values = quantize(denoise(state.values, g, level_steps, lv.spacing), config.storage)
 
 
 def _check_threshold(threshold) -> float:

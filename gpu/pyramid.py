@@ -526,7 +526,7 @@ class GPUPyramid:
             fbo = self._fbo(dst)
             self._use(src, "level_values")
             _set(self.p_denoise, "denoise_step", int(step))
-            _set(self.p_denoise, "light_sigma", float(denoise.light_sigma(i)))
+            _set(self.p_denoise, "light_sigma", float(denoise.light_sigma(i, lv.spacing)))
             self.p_denoise.draw(fbo, (self.apron, self.apron, lv.width, lv.height), pace=self.pace)
             src = dst
         check_error(self.ctx, "the light filter")
