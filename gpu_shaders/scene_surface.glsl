@@ -123,7 +123,10 @@ vec4 material_base(int m, vec2 uv) {
 // colour = albedo * D + F0 * S + reflection + emission of a surface with base colour base, metallic and
 // emission, lit by light (D rgb, S a); reflection: the radiance it reflects in its mirror direction
 // (scene_lighting.glsl: surface_reflection).
-vec4 scene_compose(vec3 base, float metallic, vec3 emission, vec4 light, vec3 reflection) {
+// Light is never negative; the pyramid's linear extrapolation past the frame's last row and column can
+// overshoot below zero next to a shadow edge, so it is clamped here (scene_reference.py: _composite).
+vec4 scene_compose(vec3 base, float metallic, vec3 emission, vec4 light_in, vec3 reflection) {
+    vec4 light = max(light_in, vec4(0.0));
     vec3 f0 = mix(vec3(0.04), base, metallic);
     vec3 c = base * (1.0 - metallic) * light.rgb + f0 * light.a + reflection;
 #if SCENE_HAS_EMISSION

@@ -399,7 +399,9 @@ class SceneReferenceSampler:
             out[miss, 3] = 1.0
 
     def _composite(self, s, d, m, light):
-        """colour = albedo * D + F0 * S + reflection + emission (scene_surface.glsl: scene_compose)."""
+        """colour = albedo * D + F0 * S + reflection + emission (scene_surface.glsl: scene_compose), the light
+        D, S clamped at 0 (an extrapolated pixel at the frame's edge can overshoot below it)."""
+        light = np.maximum(light, F32(0))
         base = self._base(s, m)
         metallic = m[:, 2, 0]
         reflection = self._reflection(s, d, base, metallic, m[:, 2, 1])
