@@ -16,9 +16,13 @@ step. Within a surface each tap also weighs
 - by how close its light is to the pixel's: exp(-|L_p - L_q| / (sigma max(L_p, L_q, 0) + LIGHT_FLOOR))
   of the luminance L (the colour weight of Dammertz et al., relative), sigma = LIGHT_SIGMA / sqrt(2)^i at
   the i-th step (each step leaves less noise, and the wider steps reach farther across an edge), so a hard
-  shadow's edge or a spot light's cone, which are not noise, stay sharp. (Halving sigma each step kept
-  edges a little better but left more of the pyramid's interpolated noise: at 640x400 the interior needed
-  about 1.2x the samples for E <= 1% against the filtered naive render, with no better FLIP on the corpus.)
+  shadow's edge or a spot light's cone, which are not noise, stay sharp. LIGHT_SIGMA was chosen against
+  converged renders (the mean of 32 unfiltered naive renders with other rays, 480x300), E of the filtered
+  naive render at 0.5 / 0.25 / 0.125: the interior (noisy soft light; unfiltered 3.80) 1.19 / 1.20 / 1.41,
+  the high-polygon scene (little noise, sharp shadows; unfiltered 0.74) 1.23 / 0.89 / 0.66, outdoor
+  (unfiltered 1.00) 1.04 / 0.83 / 0.74; and FLIP against Cycles on the fidelity corpus 0.143 / 0.142 / -.
+  A looser weight removes the interior's noise no better and blurs the other scenes' shadow edges.
+  (Halving sigma each step kept edges a little better but left more of the pyramid's interpolated noise.)
 
 The pyramid filters each level but the finest too, by :data:`LEVEL_STEPS` (level pixels apart, over the
 guide at the level's pixels), once it is finished and before the next level's metric and interpolation
@@ -28,10 +32,12 @@ alone; and what the finer levels interpolate from it is noise a few pixels wide,
 taps only partly reach. Measured at 480x300 (``bin/pyramid bench scene``), the fewest samples a pixel for
 E <= 1% against the filtered naive render:
 
-- the interior (noisy soft light): 0.079 with it, 0.165 with the final filter alone;
-- the high-polygon scene (light with little noise and much detail): 0.082 with it, 0.066 without; with
-  the output's sigma at every level it took 0.113, and the interior 0.091;
-- two steps a level blurred more than they removed (the interior's E 0.93% became 1.36% at one threshold).
+- (with LIGHT_SIGMA 0.5) the interior (noisy soft light): 0.079 with it, 0.165 with the final filter
+  alone; the high-polygon scene (light with little noise and much detail): 0.082 with it, 0.066 without;
+  with the output's sigma at every level it took 0.113, and the interior 0.091;
+- two steps a level blurred more than they removed (the interior's E 0.93% became 1.36% at one threshold);
+- a sigma of its own for the levels (0.5 over the spacing, with 0.25 at the output) took the same samples
+  and was farther from the converged render (the high-polygon scene's E 1.69 against 1.51 at 0.082 spp).
 
 It filters the light, not the colour: albedo and textures are applied per pixel after it (the
 demultiplexed final pass), so texture detail stays sharp. Only the first three channels are filtered (the
@@ -50,7 +56,7 @@ F32 = np.float32
 TAPS = (F32(1 / 16), F32(4 / 16), F32(6 / 16), F32(4 / 16), F32(1 / 16))  # B3 spline at offsets -2..2
 NORMAL_SQUARINGS = 6  # the normal weight's power is 2**6 = 64 (NORMAL_POWER), taken by squaring
 NORMAL_POWER = 2**NORMAL_SQUARINGS  # a tap 10 degrees off weighs 0.38, 20 degrees off 0.02
-LIGHT_SIGMA = F32(0.5)  # at the first step a tap with half the light of the pixel weighs exp(-1)
+LIGHT_SIGMA = F32(0.25)  # at the first step a tap whose light is 3/4 of the pixel's weighs exp(-1)
 LIGHT_FLOOR = F32(1e-4)  # (where both are black)
 LUMA = (F32(0.2126), F32(0.7152), F32(0.0722))  # Rec. 709 (of the first three channels)
 CHANNELS = 3  # the channels filtered; the others pass through
@@ -120,7 +126,7 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float =
 
 def light_sigma(i: int, spacing: float = 1.0) -> np.float32:
     """The light weight's sigma at the i-th step (from 0) of a level of ``spacing`` output pixels:
-    LIGHT_SIGMA / sqrt(2)^i / spacing (the output: 0.5, 0.354, 0.25). A coarser level's taps lie farther
+    LIGHT_SIGMA / sqrt(2)^i / spacing (the output: 0.25, 0.177, 0.125). A coarser level's taps lie farther
     apart, and the light's true differences between them grow with that distance where its noise does not."""
     return F32(F32(LIGHT_SIGMA / F32(np.sqrt(F32(2)) ** i)) / F32(spacing))
 

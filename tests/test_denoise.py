@@ -25,17 +25,17 @@ class NoisyImage(GuidedImage):
     denoise_steps = STEPS
 
 
-def noisy_case(seed=1):
+def noisy_case(seed=1, noise=0.1):
     """Two objects side by side (columns from 50 on are the second), each lit by its own smooth light with
-    10% noise; a hard shadow edge (light 1 to 0.25) across the first at row 30; a column of background."""
+    ``noise`` (relative; 10%); a hard shadow edge (light 1 to 0.25) across the first at row 30; a column
+    of background."""
     x, y = grid()
     sid = np.ones((H, W), np.uint32)
     sid[:, 50:] = 2
     sid[:, 20] = NONE
     smooth = np.where(sid == 2, 0.2 + 0.002 * y, np.where(y >= 30, 0.25, 1.0)).astype(np.float32)
     rng = np.random.default_rng(seed)
-    noise = 1.0 + 0.1 * rng.standard_normal((H, W)).astype(np.float32)
-    v = (smooth * noise).astype(np.float32)
+    v = (smooth * (1.0 + noise * rng.standard_normal((H, W)).astype(np.float32))).astype(np.float32)
     image = np.stack([v, 0.8 * v, 0.6 * v, 0.5 * v], -1).astype(np.float32)
     return NoisyImage(image, flat_guide(sid)), image, smooth, sid
 
@@ -59,13 +59,14 @@ def test_noise_is_removed_and_edges_kept():
     # The second object's light does not leak into the first (or back) at their shared border.
     np.testing.assert_allclose(out[:, 49, 0].mean(), smooth[:, 49].mean(), rtol=0.05)
     np.testing.assert_allclose(out[:, 50, 0].mean(), smooth[:, 50].mean(), rtol=0.05)
-    # The shadow edge (light 1 to 0.25 between rows 29 and 30) stays a step of at least 0.7 of its height
-    # (measured 0.72); the dark side is lifted near it (measured 51%, 24%, 13% on its first three rows), and
-    # from its fourth row on it keeps within 10% of its light (measured 6%), the lit side everywhere.
+    # The shadow edge (light 1 to 0.25 between rows 29 and 30) stays a step of at least 0.9 of its height
+    # (measured 0.96); the dark side is lifted near it (measured 7%, 3%, 2% on its first three rows), and
+    # from its second row on it keeps within 5% of its light (measured 3%), the lit side everywhere
+    # (measured 1%).
     cols = sid[0] == 1
     row = out[:, cols, 0].mean(1)
-    assert row[29] - row[30] > 0.7 * 0.75
-    assert np.all(np.abs(row[33:45] / 0.25 - 1) < 0.10) and np.all(np.abs(row[10:30] - 1) < 0.10)
+    assert row[29] - row[30] > 0.9 * 0.75
+    assert np.all(np.abs(row[31:45] / 0.25 - 1) < 0.05) and np.all(np.abs(row[10:30] - 1) < 0.05)
     # The background column is untouched; the fourth channel (the specular light) passes through.
     np.testing.assert_array_equal(out[:, 20], image[:, 20])
     np.testing.assert_allclose(out[..., 2], 0.6 * out[..., 0], rtol=1e-5)
@@ -99,27 +100,27 @@ def test_normals_apart_weigh_less():
 
 
 def test_levels_are_filtered_before_the_finer_ones_read_them():
-    """The noisy case's coarsest level (spacing 4, so a light weight 4 times stricter than the output's)
-    keeps 0.6 of its noise against the smooth light (the unfiltered samples' mean error), so the metric
-    refines the smooth light less for its noise: at thresholds 0.2 and 0.5 the finer levels take at most
-    0.7 of the samples that the same pyramid without any filter takes (measured 0.53 and 0.63). The finest
-    level is not filtered before the output is, and the second object's light (0.2 + 0.002 y) takes no tap
-    of the first's beside it (1 or 0.25, which would lift it several times): its level pixels keep within
-    35% of it (measured 26%, the unfiltered samples 39%)."""
-    s, image, smooth, sid = noisy_case()
+    """The noisy case with 3% noise: its coarsest level (spacing 4, so a light weight 4 times stricter than
+    the output's) keeps under 0.6 of its noise against the smooth light (the unfiltered samples' mean error;
+    measured 0.52), so the metric refines the smooth light less for its noise: at thresholds 0.2 and 0.5
+    the finer levels take at most 0.6 of the samples that the same pyramid without any filter takes
+    (measured 0.54 and 0.50). The finest level is not filtered before the output is, and the second
+    object's light (0.2 + 0.002 y) takes no tap of the first's beside it (1 or 0.25, which would lift it
+    several times): its level pixels keep within 10% of it (measured 6.8%, the unfiltered samples 11.8%)."""
+    s, image, smooth, sid = noisy_case(noise=0.03)
     unfiltered = GuidedImage(image, s.guide(W, H))
     for threshold in (0.2, 0.5):
         ref = render_reference(s, W, H, GUIDED, threshold, keep_levels=True)
         raw = render_reference(unfiltered, W, H, GUIDED, threshold)
-        assert sum(ref.samples_per_level[1:]) <= 0.7 * sum(raw.samples_per_level[1:]), (
+        assert sum(ref.samples_per_level[1:]) <= 0.6 * sum(raw.samples_per_level[1:]), (
             ref.samples_per_level, raw.samples_per_level)
     top = ref.levels[0]
     step = int(top.level.spacing)
     at = (slice(0, top.level.height * step, step), slice(0, top.level.width * step, step))
     err = np.abs(top.values[..., 0] - smooth[at]).mean()
-    assert err < 0.7 * np.abs(image[at][..., 0] - smooth[at]).mean()
+    assert err < 0.6 * np.abs(image[at][..., 0] - smooth[at]).mean()
     second = sid[at] == 2
-    assert np.all(np.abs(top.values[..., 0][second] / smooth[at][second] - 1) < 0.35)
+    assert np.all(np.abs(top.values[..., 0][second] / smooth[at][second] - 1) < 0.1)
     finest = ref.levels[-1]
     carried = finest.sampled
     np.testing.assert_array_equal(finest.values[carried], image[carried])
@@ -155,7 +156,7 @@ def test_decorrelated_scene_loses_its_noise(gl):
     """The demo scene at 240x180, its ambient occlusion with 8 rays a sample and 2 shadow rays a soft light,
     per-pixel directions, against 256 and 64 shared rays (converged within about 1%). Through the filter
     the error where the converged light is smooth (nothing changes by 0.02 within 2 pixels) is under 0.6
-    of the unfiltered render's (measured 0.50), and over the whole image not larger (measured 0.92): the
+    of the unfiltered render's (measured 0.40), and over the whole image under 0.8 (measured 0.63): the
     light weights keep most of the contact shadows, which a filter by the geometry alone blurs into an
     error larger than the noise (measured 1.6 of the unfiltered render's over the whole image)."""
     sc = demo_scene(240, 180)
@@ -179,4 +180,4 @@ def test_decorrelated_scene_loses_its_noise(gl):
     err_f = np.abs(filtered[..., :3] - truth[..., :3]).mean(-1)
     err_r = np.abs(raw[..., :3] - truth[..., :3]).mean(-1)
     assert err_f[smooth].mean() < 0.6 * err_r[smooth].mean(), (err_f[smooth].mean(), err_r[smooth].mean())
-    assert err_f.mean() < err_r.mean(), (err_f.mean(), err_r.mean())
+    assert err_f.mean() < 0.8 * err_r.mean(), (err_f.mean(), err_r.mean())
