@@ -510,18 +510,18 @@ class GPUPyramid:
         else:  # a render that drew none (a single level), or another view's
             for _ in self._guide(width, height):
                 pass
-        return self._filtered(values_key, lv, self.denoise_steps, "f4")
+        return self._filtered(values_key, lv, self.denoise_steps, "f4", "denoised")
 
-    def _filtered(self, values_key, lv: Level, steps, dtype):
+    def _filtered(self, values_key, lv: Level, steps, dtype, name):
         """The key of a texture laid out as ``lv``'s ``values_key`` (apron included, but for the apron's
         values) holding its values after the light filter's a-trous ``steps`` (in level pixels; the guide
-        bound and drawn), in textures of ``dtype``."""
+        bound and drawn), in textures of ``dtype`` keyed (``name``, 0 or 1), one size per name."""
         size = self._tex(values_key).size
         _set(self.p_denoise, "out_size", (lv.width, lv.height))
         _set(self.p_denoise, "guide_stride", max(1, int(lv.spacing)))
         src = values_key
         for i, step in enumerate(steps):
-            dst = ("denoised", i % 2, dtype)
+            dst = (name, i % 2)
             self._texture(dst, size, self._components, dtype)
             fbo = self._fbo(dst)
             self._use(src, "level_values")
@@ -539,7 +539,8 @@ class GPUPyramid:
         if not steps:
             return
         self._use("guide", "guide_in")
-        key = self._filtered(keys[0], lv, steps, "f1" if self.config.storage == "u8" else "f4")
+        dtype = "f1" if self.config.storage == "u8" else "f4"
+        key = self._filtered(keys[0], lv, steps, dtype, ("level filter", lv.index))  # (swapped in: no new ones)
         t = self._textures
         t[keys[0]], t[key] = t[key], t[keys[0]]
         parking_framebuffer(self.ctx).use()  # never leave a released framebuffer current
@@ -756,11 +757,11 @@ class PyramidStepper:
         if reuse:
             p._use("guide", "guide_in")
         if not reuse and (p.guided or p.denoise_steps) and len(levels) > 1:
-            # Before the coarsest level shows (the guided metric and the light filter of the levels read it):
-            # the scene's guide pass also stores the surfaces that the
-            # level's preview would otherwise find (and the output's after it). In bands of about a sample
-            # chunk's pixels when stepping in chunks, sized from their own time (a guide pixel costs a small
-            # fraction of a sample); the first band in the piece that finished the level.
+            # Before the coarsest level shows (the guided metric and the light filter of the levels read
+            # it): the scene's guide pass also stores the surfaces that the level's preview would otherwise
+            # find (and the output's after it). In bands of about a sample chunk's pixels when stepping in
+            # chunks, sized from their own time (a guide pixel costs a small fraction of a sample); the
+            # first band in the piece that finished the level.
             rows = max(1, self.sample_chunk // self.width) if self.sample_chunk is not None else None
             yield from p._guide(self.width, self.height, rows, self.chunk_ms)
         self.looking = False  # (the first look's preview holds until the whole level is sampled)
