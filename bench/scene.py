@@ -56,6 +56,9 @@ def add_arguments(parser):
                              "those of the naive render (a load-independent cost model; nested placement)")
     parser.add_argument("--bvhtree-rays", type=int, default=20000,
                         help="rays for the BVHTree.ray_cast Python loop (0 skips it)")
+    parser.add_argument("--converged", type=int, default=0, metavar="N",
+                        help="also measure E against a converged render: the mean of N unfiltered naive renders "
+                             "with other rays (0, the default, skips it; about N naive renders' time)")
     add_output_arguments(parser)
 
 
@@ -81,7 +84,8 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     pyramid = GPUPyramid(sampler, options.config)
     w, h = sampler.width, sampler.height
     thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
-    rows, naive_ms = _sweep(name, pyramid, w, h, thresholds, args.repeats, progress)
+    converged = _converged(data, bvh, options, w, h, args.converged)
+    rows, naive_ms = _sweep(name, pyramid, w, h, thresholds, args.repeats, progress, converged=converged)
     noise_e = _naive_noise(data, bvh, options, pyramid, w, h)
     if args.work:
         _step_work(rows, data, bvh, options, pyramid, thresholds, w, h)
@@ -102,7 +106,8 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     info = {"scene": name, "width": w, "height": h, "export_ms": export_ms, "bvh_ms": bvh_ms,
             "triangles": data.triangle_count, "unique_triangles": data.unique_triangle_count,
             "instances": int(len(data.instance_mesh)), "meshes": len(data.meshes), "lights": len(data.lights),
-            "naive_ms": naive_ms, "naive_noise_e": noise_e,
+            "naive_ms": naive_ms, "naive_noise_e": noise_e, "converged_renders": args.converged,
+            "naive_error_converged": rows[0].get("naive_error_converged"),
             "options": {k: v for k, v in options.__dict__.items() if k != "config"},
             "config": options.config.spec(), "ablation": ablation, **rays}
     best = _within_e1(rows)
@@ -134,10 +139,11 @@ def _variants(config):
             ("start 8", config.replace(start=8))]
 
 
-def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label=""):
-    """Naive and pyramid renders per threshold: the rows (E, spp, ms, speedup, overhead) and the best naive
-    ms. Naive and pyramid alternate, so a change of load on a shared machine hits both alike; each row keeps
-    its own best naive time for its ratios."""
+def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label="", converged=None):
+    """Naive and pyramid renders per threshold: the rows (E, spp, ms, speedup, overhead; with a
+    ``converged`` render, E of both against it) and the best naive ms. Naive and pyramid alternate, so a
+    change of load on a shared machine hits both alike; each row keeps its own best naive time for its
+    ratios."""
     from ..core.errors import error_e, psnr
 
     # Warm-up: llvmpipe compiles each program on its first use, and the naive pass of each configuration is
@@ -165,6 +171,9 @@ def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label=""):
                      "speedup": row_naive / row_ms, "overhead": row_ms / (res.spp * row_naive),
                      "cpu_ms": cpu_ms, "naive_cpu_ms": cpu_naive, "speedup_cpu": cpu_naive / cpu_ms,
                      "overhead_cpu": cpu_ms / (res.spp * cpu_naive)})
+        if converged is not None:
+            rows[-1].update(error_converged=error_e(res.image[..., :3], converged),
+                            naive_error_converged=error_e(naive[..., :3], converged))
         tag = f" ({label})" if label else ""
         progress.step(f"{name}{tag}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {row_naive / row_ms:.2f}x")
     return rows, naive_ms
@@ -184,6 +193,28 @@ def _best_at_e1(name, label, config, rows) -> dict:
         out.update(speedup=top["speedup"], threshold=top["threshold"], spp=top["spp"], error=top["error"],
                    overhead=top["overhead"], min_spp=min(r["spp"] for r in best))
     return out
+
+
+def _converged(data, bvh, options, w, h, renders: int):
+    """The mean of ``renders`` unfiltered naive renders (H, W, 3), each with its own pattern seed, or None
+    for 0: an estimate of the converged image whose noise falls as 1/sqrt(renders), so that E against it
+    tells how close a render is to the truth, not how like one noisy naive render it is."""
+    from ..gpu.pyramid import GPUPyramid
+    from ..samplers.scene import SceneSampler
+
+    if renders <= 0:
+        return None
+    total = np.zeros((h, w, 3), np.float64)
+    for i in range(renders):
+        s = SceneSampler(data, bvh=bvh, seed=1000 + i, **options.sampler_options())
+        p = GPUPyramid(s, options.config)
+        try:
+            p.denoise_steps = ()  # unbiased: the filter's bias would stay in any mean of filtered renders
+            total += p.render_naive(w, h)[0][..., :3]
+        finally:
+            p.release()
+            s.release()
+    return (total / renders).astype(np.float32)
 
 
 def _naive_noise(data, bvh, options, pyramid, w, h) -> float:
@@ -310,7 +341,9 @@ _COLUMNS = [("scene", "scene", ""), ("threshold", "threshold", ".3g"), ("spp", "
             ("ms", "ms", ".0f"), ("naive_ms", "naive ms", ".0f"), ("error", "E (%)", ".3f"),
             ("psnr", "PSNR", ".1f"), ("speedup", "speedup", ".2f"), ("overhead", "ms/(spp x naive)", ".2f"),
             ("speedup_cpu", "speedup (CPU time)", ".2f"), ("overhead_cpu", "overhead (CPU time)", ".2f"),
-            ("work", "step work", ".3f"), ("hardness", "work / spp", ".2f")]
+            ("work", "step work", ".3f"), ("hardness", "work / spp", ".2f"),
+            ("error_converged", "E vs converged (%)", ".3f"),
+            ("naive_error_converged", "naive E vs converged (%)", ".3f")]
 
 
 _ABLATION_COLUMNS = [("scene", "scene", ""), ("variant", "configuration", ""),
@@ -372,5 +405,11 @@ def _report(folder: Path, payload: dict):
                   "(edges and shadow boundaries); it is the overhead ratio a pyramid whose own passes cost "
                   "nothing would have if time went as traversal steps, so the measured overhead ratio cannot "
                   "be expected below it.", ""]
+    if any("error_converged" in r for r in payload["rows"]):
+        n = payload["scenes"][0]["converged_renders"]
+        lines += [f"`E vs converged` (`--converged {n}`): E against the mean of {n} unfiltered naive renders "
+                  "with other rays (its own noise about 1/sqrt({n}) of one render's), for the pyramid and for "
+                  "the naive render: how close each is to the truth, where E against the naive image also "
+                  "counts the naive image's own noise.".replace("{n}", str(n)), ""]
     lines += ["![ms versus E](scene_ms_vs_error.png)", ""]
     atomic_write(folder / "scene.md", "\n".join(lines))
