@@ -54,9 +54,9 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
     """
     threshold = _check_threshold(threshold)
     levels = build_levels(width, height, config)
-    guide = sampler_guide(sampler, width, height, config)
     steps = filter_steps(sampler, config.supersample, hasattr(sampler, "guide"))
-    filter_guide = guide if guide is not None or not steps else check_guide(sampler.guide(width, height), width, height)
+    filter_guide = sampler_guide(sampler, width, height, config.guide or bool(steps))  # asked for once
+    guide = filter_guide if config.guide else None
     states = []
     counts = []
     state = _sample_all(sampler, levels[0], config)
@@ -85,7 +85,7 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
         states.append(state)
     image, level_map, mask = _to_output(states, levels, config, width, height)
     bad = ~np.isfinite(image).all(axis=-1)
-    image = apply_final(sampler, denoised(sampler, image, config.supersample))
+    image = apply_final(sampler, denoised(sampler, image, config.supersample, filter_guide))
     return PyramidResult(
         image=image,
         level_map=level_map,
@@ -109,21 +109,21 @@ def render_naive(sampler, width: int, height: int) -> np.ndarray:
     return apply_final(sampler, denoised(sampler, values))
 
 
-def denoised(sampler, values: np.ndarray, supersample: int = 0) -> np.ndarray:
+def denoised(sampler, values: np.ndarray, supersample: int = 0, guide: np.ndarray | None = None) -> np.ndarray:
     """The 1:1 values through the light filter the sampler asks for (``denoise_steps``, core/denoise.py;
-    it reads the sampler's guide), or as they are: no filter asked for, no guide, or a supersampled output
-    (gpu/pyramid.py: GPUPyramid.denoise_steps)."""
+    it reads the sampler's guide, ``guide`` where the caller has it already), or as they are: no filter
+    asked for, no guide, or a supersampled output (gpu/pyramid.py: GPUPyramid.denoise_steps)."""
     steps = filter_steps(sampler, supersample, hasattr(sampler, "guide"))
     if not steps:
         return values
     h, w = values.shape[:2]
-    return denoise(values, check_guide(sampler.guide(w, h), w, h), steps)
+    return denoise(values, sampler_guide(sampler, w, h) if guide is None else guide, steps)
 
 
-def sampler_guide(sampler, width: int, height: int, config: PyramidConfig) -> np.ndarray | None:
-    """The sampler's geometry guide when the configuration asks for one and the sampler has geometry
-    (``guide(width, height)``; :mod:`pyramid.core.guide`), else None."""
-    if not config.guide or not hasattr(sampler, "guide"):
+def sampler_guide(sampler, width: int, height: int, wanted: bool = True) -> np.ndarray | None:
+    """The sampler's geometry guide where ``wanted`` and the sampler has geometry (``guide(width,
+    height)``; :mod:`pyramid.core.guide`), else None."""
+    if not wanted or not hasattr(sampler, "guide"):
         return None
     return check_guide(sampler.guide(width, height), width, height)
 

@@ -503,7 +503,7 @@ class GPUPyramid:
     def _denoised(self, values_key, lv: Level, width, height):
         """The key of the 1:1 level's values after the light filter (``denoise_steps``; a texture laid out
         as the level, apron included), or ``values_key`` itself where there is no filter."""
-        if not self.denoise_steps or (lv.width, lv.height) != (width, height):
+        if not self.denoise_steps:  # (with steps the finest level is the output: filter_steps)
             return values_key
         if self._guide_drawn_for(width, height):
             self._use("guide", "guide_in")
@@ -617,8 +617,10 @@ class GPUPyramid:
         a = self.apron
         size = (width + 2 * a, height + 2 * a)
         self._texture("naive_light", size, self._components, "f4")
+        held = self._textures.get("naive_flags")
         flags = self._texture("naive_flags", size, 1, "u1")
-        flags.write(bytes(size[0] * size[1]))  # no pixel is bad, none has a level
+        if flags is not held:  # a new texture: no pixel is bad, none has a level (nothing draws into it)
+            flags.write(bytes(size[0] * size[1]))
         self.sampler.bind(self.ctx, self.p_naive_light.program)
         self.p_naive_light.draw(self._fbo("naive_light"), (a, a, width, height), pace=self.pace)
         finest = Level(index=0, spacing=1.0, height=height, width=width, placement=self.config.placement)
