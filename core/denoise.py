@@ -24,6 +24,15 @@ step. Within a surface each tap also weighs
   A looser weight removes the interior's noise no better and blurs the other scenes' shadow edges.
   (Halving sigma each step kept edges a little better but left more of the pyramid's interpolated noise.)
 
+The light weight, which keeps a shadow's edge, also keeps a pixel whose light is far from all of its
+neighbours': a decorrelated bounce whose one ray toward a bright sun in an environment image was blocked
+leaves a black dot on a lit floor, and the dots stay. So the first step compares the light of the
+despeckled image (:func:`despeckle`: an outlier replaced by a neighbour's light) and averages the true light: the dot
+takes its neighbours' taps and gives them its own, and what it lacked is spread around it, not lost (the
+despeckled image itself, as the light, would brighten the soft shadow that the dots are samples of). On the
+fidelity corpus's sunny HDRI scene (``bin/pyramid bench fidelity``) FLIP against Cycles went from 0.215 to
+0.212 (the despeckled image as the light: 0.218).
+
 The pyramid filters each level but the finest too, by :data:`LEVEL_STEPS` (level pixels apart, over the
 guide at the level's pixels), once it is finished and before the next level's metric and interpolation
 read it, with a light weight that is the stricter the farther apart its taps lie (:func:`light_sigma`).
@@ -50,7 +59,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .guide import NONE, check_guide, decode_normal, same_surface
+from .guide import NONE, check_guide, decode_normal, same_surface, same_surface_cos
 
 F32 = np.float32
 TAPS = (F32(1 / 16), F32(4 / 16), F32(6 / 16), F32(4 / 16), F32(1 / 16))  # B3 spline at offsets -2..2
@@ -62,6 +71,8 @@ LUMA = (F32(0.2126), F32(0.7152), F32(0.0722))  # Rec. 709 (of the first three c
 CHANNELS = 3  # the channels filtered; the others pass through
 STEPS = (1, 2, 4)  # the a-trous steps, in output pixels: taps up to 14 pixels away
 LEVEL_STEPS = (1,)  # the steps of a level before the finest, in its pixels
+DESPECKLE_RANK = 2  # despeckle: a pixel outside its RANK-th lowest and highest neighbour is an outlier
+DESPECKLE_MIN = 5  # of its 8 neighbours, at least this many on its surface
 
 
 def filter_steps(sampler, supersample: int, has_guide: bool) -> tuple:
@@ -91,9 +102,12 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float =
     nc = min(CHANNELS, v.shape[2])
     hit = guide[..., 0] != NONE
     normal = decode_normal(guide[..., 3])
+    # the first step's light weight compares the despeckled light: a pixel far from all its neighbours
+    # takes their taps and gives them its own (its light is spread, not lost)
+    light = _luminance(despeckle(v, guide)) if steps else None
     for i, step in enumerate(steps):
         sigma = light_sigma(i, spacing)
-        luma = _luminance(v)
+        luma = light if i == 0 else _luminance(v)
         centre_ok = hit & np.isfinite(v[..., :nc]).all(-1)
         acc = np.zeros((h, w, nc), F32)
         wsum = np.zeros((h, w), F32)
@@ -122,6 +136,59 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float =
             out[..., :nc] = np.where(centre_ok[..., None], acc / wsum[..., None], v[..., :nc])
         v = out
     return v
+
+
+def despeckle(values: np.ndarray, guide: np.ndarray) -> np.ndarray:
+    """``values`` (H, W, C) float32 with every pixel whose light is an outlier among its own surface's
+    neighbours replaced by one of them (a new array): what the first step of :func:`denoise` weighs by.
+
+    Of the 8 neighbours that lie on the pixel's surface (the guide's rule) and are finite, where there are
+    at least :data:`DESPECKLE_MIN`, a pixel whose luminance lies below the :data:`DESPECKLE_RANK`-th lowest
+    of theirs takes that neighbour's light (its first three channels), one above the RANK-th highest that
+    one's. An edge, a line one pixel wide and a spot of two by two have at least RANK neighbours on each
+    side of them and stay. Ties keep the first neighbour in scan order (rows, then columns, from -1)."""
+    v = np.asarray(values, F32)
+    h, w = v.shape[:2]
+    nc = min(CHANNELS, v.shape[2])
+    luma = _luminance(v)
+    ok_p = (guide[..., 0] != NONE) & np.isfinite(v[..., :nc]).all(-1)
+    normal = decode_normal(guide[..., 3])
+    inf = F32(np.inf)
+    low = [np.full((h, w), inf, F32) for _ in range(DESPECKLE_RANK)]  # ascending
+    high = [np.full((h, w), -inf, F32) for _ in range(DESPECKLE_RANK)]  # descending
+    low_v = [np.zeros((h, w, nc), F32) for _ in range(DESPECKLE_RANK)]
+    high_v = [np.zeros((h, w, nc), F32) for _ in range(DESPECKLE_RANK)]
+    count = np.zeros((h, w), np.int32)
+    for a in range(-1, 2):
+        for b in range(-1, 2):
+            if a == 0 and b == 0:
+                continue
+            ys, xs = np.arange(h) + a, np.arange(w) + b
+            iy, ix = np.clip(ys, 0, h - 1), np.clip(xs, 0, w - 1)
+            inside = ((ys >= 0) & (ys < h))[:, None] & ((xs >= 0) & (xs < w))[None, :]
+            nb = v[iy][:, ix, :nc]
+            nq = normal[iy][:, ix]
+            c = (normal[..., 0] * nq[..., 0] + normal[..., 1] * nq[..., 1]) + normal[..., 2] * nq[..., 2]
+            ok = inside & np.isfinite(nb).all(-1) & same_surface_cos(guide, guide[iy][:, ix], c)
+            lq = luma[iy][:, ix]
+            count += ok
+            _insert(low, low_v, np.where(ok, lq, inf), nb, np.less)
+            _insert(high, high_v, np.where(ok, lq, -inf), nb, np.greater)
+    enough = ok_p & (count >= DESPECKLE_MIN)
+    out = v.copy()
+    k = DESPECKLE_RANK - 1
+    below, above = enough & (luma < low[k]), enough & (luma > high[k])
+    out[..., :nc] = np.where(below[..., None], low_v[k], np.where(above[..., None], high_v[k], v[..., :nc]))
+    return out
+
+
+def _insert(keys, vals, key, val, before):
+    """Inserts (key, val) per pixel into the sorted lists ``keys``/``vals`` (in place, the last falls off)
+    where ``before(key, keys[i])``: the GLSL pass's insertion, a strict comparison (a tie stays behind)."""
+    for i in range(len(keys)):
+        take = before(key, keys[i])
+        keys[i], key = np.where(take, key, keys[i]), np.where(take, keys[i], key)
+        vals[i], val = np.where(take[..., None], val, vals[i]), np.where(take[..., None], vals[i], val)
 
 
 def light_sigma(i: int, spacing: float = 1.0) -> np.float32:

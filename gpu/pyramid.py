@@ -345,11 +345,14 @@ class GPUPyramid:
             self.p_preview_stored = render_pass("pass_preview.glsl", {**common, **stored}, virtual)
         self.p_guide = render_pass("pass_guide.glsl", common, virtual) if self.guide_source == "glsl" else None
         # The light filter (core/denoise.py), and the naive render's samples alone for it.
-        self.p_denoise = self.p_naive_light = None
+        self.p_denoise = self.p_despeckle = self.p_naive_light = None
         if self.denoise_steps:
             self.p_denoise = render_pass("pass_denoise.glsl", {
                 **common, "LIGHT_FLOOR": repr(float(denoise.LIGHT_FLOOR)),
                 "NORMAL_SQUARINGS": denoise.NORMAL_SQUARINGS})
+            self.p_despeckle = render_pass("pass_denoise.glsl", {
+                **common, "DESPECKLE": 1, "DESPECKLE_RANK": denoise.DESPECKLE_RANK,
+                "DESPECKLE_MIN": denoise.DESPECKLE_MIN})
             self.p_naive_light = render_pass("pass_naive.glsl", {**common, "STORAGE_U8": False, "NAIVE_LIGHT": 1},
                                              virtual)
         if self.p_fill is not None and "guide_in" in self._texture_units:
@@ -547,17 +550,27 @@ class GPUPyramid:
         values) holding its values after the light filter's a-trous ``steps`` (in level pixels; the guide
         bound and drawn), in textures of ``dtype`` keyed (``name``, 0 or 1), one size per name."""
         size = self._tex(values_key).size
-        _set(self.p_denoise, "out_size", (lv.width, lv.height))
-        _set(self.p_denoise, "guide_stride", max(1, int(lv.spacing)))
+        for p in (self.p_despeckle, self.p_denoise):
+            _set(p, "out_size", (lv.width, lv.height))
+            _set(p, "guide_stride", max(1, int(lv.spacing)))
+        rect = (self.apron, self.apron, lv.width, lv.height)
+        # the first step's light weight reads the despeckled values (core/denoise.py: denoise)
+        despeckled = (name, 2)
+        self._texture(despeckled, size, self._components, dtype)
+        self._use(values_key, "level_values")
+        self.p_despeckle.draw(self._fbo(despeckled), rect, pace=self.pace)
         src = values_key
         for i, step in enumerate(steps):
             dst = (name, i % 2)
             self._texture(dst, size, self._components, dtype)
             fbo = self._fbo(dst)
             self._use(src, "level_values")
+            if i == 0:
+                self._use(despeckled, "coarse_values")
+            _set(self.p_denoise, "despeckled_light", int(i == 0))
             _set(self.p_denoise, "denoise_step", int(step))
             _set(self.p_denoise, "light_sigma", float(denoise.light_sigma(i, lv.spacing)))
-            self.p_denoise.draw(fbo, (self.apron, self.apron, lv.width, lv.height), pace=self.pace)
+            self.p_denoise.draw(fbo, rect, pace=self.pace)
             src = dst
         check_error(self.ctx, "the light filter")
         return src

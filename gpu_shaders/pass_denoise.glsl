@@ -8,11 +8,18 @@
 // level before the output, or a coarser one before the next level reads it, its guide every
 // `guide_stride` output pixels), drawn into the same place of a texture laid out like it (apron
 // included): pixel q of the level is texel q + APRON.
+// Compiled with DESPECKLE (and DESPECKLE_RANK, DESPECKLE_MIN), the pass before the first step instead: a
+// pixel whose light lies outside the DESPECKLE_RANK-th lowest and highest of its 8 neighbours on its surface
+// takes that neighbour's light (core/denoise.py: despeckle), for the first step's light weight.
 #include "common.glsl"
 #include "guide.glsl"
 
 layout(location = 0) out vec4 out_value;
 VALUES_INPUT(UNIT_LEVEL_VALUES, level_values);
+// The first step's light weight compares the luminance of the despeckled values (read in the coarse
+// values' place, which the filter does not use), the later steps' that of level_values.
+VALUES_INPUT(UNIT_COARSE_VALUES, coarse_values);
+uniform int despeckled_light;  // 1: the light weight reads coarse_values
 uniform ivec2 out_size;
 uniform int denoise_step;
 uniform float light_sigma;
@@ -31,6 +38,7 @@ float light_luminance(vec4 v) {
 #endif
 }
 
+#if DESPECKLE
 void main() {
     ivec2 q = ivec2(gl_FragCoord.xy) - APRON;
     vec4 c = LOAD_VALUES(level_values, q + APRON);
@@ -38,7 +46,54 @@ void main() {
     out_value = c;
     if (g.x == GUIDE_NONE || !finite_v(c)) return;
     vec3 np_ = guide_normal(g.w);
+    // the RANK lowest and highest neighbours' luminance (ascending, descending) and light, by insertion
+    float low[DESPECKLE_RANK], high[DESPECKLE_RANK];
+    vec3 low_v[DESPECKLE_RANK], high_v[DESPECKLE_RANK];
+    for (int k = 0; k < DESPECKLE_RANK; ++k) {
+        low[k] = 1.0 / 0.0;
+        high[k] = -1.0 / 0.0;
+        low_v[k] = high_v[k] = vec3(0.0);
+    }
+    int count = 0;
+    for (int a = -1; a <= 1; ++a) {
+        for (int b = -1; b <= 1; ++b) {
+            ivec2 r = q + ivec2(b, a);
+            if ((a == 0 && b == 0) || r.x < 0 || r.y < 0 || r.x >= out_size.x || r.y >= out_size.y) continue;
+            uvec4 gr = LOAD_INPUT(guide_in, r * guide_stride);
+            if (gr.x != g.x) continue;
+            vec4 n = LOAD_VALUES(level_values, r + APRON);
+            vec3 nq = guide_normal(gr.w);
+            precise float d = (np_.x * nq.x + np_.y * nq.y) + np_.z * nq.z;
+            if (!finite_v(n) || !same_surface_cos(g, gr, d)) continue;
+            ++count;
+            float lk = light_luminance(n), hk = lk;
+            vec3 lv = n.rgb, hv = n.rgb;
+            for (int k = 0; k < DESPECKLE_RANK; ++k) {
+                if (lk < low[k]) {
+                    float t = low[k]; low[k] = lk; lk = t;
+                    vec3 tv = low_v[k]; low_v[k] = lv; lv = tv;
+                }
+                if (hk > high[k]) {
+                    float t = high[k]; high[k] = hk; hk = t;
+                    vec3 tv = high_v[k]; high_v[k] = hv; hv = tv;
+                }
+            }
+        }
+    }
+    if (count < DESPECKLE_MIN) return;
     float lp = light_luminance(c);
+    if (lp < low[DESPECKLE_RANK - 1]) out_value = vec4(low_v[DESPECKLE_RANK - 1], c.a);
+    else if (lp > high[DESPECKLE_RANK - 1]) out_value = vec4(high_v[DESPECKLE_RANK - 1], c.a);
+}
+#else
+void main() {
+    ivec2 q = ivec2(gl_FragCoord.xy) - APRON;
+    vec4 c = LOAD_VALUES(level_values, q + APRON);
+    uvec4 g = LOAD_INPUT(guide_in, q * guide_stride);
+    out_value = c;
+    if (g.x == GUIDE_NONE || !finite_v(c)) return;
+    vec3 np_ = guide_normal(g.w);
+    float lp = light_luminance(despeckled_light != 0 ? LOAD_VALUES(coarse_values, q + APRON) : c);
     precise vec3 acc = vec3(0.0);
     precise float wsum = 0.0;
     for (int a = -2; a <= 2; ++a) {
@@ -53,7 +108,7 @@ void main() {
             if (!finite_v(n) || !same_surface_cos(g, gr, d)) continue;
             precise float c = max(d, 0.0);
             for (int i = 0; i < NORMAL_SQUARINGS; ++i) c = c * c;
-            float lq = light_luminance(n);
+            float lq = light_luminance(despeckled_light != 0 ? LOAD_VALUES(coarse_values, r + APRON) : n);
             precise float scale = light_sigma * max(max(lp, lq), 0.0) + LIGHT_FLOOR;
             float wl = exp(-abs(lp - lq) / scale);
             precise float k = ((tap(a) * tap(b)) * c) * wl;
@@ -63,3 +118,4 @@ void main() {
     }
     out_value = vec4(acc / wsum, c.a);
 }
+#endif

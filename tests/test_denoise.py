@@ -12,7 +12,7 @@ import pytest
 from test_guide import GUIDED, PLAIN, GuidedImage, H, W, flat_guide, grid
 from test_scene_sampler import scene as demo_scene
 
-from pyramid.core.denoise import STEPS, denoise
+from pyramid.core.denoise import STEPS, denoise, despeckle
 from pyramid.core.guide import NONE
 from pyramid.core.reference import render_naive, render_reference
 from pyramid.gpu.pyramid import GPUPyramid
@@ -126,6 +126,55 @@ def test_levels_are_filtered_before_the_finer_ones_read_them():
     np.testing.assert_array_equal(finest.values[carried], image[carried])
 
 
+def dotted_case():
+    """One surface lit at 1 (rows 50 on: 0.25) with 2% noise, and on it a black dot of one pixel, one of two
+    pixels side by side, a line one pixel wide (light 0.3) along row 35, a bright spot of 2 x 2 (light 3)."""
+    x, y = grid()
+    sid = np.ones((H, W), np.uint32)
+    rng = np.random.default_rng(5)
+    v = np.where(y >= 50, 0.25, 1.0) * (1 + 0.02 * rng.standard_normal((H, W)))
+    v[10, 30] = 0.0
+    v[10, 60:62] = 0.0
+    v[35, 10:90] = 0.3
+    v[30:32, 70:72] = 3.0
+    return np.stack([v, 0.9 * v, 0.8 * v], -1).astype(np.float32), flat_guide(sid)
+
+
+def test_despeckle_replaces_outliers_and_keeps_lines_and_spots():
+    image, guide = dotted_case()
+    out = despeckle(image, guide)
+    assert out[10, 30, 0] > 0.9 and np.all(out[10, 60:62, 0] > 0.9)  # the dots take a neighbour's light
+    np.testing.assert_array_equal(out[35, 11:89], image[35, 11:89])  # the line stays (its ends are eroded)
+    np.testing.assert_array_equal(out[30:32, 70:72], image[30:32, 70:72])  # so does the spot
+    # what it puts there is a neighbour's light, all three channels of it
+    nbrs = image[9:12, 29:32].reshape(-1, 3)
+    assert any(np.array_equal(out[10, 30], q) for q in nbrs)
+    # Another surface beside a pixel is not its neighbour: a pixel alone on its surface (fewer than 5
+    # neighbours on it) stays, however dark.
+    sid = np.ones((H, W), np.uint32)
+    sid[10, 30] = 2
+    np.testing.assert_array_equal(despeckle(image, flat_guide(sid))[10, 30], image[10, 30])
+
+
+def test_filter_spreads_a_dark_dot_instead_of_keeping_or_losing_it():
+    """The light weight, which keeps the shadow edge at row 50 and the line, kept a black dot black (it is
+    far from all its neighbours' light); the first step's weight compares the despeckled light, so the dot
+    takes its neighbours' taps and gives them its own: it comes out within 10% of the surface's light
+    (measured 0.99 of it), and the light it lacked is spread, not lost: the pixels up to 15 away (as far as
+    the filter's taps reach) miss between 0.7 and 1.1 of the light the dot lacks, against the same image
+    without it (measured 0.87)."""
+    image, guide = dotted_case()
+    out = denoise(image, guide)
+    lit = out[2:18, 2:18, 0].mean()  # (away from the dots and the line)
+    assert abs(out[10, 30, 0] / lit - 1) < 0.1, out[10, 30, 0] / lit
+    clean = image.copy()
+    clean[10, 30] = image[10, 29]  # the same image without the dot
+    missing = (denoise(clean, guide) - out)[0:26, 15:46, 0].sum() / clean[10, 30, 0]
+    assert 0.7 < missing < 1.1, missing
+    # the line keeps most of its darkness (measured 0.40 against 0.3), and the spot stays bright (2.48)
+    assert out[35, 20:80, 0].mean() < 0.45 and out[30:32, 70:72, 0].min() > 2.0
+
+
 @pytest.mark.parametrize("threshold", [0.0, 0.05])
 def test_gpu_filter_matches_numpy(gl, threshold):
     sampler, *_ = noisy_case()
@@ -140,6 +189,14 @@ def test_gpu_filter_matches_numpy(gl, threshold):
         pyr.release()
     # And the filter did run: the naive render is not the image.
     assert np.abs(naive - sampler.source).mean() > 0.01
+    # Dots and lines, where the despeckled light decides the first step's weights.
+    image, guide = dotted_case()
+    sampler = NoisyImage(np.concatenate([image, image[..., :1]], -1), guide)
+    pyr = GPUPyramid(sampler, GUIDED)
+    naive, _ = pyr.render_naive(W, H)
+    pyr.release()
+    np.testing.assert_allclose(naive, render_naive(sampler, W, H), atol=1e-5)
+    assert naive[10, 30, 0] > 0.85
 
 
 def test_filter_reads_images_or_textures_alike(gl):
