@@ -6,7 +6,8 @@
 
 layout(location = 0) out vec4 grid_value;
 layout(location = 1) out uvec4 grid_guide;
+layout(location = 2) out vec4 grid_lobe;
 
 void main() {
-    grid_value = reflection_anchor(ivec2(gl_FragCoord.xy), grid_guide);
+    grid_value = reflection_anchor(ivec2(gl_FragCoord.xy), grid_guide, grid_lobe);
 }

@@ -313,12 +313,14 @@ Mirror surface_mirror(Surface s, vec3 d, vec3 base, float metallic, float roughn
     return m;
 }
 
-// The radiance that the mirror ray of m from s brings back from the surface it hits; false where it
-// escapes to the world (or the world replaces the hit entirely).
-bool mirror_hit(Surface s, Mirror m, vec2 pos, out vec3 hit) {
+// The radiance that the mirror ray of m from s brings back from the surface it hits, and how far that is
+// (t); false where it escapes to the world (or the world replaces the hit entirely).
+bool mirror_hit(Surface s, Mirror m, vec2 pos, out vec3 hit, out float t) {
     Surface b;
     hit = vec3(0.0);
+    t = 0.0;
     if (m.rough >= 1.0 || !scene_trace(offset_ray_origin(s.p, s.ng), m.r, 0.0, SCENE_INF, b)) return false;
+    t = b.t;
     vec3 Db;
     float Sb;
     direct_light(b, -m.r, 1.0, pos, 0, Db, Sb);
@@ -339,7 +341,8 @@ vec3 surface_reflection(Surface s, vec3 d, vec3 base, float metallic, float roug
 #if SCENE_REFLECTIONS
     Mirror m = surface_mirror(s, d, base, metallic, roughness);
     vec3 hit;
-    if (!mirror_hit(s, m, pos, hit)) {
+    float t;
+    if (!mirror_hit(s, m, pos, hit, t)) {
         precise vec3 reflected = m.weight * m.sky;
         return reflected;
     }

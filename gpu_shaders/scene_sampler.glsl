@@ -288,8 +288,11 @@ ivec2 reflection_anchor_pixel(ivec2 g) {
 }
 
 // The reflection grid's texels at anchor g: rgb the radiance its mirror ray brought back, a 1 where it hit
-// a surface (0: the world); and the guide texel.
-vec4 reflection_anchor(ivec2 g, out uvec4 guide) {
+// a surface (0: the world); the guide texel; and what the grid's blur needs (pass_reflection_blur.glsl):
+// the lobe's GGX alpha (roughness squared), how far the ray went (0: it escaped), and the world size of a
+// pixel at distance z from the camera, fo + fd z (|delta origin| and |delta direction| of the camera rays of
+// neighbouring pixels: exact for a perspective and an orthographic camera).
+vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
     ivec2 pixel = reflection_anchor_pixel(g);
     vec3 o, d;
     float tmax;
@@ -301,12 +304,18 @@ vec4 reflection_anchor(ivec2 g, out uvec4 guide) {
     bool inside = true;  // (primary_surface traces)
 #endif
     guide = uvec4(GUIDE_NONE, 0u, 0u, 0u);
+    lobe = vec4(0.0);
     if (!(inside ? primary_surface(pixel, o, d, tmax, s) : scene_trace(o, d, 0.0, tmax, s))) return vec4(0.0);
     vec2 mr = surface_metal_rough(s);
     if (mr.y < REFLECTION_SHARP) return vec4(0.0);
     guide = surface_guide(s);
     vec3 hit;
-    bool found = mirror_hit(s, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), vec2(pixel) + 0.5, hit);
+    float t;
+    bool found = mirror_hit(s, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), vec2(pixel) + 0.5, hit, t);
+    vec3 o1, d1;
+    float tmax1;
+    camera_ray(vec2(pixel) + vec2(1.5, 0.5), o1, d1, tmax1);
+    lobe = vec4(mr.y * mr.y, t, length(o1 - o), length(d1 - d));
     return vec4(hit, found ? 1.0 : 0.0);
 }
 #endif

@@ -20,7 +20,7 @@ from ..core.bvh import offset_ray_origin, trace_reference
 from ..core.guide import NONE, decode_normal, encode_guide, same_surface_cos, surface_ids
 from ..core.metrics import hash_u32
 from ..gpu.reflection_grid import SPACING as GRID_SPACING
-from ..gpu.reflection_grid import grid_size, window_origin
+from ..gpu.reflection_grid import blur_grid, grid_size, window_origin
 from ..scene.data import (
     EMITTER_VEC4,
     LIGHT_AREA_DISK,
@@ -355,9 +355,11 @@ class SceneReferenceSampler:
         return weight, r, o, sky, rough
 
     def _mirror_hit(self, o, r, rough):
-        """scene_lighting.glsl mirror_hit: the radiance the mirror rays bring back, and where they hit."""
+        """scene_lighting.glsl mirror_hit: the radiance the mirror rays bring back, where they hit, and how
+        far away (0 where they escape)."""
         colour = np.zeros((len(o), 3), F32)
         found = np.zeros(len(o), bool)
+        dist = np.zeros(len(o), F32)
         traced = np.flatnonzero(rough < 1)
         hit = self._trace(o[traced], r[traced], 0.0, np.inf)
         h = traced[hit["instance"] >= 0]
@@ -370,7 +372,8 @@ class SceneReferenceSampler:
             bm = m[:, 2, 0]
             colour[h] = self._base(b, m) * (1 - bm)[:, None] * D + m[:, 1, :3]
             found[h] = True
-        return colour, found
+            dist[h] = hit["t"]
+        return colour, found, dist
 
     def _reflection(self, s, d, base, metallic, roughness):
         """scene_lighting.glsl surface_reflection."""
@@ -378,7 +381,7 @@ class SceneReferenceSampler:
             return np.zeros((len(d), 3), F32)
         weight, r, o, sky, rough = self._mirror(s, d, base, metallic, roughness)
         out = (weight * sky).astype(F32)
-        colour, found = self._mirror_hit(o, r, rough)
+        colour, found, _ = self._mirror_hit(o, r, rough)
         f = rough[found, None]
         out[found] = weight[found] * (colour[found] * (1 - f) + sky[found] * f)
         return out
@@ -547,7 +550,8 @@ class SceneReferenceSampler:
     def _reflection_grid(self):
         """The reflection grid of this view (gpu/reflection_grid.py; scene_sampler.glsl: reflection_anchor):
         (rows, columns, 4) the radiance the mirror rays of the rough surfaces at the anchors bring back and
-        1 where they hit (0: the world), and (rows, columns, 4) guide texels (NONE but on rough surfaces)."""
+        1 where they hit (0: the world), after the grid's blur (gpu/reflection_grid.py: blur_grid), and
+        (rows, columns, 4) guide texels (NONE but on rough surfaces)."""
         cam = self.scene.camera
         gw, gh = grid_size(cam.window, GRID_SPACING)
         origin = window_origin(cam.window)
@@ -556,6 +560,7 @@ class SceneReferenceSampler:
         py = GRID_SPACING * (gy.ravel() + origin[1] // GRID_SPACING) - origin[1]
         o, d, hit = self._primary((px + 0.5).astype(F32), (py + 0.5).astype(F32))
         value = np.zeros((len(px), 4), F32)
+        lobe = np.zeros((len(px), 4), F32)
         guide = np.zeros((len(px), 4), np.uint32)
         guide[:, 0] = NONE
         h = np.flatnonzero(hit["instance"] >= 0)
@@ -567,11 +572,18 @@ class SceneReferenceSampler:
             s = {k: v[rough] for k, v in s.items()}
             m = m[rough]
             _, ray, ro, _, blend = self._mirror(s, d[r], self._base(s, m), m[:, 2, 0], m[:, 2, 1])
-            colour, found = self._mirror_hit(ro, ray, blend)
+            colour, found, dist = self._mirror_hit(ro, ray, blend)
             value[r, :3] = colour
             value[r, 3] = found
             guide[r] = self._surface_guide(s)
-        return value.reshape(gh, gw, 4), guide.reshape(gh, gw, 4)
+            o1, d1, _ = self.scene.camera.rays((px[r] + 1.5).astype(F32), (py[r] + 0.5).astype(F32), self.origin)
+            lobe[r, 0] = m[:, 2, 1] * m[:, 2, 1]
+            lobe[r, 1] = dist
+            lobe[r, 2] = np.linalg.norm((o1 - o[r]).astype(F32), axis=-1)
+            lobe[r, 3] = np.linalg.norm((d1 - d[r]).astype(F32), axis=-1)
+        shape = (gh, gw, 4)
+        guide = guide.reshape(shape)
+        return blur_grid(value.reshape(shape), guide, lobe.reshape(shape)), guide
 
     def _pixel_reflections(self, pixels, s, d, base, metallic, roughness):
         """The reflections at output pixels ``pixels`` ((n, 2) x, y) of surfaces ``s`` (scene_sampler.glsl:

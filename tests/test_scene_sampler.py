@@ -532,9 +532,9 @@ def _naive(sc, bvh=None, **options):
 
 def test_reflection_grid_interpolates_rough_reflections_on_their_surface(gl):
     """The reflection grid (gpu/reflection_grid.py): rough surfaces take their reflections from the anchors
-    around them on the same surface, at anchors the reflection traced there; a sharp surface (the ground
-    at roughness 0.05) traces every pixel as without the grid. GLSL against numpy with the shading tests'
-    tolerance, also for a border window starting on odd frame coordinates, whose pixels are the full
+    around them on the same surface, at anchors the reflection traced there (blurred); a sharp surface (the
+    ground at roughness 0.05) traces every pixel as without the grid. GLSL against numpy with the shading
+    tests' tolerance, also for a border window starting on odd frame coordinates, whose pixels are the full
     frame's (the anchors lie on frame coordinates)."""
     sc = scene(80, 60, lights=("point", "sun"))
     sc.materials[2] = replace(sc.materials[2], roughness=0.05)
@@ -550,7 +550,9 @@ def test_reflection_grid_interpolates_rough_reflections_on_their_surface(gl):
     assert diff[sharp].max() < 1e-6 and diff[~hit].max() == 0
     y, x = np.mgrid[0:60, 0:80]
     anchor = (x % GRID_SPACING == 0) & (y % GRID_SPACING == 0)
-    assert diff[rough & anchor].max() < 1e-5
+    # At anchors, what the ray traced there, but for the grid's blur (tests/test_reflection_blur.py), which
+    # at pixels this large barely reaches the next anchor (measured: 9% of them moved, by at most 2e-4).
+    assert diff[rough & anchor].max() < 1e-3
     # Between anchors what the mirror rays bring back is interpolated: it differs where they hit something
     # (measured: 0.60 of the pixels), by a fraction of what the image changes from one pixel to the next.
     between = rough & ~anchor
