@@ -84,18 +84,31 @@ vec4 texel(ivec4 hdr, ivec2 q) {
     return scene_texel[hdr.x + q.y * size.x + q.x];
 }
 
+// sRGB-encoded to linear (core/colour.py: srgb_to_linear).
+vec3 srgb_to_linear(vec3 c) {
+    vec3 hi = pow((c + 0.055) / 1.055, vec3(2.4));
+    return mix(hi, c / 12.92, lessThanEqual(c, vec3(0.04045)));
+}
+
 vec4 texture_lookup(int index, vec2 uv) {
     ivec4 hdr = scene_texture[index];
     vec2 s = uv * vec2(hdr.yz) - 0.5;
-    if ((hdr.w & 4) != 0) return texel(hdr, ivec2(floor(s + 0.5)));
-    vec2 f0 = floor(s);
-    vec2 fr = s - f0;
-    ivec2 i0 = ivec2(f0);
-    vec4 c00 = texel(hdr, i0);
-    vec4 c10 = texel(hdr, i0 + ivec2(1, 0));
-    vec4 c01 = texel(hdr, i0 + ivec2(0, 1));
-    vec4 c11 = texel(hdr, i0 + ivec2(1, 1));
-    return mix(mix(c00, c10, fr.x), mix(c01, c11, fr.x), fr.y);
+    vec4 c;
+    if ((hdr.w & 4) != 0) {
+        c = texel(hdr, ivec2(floor(s + 0.5)));
+    } else {
+        vec2 f0 = floor(s);
+        vec2 fr = s - f0;
+        ivec2 i0 = ivec2(f0);
+        vec4 c00 = texel(hdr, i0);
+        vec4 c10 = texel(hdr, i0 + ivec2(1, 0));
+        vec4 c01 = texel(hdr, i0 + ivec2(0, 1));
+        vec4 c11 = texel(hdr, i0 + ivec2(1, 1));
+        c = mix(mix(c00, c10, fr.x), mix(c01, c11, fr.x), fr.y);
+    }
+    // an sRGB byte image: decoded after interpolating, as Cycles does (scene/data.py: Texture)
+    if ((hdr.w & 8) != 0) c.rgb = srgb_to_linear(max(c.rgb, vec3(0.0)));
+    return c;
 }
 #endif
 

@@ -83,12 +83,19 @@ class Material:
 
 @dataclass
 class Texture:
-    """A linear RGBA float32 image (rows bottom to top, as Blender stores them) and how it repeats."""
+    """An RGBA float32 image (rows bottom to top, as Blender stores them) and how it repeats.
+
+    ``srgb``: the colour is sRGB-encoded (a byte image in the sRGB colour space, as Blender holds it), and the
+    lookup decodes it after interpolating, as Cycles does for such images (its ``svm_image_texture``): a
+    magnified edge between two texels then ramps evenly on screen, where interpolating decoded texels
+    ramps quickly out of the dark one (FLIP against Cycles along every edge of a texture). Else the colour
+    is scene-linear."""
 
     name: str
-    pixels: np.ndarray  # (h, w, 4) float32, scene-linear
+    pixels: np.ndarray  # (h, w, 4) float32, scene-linear or (srgb) sRGB-encoded colour; alpha linear
     extension: str = "REPEAT"  # REPEAT, EXTEND or CLIP
     interpolation: str = "Linear"  # Linear or Closest
+    srgb: bool = False
 
 
 @dataclass
@@ -408,8 +415,8 @@ def pack_textures(textures: list) -> tuple[np.ndarray, np.ndarray]:
     """All texels in one array and a header per texture.
 
     Returns (texels (N, 4) float32, headers (T, 4) int32: first texel, width, height, flags) where flags
-    bit 0-1 is the extension (0 repeat, 1 extend, 2 clip, 3 "PANORAMA": repeat in u, extend in v) and bit 2
-    set for closest interpolation.
+    bit 0-1 is the extension (0 repeat, 1 extend, 2 clip, 3 "PANORAMA": repeat in u, extend in v), bit 2
+    set for closest interpolation and bit 3 for sRGB-encoded colour (:class:`Texture`).
     """
     ext_code = {"REPEAT": 0, "EXTEND": 1, "CLIP": 2, "MIRROR": 0, "PANORAMA": 3}
     headers = np.zeros((max(len(textures), 1), 4), np.int32)
@@ -417,7 +424,8 @@ def pack_textures(textures: list) -> tuple[np.ndarray, np.ndarray]:
     base = 0
     for i, t in enumerate(textures):
         h, w = t.pixels.shape[:2]
-        headers[i] = (base, w, h, ext_code.get(t.extension, 0) | (4 if t.interpolation == "Closest" else 0))
+        flags = ext_code.get(t.extension, 0) | (4 if t.interpolation == "Closest" else 0) | (8 if t.srgb else 0)
+        headers[i] = (base, w, h, flags)
         chunks.append(np.ascontiguousarray(t.pixels, F32).reshape(-1, 4))
         base += w * h
     texels = np.concatenate(chunks) if chunks else np.zeros((1, 4), F32)

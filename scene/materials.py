@@ -28,10 +28,11 @@ MAX_TEXTURE_SIZE = 4096  # larger images are decimated to this (texture memory o
 class TextureTable:
     """Images used by the exported materials, each read once (keyed by the image's name).
 
-    ``pixel_cache`` (``ExportCache.image_pixels`` of the previous export: image name -> (state, pixels)):
-    pixels reused while the image's state (file, size, channels, colour space) is the same. Images with
-    unsaved changes (painted), generated images, sequences and movies are read every time. ``kept`` is
-    the cache for the next export: the file images this one used, so removed ones do not stay in memory."""
+    ``pixel_cache`` (``ExportCache.image_pixels`` of the previous export: (image name, decoded) ->
+    (state, pixels)): pixels reused while the image's state (file, size, channels, colour space) is the
+    same. Images with unsaved changes (painted), generated images, sequences and movies are read every
+    time. ``kept`` is the cache for the next export: the file images this one used, so removed ones do not
+    stay in memory."""
 
     def __init__(self, pixel_cache: dict | None = None):
         self._pixel_cache = pixel_cache
@@ -47,35 +48,44 @@ class TextureTable:
         key = (image.name, node.extension, node.interpolation)
         if key in self._index:
             return self._index[key]
-        pixels = self.pixels(image)
+        srgb = is_srgb_bytes(image)  # kept encoded, decoded after the lookup interpolates (Texture)
+        pixels = self.pixels(image, decode=not srgb)
         if pixels is None:
             self.warnings.append(f"image {image.name!r} has no pixel data (missing file?); its material uses "
                                  "the base colour value instead")
             self._index[key] = NO_TEXTURE
             return NO_TEXTURE
         interp = "Closest" if node.interpolation == "Closest" else "Linear"
-        self.textures.append(Texture(image.name, pixels, node.extension, interp))
+        self.textures.append(Texture(image.name, pixels, node.extension, interp, srgb=srgb))
         self._index[key] = len(self.textures) - 1
         return self._index[key]
 
-    def pixels(self, image):
-        """The image's pixels ((h, w, 4) float32 scene-linear) through the cache, or None without data."""
+    def pixels(self, image, decode: bool = True):
+        """The image's pixels ((h, w, 4) float32 scene-linear; not ``decode``: as stored) through the cache,
+        or None without data."""
         if self._pixel_cache is None or image.is_dirty or image.source != "FILE":
-            return image_pixels(image)  # generated, painted, sequences and movies: read every time
+            return image_pixels(image, decode)  # generated, painted, sequences and movies: read every time
         state = (image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
                  bool(image.is_float), image.colorspace_settings.name)
-        hit = self._pixel_cache.get(image.name)
+        key = (image.name, decode)
+        hit = self._pixel_cache.get(key)
         if hit is None or hit[0] != state:
-            pixels = image_pixels(image)
+            pixels = image_pixels(image, decode)
             if pixels is None:
                 return None
             hit = (state, pixels)
-        self.kept[image.name] = hit
+        self.kept[key] = hit
         return hit[1]
 
 
-def image_pixels(image) -> np.ndarray | None:
-    """An image's pixels as (h, w, 4) scene-linear float32 (bottom row first), or None without data."""
+def is_srgb_bytes(image) -> bool:
+    """Whether ``image`` holds sRGB-encoded bytes (what Blender's pixels give as stored values)."""
+    return not image.is_float and image.colorspace_settings.name == "sRGB"
+
+
+def image_pixels(image, decode: bool = True) -> np.ndarray | None:
+    """An image's pixels as (h, w, 4) float32 (bottom row first), scene-linear (not ``decode``: as
+    stored, sRGB-encoded for :func:`is_srgb_bytes`), or None without data."""
     w, h = int(image.size[0]), int(image.size[1])
     c = int(image.channels)
     if w <= 0 or h <= 0 or c <= 0 or not image.has_data and not _try_load(image):
@@ -94,7 +104,7 @@ def image_pixels(image) -> np.ndarray | None:
     if c in (2, 4):
         out[:, :, 3] = px[:, :, c - 1]
     # Byte images hold display-encoded values; float images are already scene-linear.
-    if not image.is_float and image.colorspace_settings.name == "sRGB":
+    if decode and is_srgb_bytes(image):
         out[:, :, :3] = srgb_to_linear(out[:, :, :3])
     step = max(1, -(-max(w, h) // MAX_TEXTURE_SIZE))
     if step > 1:

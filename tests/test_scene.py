@@ -75,13 +75,12 @@ def test_materials_textures_and_fallbacks(home):
     assert any(w.startswith("material 'Mapped'") and "'Mapping' (Mapping) input 'Vector' is not linked" in w
                for w in warnings), warnings
     assert not any("'Tex'" in w or "'Glow'" in w for w in warnings), warnings  # those are evaluated
-    # A byte image in sRGB (what bpy.data.images.new makes): stored values are display-encoded, so the
-    # export linearises them (the sRGB curve; 8-bit storage, hence the tolerance); alpha is kept.
+    # A byte image in sRGB (what bpy.data.images.new makes): stored values are display-encoded, and the
+    # export keeps them so (8-bit storage, hence the tolerance), flagged for the lookup to decode after it
+    # interpolates, as Cycles does; alpha is kept.
     px = np.array(r["texture"])
-    assert px.shape == (2, 4, 4)
-    srgb = np.array([0.0, 0.5, 1.0, 0.25])
-    linear = np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)
-    assert np.allclose(px[0, :, 0], linear, atol=0.01)
+    assert px.shape == (2, 4, 4) and r["texture_srgb"]
+    assert np.allclose(px[0, :, 0], [0.0, 0.5, 1.0, 0.25], atol=1 / 255)
     assert np.allclose(px[..., 3], 0.5, atol=1 / 255)
     assert r["world"] == pytest.approx([0.4, 0.6, 0.8])
 
@@ -133,7 +132,8 @@ def test_image_pixels_are_read_once_while_the_file_is_unchanged(home):
     assert r["same"] == [True, False, False, False]  # again: reused; scaled, painted, painted again: read
     assert r["equal_again"]
     assert r["shapes"][0] == [2, 4, 4] and r["shapes"][2] == [4, 8, 4]
-    assert r["dirty"] and r["painted_value"] == pytest.approx(0.5 ** 2.2, abs=0.03)  # sRGB byte, linearised
+    # an sRGB byte image, kept as stored (decoded after the lookup interpolates, as Cycles does)
+    assert r["dirty"] and r["srgb"] and r["painted_value"] == pytest.approx(0.5, abs=1 / 255)
     # The cache holds the file images the last export used, no more: a painted image is not kept.
     assert r["cached_after_again"] == ["Stone"] and r["cached_at_end"] == []
 

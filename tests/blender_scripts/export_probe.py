@@ -186,6 +186,7 @@ elif kind == "materials":
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out = dump(data)
     out["texture"] = data.textures[0].pixels.tolist() if data.textures else None
+    out["texture_srgb"] = data.textures[0].srgb if data.textures else None
 elif kind == "texture_cache":
     import tempfile
 
@@ -209,11 +210,12 @@ elif kind == "texture_cache":
             img.save()
         if step == "painted":
             img.pixels[0] = 0.5  # unsaved changes
-        exports.append(export_scene(bpy.context.evaluated_depsgraph_get(), cache=cache).textures[0].pixels)
+        texture = export_scene(bpy.context.evaluated_depsgraph_get(), cache=cache).textures[0]
+        exports.append(texture.pixels)
         if step == "again":
-            cached_after_again = sorted(cache.image_pixels)
+            cached_after_again = sorted(name for name, _ in cache.image_pixels)
     out = {"source": img.source, "dirty": img.is_dirty, "cached_after_again": cached_after_again,
-           "cached_at_end": sorted(cache.image_pixels),
+           "cached_at_end": sorted(name for name, _ in cache.image_pixels), "srgb": texture.srgb,
            "same": [exports[i] is exports[i - 1] for i in range(1, len(exports))],
            "shapes": [list(e.shape) for e in exports],
            "equal_again": bool(np.array_equal(exports[0], exports[1])),

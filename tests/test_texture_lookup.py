@@ -1,0 +1,77 @@
+"""Image textures as the scene sampler's GLSL looks them up (scene_surface.glsl: texture_lookup), on the
+ground of the shading tests' scene: an sRGB byte image is decoded after the interpolation, as Cycles does
+(scene/data.py: Texture), a linear one is not.
+
+The albedo a texture gives each pixel is measured from renders of the same scene whose ground's texture is
+black, white or under test: with ambient occlusion (no bounce colour) the light does not depend on the
+ground's albedo, so (I - I_black) / (I_white - I_black) is that albedo (float32 rounding: within 1e-3)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from test_scene_sampler import DEFAULT, scene
+
+from pyramid.core.colour import srgb_to_linear
+from pyramid.gpu.pyramid import GPUPyramid
+from pyramid.samplers.scene import SceneSampler
+from pyramid.scene.data import Texture
+
+W, H = 64, 48
+
+
+def textured_ground(texels, srgb, interpolation="Linear"):
+    """The shading tests' scene with its ground (10 x 10, uv 0-1 across it) textured by ``texels`` (rows of
+    (r, g, b, a)) and no emission."""
+    sc = scene(W, H, lights=("point", "sun"))
+    ground = sc.meshes[2]
+    uv = (ground.vertices[ground.triangles][..., :2] + 5.0) / 10.0
+    meshes = [*sc.meshes[:2], replace(ground, uv=uv.astype(np.float32))]
+    mats = [*sc.materials[:2], replace(sc.materials[2], base_color=(1.0, 1.0, 1.0), emission=(0.0, 0.0, 0.0),
+                                       texture=0)]
+    tex = Texture("ground", np.asarray(texels, np.float32)[None], "EXTEND", interpolation, srgb=srgb)
+    return replace(sc, meshes=meshes, materials=mats, textures=[tex])
+
+
+def render(sc, bvh=None):
+    sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=2, bvh=bvh)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    try:
+        return pyr.render_naive(W, H)[0][..., :3], sampler.bvh
+    finally:
+        pyr.release()
+        sampler.release()
+
+
+def albedo_of(texels, srgb, interpolation="Linear"):
+    black, bvh = render(textured_ground([(0, 0, 0, 1)] * 2, False))
+    white, _ = render(textured_ground([(1, 1, 1, 1)] * 2, False), bvh)
+    image, _ = render(textured_ground(texels, srgb, interpolation), bvh)
+    lit = (white - black).min(-1) > 0.1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (image - black) / (white - black), lit
+
+
+def test_srgb_bytes_are_decoded_after_the_interpolation(gl):
+    """A black texel and a white one side by side: between their centres the interpolated sRGB value f
+    ramps evenly over the ground, and the albedo is its decode, srgb_to_linear(f) (at f = 0.5: 0.214); the
+    same texels as linear give f itself. Closest interpolation gives only the two texels."""
+    texels = [(0, 0, 0, 1), (1, 1, 1, 1)]
+    encoded, lit = albedo_of(texels, srgb=True)
+    linear, _ = albedo_of(texels, srgb=False)
+    ramp = lit & (linear[..., 0] > 0.05) & (linear[..., 0] < 0.95)
+    assert ramp.sum() > 200
+    f = linear[..., 0][ramp]
+    np.testing.assert_allclose(encoded[..., 0][ramp], srgb_to_linear(f), atol=1e-3)
+    assert np.abs(encoded[..., 0][ramp] - f).max() > 0.2  # (not the same lookup: 0.21 against 0.5 midway)
+    closest, _ = albedo_of(texels, srgb=True, interpolation="Closest")
+    np.testing.assert_allclose(np.minimum(np.abs(closest[lit]), np.abs(closest[lit] - 1)), 0, atol=1e-3)
+
+
+def test_srgb_decode_is_per_channel_and_leaves_alpha(gl):
+    """One texel (0.5, 0.25, 1.0) encoded: every lit ground pixel has the albedo of its decode (0.214,
+    0.051, 1.0)."""
+    albedo, lit = albedo_of([(0.5, 0.25, 1.0, 1.0)] * 2, srgb=True)
+    want = srgb_to_linear(np.array([0.5, 0.25, 1.0], np.float32))
+    np.testing.assert_allclose(albedo[lit], np.broadcast_to(want, albedo[lit].shape), atol=1e-3)
