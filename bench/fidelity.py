@@ -207,7 +207,8 @@ def _reference(scene, blend: Path, args) -> tuple[np.ndarray, np.ndarray, float 
     return _read_exr(ref_path)[..., :3], np.load(mask_path), ms
 
 
-def _srgb(linear: np.ndarray) -> np.ndarray:
+def to_display(linear: np.ndarray) -> np.ndarray:
+    """Scene-linear colour as the Standard view transform shows it, in [0, 1] (what FLIP compares)."""
     from ..core.colour import linear_to_srgb
 
     return np.clip(linear_to_srgb(np.clip(linear, 0.0, None)), 0.0, 1.0)
@@ -249,11 +250,11 @@ def measure(blend: Path, args, progress) -> dict:
     finally:
         pyramid.release()
         sampler.release()
-    ref_s = _srgb(ref)
+    ref_s = to_display(ref)
     images = {"pyramid": res.image[..., :3], "naive": naive[..., :3]}
     flips, maps = {}, {}
     for key, img in images.items():
-        fmap = flip_map(ref_s, _srgb(img))
+        fmap = flip_map(ref_s, to_display(img))
         maps[key] = fmap
         flips[key] = float(fmap[covered].mean()) if covered.any() else float("nan")
     progress.step(f"{blend.stem}: FLIP {flips['pyramid']:.3f} (naive {flips['naive']:.3f})")
@@ -262,7 +263,7 @@ def measure(blend: Path, args, progress) -> dict:
            "pyramid_ms": pyramid_ms, "naive_ms": naive_ms, "speedup": naive_ms / pyramid_ms,
            "prepare_ms": prepare_ms, "cycles_ms": cycles_ms,
            "indirect": options.indirect, "warnings": list(data.warnings), "added": added}
-    row["_images"] = (ref_s, _srgb(images["pyramid"]), maps["pyramid"], covered)
+    row["_images"] = (ref_s, to_display(images["pyramid"]), maps["pyramid"], covered)
     return row
 
 

@@ -3,8 +3,10 @@
 argv[1]: a JSON job: {"scene": demo name or .blend path, "width", "height", "settings": {scene.pyramid},
 "renders": [{"name": ..., "settings": {...}}, ...], "out": folder}. It loads or builds the scene, then for
 each render sets the engine's settings and renders the camera with bpy.ops.render.render into
-``<out>/<name>.exr`` (multilayer, every pass), exactly as F12 with the installed extension would. It
-writes ``<out>/job.json`` with what happened (and exits non-zero when a render fails).
+``<out>/<name>.exr`` (multilayer, every pass), exactly as F12 with the installed extension would. A render
+with ``"cycles": {"samples": N, "denoise": bool, "transparent": bool, "settings": {scene.cycles}}`` renders
+with Cycles on the CPU instead. It writes ``<out>/job.json`` with what happened (and exits non-zero when a
+render fails).
 """
 
 import importlib
@@ -43,11 +45,20 @@ def main():
     compat.set_multilayer_exr(scene.render.image_settings)
     report = {"renders": [], "scene": scene_arg, "blender": bpy.app.version_string}
     percentage = scene.render.resolution_percentage
+    transparent = scene.render.film_transparent
     for r in job["renders"]:
         for key, value in {**base, **r.get("settings", {})}.items():
             setattr(scene.pyramid, key, value)
         # Warm-up renders run smaller: llvmpipe compiles a shader on its first use whatever the size.
         scene.render.resolution_percentage = int(r.get("percentage", percentage))
+        cycles = r.get("cycles")
+        scene.render.engine = "CYCLES" if cycles else "PYRAMID"
+        scene.render.film_transparent = bool(cycles.get("transparent")) if cycles else transparent
+        if cycles:
+            cy = scene.cycles
+            cy.device, cy.samples, cy.use_denoising = "CPU", int(cycles["samples"]), bool(cycles.get("denoise"))
+            for key, value in cycles.get("settings", {}).items():
+                setattr(cy, key, value)
         path = out / f"{r['name']}.exr"
         scene.render.filepath = str(path)
         t0 = time.perf_counter()

@@ -34,6 +34,8 @@ EXTENSION = "bl_ext.user_default.pyramid"
 LEVEL_COLOURS = np.array([[48, 18, 59], [70, 107, 227], [40, 188, 235], [164, 252, 60], [251, 185, 56],
                           [216, 55, 6]], np.uint8)  # coarsest first
 REPORT_THRESHOLDS = (0.25, 1.0, 4.0)
+CYCLES_SAMPLES = 128  # the report's Cycles reference (benchmarks.md section 5), denoised
+CYCLES_SWEEP = (1, 4, 16)  # Cycles with OpenImageDenoise at these samples, timed against the pyramid
 SETTABLE = ("start", "metric", "stencil")  # the config fields stored as scene settings
 
 
@@ -49,6 +51,9 @@ def add_arguments(parser):
     parser.add_argument("--height", type=int, default=None, help="output height (demo scenes: 400)")
     parser.add_argument("--report", action="store_true",
                         help="also render the naive image and a threshold sweep (error map, speed-versus-error report)")
+    parser.add_argument("--cycles-samples", type=int, default=CYCLES_SAMPLES,
+                        help=f"with --report: the samples of the Cycles reference that FLIP is measured against, "
+                             f"with the light paths Pyramid models (default {CYCLES_SAMPLES}; 0: no comparison)")
     parser.add_argument("--timeout", type=float, default=1800, help="seconds Blender may take (default 1800)")
     parser.add_argument("--blender-home", default=str(HOME),
                         help="isolated Blender user folder to install the extension into (default .cache/blender-home)")
@@ -89,17 +94,35 @@ def run(args) -> int:
                        {"name": "naive", "settings": {"naive": True}},
                        *({"name": f"sweep_{t:g}", "settings": {"naive": False, "mode": "threshold", "threshold": t}}
                          for t in REPORT_THRESHOLDS),
-                       *renders]
+                       *renders, *cycles_renders(args.cycles_samples)]
         with tempfile.TemporaryDirectory(prefix=".render-", dir=out) as tmp:
             job = run_blender_job(args.scene, settings, renders, Path(tmp), home, width=args.width,
                                   height=args.height, timeout=args.timeout)
-            write_outputs(job, Path(tmp), out, scene=args.scene, report=args.report)
+            write_outputs(job, Path(tmp), out, scene=args.scene, report=args.report,
+                          cycles_samples=args.cycles_samples)
     except (RuntimeError, ValueError, OSError) as exc:
         print(f"render failed: {exc}", file=sys.stderr)
         return 1
     print(f"wrote {out}/image.png, levels.png, mask.png, passes.exr, summary.json"
           + (", error.png, report.md, sweep.csv, speed_error.png" if args.report else ""))
     return 0
+
+
+def cycles_renders(samples: int) -> list:
+    """The job's Cycles renders for the report's comparison (none for ``samples`` 0): the coverage mask
+    (film transparent, which also loads Cycles before the timed ones), CYCLES_SWEEP with OpenImageDenoise,
+    then the reference."""
+    if samples <= 0:
+        return []
+    from ..bench.fidelity import CYCLES, MASK_SAMPLES
+
+    def render(name, n, denoise, transparent=False):
+        return {"name": name, "cycles": {"samples": n, "denoise": denoise, "transparent": transparent,
+                                         "settings": CYCLES}}
+
+    return [render("cycles_mask", MASK_SAMPLES, False, True),
+            *(render(f"cycles_{n}", n, True) for n in CYCLES_SWEEP if n < samples),
+            render("cycles", samples, True)]
 
 
 def _log(msg):
@@ -347,20 +370,34 @@ def _stats(passes: dict) -> dict:
             "warnings": [w for w in str(m.get("Pyramid warnings", "")).split("\n") if w]}
 
 
-def write_outputs(job: dict, tmp: Path, out: Path, *, scene: str, report: bool):
-    """Turn the job's EXRs into the PNGs, summary and (optionally) the report in ``out``."""
+def write_outputs(job: dict, tmp: Path, out: Path, *, scene: str, report: bool, cycles_samples: int = 0):
+    """Turn the job's EXRs into the PNGs, summary and (optionally) the report in ``out``; with the job's
+    Cycles renders (:func:`cycles_renders` of ``cycles_samples``), the report's comparison against them."""
     main = read_passes(tmp / "passes.exr")
     os.replace(tmp / "passes.exr", out / "passes.exr")  # tmp is a folder inside out: one rename, whole or absent
     naive = read_passes(tmp / "naive.exr") if report else None
     sweep = [(r["name"], main if r["name"] == "passes" else read_passes(Path(r["file"]))) for r in job["renders"]
              if report and r["name"].startswith(("sweep_", "passes"))]
-    return write_products(main, naive, sweep, out, scene=scene)
+    walls = {r["name"]: r["wall_ms"] for r in job["renders"]}
+    cycles = None
+    if report and "cycles" in walls:
+        def combined(name):
+            return read_passes(tmp / f"{name}.exr")["Combined"]
+
+        cycles = {"samples": cycles_samples, "reference": combined("cycles")[..., :3],
+                  "covered": combined("cycles_mask")[..., 3] > 0.5,
+                  "wall_ms": walls["cycles"], "pyramid_wall_ms": walls["passes"], "naive_wall_ms": walls["naive"],
+                  "sweep": [(int(name.split("_")[1]), combined(name)[..., :3], walls[name]) for name in walls
+                            if name.startswith("cycles_") and name != "cycles_mask"]}
+    return write_products(main, naive, sweep, out, scene=scene, cycles=cycles)
 
 
-def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, scene: str, display: bool = False):
+def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, scene: str, display: bool = False,
+                   cycles: dict | None = None):
     """The PNGs, summary and (when ``naive`` is given) the report from renders already read as passes
     (``{pass: (h, w, c) float32, "_meta": {...}}``, see :func:`read_passes`). ``display``: the Combined pass
-    holds display-referred colours (written as they are) rather than scene-linear ones (sRGB-encoded)."""
+    holds display-referred colours (written as they are) rather than scene-linear ones (sRGB-encoded).
+    ``cycles`` (see :func:`write_outputs`): the Cycles renders the report compares against."""
     from ..bench.common import atomic_write, markdown_table, pyplot, save_figure, write_csv, write_json, write_png
     from ..core.errors import error_e
 
@@ -416,6 +453,53 @@ def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, sc
                 f"{table}\n\n![speed versus error](speed_error.png)\n\n"
                 "Images: image.png (the `passes` render), levels.png, mask.png, error.png "
                 f"(|dR|+|dG|+|dB| from 0 to {scale}).\n")
+        if cycles is not None:
+            summary["cycles"], section = _against_cycles(cycles, combined[..., :3], ref)
+            text += section
         atomic_write(out / "report.md", text)
     write_json(out / "summary.json", summary)
     return summary
+
+
+def _against_cycles(cycles: dict, image, naive) -> tuple[dict, str]:
+    """FLIP against the Cycles reference (benchmarks.md section 5: over the pixels the geometry covers) of
+    the pyramid's image, the naive one and the Cycles sweep: the summary's entry and the report's section."""
+    from ..bench.common import markdown_table
+    from ..bench.fidelity import to_display
+    from ..core.flip import flip_map
+
+    ref = to_display(cycles["reference"])
+    covered = cycles["covered"]
+
+    def flip(img):
+        return float(flip_map(ref, to_display(img))[covered].mean()) if covered.any() else float("nan")
+
+    entry = {"samples": cycles["samples"], "wall_ms": cycles["wall_ms"], "covered": float(covered.mean()),
+             "flip": flip(image), "flip_naive": flip(naive), "pyramid_wall_ms": cycles["pyramid_wall_ms"],
+             "naive_wall_ms": cycles["naive_wall_ms"],
+             "sweep": [{"samples": n, "flip": flip(img), "wall_ms": ms} for n, img, ms in sorted(cycles["sweep"])]}
+    close = [c for c in entry["sweep"] if c["flip"] <= entry["flip"]]
+    entry["cycles_as_close"] = close[0] if close else None
+    table = markdown_table(
+        [{"render": "pyramid (this image)", "flip": entry["flip"], "s": entry["pyramid_wall_ms"] / 1000},
+         {"render": "naive (1 spp)", "flip": entry["flip_naive"], "s": entry["naive_wall_ms"] / 1000},
+         *({"render": f"Cycles {c['samples']} spp, denoised", "flip": c["flip"], "s": c["wall_ms"] / 1000}
+           for c in entry["sweep"]),
+         {"render": f"Cycles {entry['samples']} spp, denoised (the reference)", "flip": 0.0,
+          "s": entry["wall_ms"] / 1000}],
+        [("render", "render", ""), ("flip", "FLIP", ".3f"), ("s", "wall s", ".1f")])
+    if close:
+        n = close[0]["samples"]
+        verdict = (f"Cycles with OpenImageDenoise gets as close with {n} sample{'s' * (n != 1)}, in "
+                   f"{close[0]['wall_ms'] / 1000:.1f} s: the pyramid's render took "
+                   f"{entry['pyramid_wall_ms'] / close[0]['wall_ms']:.2f} of that time.")
+    else:
+        last = entry["sweep"][-1] if entry["sweep"] else None
+        verdict = ("None of the Cycles renders tried gets as close" + (
+            f" (at {last['samples']} samples: FLIP {last['flip']:.3f} in {last['wall_ms'] / 1000:.1f} s)."
+            if last else "."))
+    section = (f"\n## Against Cycles\n\nFLIP (0 = identical) against Cycles at {entry['samples']} samples, denoised, "
+               "with the light paths Pyramid models (1 diffuse and 1 glossy bounce), over the pixels the geometry "
+               f"covers ({100 * entry['covered']:.0f}% of the frame). Wall times are whole F12 renders in the same "
+               f"Blender process (scene sync included).\n\n{table}\n\n{verdict}\n")
+    return entry, section

@@ -43,7 +43,17 @@ def test_render_command_writes_image_maps_passes_and_report(tmp_path):
     assert 0 < (mask > 127).mean() < 1
     levels = np.asarray(oiio.ImageBuf(str(out / "levels.png")).get_pixels(oiio.UINT8))
     np.testing.assert_array_equal(levels, LEVEL_COLOURS[passes["Pyramid Level"][..., 0].astype(int)])
-    assert "| sweep_" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "| sweep_" in report
+    # Against Cycles (128 samples, denoised, the same light paths): FLIP of this image and the naive one
+    # over the covered pixels (a closed room: all of them), and Cycles' own low-sample renders, timed;
+    # more samples get closer to the reference (measured at 64x40: 0.112, 0.080, 0.051 at 1, 4, 16).
+    cyc = summary["cycles"]
+    assert cyc["samples"] == 128 and cyc["covered"] > 0.99 and cyc["wall_ms"] > 0
+    assert 0 < cyc["flip"] < 0.5 and 0 < cyc["flip_naive"] < 0.5
+    flips = [c["flip"] for c in cyc["sweep"]]
+    assert [c["samples"] for c in cyc["sweep"]] == [1, 4, 16] and flips[0] > flips[1] > flips[2] > 0
+    assert "## Against Cycles" in report and "| Cycles 16 spp, denoised |" in report
     assert not list(out.glob(".render-*"))  # the scratch folder is gone
 
 
