@@ -42,6 +42,7 @@ from .common import (
 BENCH_NAME = "fidelity"
 GOAL_MEAN, GOAL_WORST = 0.10, 0.25
 ROOT = Path(__file__).resolve().parents[1]
+CACHE = ROOT / ".cache" / "fidelity"  # the corpus and the Cycles references
 CYCLES = {"max_bounces": 4, "diffuse_bounces": 1, "glossy_bounces": 1, "transmission_bounces": 4}
 MASK_SAMPLES = 8  # the coverage render only needs alpha
 REPEATS = 2  # timed renders of each kind after the warm-up (the faster is kept)
@@ -53,7 +54,7 @@ def add_arguments(parser):
     parser.add_argument("--width", type=int, default=400)
     parser.add_argument("--height", type=int, default=300)
     parser.add_argument("--samples", type=int, default=128, help="Cycles samples of the reference (default 128)")
-    parser.add_argument("--cache", metavar="DIR", default=str(ROOT / ".cache" / "fidelity"),
+    parser.add_argument("--cache", metavar="DIR", default=str(CACHE),
                         help="where the corpus and the Cycles references are kept (default .cache/fidelity)")
     add_output_arguments(parser)
 
@@ -183,21 +184,24 @@ def _cycles_render(scene, path, samples, denoise, transparent):
     return (time.perf_counter() - t0) * 1000.0
 
 
-def _reference(scene, blend: Path, args) -> tuple[np.ndarray, np.ndarray, float | None]:
-    """The Cycles reference (h, w, 3) linear, the coverage mask (h, w) and the reference's render ms (None
-    when it came from the cache)."""
+def cycles_reference(scene, name: str, samples: int, cache) -> tuple[np.ndarray, np.ndarray, float | None]:
+    """The Cycles reference of ``scene`` as it is set up (benchmarks.md section 5; ``samples``, denoised),
+    kept in ``cache``/references under ``name`` (which names what the scene is: the caller's digest of it)
+    with the resolution, the samples and Blender's version: (h, w, 3) linear, the coverage mask (h, w) and
+    the reference's render ms (None when it came from the cache)."""
     import bpy
 
-    digest = hashlib.sha256(blend.read_bytes()).hexdigest()[:16]
-    key = f"{blend.stem}-{digest}-{args.width}x{args.height}-{args.samples}-{bpy.app.version_string}"
-    folder = Path(args.cache) / "references"
+    r = scene.render
+    w, h = r.resolution_x * r.resolution_percentage // 100, r.resolution_y * r.resolution_percentage // 100
+    key = f"{name}-{w}x{h}-{samples}-{bpy.app.version_string}"
+    folder = Path(cache) / "references"
     folder.mkdir(parents=True, exist_ok=True)
     ref_path, mask_path = folder / f"{key}.exr", folder / f"{key}-mask.npy"
     ms = None
     engine = scene.render.engine
     if not ref_path.is_file() or not mask_path.is_file():
         tmp, tmp_mask = folder / f".{key}.exr", folder / f".{key}-mask.exr"
-        ms = _cycles_render(scene, tmp, args.samples, True, False)
+        ms = _cycles_render(scene, tmp, samples, True, False)
         _cycles_render(scene, tmp_mask, MASK_SAMPLES, False, True)
         np.save(mask_path, _read_exr(tmp_mask)[..., 3] > 0.5)
         tmp_mask.unlink()
@@ -226,7 +230,8 @@ def measure(blend: Path, args, progress) -> dict:
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     scene = bpy.context.scene
     added = _prepare(scene, args.width, args.height)
-    ref, covered, cycles_ms = _reference(scene, blend, args)
+    digest = hashlib.sha256(blend.read_bytes()).hexdigest()[:16]
+    ref, covered, cycles_ms = cycles_reference(scene, f"{blend.stem}-{digest}", args.samples, args.cache)
     progress.step(f"{blend.stem}: Cycles reference" + (f" {cycles_ms / 1000:.1f} s" if cycles_ms else " (cached)"))
     t0 = time.perf_counter()
     data = export_scene(bpy.context.evaluated_depsgraph_get())

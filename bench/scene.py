@@ -56,6 +56,11 @@ def add_arguments(parser):
                              "those of the naive render (a load-independent cost model; nested placement)")
     parser.add_argument("--bvhtree-rays", type=int, default=20000,
                         help="rays for the BVHTree.ray_cast Python loop (0 skips it)")
+    parser.add_argument("--cycles", type=int, default=128, metavar="N",
+                        help="FLIP against a Cycles reference of N samples, denoised, with the light paths Pyramid "
+                             "models (benchmarks.md section 5; kept in .cache/fidelity/references); 0: none")
+    parser.add_argument("--cache", metavar="DIR", default=None,
+                        help="where the Cycles references are kept (default .cache/fidelity, as bench fidelity)")
     parser.add_argument("--converged", type=int, default=0, metavar="N",
                         help="also measure E against a converged render: the mean of N unfiltered naive renders "
                              "with other rays (0, the default, skips it; about N naive renders' time)")
@@ -73,6 +78,7 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     from ..scene.export import export_scene
 
     scene = demo.build(name, args.width, args.height)
+    cycles = _cycles(scene, name, args.cycles, args.cache, progress)
     dg = bpy.context.evaluated_depsgraph_get()
     for inst in dg.object_instances:  # make Blender evaluate everything before the export is timed
         _ = inst.object.data
@@ -85,7 +91,8 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     w, h = sampler.width, sampler.height
     thresholds = [float(t) for t in args.thresholds.split(",") if t.strip()]
     converged = _converged(data, bvh, options, w, h, args.converged)
-    rows, naive_ms = _sweep(name, pyramid, w, h, thresholds, args.repeats, progress, converged=converged)
+    rows, naive_ms = _sweep(name, pyramid, w, h, thresholds, args.repeats, progress, converged=converged,
+                            cycles=cycles)
     noise_e = _naive_noise(data, bvh, options, pyramid, w, h)
     if args.work:
         _step_work(rows, data, bvh, options, pyramid, thresholds, w, h)
@@ -108,13 +115,15 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
             "instances": int(len(data.instance_mesh)), "meshes": len(data.meshes), "lights": len(data.lights),
             "naive_ms": naive_ms, "naive_noise_e": noise_e, "converged_renders": args.converged,
             "naive_error_converged": rows[0].get("naive_error_converged"),
+            "naive_flip": rows[0].get("naive_flip"), "cycles_samples": args.cycles,
             "options": {k: v for k, v in options.__dict__.items() if k != "config"},
             "config": options.config.spec(), "ablation": ablation, **rays}
     best = _within_e1(rows)
     top = _best_at_e1(name, "", options.config, rows)
     if best:
         info.update(best_speedup_at_e1=top["speedup"], overhead_at_best=top["overhead"],
-                    threshold_at_best=top["threshold"], spp_at_best=top["spp"], error_at_best=top["error"])
+                    threshold_at_best=top["threshold"], spp_at_best=top["spp"], error_at_best=top["error"],
+                    flip_at_best=next((r.get("flip") for r in rows if r["threshold"] == top["threshold"]), None))
     # The issue's operating point: E <= 1% and overhead <= 1.3 (fixed per-frame costs weigh more at low spp).
     both = [r for r in best if r["overhead"] <= 1.3]
     if both:
@@ -139,11 +148,28 @@ def _variants(config):
             ("start 8", config.replace(start=8))]
 
 
-def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label="", converged=None):
+def _cycles(scene, name, samples, cache, progress):
+    """The Cycles reference of demo scene ``name`` as built (its display image and coverage mask:
+    bench/fidelity.py cycles_reference, named by a digest of the demo builders' source, kept in ``cache``
+    or bench fidelity's), or None for 0 ``samples``."""
+    if samples <= 0:
+        return None
+    import hashlib
+
+    from ..scene import demo
+    from .fidelity import CACHE, cycles_reference, to_display
+
+    digest = hashlib.sha256(Path(demo.__file__).read_bytes()).hexdigest()[:16]
+    ref, covered, ms = cycles_reference(scene, f"demo-{name}-{digest}", samples, cache or CACHE)
+    progress.step(f"{name}: Cycles reference" + (f" {ms / 1000:.1f} s" if ms else " (cached)"), n=0)
+    return to_display(ref), covered
+
+
+def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label="", converged=None, cycles=None):
     """Naive and pyramid renders per threshold: the rows (E, spp, ms, speedup, overhead; with a
-    ``converged`` render, E of both against it) and the best naive ms. Naive and pyramid alternate, so a
-    change of load on a shared machine hits both alike; each row keeps its own best naive time for its
-    ratios."""
+    ``converged`` render, E of both against it; with ``cycles`` (:func:`_cycles`), FLIP of both against
+    it) and the best naive ms. Naive and pyramid alternate, so a change of load on a shared machine hits
+    both alike; each row keeps its own best naive time for its ratios."""
     from ..core.errors import error_e, psnr
 
     # Warm-up: llvmpipe compiles each program on its first use, and the naive pass of each configuration is
@@ -174,9 +200,20 @@ def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label="", converg
         if converged is not None:
             rows[-1].update(error_converged=error_e(res.image[..., :3], converged),
                             naive_error_converged=error_e(naive[..., :3], converged))
+        if cycles is not None:
+            rows[-1].update(flip=_flip(cycles, res.image), naive_flip=_flip(cycles, naive))
         tag = f" ({label})" if label else ""
         progress.step(f"{name}{tag}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {row_naive / row_ms:.2f}x")
     return rows, naive_ms
+
+
+def _flip(cycles, image) -> float:
+    """FLIP of linear ``image`` against the Cycles reference over its covered pixels (benchmarks.md 5)."""
+    from ..core.flip import flip_map
+    from .fidelity import to_display
+
+    ref, covered = cycles
+    return float(flip_map(ref, to_display(image[..., :3]))[covered].mean()) if covered.any() else float("nan")
 
 
 def _within_e1(rows) -> list:
@@ -342,7 +379,7 @@ _COLUMNS = [("scene", "scene", ""), ("threshold", "threshold", ".3g"), ("spp", "
             ("psnr", "PSNR", ".1f"), ("speedup", "speedup", ".2f"), ("overhead", "ms/(spp x naive)", ".2f"),
             ("speedup_cpu", "speedup (CPU time)", ".2f"), ("overhead_cpu", "overhead (CPU time)", ".2f"),
             ("work", "step work", ".3f"), ("hardness", "work / spp", ".2f"),
-            ("error_converged", "E vs converged (%)", ".3f"),
+            ("flip", "FLIP vs Cycles", ".3f"), ("error_converged", "E vs converged (%)", ".3f"),
             ("naive_error_converged", "naive E vs converged (%)", ".3f")]
 
 
@@ -378,13 +415,17 @@ def _report(folder: Path, payload: dict):
              "swing with the load of other processes on a shared machine; the CPU-time columns count only "
              "this process's threads (llvmpipe renders on them). `E naive vs naive, other rays`: E between "
              "the naive image and a naive render with the next pattern seed (other ray directions), the part "
-             "of E that the naive image's own noise accounts for.", ""]
+             "of E that the naive image's own noise accounts for. `FLIP vs Cycles` (`--cycles N`, "
+             "benchmarks.md section 5): FLIP against Cycles at N samples, denoised, with the light paths "
+             "Pyramid models, over the pixels the geometry covers: how far each image is from the one the "
+             "user will finally render.", ""]
     summary_cols = [("scene", "scene", ""), ("triangles", "triangles", ""), ("instances", "instances", ""),
                     ("export_ms", "export ms", ".0f"), ("bvh_ms", "BVH ms", ".0f"),
                     ("glsl_rays_per_s", "GLSL rays/s", ".3g"), ("embree_rays_per_s", "Embree rays/s", ".3g"),
                     ("bvhtree_rays_per_s", "BVHTree rays/s", ".3g"), ("naive_ms", "naive ms", ".0f"),
                     ("naive_noise_e", "E naive vs naive, other rays (%)", ".3f"),
-                    ("best_speedup_at_e1", "best speedup at E<=1%", ".2f"),
+                    ("naive_flip", "naive FLIP vs Cycles", ".3f"),
+                    ("best_speedup_at_e1", "best speedup at E<=1%", ".2f"), ("flip_at_best", "FLIP there", ".3f"),
                     ("overhead_at_best", "overhead there", ".2f"),
                     ("speedup_at_e1_overhead13", "best speedup at E<=1%, overhead<=1.3", ".2f"),
                     ("cpu_speedup_at_e1_overhead13", "same, CPU time", ".2f")]

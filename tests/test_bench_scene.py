@@ -9,6 +9,7 @@ leave room for the scene's own spread (measured values in each test)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from test_scene_sampler import scene as demo_scene
 
 from pyramid.bench.scene import _converged, _naive_noise
@@ -68,3 +69,32 @@ def test_naive_noise_is_the_error_between_renders_with_other_rays(gl):
                   _unfiltered_naive(sc, sampler.bvh, options, sampler.seed + 1))
     sampler.release()
     assert noise > 0.1 and noise < 0.7 * raw, (noise, raw)
+
+
+def test_bench_scene_reports_flip_against_cycles(tmp_path):
+    """``bin/pyramid bench scene --cycles N`` as a user runs it (a process of its own): every row has FLIP
+    against a real Cycles reference (4 samples here, kept in the given cache), the naive image too; a second
+    run takes the reference from the cache and measures the same FLIP (to 1e-4: the renders' last bits may
+    differ, measured 1e-8)."""
+    import json
+    import subprocess
+    import sys
+
+    def bench():
+        out = tmp_path / "scene.json"
+        argv = ["bench", "scene", "--scene", "interior", "--width", "64", "--height", "40", "--thresholds", "1,4",
+                "--no-ablation", "--repeats", "1", "--bvhtree-rays", "0", "--cycles", "4", "--cache",
+                str(tmp_path / "cache"), "--json", str(out)]
+        code = f"import sys; from pyramid.cli import main; sys.exit(main({argv!r}))"
+        run = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=600)
+        assert run.returncode == 0, run.stderr[-3000:]
+        return json.loads(out.read_text()), run.stdout
+
+    d, stdout = bench()
+    rows = d["rows"]
+    assert [r["threshold"] for r in rows] == [1.0, 4.0]
+    assert all(0.0 < r["flip"] < 1.0 and 0.0 < r["naive_flip"] < 1.0 for r in rows)
+    assert d["scenes"][0]["naive_flip"] == rows[0]["naive_flip"] and "FLIP vs Cycles" in stdout
+    assert len(list((tmp_path / "cache" / "references").glob("demo-interior-*-64x40-4-*.exr"))) == 1
+    again, _ = bench()
+    assert [r["flip"] for r in again["rows"]] == pytest.approx([r["flip"] for r in rows], rel=1e-4)
