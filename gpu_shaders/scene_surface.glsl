@@ -92,6 +92,20 @@ vec3 srgb_to_linear(vec3 c) {
 
 vec4 texture_lookup(int index, vec2 uv) {
     ivec4 hdr = scene_texture[index];
+    if ((hdr.w & 16) != 0) {
+        // a UDIM image (scene/data.py: pack_textures): the tile under uv, at the fraction of uv
+        ivec2 t = ivec2(floor(uv));
+        int want = 1001 + t.x + 10 * t.y;
+        int found = -1;
+        for (int k = 0; k < hdr.y && t.x >= 0 && t.x < 10 && t.y >= 0; ++k) {
+            ivec4 row = scene_texture[hdr.x + k / 2];
+            ivec2 pair = (k & 1) == 0 ? row.xy : row.zw;
+            if (pair.x == want) found = pair.y;
+        }
+        if (found < 0) return vec4(0.0);
+        hdr = scene_texture[found];
+        uv -= vec2(t);
+    }
     vec2 s = uv * vec2(hdr.yz) - 0.5;
     vec4 c;
     if ((hdr.w & 4) != 0) {

@@ -96,6 +96,10 @@ class Texture:
     extension: str = "REPEAT"  # REPEAT, EXTEND or CLIP
     interpolation: str = "Linear"  # Linear or Closest
     srgb: bool = False
+    # A UDIM image: ((tile number, index of that tile's Texture), ...), pixels unused. Its lookup at uv
+    # reads tile 1001 + floor(u) + 10 floor(v) at the fraction of uv, as Cycles does (u in [0, 10), v >= 0;
+    # elsewhere, or where no tile is, transparent black).
+    tiles: tuple = ()
 
 
 @dataclass
@@ -414,19 +418,30 @@ def pack_emitters(triangles: np.ndarray, first_row: int) -> tuple[np.ndarray, np
 def pack_textures(textures: list) -> tuple[np.ndarray, np.ndarray]:
     """All texels in one array and a header per texture.
 
-    Returns (texels (N, 4) float32, headers (T, 4) int32: first texel, width, height, flags) where flags
+    Returns (texels (N, 4) float32, headers (T', 4) int32: first texel, width, height, flags) where flags
     bit 0-1 is the extension (0 repeat, 1 extend, 2 clip, 3 "PANORAMA": repeat in u, extend in v), bit 2
-    set for closest interpolation and bit 3 for sRGB-encoded colour (:class:`Texture`).
+    set for closest interpolation and bit 3 for sRGB-encoded colour (:class:`Texture`). Header i is
+    texture i's; a UDIM texture's (flags bit 4) is (first row, tiles, 0, flags) instead, its rows after
+    every texture's header holding (tile number, its texture's index) two to a row.
     """
     ext_code = {"REPEAT": 0, "EXTEND": 1, "CLIP": 2, "MIRROR": 0, "PANORAMA": 3}
     headers = np.zeros((max(len(textures), 1), 4), np.int32)
+    rows = []
     chunks = []
     base = 0
     for i, t in enumerate(textures):
+        if t.tiles:
+            pairs = np.asarray(t.tiles, np.int32).reshape(-1, 2)
+            headers[i] = (len(headers) + len(rows), len(pairs), 0, 16)
+            padded = np.concatenate([pairs, np.full((len(pairs) % 2, 2), -1, np.int32)])
+            rows.extend(padded.reshape(-1, 4))
+            continue
         h, w = t.pixels.shape[:2]
         flags = ext_code.get(t.extension, 0) | (4 if t.interpolation == "Closest" else 0) | (8 if t.srgb else 0)
         headers[i] = (base, w, h, flags)
         chunks.append(np.ascontiguousarray(t.pixels, F32).reshape(-1, 4))
         base += w * h
+    if rows:
+        headers = np.concatenate([headers, np.asarray(rows, np.int32)])
     texels = np.concatenate(chunks) if chunks else np.zeros((1, 4), F32)
     return texels, headers

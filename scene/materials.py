@@ -23,6 +23,7 @@ from .data import CHANNEL_ALPHA, CHANNEL_LUMINANCE, CHANNEL_NONE, NO_TEXTURE, Ma
 from .nodes import as_colour, as_float, constant, socket_value, source
 
 MAX_TEXTURE_SIZE = 4096  # larger images are decimated to this (texture memory on the GPU is one buffer)
+UDIM_PIXELS = np.zeros((1, 1, 4), np.float32)  # a UDIM texture's own (unused) pixels, one array for all
 
 
 class TextureTable:
@@ -48,6 +49,10 @@ class TextureTable:
         key = (image.name, node.extension, node.interpolation)
         if key in self._index:
             return self._index[key]
+        interp = "Closest" if node.interpolation == "Closest" else "Linear"
+        if image.source == "TILED":
+            self._index[key] = self._add_tiles(image, node.extension, interp)
+            return self._index[key]
         srgb = is_srgb_bytes(image)  # kept encoded, decoded after the lookup interpolates (Texture)
         pixels = self.pixels(image, decode=not srgb)
         if pixels is None:
@@ -55,27 +60,95 @@ class TextureTable:
                                  "the base colour value instead")
             self._index[key] = NO_TEXTURE
             return NO_TEXTURE
-        interp = "Closest" if node.interpolation == "Closest" else "Linear"
         self.textures.append(Texture(image.name, pixels, node.extension, interp, srgb=srgb))
         self._index[key] = len(self.textures) - 1
         return self._index[key]
 
+    def _add_tiles(self, image, extension: str, interp: str) -> int:
+        """A UDIM image: a texture per tile it can read, then the one that maps uv onto them (Texture.tiles)."""
+        pairs, missing = [], []
+        for tile in image.tiles:
+            state = (image.filepath_raw, len(image.packed_files), tuple(tile.size), int(tile.channels),
+                     image.colorspace_settings.name)
+            got = self._cached((image.name, int(tile.number)), state, not image.is_dirty,
+                               lambda n=int(tile.number): tile_pixels(image, n))
+            if got is None:
+                missing.append(str(tile.number))
+                continue
+            pixels, srgb = got
+            self.textures.append(Texture(f"{image.name} {tile.number}", pixels, extension, interp, srgb=srgb))
+            pairs.append((int(tile.number), len(self.textures) - 1))
+        if missing:
+            self.warnings.append(f"UDIM image {image.name!r}: tile(s) {', '.join(missing)} have no pixel data "
+                                 "(missing files?); they render transparent black")
+        if not pairs:
+            return NO_TEXTURE
+        self.textures.append(Texture(image.name, UDIM_PIXELS, extension, interp, tiles=tuple(pairs)))
+        return len(self.textures) - 1
+
     def pixels(self, image, decode: bool = True):
         """The image's pixels ((h, w, 4) float32 scene-linear; not ``decode``: as stored) through the cache,
         or None without data."""
-        if self._pixel_cache is None or image.is_dirty or image.source != "FILE":
-            return image_pixels(image, decode)  # generated, painted, sequences and movies: read every time
         state = (image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
                  bool(image.is_float), image.colorspace_settings.name)
-        key = (image.name, decode)
+        # generated, painted, sequences and movies: read every time
+        cacheable = not image.is_dirty and image.source == "FILE"
+        return self._cached((image.name, decode), state, cacheable, lambda: image_pixels(image, decode))
+
+    def _cached(self, key, state, cacheable: bool, load):
+        """``load()`` through the pixel cache under ``key`` while ``state`` is the same (None: no data)."""
+        if self._pixel_cache is None or not cacheable:
+            return load()
         hit = self._pixel_cache.get(key)
         if hit is None or hit[0] != state:
-            pixels = image_pixels(image, decode)
-            if pixels is None:
+            got = load()
+            if got is None:
                 return None
-            hit = (state, pixels)
+            hit = (state, got)
         self.kept[key] = hit
         return hit[1]
+
+
+def udim_path(filepath: str, number: int) -> str:
+    """The file of UDIM tile ``number`` of a tiled image's ``filepath`` (its <UDIM> or <UVTILE> token)."""
+    u, v = (number - 1001) % 10, (number - 1001) // 10
+    return filepath.replace("<UDIM>", str(number)).replace("<UVTILE>", f"u{u + 1}_v{v + 1}")
+
+
+def tile_pixels(image, number: int):
+    """UDIM tile ``number`` of tiled ``image`` as (pixels as :func:`image_pixels` gives them, kept
+    sRGB-encoded for :func:`is_srgb_bytes`; whether they are), or None without data: read from the image's
+    packed data or from the tile's file, through a temporary image datablock (removed again)."""
+    import os
+    import tempfile
+
+    import bpy
+
+    packed = next((p.packed_file for p in image.packed_files if p.tile_number == number), None)
+    tmp = None
+    try:
+        if packed is not None:
+            fd, tmp = tempfile.mkstemp(suffix=os.path.splitext(image.filepath_raw)[1] or ".png")
+            with os.fdopen(fd, "wb") as f:
+                f.write(packed.data)
+            path = tmp
+        else:
+            path = bpy.path.abspath(udim_path(image.filepath_raw, number), library=image.library)
+            if not os.path.isfile(path):
+                return None
+        tile = bpy.data.images.load(path, check_existing=False)
+        try:
+            tile.colorspace_settings.name = image.colorspace_settings.name
+            srgb = is_srgb_bytes(tile)
+            pixels = image_pixels(tile, decode=not srgb)
+            return None if pixels is None else (pixels, srgb)
+        finally:
+            bpy.data.images.remove(tile)
+    except (RuntimeError, OSError):
+        return None
+    finally:
+        if tmp is not None:
+            os.unlink(tmp)
 
 
 def is_srgb_bytes(image) -> bool:

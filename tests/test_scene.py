@@ -278,6 +278,31 @@ def test_a_tangent_space_normal_map_shades_as_in_cycles(home):
     assert np.ptp(flat) < 1e-6 and np.abs(flat - cycles).max() > 0.3
 
 
+def test_a_udim_image_maps_each_tile_where_cycles_does(home):
+    """A UDIM image of two tiles (1001 red, 1002 blue) on a plane whose uv spans u 0 to 2: each half of the
+    Pyramid's naive render shows its tile's colour where Cycles does (within 0.02 of values up to 0.55:
+    the engine's sun shading beside Cycles' 4 samples), from the tiles' files and, once packed, from the
+    packed data alone. A tile without data is named in a warning (its uv renders transparent black)."""
+    r = probe("udim", home)
+    assert r["tiles"] == [1001, 1002] and "<UDIM>" in r["path"]
+    assert r["warnings"] == [], r["warnings"]
+    udim = [t for t in r["textures"] if t["tiles"]]
+    assert len(udim) == 1 and [p[0] for p in udim[0]["tiles"]] == [1001, 1002]
+    assert all(t["srgb"] for t in r["textures"] if not t["tiles"])  # each tile an sRGB byte image
+    cycles, pyramid, packed = (np.array(r[k])[8] for k in ("cycles", "pyramid", "packed"))
+    left, right = slice(4, 28), slice(36, 60)
+    for half in (left, right):
+        assert np.abs(pyramid[half] - cycles[half]).max() < 0.02, (pyramid[half].mean(0), cycles[half].mean(0))
+    assert pyramid[left].mean(0)[0] > 3 * pyramid[left].mean(0)[2]  # red on the left
+    assert pyramid[right].mean(0)[2] > 3 * pyramid[right].mean(0)[0]  # blue on the right
+    np.testing.assert_allclose(packed, pyramid, atol=1e-6)
+    assert r["packed_warnings"] == [], r["packed_warnings"]
+    # A third tile without a file (1003, beyond the plane's uv): named, the other two render as before.
+    np.testing.assert_allclose(np.array(r["missing"])[8], pyramid, atol=1e-6)
+    said = r["missing_warnings"]
+    assert [w for w in said if "UDIM image 'paint.1001.png': tile(s) 1003 " in w], said
+
+
 def test_a_gltf_import_with_pbr_maps_is_read_whole(home):
     """Materials with a tinted base colour image, a metallic-roughness image and a normal map, written as
     glTF and read back by Blender's importer: the importer's node trees are read without a warning, the

@@ -21,17 +21,18 @@ from pyramid.scene.data import Texture
 W, H = 64, 48
 
 
-def textured_ground(texels, srgb, interpolation="Linear"):
-    """The shading tests' scene with its ground (10 x 10, uv 0-1 across it) textured by ``texels`` (rows of
-    (r, g, b, a)) and no emission."""
+def textured_ground(texels, srgb, interpolation="Linear", textures=None, uv_scale=1.0):
+    """The shading tests' scene with its ground (10 x 10, uv 0 to ``uv_scale`` across it) textured by
+    ``texels`` (rows of (r, g, b, a)), or by the last of ``textures``, and no emission."""
     sc = scene(W, H, lights=("point", "sun"))
     ground = sc.meshes[2]
-    uv = (ground.vertices[ground.triangles][..., :2] + 5.0) / 10.0
+    uv = (ground.vertices[ground.triangles][..., :2] + 5.0) / 10.0 * uv_scale
     meshes = [*sc.meshes[:2], replace(ground, uv=uv.astype(np.float32))]
+    if textures is None:
+        textures = [Texture("ground", np.asarray(texels, np.float32)[None], "EXTEND", interpolation, srgb=srgb)]
     mats = [*sc.materials[:2], replace(sc.materials[2], base_color=(1.0, 1.0, 1.0), emission=(0.0, 0.0, 0.0),
-                                       texture=0)]
-    tex = Texture("ground", np.asarray(texels, np.float32)[None], "EXTEND", interpolation, srgb=srgb)
-    return replace(sc, meshes=meshes, materials=mats, textures=[tex])
+                                       texture=len(textures) - 1)]
+    return replace(sc, meshes=meshes, materials=mats, textures=textures)
 
 
 def render(sc, bvh=None):
@@ -44,10 +45,10 @@ def render(sc, bvh=None):
         sampler.release()
 
 
-def albedo_of(texels, srgb, interpolation="Linear"):
-    black, bvh = render(textured_ground([(0, 0, 0, 1)] * 2, False))
-    white, _ = render(textured_ground([(1, 1, 1, 1)] * 2, False), bvh)
-    image, _ = render(textured_ground(texels, srgb, interpolation), bvh)
+def albedo_of(texels, srgb, interpolation="Linear", **ground):
+    black, bvh = render(textured_ground([(0, 0, 0, 1)] * 2, False, uv_scale=ground.get("uv_scale", 1.0)))
+    white, _ = render(textured_ground([(1, 1, 1, 1)] * 2, False, uv_scale=ground.get("uv_scale", 1.0)), bvh)
+    image, _ = render(textured_ground(texels, srgb, interpolation, **ground), bvh)
     lit = (white - black).min(-1) > 0.1
     with np.errstate(divide="ignore", invalid="ignore"):
         return (image - black) / (white - black), lit
@@ -75,3 +76,17 @@ def test_srgb_decode_is_per_channel_and_leaves_alpha(gl):
     albedo, lit = albedo_of([(0.5, 0.25, 1.0, 1.0)] * 2, srgb=True)
     want = srgb_to_linear(np.array([0.5, 0.25, 1.0], np.float32))
     np.testing.assert_allclose(albedo[lit], np.broadcast_to(want, albedo[lit].shape), atol=1e-3)
+
+
+def test_udim_tiles_are_read_where_uv_falls(gl):
+    """A UDIM texture of tiles 1001, 1002 and 1011 (one colour each), the ground's uv spanning 0 to 2: each
+    quarter of the ground takes its tile's colour (u >= 1: 1002; v >= 1: 1011); 1012, which the image does
+    not have, is transparent black (albedo 0), as in Cycles."""
+    colours = {1001: (0.8, 0.1, 0.1), 1002: (0.1, 0.8, 0.1), 1011: (0.1, 0.1, 0.8)}
+    tiles = [Texture(f"tile {n}", np.array([[[*c, 1.0]]], np.float32), "EXTEND", "Closest") for n, c in colours.items()]
+    udim = Texture("udim", np.zeros((1, 1, 4), np.float32), tiles=tuple((n, i) for i, n in enumerate(colours)))
+    albedo, lit = albedo_of(None, False, textures=[*tiles, udim], uv_scale=2.0)
+    want = np.array([*colours.values(), (0.0, 0.0, 0.0)], np.float32)
+    dist = np.abs(albedo[lit][:, None, :] - want[None]).max(-1)  # (pixels, colours)
+    assert dist.min(1).max() < 1e-3  # every lit ground pixel is one of them
+    assert np.all((dist < 1e-3).sum(0) > 20), (dist < 1e-3).sum(0)  # and each quarter shows

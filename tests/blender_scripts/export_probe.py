@@ -643,6 +643,55 @@ elif kind == "orm":
     plane.data.polygons.foreach_set("material_index", np.array([0 if x < 0 else 1 for x in xs], np.int32))
     out["faces"] = len(xs)
     out["constant"], out["constant_pyramid"], _ = render()
+elif kind == "udim":
+    # A UDIM image of two tiles written as files (1001 red, 1002 blue; 4 x 4 sRGB bytes), on a plane seen
+    # straight down whose uv spans u 0 to 2 (1001 on the left half, 1002 on the right), lit by a sun alone:
+    # Cycles' Combined beside the Pyramid's naive render; then with a third tile that has no file; then the
+    # image packed, its files deleted.
+    import tempfile
+
+    w, h = 64, 16
+    top_view(w, h, 2.0)
+    bpy.ops.mesh.primitive_plane_add(size=2.0)
+    plane = bpy.context.object
+    plane.scale = (1.0, 0.25, 1.0)
+    uv = plane.data.uv_layers.active.data
+    for loop in uv:
+        loop.uv = (2.0 * loop.uv[0], loop.uv[1])
+    folder = Path(tempfile.mkdtemp())
+    for number, colour in ((1001, (0.8, 0.2, 0.1, 1.0)), (1002, (0.1, 0.3, 0.9, 1.0))):
+        tile = bpy.data.images.new(f"tile{number}", 4, 4)
+        tile.pixels.foreach_set(np.tile(np.array(colour, np.float32), 16))
+        tile.filepath_raw, tile.file_format = str(folder / f"paint.{number}.png"), "PNG"
+        tile.save()
+        bpy.data.images.remove(tile)
+    image = bpy.data.images.load(str(folder / "paint.1001.png"))
+    image.source = "TILED"  # finds paint.1002.png beside it, and takes paint.<UDIM>.png as its path
+    mat = _scenes.principled("Tiled", (1.0, 1.0, 1.0), Roughness=1.0, **{"Specular IOR Level": 0.0})
+    tex = mat.node_tree.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.interpolation = image, "Closest"
+    mat.node_tree.links.new(tex.outputs["Color"], mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"])
+    plane.data.materials.append(mat)
+    sun_alone((0.0, 0.0, 0.0))
+
+    def naive():
+        data = export_scene(bpy.context.evaluated_depsgraph_get())
+        return naive_render(data, w, h)[..., :3].tolist(), data
+
+    out = {"tiles": [t.number for t in image.tiles], "path": image.filepath_raw}
+    out["pyramid"], data = naive()
+    out["warnings"] = list(data.warnings)
+    out["textures"] = [{"name": t.name, "tiles": [list(p) for p in t.tiles], "srgb": t.srgb} for t in data.textures]
+    out["cycles"] = cycles_render(4)[..., :3].tolist()
+    extra = image.tiles.new(tile_number=1003)  # no file
+    out["missing"], data = naive()
+    out["missing_warnings"] = list(data.warnings)
+    image.tiles.remove(extra)
+    image.pack()
+    for f in folder.iterdir():
+        f.unlink()  # the packed data alone
+    out["packed"], data = naive()
+    out["packed_warnings"] = list(data.warnings)
 elif kind == "normal_map":
     # A tangent-space Normal Map on a plane seen straight down through pixel centres, lit by a sun alone:
     # four texels (Closest), each a normal tilted another way (flat; 30 degrees towards +u; 30 degrees
