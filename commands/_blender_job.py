@@ -6,7 +6,7 @@ each render sets the engine's settings and renders the camera with bpy.ops.rende
 ``<out>/<name>.exr`` (multilayer, every pass), exactly as F12 with the installed extension would. A render
 with ``"cycles": {"samples": N, "denoise": bool, "transparent": bool, "settings": {scene.cycles}}`` renders
 with Cycles on the CPU instead. It writes ``<out>/job.json`` with what happened (and exits non-zero when a
-render fails).
+render fails; an ``"optional"`` render's failure is recorded and the job goes on).
 """
 
 import importlib
@@ -52,27 +52,29 @@ def main():
         # Warm-up renders run smaller: llvmpipe compiles a shader on its first use whatever the size.
         scene.render.resolution_percentage = int(r.get("percentage", percentage))
         cycles = r.get("cycles")
-        scene.render.engine = "CYCLES" if cycles else "PYRAMID"
-        scene.render.film_transparent = bool(cycles.get("transparent")) if cycles else transparent
-        if cycles:
-            cy = scene.cycles
-            cy.device, cy.samples, cy.use_denoising = "CPU", int(cycles["samples"]), bool(cycles.get("denoise"))
-            for key, value in cycles.get("settings", {}).items():
-                setattr(cy, key, value)
         path = out / f"{r['name']}.exr"
         scene.render.filepath = str(path)
         t0 = time.perf_counter()
         try:
+            scene.render.engine = "CYCLES" if cycles else "PYRAMID"
+            scene.render.film_transparent = bool(cycles.get("transparent")) if cycles else transparent
+            if cycles:
+                cy = scene.cycles
+                cy.device, cy.samples = "CPU", int(cycles["samples"])
+                cy.use_denoising = bool(cycles.get("denoise"))
+                for key, value in cycles.get("settings", {}).items():
+                    setattr(cy, key, value)
             bpy.ops.render.render(write_still=True)
             error = None
-        except RuntimeError as exc:
-            error = str(exc).strip()
-        report["renders"].append({"name": r["name"], "file": str(path), "error": error,
+        except (RuntimeError, TypeError, AttributeError) as exc:  # (TypeError: a Blender without Cycles)
+            error = str(exc).strip() or type(exc).__name__
+        optional = bool(r.get("optional"))
+        report["renders"].append({"name": r["name"], "file": str(path), "error": error, "optional": optional,
                                   "wall_ms": (time.perf_counter() - t0) * 1000.0})
-        if error:
+        if error and not optional:
             break
     (out / "job.json").write_text(json.dumps(report, indent=2))
-    return 1 if any(r["error"] for r in report["renders"]) else 0
+    return 1 if any(r["error"] and not r["optional"] for r in report["renders"]) else 0
 
 
 if __name__ == "__main__":

@@ -117,8 +117,8 @@ def cycles_renders(samples: int) -> list:
     from ..bench.fidelity import CYCLES, MASK_SAMPLES
 
     def render(name, n, denoise, transparent=False):
-        return {"name": name, "cycles": {"samples": n, "denoise": denoise, "transparent": transparent,
-                                         "settings": CYCLES}}
+        return {"name": name, "optional": True, "cycles": {"samples": n, "denoise": denoise,
+                                                           "transparent": transparent, "settings": CYCLES}}
 
     return [render("cycles_mask", MASK_SAMPLES, False, True),
             *(render(f"cycles_{n}", n, True) for n in CYCLES_SWEEP if n < samples),
@@ -315,7 +315,7 @@ def run_blender_job(scene: str, settings: dict, renders: list, out: Path, home: 
     if not report_path.is_file():
         raise RuntimeError(f"Blender failed before rendering:\n{(res.stdout + res.stderr)[-3000:]}")
     report = json.loads(report_path.read_text())
-    failed = [r for r in report["renders"] if r["error"]]
+    failed = [r for r in report["renders"] if r["error"] and not r.get("optional")]
     if failed:
         raise RuntimeError(f"render {failed[0]['name']!r} failed: {failed[0]['error']}")
     return report
@@ -378,9 +378,12 @@ def write_outputs(job: dict, tmp: Path, out: Path, *, scene: str, report: bool, 
     naive = read_passes(tmp / "naive.exr") if report else None
     sweep = [(r["name"], main if r["name"] == "passes" else read_passes(Path(r["file"]))) for r in job["renders"]
              if report and r["name"].startswith(("sweep_", "passes"))]
-    walls = {r["name"]: r["wall_ms"] for r in job["renders"]}
+    walls = {r["name"]: r["wall_ms"] for r in job["renders"] if not r["error"]}
     cycles = None
-    if report and "cycles" in walls:
+    failed = [r for r in job["renders"] if r["error"] and r["name"].startswith("cycles")]
+    if failed:  # the comparison is left out, and says why
+        cycles = {"error": f"Cycles render {failed[0]['name']!r} failed: {failed[0]['error']}"}
+    elif report and "cycles" in walls:
         def combined(name):
             return read_passes(tmp / f"{name}.exr")["Combined"]
 
@@ -453,7 +456,10 @@ def write_products(main: dict, naive: dict | None, sweep: list, out: Path, *, sc
                 f"{table}\n\n![speed versus error](speed_error.png)\n\n"
                 "Images: image.png (the `passes` render), levels.png, mask.png, error.png "
                 f"(|dR|+|dG|+|dB| from 0 to {scale}).\n")
-        if cycles is not None:
+        if cycles is not None and "error" in cycles:
+            summary["cycles"] = {"error": cycles["error"]}
+            text += f"\n## Against Cycles\n\nNot measured: {cycles['error']}.\n"
+        elif cycles is not None:
             summary["cycles"], section = _against_cycles(cycles, combined[..., :3], ref)
             text += section
         atomic_write(out / "report.md", text)

@@ -62,3 +62,27 @@ def test_render_command_reports_bad_input(tmp_path):
            "--out", str(tmp_path / "out"), "--blender-home", str(tmp_path / "home")]
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, check=False)
     assert res.returncode == 1 and "no such .blend file" in res.stderr
+
+
+def test_a_failing_cycles_render_leaves_the_report_without_the_comparison(tmp_path):
+    """The job's Cycles renders are optional: one that fails (here a setting this Blender does not have,
+    as a Blender without Cycles would fail) is recorded, the job goes on, and the report says what left the
+    comparison out instead of losing the Pyramid's outputs."""
+    from pyramid.commands.render import ensure_installed, run_blender_job, write_outputs
+
+    home = ensure_installed(home=tmp_path / "home")
+    renders = [{"name": "naive", "settings": {"naive": True}}, {"name": "passes", "settings": {}},
+               {"name": "cycles_mask", "optional": True,
+                "cycles": {"samples": 1, "denoise": False, "transparent": True, "settings": {"no_such_setting": 1}}},
+               {"name": "cycles", "optional": True, "cycles": {"samples": 1, "denoise": False, "settings": {}}}]
+    work, out = tmp_path / "work", tmp_path / "out"
+    work.mkdir()
+    out.mkdir()
+    job = run_blender_job("interior", {"indirect_samples": 4}, renders, work, home, width=32, height=20, timeout=600)
+    by_name = {r["name"]: r for r in job["renders"]}
+    assert by_name["passes"]["error"] is None and "no_such_setting" in by_name["cycles_mask"]["error"]
+    assert by_name["cycles"]["error"] is None  # the job went on
+    summary = write_outputs(job, work, out, scene="interior", report=True, cycles_samples=1)
+    assert "cycles_mask" in summary["cycles"]["error"]
+    assert "Not measured: Cycles render 'cycles_mask' failed" in (out / "report.md").read_text()
+    assert (out / "image.png").is_file()
