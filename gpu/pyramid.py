@@ -548,7 +548,8 @@ class GPUPyramid:
     def _filtered(self, values_key, lv: Level, steps, dtype, name):
         """The key of a texture laid out as ``lv``'s ``values_key`` (apron included, but for the apron's
         values) holding its values after the light filter's a-trous ``steps`` (in level pixels; the guide
-        bound and drawn), in textures of ``dtype`` keyed (``name``, 0 or 1), one size per name."""
+        bound and drawn), in textures of ``dtype`` keyed (``name``, 0 or 1), one size per name; (``name``, 2)
+        holds the despeckled values that the first step's light weight reads."""
         size = self._tex(values_key).size
         for p in (self.p_despeckle, self.p_denoise):
             _set(p, "out_size", (lv.width, lv.height))

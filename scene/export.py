@@ -28,7 +28,7 @@ class ExportCache:
 
     def __init__(self):
         self.meshes: dict = {}  # stable key -> (fingerprint, MeshData)
-        self.image_pixels: dict = {}  # (image name, decoded) -> (state, pixels) of the file images it used
+        self.image_pixels: dict = {}  # (image name, ...) -> (state, pixels) of the file images it used
         self.world = None  # the previous export's World (its environment maps are kept while unchanged)
 
 

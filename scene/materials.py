@@ -29,11 +29,11 @@ UDIM_PIXELS = np.zeros((1, 1, 4), np.float32)  # a UDIM texture's own (unused) p
 class TextureTable:
     """Images used by the exported materials, each read once (keyed by the image's name).
 
-    ``pixel_cache`` (``ExportCache.image_pixels`` of the previous export: (image name, decoded) ->
-    (state, pixels)): pixels reused while the image's state (file, size, channels, colour space) is the
-    same. Images with unsaved changes (painted), generated images, sequences and movies are read every
-    time. ``kept`` is the cache for the next export: the file images this one used, so removed ones do not
-    stay in memory."""
+    ``pixel_cache`` (``ExportCache.image_pixels`` of the previous export: (image name, decoded) or
+    (image name, "tile", UDIM tile number) -> (state, pixels)): pixels reused while the image's state
+    (file, size, channels, colour space) is the same. Images with unsaved changes (painted), generated
+    images, sequences and movies are read every time. ``kept`` is the cache for the next export: the file
+    images this one used, so removed ones do not stay in memory."""
 
     def __init__(self, pixel_cache: dict | None = None):
         self._pixel_cache = pixel_cache
@@ -70,7 +70,7 @@ class TextureTable:
         for tile in image.tiles:
             state = (image.filepath_raw, len(image.packed_files), tuple(tile.size), int(tile.channels),
                      image.colorspace_settings.name)
-            got = self._cached((image.name, int(tile.number)), state, not image.is_dirty,
+            got = self._cached((image.name, "tile", int(tile.number)), state, not image.is_dirty,
                                lambda n=int(tile.number): tile_pixels(image, n))
             if got is None:
                 missing.append(str(tile.number))
@@ -78,11 +78,13 @@ class TextureTable:
             pixels, srgb = got
             self.textures.append(Texture(f"{image.name} {tile.number}", pixels, extension, interp, srgb=srgb))
             pairs.append((int(tile.number), len(self.textures) - 1))
+        if not pairs:
+            self.warnings.append(f"UDIM image {image.name!r} has no tile with pixel data (missing files?); its "
+                                 "material uses the base colour value instead")
+            return NO_TEXTURE
         if missing:
             self.warnings.append(f"UDIM image {image.name!r}: tile(s) {', '.join(missing)} have no pixel data "
                                  "(missing files?); they render transparent black")
-        if not pairs:
-            return NO_TEXTURE
         self.textures.append(Texture(image.name, UDIM_PIXELS, extension, interp, tiles=tuple(pairs)))
         return len(self.textures) - 1
 

@@ -213,9 +213,9 @@ elif kind == "texture_cache":
         texture = export_scene(bpy.context.evaluated_depsgraph_get(), cache=cache).textures[0]
         exports.append(texture.pixels)
         if step == "again":
-            cached_after_again = sorted(name for name, _ in cache.image_pixels)
+            cached_after_again = sorted(key[0] for key in cache.image_pixels)
     out = {"source": img.source, "dirty": img.is_dirty, "cached_after_again": cached_after_again,
-           "cached_at_end": sorted(name for name, _ in cache.image_pixels), "srgb": texture.srgb,
+           "cached_at_end": sorted(key[0] for key in cache.image_pixels), "srgb": texture.srgb,
            "same": [exports[i] is exports[i - 1] for i in range(1, len(exports))],
            "shapes": [list(e.shape) for e in exports],
            "equal_again": bool(np.array_equal(exports[0], exports[1])),
