@@ -202,9 +202,31 @@ int light_samples(int i) {
     return soft ? SCENE_LIGHT_SAMPLES : 1;
 }
 
+// The specular of light i at s seen from v, unshadowed, over n points of the light (the pattern of its
+// shadow rays, with as many points): no rays, so many more points than shadow rays.
+float unshadowed_specular(int i, Surface s, vec3 v, float roughness, vec2 rot, int n) {
+    float spec = 0.0;
+    for (int m = 0; m < n; ++m) {
+        vec3 l, e;
+        float dist;
+        if (!light_sample(i, s.p, pattern_point(m, n, rot), l, dist, e)) continue;
+        float cos_s = dot(s.n, l);
+        if (cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
+        spec += luminance(e * cos_s) * specular_brdf(s.n, v, l, roughness);
+    }
+    return spec / float(n);
+}
+
 // Direct light at a surface: diffuse D (rgb) and specular S (scalar) for view direction v. At a bounce
 // (bounce >= 0, the index of the indirect ray) each light gets one shadow ray, point `bounce` of the
 // indirect pattern, so the N bounces of a sample still spread over the light's area.
+// A soft light's specular is a ratio estimate (Heitz et al. 2018, "Combining analytic direct illumination
+// and stochastic shadows"): its unshadowed specular over SPECULAR_SAMPLES points (or as many as the shadow
+// rays, where they are more), times the share of the
+// shadow rays' specular that reaches the surface (their visible fraction where none of them is in the
+// lobe). A glossy highlight of an area light is the lobe's view of the light's area, which a few shadow
+// rays per pixel sampled as sparkles (decorrelated) or as a few copies of the highlight (shared); their
+// visibility alone still draws the shadow.
 void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out vec3 D, out float S) {
     D = vec3(0.0);
     S = 0.0;
@@ -213,7 +235,8 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
         int n = bounce < 0 ? light_samples(i) : 1;
         vec2 rot = pattern_rotation(pos, uint(16 + i));
         vec3 acc = vec3(0.0);
-        float spec = 0.0;
+        float spec = 0.0, spec_all = 0.0;
+        int seen = 0;
         for (int j = 0; j < n; ++j) {
             vec3 l, e;
             float dist;
@@ -221,13 +244,22 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
             if (!light_sample(i, s.p, u, l, dist, e)) continue;
             float cos_s = dot(s.n, l);
             if (cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
-            if (shadowed(s.p, s.ng, l, dist * 0.9999)) continue;
             vec3 ei = e * cos_s;
+            float w = with_specular ? luminance(ei) * specular_brdf(s.n, v, l, roughness) : 0.0;
+            spec_all += w;
+            if (shadowed(s.p, s.ng, l, dist * 0.9999)) continue;
             acc += ei;
-            if (with_specular) spec += luminance(ei) * specular_brdf(s.n, v, l, roughness);
+            spec += w;
+            ++seen;
         }
         D += acc / (SCENE_PI * float(n));
-        S += spec / float(n);
+        if (!with_specular) continue;
+        if (n > 1) {
+            float share = spec_all > 0.0 ? spec / spec_all : float(seen) / float(n);
+            S += unshadowed_specular(i, s, v, roughness, rot, max(SPECULAR_SAMPLES, n)) * share;
+        } else {
+            S += spec;
+        }
     }
 }
 

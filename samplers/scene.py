@@ -39,6 +39,9 @@ from ..scene.data import (
 INDIRECT_MODES = {"none": 0, "ao": 1, "diffuse": 2}
 PATTERNS = ("shared", "per_pixel")
 PRIMARY_MODES = ("auto", "trace", "raster")
+# The points of a soft light whose unshadowed specular a shading point sums (scene_lighting.glsl:
+# direct_light's ratio estimate), besides its shadow rays.
+SPECULAR_SAMPLES = 32
 VISIBILITY_UNIT = 7  # texture unit of the rasterised visibility in the final pass (samplers own 0-7)
 ALBEDO_UNIT, SHADING_UNIT = 5, 6  # texture units of the Albedo/Depth and shading images, read back
 # Image unit of the Albedo/Depth image (the pyramid takes units 0-7, the BVH records 8). An image, not a
@@ -236,6 +239,7 @@ class SceneSampler:
             "SCENE_EMPTY": int(empty),
             "SCENE_SHADOWS": int(self.shadows and not empty),
             "SCENE_LIGHT_SAMPLES": self.light_samples,
+            "SPECULAR_SAMPLES": SPECULAR_SAMPLES,
             "SCENE_INDIRECT": INDIRECT_MODES[self.indirect] if not empty else 0,
             "SCENE_INDIRECT_SAMPLES": self.indirect_samples,
             "SCENE_PATTERN_PER_PIXEL": int(self.pattern == "per_pixel"),

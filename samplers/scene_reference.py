@@ -35,7 +35,7 @@ from ..scene.data import (
     pack_triangle_colors,
 )
 from ..scene.environment import reflection_lod
-from .scene import INDIRECT_MODES, normal_matrices
+from .scene import INDIRECT_MODES, SPECULAR_SAMPLES, normal_matrices
 
 F32 = np.float32
 PI = F32(3.14159265358979)
@@ -296,24 +296,48 @@ class SceneReferenceSampler:
             ns = (self.s.light_samples if soft else 1) if bounce < 0 else 1
             rot = pattern_rotation(self.s.seed, 16 + i)
             acc = np.zeros((n, 3), F32)
-            spec = np.zeros(n, F32)
+            spec, spec_all = np.zeros(n, F32), np.zeros(n, F32)
+            seen = np.zeros(n, np.int32)
             for j in range(ns):
                 point = pattern_point(j, ns, rot) if bounce < 0 else pattern_point(bounce, self.s.indirect_samples, rot)
                 u = np.broadcast_to(point, (n, 2)).astype(F32)
                 lv, dist, e, ok = self._light_sample(i, s["p"], u)
                 cos_s = _dot(s["n"], lv)
                 ok = ok & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
+                ei = e * cos_s[:, None]
+                w = np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), F32(0)).astype(F32)
+                spec_all += w
                 if self.s.shadows:
                     idx = np.flatnonzero(ok)
                     o = offset_ray_origin(s["p"][idx], s["ng"][idx])
                     occ = self._occluded(o, lv[idx], (dist[idx] * F32(0.9999)).astype(F32))
                     ok[idx[occ]] = False
-                ei = e * cos_s[:, None]
                 acc += np.where(ok[:, None], ei, 0)
-                spec += np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), 0)
+                spec += np.where(ok, w, 0)
+                seen += ok
             D += acc / (PI * F32(ns))
-            S += spec / F32(ns)
+            if bounce >= 0:
+                continue
+            if ns > 1:  # the ratio estimate (scene_lighting.glsl: direct_light)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    share = np.where(spec_all > 0, spec / spec_all, seen.astype(F32) / F32(ns)).astype(F32)
+                S += self._unshadowed_specular(i, s, v, roughness, rot, max(SPECULAR_SAMPLES, ns)) * share
+            else:
+                S += spec
         return D, S
+
+    def _unshadowed_specular(self, i, s, v, roughness, rot, points):
+        """scene_lighting.glsl unshadowed_specular over ``points`` points."""
+        n = len(s["p"])
+        spec = np.zeros(n, F32)
+        for m in range(points):
+            u = np.broadcast_to(pattern_point(m, points, rot), (n, 2)).astype(F32)
+            lv, _, e, ok = self._light_sample(i, s["p"], u)
+            cos_s = _dot(s["n"], lv)
+            ok = ok & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
+            ei = e * cos_s[:, None]
+            spec += np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), F32(0)).astype(F32)
+        return (spec / F32(points)).astype(F32)
 
     def _world_radiance(self, d, lod):
         if self.maps is None:

@@ -579,3 +579,30 @@ def test_reflection_grid_interpolates_rough_reflections_on_their_surface(gl):
     frac, mean = compare(part, part_ref)
     assert frac >= 0.98 and mean < 1e-3, (frac, mean)
     assert np.abs(part - grid[5:45, 7:57]).max() < 1e-5
+
+
+def test_area_light_specular_needs_few_shadow_rays():
+    """A soft light's specular is the unshadowed specular over SPECULAR_SAMPLES points of it times the share
+    of the shadow rays' specular that is not blocked (scene_lighting.glsl: direct_light), so a highlight is
+    not sampled by the shadow rays alone. The shading tests' scene under its area light alone, the ground
+    glossy (roughness 0.3), the numpy twin's specular (the light's fourth channel) against one with 128
+    shadow rays, over the pixels it lights: with 4 shadow rays the mean error is under 0.4 of the specular
+    and under 8 times the error with 32 (measured 0.26 and 5.2; the estimate over the shadow rays alone,
+    before: 0.59 and 11.7). What is left is the share near occluders, where 4 rays rarely fall in the lobe.
+    The GLSL computes the same (test_glsl_shading_matches_numpy)."""
+    sc = scene(40, 30, lights=("area",))
+    sc.materials[2] = replace(sc.materials[2], roughness=0.3, emission=(0.0, 0.0, 0.0))
+    y, x = np.mgrid[0:30, 0:40]
+    pos = (x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32)
+    spec = {}
+    bvh = None
+    for n in (4, 32, 128):
+        sampler = SceneSampler(sc, indirect="none", light_samples=n, bvh=bvh)
+        bvh = sampler.bvh
+        spec[n] = SceneReferenceSampler(sampler).sample(*pos)[:, 3]
+        sampler.release()
+    lit = spec[128] > 0.01 * spec[128].max()
+    assert lit.sum() > 50
+    err = {n: np.abs(spec[n] - spec[128])[lit].mean() for n in (4, 32)}
+    mean = spec[128][lit].mean()
+    assert err[4] < 0.4 * mean and err[4] < 8 * err[32], (err, mean)
