@@ -58,13 +58,20 @@ def window_origin(window) -> np.ndarray:
     return np.floor(np.asarray(window[:2], np.float64)).astype(np.int64)
 
 
-def grid_size(window, spacing: int = SPACING) -> tuple[int, int]:
-    """(columns, rows) of anchors that cover camera window (x, y, w, h): from the one at or before its first
-    pixel to the one at or after its last (frame coordinates)."""
+def grid_range(window, full_size, spacing: int = SPACING, margin: int = BLUR_REACH):
+    """The anchors of the grid of camera window (x, y, w, h) in a frame of ``full_size`` (W, H): (the first
+    one's (x, y), in anchors from the frame's origin; (columns, rows)). They run from the one at or before
+    the window's first pixel to the one at or after its last (frame coordinates), and on by ``margin``
+    anchors (the blur's reach) as far as the whole frame's grid goes, so that a border render blurs the
+    anchors the whole frame's render blurs (scene_sampler.glsl: reflection_grid_first)."""
     first = window_origin(window)
     last = first + np.asarray(window[2:4], np.int64) - 1
-    n = -(-last // spacing) - first // spacing + 1
-    return int(n[0]), int(n[1])
+    lo, hi = first // spacing, -(-last // spacing)
+    frame_hi = -(-(np.asarray(full_size[:2], np.int64) - 1) // spacing)
+    lo = np.minimum(lo, np.maximum(lo - margin, 0))
+    hi = np.maximum(hi, np.minimum(hi + margin, frame_hi))
+    n = hi - lo + 1
+    return (int(lo[0]), int(lo[1])), (int(n[0]), int(n[1]))
 
 
 class ReflectionGrid:
@@ -83,10 +90,10 @@ class ReflectionGrid:
         # rendering feedback loop (a slow path in Mesa even where the program samples none of them).
         self._spare = (ctx.texture((1, 1), 4, dtype="f4"), ctx.texture((1, 1), 4, dtype="u4"))
 
-    def draw(self, window, bind, pace=None):
-        """Draw the grid of camera window (x, y, w, h); ``bind(program)`` binds the scene and sets its
-        uniforms; ``pace``: the pyramid's :class:`~pyramid.gpu.pyramid.Pace`, or None (one draw)."""
-        size = grid_size(window)
+    def draw(self, camera, bind, pace=None):
+        """Draw the grid of ``camera``'s window (:func:`grid_range`); ``bind(program)`` binds the scene and
+        sets its uniforms; ``pace``: the pyramid's :class:`~pyramid.gpu.pyramid.Pace`, or None (one draw)."""
+        size = grid_range(camera.window, camera.full_size)[1]
         if self.value is None or self.value.size != size:
             self._release_targets()
             self.value, self.guide, self.lobe = grid_textures(self.ctx, size, ("f4", "u4", "f4"))

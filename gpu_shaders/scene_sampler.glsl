@@ -266,6 +266,8 @@ uvec4 surface_guide(Surface s) {
 uniform sampler2D reflection_grid_value;   // reflection_anchor's value
 uniform usampler2D reflection_grid_guide;  // the anchor's guide texel, GUIDE_NONE: no rough surface there
 uniform int reflection_grid_ready;         // 1 where the grid holds this render's view
+uniform ivec2 reflection_grid_first;       // the grid's first anchor, in anchors from the frame's origin
+                                           // (gpu/reflection_grid.py: grid_range)
 
 // v / REFLECTION_GRID_SPACING rounded down (a window may start left of or below the frame).
 ivec2 grid_floor(ivec2 v) {
@@ -273,18 +275,16 @@ ivec2 grid_floor(ivec2 v) {
 }
 
 // The grid index of the anchor at or before output pixel `pixel` (frame coordinates over the spacing, from
-// the window's first anchor), and the pixel's offset past it in pixels.
+// the grid's first anchor), and the pixel's offset past it in pixels.
 ivec2 reflection_grid_index(ivec2 pixel, out ivec2 offset) {
-    ivec2 origin = ivec2(floor(window_origin));
-    ivec2 f = pixel + origin;
+    ivec2 f = pixel + ivec2(floor(window_origin));
     offset = f - grid_floor(f) * REFLECTION_GRID_SPACING;
-    return grid_floor(f) - grid_floor(origin);
+    return grid_floor(f) - reflection_grid_first;
 }
 
-// The output pixel of anchor g (it may lie outside the window, by less than the spacing).
+// The output pixel of anchor g (it may lie outside the window: the grid reaches past it, for the blur).
 ivec2 reflection_anchor_pixel(ivec2 g) {
-    ivec2 origin = ivec2(floor(window_origin));
-    return REFLECTION_GRID_SPACING * (g + grid_floor(origin)) - origin;
+    return REFLECTION_GRID_SPACING * (g + reflection_grid_first) - ivec2(floor(window_origin));
 }
 
 // The reflection grid's texels at anchor g: rgb the radiance its mirror ray brought back, a 1 where it hit

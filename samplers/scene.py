@@ -18,7 +18,7 @@ from ..gpu.raster import raster_suitable
 from ..gpu.reflection_grid import GUIDE_UNIT as GRID_GUIDE_UNIT
 from ..gpu.reflection_grid import SPACING as GRID_SPACING
 from ..gpu.reflection_grid import VALUE_UNIT as GRID_VALUE_UNIT
-from ..gpu.reflection_grid import ReflectionGrid
+from ..gpu.reflection_grid import ReflectionGrid, grid_range
 from ..scene.data import (
     LIGHT_VEC4,
     LIGHT_WORLD_PEAK,
@@ -390,6 +390,7 @@ class SceneSampler:
             "reflection_grid_value": GRID_VALUE_UNIT,
             "reflection_grid_guide": GRID_GUIDE_UNIT,
             "reflection_grid_ready": int(self._grid_ready),
+            "reflection_grid_first": grid_range(cam.window, cam.full_size)[0],
         }
         if self.reuses:
             values.update(self.reuse.uniforms(self.origin))
@@ -450,7 +451,7 @@ class SceneSampler:
         if not self._for_this_render(self._grid.drawn_for, frame):
             if not draw:
                 return
-            self._grid.draw(self.camera.window, lambda program: self.gl_bind(ctx, program), pace)
+            self._grid.draw(self.camera, lambda program: self.gl_bind(ctx, program), pace)
             self._grid.drawn_for = (frame, self.camera)
         self._grid.use()
         self._grid_ready = True

@@ -20,7 +20,7 @@ from ..core.bvh import offset_ray_origin, trace_reference
 from ..core.guide import NONE, decode_normal, encode_guide, same_surface_cos, surface_ids
 from ..core.metrics import hash_u32
 from ..gpu.reflection_grid import SPACING as GRID_SPACING
-from ..gpu.reflection_grid import blur_grid, grid_size, window_origin
+from ..gpu.reflection_grid import blur_grid, grid_range, window_origin
 from ..scene.data import (
     EMITTER_VEC4,
     LIGHT_AREA_DISK,
@@ -577,11 +577,11 @@ class SceneReferenceSampler:
         1 where they hit (0: the world), after the grid's blur (gpu/reflection_grid.py: blur_grid), and
         (rows, columns, 4) guide texels (NONE but on rough surfaces)."""
         cam = self.scene.camera
-        gw, gh = grid_size(cam.window, GRID_SPACING)
+        first, (gw, gh) = grid_range(cam.window, cam.full_size, GRID_SPACING)
         origin = window_origin(cam.window)
         gy, gx = np.mgrid[0:gh, 0:gw]
-        px = GRID_SPACING * (gx.ravel() + origin[0] // GRID_SPACING) - origin[0]
-        py = GRID_SPACING * (gy.ravel() + origin[1] // GRID_SPACING) - origin[1]
+        px = GRID_SPACING * (gx.ravel() + first[0]) - origin[0]
+        py = GRID_SPACING * (gy.ravel() + first[1]) - origin[1]
         o, d, hit = self._primary((px + 0.5).astype(F32), (py + 0.5).astype(F32))
         value = np.zeros((len(px), 4), F32)
         lobe = np.zeros((len(px), 4), F32)
@@ -618,10 +618,11 @@ class SceneReferenceSampler:
             return self._reflection(s, d, base, metallic, roughness)
         grid_value, grid_guide = self._reflection_grid()
         spacing = GRID_SPACING
-        origin = window_origin(self.scene.camera.window)
+        cam = self.scene.camera
+        origin = window_origin(cam.window)
         f = np.asarray(pixels, np.int64) + origin
         offset = f % spacing
-        g0 = f // spacing - origin // spacing
+        g0 = f // spacing - np.asarray(grid_range(cam.window, cam.full_size, spacing)[0], np.int64)
         own = self._surface_guide(s)
         own_n = decode_normal(own[:, 3])
         total = np.zeros(len(f), F32)

@@ -117,3 +117,16 @@ def test_gpu_blur_matches_numpy_on_a_grid_smaller_than_its_reach(gl):
     ref = blur_grid(value, guide, lobe)
     np.testing.assert_allclose(gpu_blur(gl, value, guide, lobe), ref, atol=1e-5)
     assert np.abs(ref - value).max() > 0.1
+
+
+def test_grid_range_reaches_past_a_border_window_as_far_as_the_blur():
+    from pyramid.gpu.reflection_grid import BLUR_REACH, grid_range
+
+    # The whole frame: the anchors at or before its first pixel to at or after its last (0..79 -> 0..20).
+    assert grid_range((0, 0, 80, 60), (80, 60)) == ((0, 0), (21, 16))
+    # A border window well inside a large frame: its own anchors (x 100..199 -> 25..50) and BLUR_REACH more
+    # on each side, so that its blur reads the anchors the whole frame's does.
+    first, size = grid_range((100, 40, 100, 20), (1000, 800))
+    assert first == (25 - BLUR_REACH, 10 - BLUR_REACH) and size == (26 + 2 * BLUR_REACH, 6 + 2 * BLUR_REACH)
+    # Near the frame's edges the margin stops where the whole frame's grid does.
+    assert grid_range((7, 5, 50, 40), (80, 60)) == ((0, 0), (21, 16))
