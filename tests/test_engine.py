@@ -195,8 +195,11 @@ def test_nan_vertex_is_dropped_and_the_rest_renders(tmp_path):
     assert result["error"] is None
     a, b = read_exr(ref)["Combined"], read_exr(out)["Combined"]
     assert np.isfinite(b).all()
-    # Only pixels that saw the cube or its shadow (3 of its 12 triangles use the NaN vertex) can differ.
-    assert 0 < (np.abs(a - b).max(-1) > 1e-6).mean() < 0.1
+    # Only pixels that saw the cube or its shadow (3 of its 12 triangles use the NaN vertex) differ by more
+    # than 0.01 (measured 6.9% of them); the rough ground's reflection of the cube, blurred as far as its lobe
+    # spreads it, carries smaller differences farther (31% differ at all, 18% by more than 0.001).
+    diff = np.abs(a - b).max(-1)
+    assert diff.max() > 0.01 and (diff > 0.01).mean() < 0.1
 
 
 def test_hidden_in_render_objects_are_skipped(tmp_path):
