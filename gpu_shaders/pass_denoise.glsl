@@ -38,14 +38,26 @@ float light_luminance(vec4 v) {
 #endif
 }
 
+// This fragment's level pixel q, its value c (written out unchanged unless the pass changes it), guide
+// texel g and normal np_ (load_pixel: false where there is nothing to filter, no surface or a non-finite
+// value).
+ivec2 q;
+vec4 c;
+uvec4 g;
+vec3 np_;
+
+bool load_pixel() {
+    q = ivec2(gl_FragCoord.xy) - APRON;
+    c = LOAD_VALUES(level_values, q + APRON);
+    g = LOAD_INPUT(guide_in, q * guide_stride);
+    out_value = c;
+    np_ = guide_normal(g.w);
+    return g.x != GUIDE_NONE && finite_v(c);
+}
+
 #if DESPECKLE
 void main() {
-    ivec2 q = ivec2(gl_FragCoord.xy) - APRON;
-    vec4 c = LOAD_VALUES(level_values, q + APRON);
-    uvec4 g = LOAD_INPUT(guide_in, q * guide_stride);
-    out_value = c;
-    if (g.x == GUIDE_NONE || !finite_v(c)) return;
-    vec3 np_ = guide_normal(g.w);
+    if (!load_pixel()) return;
     // the RANK lowest and highest neighbours' luminance (ascending, descending) and light, by insertion
     float low[DESPECKLE_RANK], high[DESPECKLE_RANK];
     vec3 low_v[DESPECKLE_RANK], high_v[DESPECKLE_RANK];
@@ -87,12 +99,7 @@ void main() {
 }
 #else
 void main() {
-    ivec2 q = ivec2(gl_FragCoord.xy) - APRON;
-    vec4 c = LOAD_VALUES(level_values, q + APRON);
-    uvec4 g = LOAD_INPUT(guide_in, q * guide_stride);
-    out_value = c;
-    if (g.x == GUIDE_NONE || !finite_v(c)) return;
-    vec3 np_ = guide_normal(g.w);
+    if (!load_pixel()) return;
     float lp = light_luminance(despeckled_light != 0 ? LOAD_VALUES(coarse_values, q + APRON) : c);
     precise vec3 acc = vec3(0.0);
     precise float wsum = 0.0;
