@@ -218,10 +218,18 @@ def to_display(linear: np.ndarray) -> np.ndarray:
     return np.clip(linear_to_srgb(np.clip(linear, 0.0, None)), 0.0, 1.0)
 
 
+def covered_flip(ref_display: np.ndarray, covered: np.ndarray, linear: np.ndarray) -> tuple[float, np.ndarray]:
+    """FLIP of scene-linear ``linear`` against the display-encoded reference over its ``covered`` pixels
+    (benchmarks.md section 5; NaN where none is covered), and the FLIP map."""
+    from ..core.flip import flip_map
+
+    fmap = flip_map(ref_display, to_display(linear[..., :3]))
+    return (float(fmap[covered].mean()) if covered.any() else float("nan")), fmap
+
+
 def measure(blend: Path, args, progress) -> dict:
     import bpy
 
-    from ..core.flip import flip_map
     from ..engine.options import RenderOptions
     from ..gpu.pyramid import GPUPyramid
     from ..samplers.scene import SceneSampler
@@ -259,9 +267,7 @@ def measure(blend: Path, args, progress) -> dict:
     images = {"pyramid": res.image[..., :3], "naive": naive[..., :3]}
     flips, maps = {}, {}
     for key, img in images.items():
-        fmap = flip_map(ref_s, to_display(img))
-        maps[key] = fmap
-        flips[key] = float(fmap[covered].mean()) if covered.any() else float("nan")
+        flips[key], maps[key] = covered_flip(ref_s, covered, img)
     progress.step(f"{blend.stem}: FLIP {flips['pyramid']:.3f} (naive {flips['naive']:.3f})")
     row = {"scene": blend.stem, "flip": flips["pyramid"], "flip_naive": flips["naive"],
            "covered": float(covered.mean()), "spp": res.spp, "threshold": options.threshold,

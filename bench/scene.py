@@ -171,6 +171,7 @@ def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label="", converg
     it) and the best naive ms. Naive and pyramid alternate, so a change of load on a shared machine hits
     both alike; each row keeps its own best naive time for its ratios."""
     from ..core.errors import error_e, psnr
+    from .fidelity import covered_flip
 
     # Warm-up: llvmpipe compiles each program on its first use, and the naive pass of each configuration is
     # a program of its own (the guide's defines differ).
@@ -201,19 +202,10 @@ def _sweep(name, pyramid, w, h, thresholds, repeats, progress, label="", converg
             rows[-1].update(error_converged=error_e(res.image[..., :3], converged),
                             naive_error_converged=error_e(naive[..., :3], converged))
         if cycles is not None:
-            rows[-1].update(flip=_flip(cycles, res.image), naive_flip=_flip(cycles, naive))
+            rows[-1].update(flip=covered_flip(*cycles, res.image)[0], naive_flip=covered_flip(*cycles, naive)[0])
         tag = f" ({label})" if label else ""
         progress.step(f"{name}{tag}: threshold {t:g}: {res.spp:.3f} spp, E {e:.3f}%, {row_naive / row_ms:.2f}x")
     return rows, naive_ms
-
-
-def _flip(cycles, image) -> float:
-    """FLIP of linear ``image`` against the Cycles reference over its covered pixels (benchmarks.md 5)."""
-    from ..core.flip import flip_map
-    from .fidelity import to_display
-
-    ref, covered = cycles
-    return float(flip_map(ref, to_display(image[..., :3]))[covered].mean()) if covered.any() else float("nan")
 
 
 def _within_e1(rows) -> list:

@@ -471,14 +471,13 @@ def _against_cycles(cycles: dict, image, naive) -> tuple[dict, str]:
     """FLIP against the Cycles reference (benchmarks.md section 5: over the pixels the geometry covers) of
     the pyramid's image, the naive one and the Cycles sweep: the summary's entry and the report's section."""
     from ..bench.common import markdown_table
-    from ..bench.fidelity import to_display
-    from ..core.flip import flip_map
+    from ..bench.fidelity import covered_flip, to_display
 
     ref = to_display(cycles["reference"])
     covered = cycles["covered"]
 
     def flip(img):
-        return float(flip_map(ref, to_display(img))[covered].mean()) if covered.any() else float("nan")
+        return covered_flip(ref, covered, img)[0]
 
     entry = {"samples": cycles["samples"], "wall_ms": cycles["wall_ms"], "covered": float(covered.mean()),
              "flip": flip(image), "flip_naive": flip(naive), "pyramid_wall_ms": cycles["pyramid_wall_ms"],

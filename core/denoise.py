@@ -104,7 +104,7 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float =
     normal = decode_normal(guide[..., 3])
     # the first step's light weight compares the despeckled light: a pixel far from all its neighbours
     # takes their taps and gives them its own (its light is spread, not lost)
-    light = _luminance(despeckle(v, guide)) if steps else None
+    light = _luminance(despeckle(v, guide, normal)) if steps else None
     for i, step in enumerate(steps):
         sigma = light_sigma(i, spacing)
         luma = light if i == 0 else _luminance(v)
@@ -138,7 +138,7 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float =
     return v
 
 
-def despeckle(values: np.ndarray, guide: np.ndarray) -> np.ndarray:
+def despeckle(values: np.ndarray, guide: np.ndarray, normal: np.ndarray | None = None) -> np.ndarray:
     """``values`` (H, W, C) float32 with every pixel whose light is an outlier among its own surface's
     neighbours replaced by one of them (a new array): what the first step of :func:`denoise` weighs by.
 
@@ -146,13 +146,14 @@ def despeckle(values: np.ndarray, guide: np.ndarray) -> np.ndarray:
     at least :data:`DESPECKLE_MIN`, a pixel whose luminance lies below the :data:`DESPECKLE_RANK`-th lowest
     of theirs takes that neighbour's light (its first three channels), one above the RANK-th highest that
     one's. An edge, a line one pixel wide and a spot of two by two have at least RANK neighbours on each
-    side of them and stay. Ties keep the first neighbour in scan order (rows, then columns, from -1)."""
+    side of them and stay. Ties keep the first neighbour in scan order (rows, then columns, from -1).
+    ``normal``: the guide's decoded normals, where the caller has them."""
     v = np.asarray(values, F32)
     h, w = v.shape[:2]
     nc = min(CHANNELS, v.shape[2])
     luma = _luminance(v)
     ok_p = (guide[..., 0] != NONE) & np.isfinite(v[..., :nc]).all(-1)
-    normal = decode_normal(guide[..., 3])
+    normal = decode_normal(guide[..., 3]) if normal is None else normal
     inf = F32(np.inf)
     low = [np.full((h, w), inf, F32) for _ in range(DESPECKLE_RANK)]  # ascending
     high = [np.full((h, w), -inf, F32) for _ in range(DESPECKLE_RANK)]  # descending

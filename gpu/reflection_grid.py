@@ -223,13 +223,12 @@ def blur_sigma(alpha, t, d, fo, fd) -> np.ndarray:
 def blur_line(value: np.ndarray, guide: np.ndarray, lobe: np.ndarray, axis) -> tuple[np.ndarray, np.ndarray]:
     """One pass of pass_reflection_blur.glsl along ``axis`` ((1, 0) rows, (0, 1) columns), the same float32
     operations but for exp: (the blurred value, the lobe with each anchor's t)."""
-    from ..core.guide import NONE, decode_normal, same_surface_cos
+    from ..core.guide import NONE, same_surface
 
     f32 = np.float32
     value, lobe = np.asarray(value, f32), np.asarray(lobe, f32)
     guide = np.asarray(guide, np.uint32)
     gh, gw = value.shape[:2]
-    normal = decode_normal(guide[..., 3])
     ax, ay = axis
 
     def shifted(a, i, fill):
@@ -242,22 +241,19 @@ def blur_line(value: np.ndarray, guide: np.ndarray, lobe: np.ndarray, axis) -> t
             out[ys, xs] = a[yq, xq]
         return out
 
-    def on_surface(i):
-        b = shifted(guide, i, NONE)
-        inside = shifted(np.ones((gh, gw), bool), i, False)
-        m = decode_normal(b[..., 3])
-        c = (normal[..., 0] * m[..., 0] + normal[..., 1] * m[..., 1]) + normal[..., 2] * m[..., 2]
-        return inside & (b[..., 0] == guide[..., 0]) & same_surface_cos(guide, b, c)
-
+    # per offset along the axis, whether that anchor lies on each anchor's surface (outside the grid: NONE,
+    # on no rough anchor's surface), as both loops below ask it
+    offsets = range(-BLUR_REACH, BLUR_REACH + 1)
+    on_surface = {i: same_surface(guide, shifted(guide, i, NONE)) for i in offsets}
     rough = guide[..., 0] != NONE
     unknown = rough & (lobe[..., 1] == 0)
     total, count = np.zeros((gh, gw), f32), np.zeros((gh, gw), f32)
-    for i in range(-BLUR_REACH, BLUR_REACH + 1):
+    for i in offsets:
         lq = shifted(lobe, i, 0)
         sq = blur_sigma(lq[..., 0], lq[..., 1], shifted(guide[..., 1], i, 0).view(f32), lq[..., 2], lq[..., 3])
         with np.errstate(invalid="ignore"):
             reaches = (sq >= BLUR_MIN) & (f32(abs(i)) <= np.ceil(f32(2) * sq))
-        ok = unknown & on_surface(i) & (lq[..., 1] != 0) & reaches
+        ok = unknown & on_surface[i] & (lq[..., 1] != 0) & reaches
         total += np.where(ok, lq[..., 1], f32(0))
         count += ok
     out_lobe = lobe.copy()
@@ -272,8 +268,8 @@ def blur_line(value: np.ndarray, guide: np.ndarray, lobe: np.ndarray, axis) -> t
         k = (f32(-0.5) / (sigma * sigma)).astype(f32)
     acc = np.zeros((gh, gw, 4), f32)
     wsum = np.zeros((gh, gw), f32)
-    for i in range(-BLUR_REACH, BLUR_REACH + 1):
-        ok = blurs & (abs(i) <= reach) & on_surface(i)
+    for i in offsets:
+        ok = blurs & (abs(i) <= reach) & on_surface[i]
         with np.errstate(invalid="ignore", over="ignore"):
             w = np.where(ok, np.exp(k * f32(i * i)), f32(0)).astype(f32)
         acc += w[..., None] * shifted(value, i, 0)

@@ -55,6 +55,19 @@ bool load_pixel() {
     return g.x != GUIDE_NONE && finite_v(c);
 }
 
+// Level pixel r as a tap of this pixel: its value n and the cosine d between their normals; false where
+// it lies outside the level, on another surface (the guide's rule) or holds a non-finite value.
+bool surface_tap(ivec2 r, out vec4 n, out float d) {
+    if (r.x < 0 || r.y < 0 || r.x >= out_size.x || r.y >= out_size.y) return false;
+    uvec4 gr = LOAD_INPUT(guide_in, r * guide_stride);
+    if (gr.x != g.x) return false;  // another object or material (same_surface's first rule)
+    n = LOAD_VALUES(level_values, r + APRON);
+    vec3 nq = guide_normal(gr.w);
+    precise float dd = (np_.x * nq.x + np_.y * nq.y) + np_.z * nq.z;
+    d = dd;
+    return finite_v(n) && same_surface_cos(g, gr, dd);
+}
+
 #if DESPECKLE
 void main() {
     if (!load_pixel()) return;
@@ -69,14 +82,9 @@ void main() {
     int count = 0;
     for (int a = -1; a <= 1; ++a) {
         for (int b = -1; b <= 1; ++b) {
-            ivec2 r = q + ivec2(b, a);
-            if ((a == 0 && b == 0) || r.x < 0 || r.y < 0 || r.x >= out_size.x || r.y >= out_size.y) continue;
-            uvec4 gr = LOAD_INPUT(guide_in, r * guide_stride);
-            if (gr.x != g.x) continue;
-            vec4 n = LOAD_VALUES(level_values, r + APRON);
-            vec3 nq = guide_normal(gr.w);
-            precise float d = (np_.x * nq.x + np_.y * nq.y) + np_.z * nq.z;
-            if (!finite_v(n) || !same_surface_cos(g, gr, d)) continue;
+            vec4 n;
+            float d;
+            if ((a == 0 && b == 0) || !surface_tap(q + ivec2(b, a), n, d)) continue;
             ++count;
             float lk = light_luminance(n), hk = lk;
             vec3 lv = n.rgb, hv = n.rgb;
@@ -106,13 +114,9 @@ void main() {
     for (int a = -2; a <= 2; ++a) {
         for (int b = -2; b <= 2; ++b) {
             ivec2 r = q + ivec2(b, a) * denoise_step;
-            if (r.x < 0 || r.y < 0 || r.x >= out_size.x || r.y >= out_size.y) continue;
-            uvec4 gr = LOAD_INPUT(guide_in, r * guide_stride);
-            if (gr.x != g.x) continue;  // another object or material (same_surface's first rule)
-            vec4 n = LOAD_VALUES(level_values, r + APRON);
-            vec3 nq = guide_normal(gr.w);
-            precise float d = (np_.x * nq.x + np_.y * nq.y) + np_.z * nq.z;
-            if (!finite_v(n) || !same_surface_cos(g, gr, d)) continue;
+            vec4 n;
+            float d;
+            if (!surface_tap(r, n, d)) continue;
             precise float c = max(d, 0.0);
             for (int i = 0; i < NORMAL_SQUARINGS; ++i) c = c * c;
             float lq = light_luminance(despeckled_light != 0 ? LOAD_VALUES(coarse_values, r + APRON) : n);
