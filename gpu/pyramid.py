@@ -44,11 +44,13 @@ COMPACT_GROUP = 8  # pass_compact's work groups: COMPACT_GROUP x COMPACT_GROUP b
 LIST_WIDTH_LOG2 = 12  # the sample-list image is 1 << LIST_WIDTH_LOG2 texels wide (common.glsl: list_texel)
 LIST_WIDTH = 1 << LIST_WIDTH_LOG2
 MIN_SAMPLE_CHUNK = 64  # the smallest adapted chunk (one work group of pass_sample)
+GUIDE_DEFERRED_COUNTER = 31  # the counter (of the 32) that counts the guide's deferred pixels (pass_guide.glsl)
+GUIDE_IMAGE_UNIT = 4  # where pass_guide_deferred.glsl writes the guide
 INFO_BAD = 64  # pass_output's info byte: origin | own << 5 | non-finite << 6
 MAX_CHANNELS = 4
 # Texture units of the pyramid's own inputs; samplers use units 0-7 for theirs. Image units: 0-3 levels
-# written, 5 the sample list (the scene tracer takes 8, the scene sampler 9-13), and IMAGE_UNIT the inputs
-# where they are read as images (read_images; common.glsl: PYRAMID_INPUT).
+# written, 4 the guide's deferred pixels, 5 the sample list (the scene tracer takes 8, the scene sampler
+# 9-13), and IMAGE_UNIT the inputs where they are read as images (read_images; common.glsl: PYRAMID_INPUT).
 UNIT = {"coarse_values": 8, "coarse_flags": 9, "metric_in": 10, "cells_in": 11, "level_values": 12,
         "level_flags": 13, "base_flags": 14, "guide_in": 15}
 IMAGE_UNIT = {name: 16 + i for i, name in enumerate(UNIT)}
@@ -287,6 +289,7 @@ class GPUPyramid:
         common = {
             "APRON": self.apron,
             "LIST_WIDTH_LOG2": LIST_WIDTH_LOG2,
+            "GUIDE_DEFERRED_COUNTER": GUIDE_DEFERRED_COUNTER,
             "COMPACT_TILE": COMPACT_TILE,
             "COMPACT_GROUP": COMPACT_GROUP,
             "PYRAMID_CHANNELS": ch,
@@ -344,6 +347,11 @@ class GPUPyramid:
             self.p_output_stored = render_pass("pass_output.glsl", {**common, **out_defs, **stored}, virtual)
             self.p_preview_stored = render_pass("pass_preview.glsl", {**common, **stored}, virtual)
         self.p_guide = render_pass("pass_guide.glsl", common, virtual) if self.guide_source == "glsl" else None
+        # Where the sampler draws the guide without rays at most pixels, the pixels that trace one are listed
+        # and drawn by a compute pass over the list (see _guide).
+        self.p_guide_deferred = None
+        if self.p_guide is not None and self.sampler.defines.get("PYRAMID_GUIDE_UNTRACED"):
+            self.p_guide_deferred = cached_compute(ctx, "pass_guide_deferred.glsl", common, virtual)
         # The light filter (core/denoise.py), and the naive render's samples alone for it.
         self.p_denoise = self.p_despeckle = self.p_naive_light = None
         if self.denoise_steps:
@@ -488,6 +496,12 @@ class GPUPyramid:
             sampler = self.sampler.sampler
             block = Pace.BLOCK  # bands of whole blocks (see Pace)
             rows = height if rows is None else _groups(max(1, int(rows)), block) * block
+            deferred = self.p_guide_deferred
+            if deferred is not None:
+                counters = self._buffer("counters", 4 * 32)
+                counters.write(np.zeros(1, np.uint32).tobytes(), offset=4 * GUIDE_DEFERRED_COUNTER)
+                counters.bind_to_storage_buffer(0)
+                self._list_texture(width * height).bind_to_image(5, read=False, write=True)
             y0 = 0
             while y0 < height:
                 before = getattr(sampler, "gl_before_guide", None)
@@ -505,12 +519,39 @@ class GPUPyramid:
                         rows = int(min(max(1, rows * band_ms / max(ms, 1e-3)), 4 * rows))
                         rows = _groups(rows, block) * block
                     yield
+                    if deferred is not None:  # (again: a preview may have bound other things)
+                        counters.bind_to_storage_buffer(0)
+                        self._tex("sample_list").bind_to_image(5, read=False, write=True)
+            if deferred is not None:
+                self._guide_deferred(counters)
             after = getattr(sampler, "gl_after_guide", None)
             if after is not None:
                 after(self.ctx, self.sampler.frame)
         self._use("guide", "guide_in")
         check_error(self.ctx, "the geometry guide")
         self._guide_view = self._view_key(width, height)
+
+    def _guide_deferred(self, counters):
+        """The guide at the pixels the guide pass listed (``p_guide_deferred``; paced in bands of the list)."""
+        self.ctx.memory_barrier()
+        count = int(np.frombuffer(counters.read(4, offset=4 * GUIDE_DEFERRED_COUNTER), np.uint32)[0])
+        if count == 0:
+            return
+        prog = self.p_guide_deferred
+        self.sampler.bind(self.ctx, prog)
+        counters.bind_to_storage_buffer(0)
+        self._tex("sample_list").bind_to_image(5, read=True, write=False)
+        self._tex("guide").bind_to_image(GUIDE_IMAGE_UNIT, read=False, write=True)
+        self.pace.dispatch(prog, 1, _groups(count, 64))  # (64: pass_guide_deferred.glsl's local_size_x)
+        self.ctx.memory_barrier()
+
+    def _list_texture(self, entries: int):
+        """The sample list's image, with room for at least ``entries`` (kept where it already has)."""
+        rows = max(1, -(-entries // LIST_WIDTH))
+        tex = self._textures.get("sample_list")
+        if tex is not None and tex.size[1] >= rows:
+            return tex
+        return self._texture("sample_list", (LIST_WIDTH, rows), 1, "u4")
 
     def _final_pass(self, name, *, every_pixel: bool = True) -> _Pass:
         """Pass ``p_<name>``, which runs the sampler's final pass, ready to draw: the sampler's own work for it
@@ -715,8 +756,7 @@ class PyramidStepper:
         self.counters = p._buffer("counters", 4 * 32)
         self.counters.write(np.zeros(32, np.uint32).tobytes())
         self.args = p._buffer("args", 12 * 32)
-        rows = -(-max(lv.size for lv in self.levels) // LIST_WIDTH)
-        p._texture("sample_list", (LIST_WIDTH, rows), 1, "u4")
+        p._list_texture(max(lv.size for lv in self.levels))
         self.level = -1  # the finest level with any samples so far
         self.first_look = k = int(first_look)
         self.looking = False  # the first look's lattice is sampled, the rest of the coarsest level not yet

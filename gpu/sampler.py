@@ -22,7 +22,10 @@ A sampler that runs on the GPU also has
 - optionally, for the geometry-guided pyramid (``core/guide.py``): ``uvec4 pyramid_guide(ivec2 pixel)`` in its
   GLSL with the define ``PYRAMID_HAS_GUIDE``, and the hooks ``gl_before_guide(ctx, frame, pace=None)`` and
   ``gl_after_guide(ctx, frame)`` around the pass that draws it; or a numpy ``guide(width, height)``, which
-  the pyramid uploads.
+  the pyramid uploads. With the define ``PYRAMID_GUIDE_UNTRACED`` 1 also
+  ``bool pyramid_guide_untraced(ivec2 pixel, out uvec4 guide)``: ``pyramid_guide`` where it is cheap (no ray
+  traced), false elsewhere; the guide pass then draws that, and a compute pass over the pixels it returned
+  false at runs ``pyramid_guide`` there (``pass_guide_deferred.glsl``).
 """
 
 from __future__ import annotations

@@ -217,16 +217,23 @@ float visible_instance(ivec2 q) {
     return texelFetch(scene_visibility, clamp(q, ivec2(0), textureSize(scene_visibility, 0) - 1), 0).x;
 }
 
-bool primary_surface(ivec2 pixel, vec3 o, vec3 d, float tmax, out Surface s) {
+// The surface under the pixel from the raster alone: 1 the rasterised triangle's (s), 0 none (no instance
+// here or beside it), -1 the ray must be traced.
+int rastered_surface(ivec2 pixel, vec3 o, vec3 d, float tmax, out Surface s) {
     vec2 vis = texelFetch(scene_visibility, pixel, 0).xy;
     bool outline = visible_instance(pixel + ivec2(1, 0)) != vis.x || visible_instance(pixel - ivec2(1, 0)) != vis.x
                 || visible_instance(pixel + ivec2(0, 1)) != vis.x || visible_instance(pixel - ivec2(0, 1)) != vis.x;
     Hit h;
     if (!outline && vis.x > 0.0 && hit_instance_triangle(o, d, int(vis.x) - 1, int(vis.y), tmax, h)) {
         s = surface_at(o, d, h);
-        return true;
+        return 1;
     }
-    return (outline || vis.x > 0.0) && scene_trace(o, d, 0.0, tmax, s);
+    return outline || vis.x > 0.0 ? -1 : 0;
+}
+
+bool primary_surface(ivec2 pixel, vec3 o, vec3 d, float tmax, out Surface s) {
+    int r = rastered_surface(pixel, o, d, tmax, s);
+    return r > 0 || (r < 0 && scene_trace(o, d, 0.0, tmax, s));
 }
 #else
 bool primary_surface(ivec2 pixel, vec3 o, vec3 d, float tmax, out Surface s) {
@@ -320,11 +327,10 @@ vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
 }
 #endif
 
-// The reflection at output pixel `pixel` of surface s seen along d (surface_reflection), with what its mirror
-// ray brings back taken from the reflection grid where it may be: the mean of the anchors' (the world's
-// own where an anchor's ray escaped), while the lobe's reflectance and the world are the pixel's own (a
-// texture's metallic or roughness edge on one surface stays sharp).
-vec3 pixel_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, float roughness) {
+// The reflection from the reflection grid alone (r); false where no anchor around the pixel lies on its
+// surface, or the surface is sharper than the grid's (REFLECTION_SHARP), so the pixel traces its own ray.
+bool grid_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, float roughness, out vec3 r) {
+    r = vec3(0.0);
 #if SCENE_REFLECTION_GRID
     if (reflection_grid_ready != 0 && roughness >= REFLECTION_SHARP) {
         ivec2 offset;
@@ -355,32 +361,32 @@ vec3 pixel_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic,
             Mirror m = surface_mirror(s, d, base, metallic, roughness);
             precise vec3 world = (total - hits) * m.sky;
             precise vec3 hit = (sum + world) / total;
-            return mirror_reflection(m, hit);
+            r = mirror_reflection(m, hit);
+            return true;
         }
     }
 #endif
+    return false;
+}
+
+// The reflection at output pixel `pixel` of surface s seen along d (surface_reflection), with what its mirror
+// ray brings back taken from the reflection grid where it may be: the mean of the anchors' (the world's
+// own where an anchor's ray escaped), while the lobe's reflectance and the world are the pixel's own (a
+// texture's metallic or roughness edge on one surface stays sharp).
+vec3 pixel_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, float roughness) {
+    vec3 r;
+    if (grid_reflection(pixel, s, d, base, metallic, roughness, r)) return r;
     return surface_reflection(s, d, base, metallic, roughness, vec2(pixel) + 0.5);
 }
 
-// Finds the surface under output pixel `pixel` and stores what the composite needs in the Albedo/Depth and
-// shading images: done by the first final pass of a render, or before it by the guide pass (pyramid_guide).
-// Returns the shading texel it stored (a < 0: no surface, rgb the background).
-vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base) {
-    vec3 o, d;
-    float tmax;
-    camera_ray(vec2(pixel) + 0.5, o, d, tmax);
+// Stores what the composite needs of output pixel `pixel` in the Albedo/Depth and shading images: surface s
+// (where found) with its base colour, metallic and reflection, else the background seen along d. Returns the
+// shading texel it stored (a < 0: no surface, rgb the background).
+vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, float metallic, vec3 reflection) {
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
     vec4 shading;
-    base = vec4(0.0);
-    if (primary_surface(pixel, o, d, tmax, s)) {
-        base = surface_base(s);
-#if SCENE_DEMULTIPLEX
-        vec2 mr = surface_metal_rough(s);
-        shading = vec4(pixel_reflection(pixel, s, d, base.rgb, mr.x, mr.y),
-                       encode_material(s.material, mr.x));
-#else
-        shading = vec4(0.0, 0.0, 0.0, encode_material(s.material, 0.0));
-#endif
+    if (found) {
+        shading = vec4(reflection, encode_material(s.material, metallic));
         aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
     } else {
         shading = vec4(scene_background(d).rgb, -1.0);
@@ -389,6 +395,63 @@ vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base) {
     imageStore(scene_shading, pixel, shading);
     return shading;
 }
+
+// Finds the surface under output pixel `pixel` and stores what the composite needs (store_surface): done by
+// the first final pass of a render, or before it by the guide pass (pyramid_guide).
+vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base) {
+    vec3 o, d;
+    float tmax;
+    camera_ray(vec2(pixel) + 0.5, o, d, tmax);
+    bool found = primary_surface(pixel, o, d, tmax, s);
+    base = vec4(0.0);
+    vec2 mr = vec2(0.0);
+    vec3 reflection = vec3(0.0);
+    if (found) {
+        base = surface_base(s);
+#if SCENE_DEMULTIPLEX
+        mr = surface_metal_rough(s);
+        reflection = pixel_reflection(pixel, s, d, base.rgb, mr.x, mr.y);
+#endif
+    }
+    return store_surface(pixel, found, s, d, base, mr.x, reflection);
+}
+
+#if SCENE_RASTER_PRIMARY
+// pixel_reflection where it needs no ray (r): from the grid, or the world alone where the lobe's blend
+// towards it is whole (mirror_hit traces nothing there); false where the pixel traces its mirror ray.
+bool untraced_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, float roughness, out vec3 r) {
+    if (grid_reflection(pixel, s, d, base, metallic, roughness, r)) return true;
+#if SCENE_REFLECTIONS
+    Mirror m = surface_mirror(s, d, base, metallic, roughness);
+    if (m.rough < 1.0) return false;
+    precise vec3 reflected = m.weight * m.sky;  // (surface_reflection's, where mirror_hit returns false)
+    r = reflected;
+#endif
+    return true;
+}
+
+// store_pixel_surface where the pixel needs no traced ray: 1 it stored a surface (s), 0 the background; -1 it
+// stored nothing, since the primary ray (rastered_surface) or the mirror ray must be traced.
+int store_pixel_surface_untraced(ivec2 pixel, out Surface s) {
+    vec3 o, d;
+    float tmax;
+    camera_ray(vec2(pixel) + 0.5, o, d, tmax);
+    int r = rastered_surface(pixel, o, d, tmax, s);
+    if (r < 0) return -1;
+    vec4 base = vec4(0.0);
+    vec2 mr = vec2(0.0);
+    vec3 reflection = vec3(0.0);
+    if (r > 0) {
+        base = surface_base(s);
+#if SCENE_DEMULTIPLEX
+        mr = surface_metal_rough(s);
+        if (!untraced_reflection(pixel, s, d, base.rgb, mr.x, mr.y, reflection)) return -1;
+#endif
+    }
+    store_surface(pixel, r > 0, s, d, base, mr.x, reflection);
+    return r;
+}
+#endif
 
 // What a pixel without a surface shows, from its shading texel (the film's transparency applied).
 vec4 background_of(vec4 shading) {
@@ -404,6 +467,19 @@ uvec4 pyramid_guide(ivec2 pixel) {
     if (store_pixel_surface(pixel, s, base).a < 0.0) return uvec4(0xFFFFFFFFu, 0u, 0u, 0u);
     return surface_guide(s);
 }
+
+#if SCENE_RASTER_PRIMARY
+// pyramid_guide where the pixel needs no traced ray (PYRAMID_GUIDE_UNTRACED; gpu/pyramid.py: _guide): false
+// where it does, having stored nothing; the guide's deferred pass runs pyramid_guide at those pixels alone.
+// On llvmpipe a fragment runs the code of every branch, taken or not, so rays traced at a few pixels (the
+// outlines, the sharp reflections) cost a pass that holds them as much as if every pixel traced them.
+bool pyramid_guide_untraced(ivec2 pixel, out uvec4 guide) {
+    Surface s;
+    int r = store_pixel_surface_untraced(pixel, s);
+    guide = r > 0 ? surface_guide(s) : uvec4(0xFFFFFFFFu, 0u, 0u, 0u);
+    return r >= 0;
+}
+#endif
 
 vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #if BVH_COUNT_STEPS

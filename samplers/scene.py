@@ -217,6 +217,7 @@ class SceneSampler:
             **self.tracer.glsl_defines,
             "PYRAMID_HAS_FINAL": 1,
             "PYRAMID_HAS_GUIDE": 1,
+            "PYRAMID_GUIDE_UNTRACED": int(self.raster_primary),  # (scene_sampler.glsl: pyramid_guide_untraced)
             "SCENE_AUX_UNIT": AUX_IMAGE_UNIT,
             "SCENE_SHADING_UNIT": SHADING_IMAGE_UNIT,
             **{f"SCENE_{name.upper()}_BINDING": binding for name, binding in BINDINGS.items()},

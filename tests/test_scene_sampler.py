@@ -606,3 +606,66 @@ def test_area_light_specular_needs_few_shadow_rays():
     err = {n: np.abs(spec[n] - spec[128])[lit].mean() for n in (4, 32)}
     mean = spec[128][lit].mean()
     assert err[4] < 0.4 * mean and err[4] < 8 * err[32], (err, mean)
+
+
+def _guide_and_surfaces(sc, primary):
+    """The guide pass of a guided pyramid (the scenes' default) on ``sc`` (80x60): the guide, the Albedo/Depth
+    and shading images, the pixels the pass deferred to pass_guide_deferred.glsl (a mask) and whether it had
+    that pass."""
+    sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=2, primary=primary)
+    pyr = GPUPyramid(sampler, DEFAULT.replace(guide=True, box_correction=False))
+    try:
+        pyr.sampler.begin_frame()
+        for _ in pyr._guide(80, 60):
+            pass
+        guide = np.frombuffer(pyr._tex("guide").read(), np.uint32).reshape(60, 80, 4).copy()
+        aux = np.frombuffer(sampler._aux.read(), np.float32).reshape(60, 80, 4).copy()
+        shading = np.frombuffer(sampler._shading.read(), np.float32).reshape(60, 80, 4).copy()
+        deferred = np.zeros((60, 80), bool)
+        if pyr.p_guide_deferred is not None:
+            n = int(np.frombuffer(pyr._buffers["counters"].read(4, offset=4 * 31), np.uint32)[0])
+            listed = np.frombuffer(pyr._tex("sample_list").read(), np.uint32)[:n]
+            deferred[listed >> 16, listed & 0xFFFF] = True
+            assert len(np.unique(listed)) == n  # each pixel once
+        return guide, aux, shading, deferred, pyr.p_guide_deferred is not None
+    finally:
+        pyr.release()
+        sampler.release()
+
+
+def test_guide_pass_traces_only_where_a_ray_is_needed(gl):
+    """With rasterised visibility the guide pass traces no ray (pyramid_guide_untraced: on llvmpipe a
+    fragment runs every branch's code, so a ray traced at a few pixels cost the pass as if every pixel traced
+    it); the pixels that need one, the outlines and the sharp ground's mirror rays, are listed and drawn by
+    pass_guide_deferred.glsl alone. The guide and the surfaces it stores are those of one pass that traces:
+    surface ids exact, the rest within float32 rounding (the two programs round a few sums differently)."""
+    sc = scene(80, 60, lights=("point", "sun"))
+    sc.materials[2] = replace(sc.materials[2], roughness=0.05)  # the ground: sharper than the grid's
+    traced, aux_t, shading_t, none, had_t = _guide_and_surfaces(sc, "trace")
+    guide, aux, shading, deferred, had = _guide_and_surfaces(sc, "raster")
+    assert had and not had_t and not none.any()
+    np.testing.assert_array_equal(guide[..., 0], traced[..., 0])
+    for k in (1, 2):  # distance and plane offset from the camera (float32 bits)
+        a, b = guide[..., k].view(np.float32), traced[..., k].view(np.float32)
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    for shift in (0, 16):  # the octahedral normal's two 16-bit codes
+        a, b = (guide[..., 3] >> shift) & 0xFFFF, (traced[..., 3] >> shift) & 0xFFFF
+        assert np.abs(a.astype(int) - b.astype(int)).max() <= 1
+    np.testing.assert_allclose(aux, aux_t, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(shading, shading_t, rtol=1e-5, atol=1e-6)
+    ids = guide[..., 0]
+    hit = ids != 0xFFFFFFFF
+    instance = np.where(hit, (ids >> 12).astype(np.int64), -1)
+    padded = np.pad(instance, 1, mode="edge")
+    outline = np.zeros_like(hit)
+    for dy, dx in ((0, 1), (2, 1), (1, 0), (1, 2)):
+        outline |= padded[dy:dy + 60, dx:dx + 80] != instance
+    sharp = hit & ((ids & 0xFFF) == 2)
+    assert outline.sum() > 200 and sharp.sum() > 1000
+    assert deferred[outline].all() and deferred[sharp].all()
+    # Beside those, only rough pixels with no anchor of the reflection grid on their surface trace their
+    # own mirror ray (measured: 3 of 435; the deferred pass drew 2771 of the 4800 pixels).
+    rough = hit & ~sharp & ~outline
+    extra = deferred & rough
+    assert extra.sum() < 0.1 * rough.sum(), (extra.sum(), rough.sum())
+    assert not deferred[~hit & ~outline].any()  # the world seen past everything needs no ray
