@@ -353,13 +353,14 @@ class GPUPyramid:
         if self.p_guide is not None and self.sampler.defines.get("PYRAMID_GUIDE_UNTRACED"):
             self.p_guide_deferred = cached_compute(ctx, "pass_guide_deferred.glsl", common, virtual)
         # The light filter (core/denoise.py), and the naive render's samples alone for it.
-        self.p_denoise = self.p_despeckle = self.p_naive_light = None
+        self.p_denoise = self.p_denoise_first = self.p_despeckle = self.p_naive_light = None
         if self.denoise_steps:
-            self.p_denoise = render_pass("pass_denoise.glsl", {
-                **common, "LIGHT_FLOOR": repr(float(denoise.LIGHT_FLOOR)),
-                "NORMAL_SQUARINGS": denoise.NORMAL_SQUARINGS})
+            atrous = {**common, "LIGHT_FLOOR": repr(float(denoise.LIGHT_FLOOR)),
+                      "NORMAL_SQUARINGS": denoise.NORMAL_SQUARINGS}
+            self.p_denoise = render_pass("pass_denoise.glsl", {**atrous, "DESPECKLED_LIGHT": 0})
+            self.p_denoise_first = render_pass("pass_denoise.glsl", {**atrous, "DESPECKLED_LIGHT": 1})
             self.p_despeckle = render_pass("pass_denoise.glsl", {
-                **common, "DESPECKLE": 1, "DESPECKLE_RANK": denoise.DESPECKLE_RANK,
+                **common, "DESPECKLE": 1, "DESPECKLED_LIGHT": 0, "DESPECKLE_RANK": denoise.DESPECKLE_RANK,
                 "DESPECKLE_MIN": denoise.DESPECKLE_MIN})
             self.p_naive_light = render_pass("pass_naive.glsl", {**common, "STORAGE_U8": False, "NAIVE_LIGHT": 1},
                                              virtual)
@@ -592,7 +593,7 @@ class GPUPyramid:
         bound and drawn), in textures of ``dtype`` keyed (``name``, 0 or 1), one size per name; (``name``, 2)
         holds the despeckled values that the first step's light weight reads."""
         size = self._tex(values_key).size
-        for p in (self.p_despeckle, self.p_denoise):
+        for p in (self.p_despeckle, self.p_denoise_first, self.p_denoise):
             _set(p, "out_size", (lv.width, lv.height))
             _set(p, "guide_stride", max(1, int(lv.spacing)))
         rect = (self.apron, self.apron, lv.width, lv.height)
@@ -609,10 +610,10 @@ class GPUPyramid:
             self._use(src, "level_values")
             if i == 0:
                 self._use(despeckled, "coarse_values")
-            _set(self.p_denoise, "despeckled_light", int(i == 0))
-            _set(self.p_denoise, "denoise_step", int(step))
-            _set(self.p_denoise, "light_sigma", float(denoise.light_sigma(i, lv.spacing)))
-            self.p_denoise.draw(fbo, rect, pace=self.pace)
+            p = self.p_denoise_first if i == 0 else self.p_denoise
+            _set(p, "denoise_step", int(step))
+            _set(p, "light_sigma", float(denoise.light_sigma(i, lv.spacing)))
+            p.draw(fbo, rect, pace=self.pace)
             src = dst
         check_error(self.ctx, "the light filter")
         return src

@@ -16,10 +16,15 @@
 
 layout(location = 0) out vec4 out_value;
 VALUES_INPUT(UNIT_LEVEL_VALUES, level_values);
-// The first step's light weight compares the luminance of the despeckled values (read in the coarse
-// values' place, which the filter does not use), the later steps' that of level_values.
+// The first step's light weight (compiled with DESPECKLED_LIGHT 1) compares the luminance of the despeckled
+// values (read in the coarse values' place, which the filter does not use), the later steps' that of
+// level_values. (A define, not a uniform: llvmpipe would load both for every tap.)
+#if DESPECKLED_LIGHT
 VALUES_INPUT(UNIT_COARSE_VALUES, coarse_values);
-uniform int despeckled_light;  // 1: the light weight reads coarse_values
+#define LIGHT_OF(r, n) LOAD_VALUES(coarse_values, (r) + APRON)
+#else
+#define LIGHT_OF(r, n) (n)
+#endif
 uniform ivec2 out_size;
 uniform int denoise_step;
 uniform float light_sigma;
@@ -108,7 +113,7 @@ void main() {
 #else
 void main() {
     if (!load_pixel()) return;
-    float lp = light_luminance(despeckled_light != 0 ? LOAD_VALUES(coarse_values, q + APRON) : c);
+    float lp = light_luminance(LIGHT_OF(q, c));
     precise vec3 acc = vec3(0.0);
     precise float wsum = 0.0;
     for (int a = -2; a <= 2; ++a) {
@@ -119,7 +124,7 @@ void main() {
             if (!surface_tap(r, n, d)) continue;
             precise float c = max(d, 0.0);
             for (int i = 0; i < NORMAL_SQUARINGS; ++i) c = c * c;
-            float lq = light_luminance(despeckled_light != 0 ? LOAD_VALUES(coarse_values, r + APRON) : n);
+            float lq = light_luminance(LIGHT_OF(r, n));
             precise float scale = light_sigma * max(max(lp, lq), 0.0) + LIGHT_FLOOR;
             float wl = exp(-abs(lp - lq) / scale);
             precise float k = ((tap(a) * tap(b)) * c) * wl;
