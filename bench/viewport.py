@@ -195,7 +195,9 @@ class _Run:
                 row["error"] = _error_of(frame.image, naive)
                 t_edit += time.perf_counter() - tn  # (the measurement is not the step's time)
             elif frame.image is not None:
+                tn = time.perf_counter()
                 shown.append((row, frame.image[..., :3].astype(np.float16)))
+                t_edit += time.perf_counter() - tn  # (kept for the E after the step: not the step's time)
             rows.append(row)
             if not frame.redraw:
                 break
