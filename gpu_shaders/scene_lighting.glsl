@@ -268,26 +268,43 @@ vec3 light_ratio(vec3 seen, vec3 all) {
     return vec3(all.r > 0.0 ? seen.r / all.r : 0.0, all.g > 0.0 ? seen.g / all.g : 0.0, all.b > 0.0 ? seen.b / all.b : 0.0);
 }
 
+// The world's diffuse light at s as far as the scene lets it through, from n rays (a ratio estimate, as
+// indirect_light's) that look at most `reach` far.
+vec3 world_light_seen(Surface s, vec2 rot, int n, float reach) {
+    vec3 seen = vec3(0.0), all = vec3(0.0);
+    vec3 o = offset_ray_origin(s.p, s.ng);
+    for (int k = 0; k < n; ++k) {
+        vec3 dir = cosine_direction(s.n, pattern_point(k, n, rot));
+        vec3 sky = world_diffuse_radiance(dir);
+        all += sky;
+        if (dot(dir, s.ng) > 0.0 && !scene_occluded(o, dir, 0.0, reach)) seen += sky;  // (below ng: blocked)
+    }
+    return world_irradiance(s.n) * light_ratio(seen, all);
+}
+
 // The expensive channel's contribution to D at a surface. The world's share is its irradiance map at the
 // normal (exact for a surface that sees the whole sky) times the fraction of the world's light along the
 // rays that the scene lets through (a ratio estimate: a few rays cannot find a small bright sun in an
 // environment image, but they can tell how much of the sky is blocked); a uniform world gives the plain
-// count of unblocked rays. The diffuse bounce adds what the rays that hit a surface bring back.
+// count of unblocked rays. The diffuse bounce adds what the rays that hit a surface bring back: the
+// lights' direct light there, and the world's through one more ray per bounce (the world lighting a wall
+// that lights the floor: without it, a room's floor lost about 40% of its share of the world's light
+// against Cycles with one diffuse bounce).
 vec3 indirect_light(Surface s, vec2 pos) {
 #if SCENE_INDIRECT == 0
     return world_irradiance(s.n);  // the whole world, unoccluded
+#elif SCENE_INDIRECT == 1
+    return world_light_seen(s, pattern_rotation(pos, 1u), SCENE_INDIRECT_SAMPLES, ao_distance);
 #else
     vec2 rot = pattern_rotation(pos, 1u);
     vec3 seen = vec3(0.0), all = vec3(0.0), bounced = vec3(0.0);
+    vec2 rot_w = pattern_rotation(pos, 3u);
     vec3 o = offset_ray_origin(s.p, s.ng);
     for (int k = 0; k < SCENE_INDIRECT_SAMPLES; ++k) {
         vec3 dir = cosine_direction(s.n, pattern_point(k, SCENE_INDIRECT_SAMPLES, rot));
         vec3 sky = world_diffuse_radiance(dir);
         all += sky;
         if (dot(dir, s.ng) <= 0.0) continue;  // below the true surface: blocked by it
-#if SCENE_INDIRECT == 1
-        if (!scene_occluded(o, dir, 0.0, ao_distance)) seen += sky;
-#else
         Surface b;
         if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) {
             seen += sky;
@@ -296,13 +313,17 @@ vec3 indirect_light(Surface s, vec2 pos) {
         vec3 Db;
         float Sb;
         direct_light(b, -dir, 1.0, pos, k, Db, Sb);
+#if SCENE_WORLD_LIT
+        vec3 wd = cosine_direction(b.n, pattern_point(k, SCENE_INDIRECT_SAMPLES, rot_w));
+        if (dot(wd, b.ng) > 0.0 && !scene_occluded(offset_ray_origin(b.p, b.ng), wd, 0.0, SCENE_INF))
+            Db += world_diffuse_radiance(wd);
+#endif
         // what the bounce point sends back: its diffuse colour (no specular at a bounce) and its emission,
         // unless the emitters are a light (then direct_light counted it already)
 #if SCENE_HAS_EMITTERS
         bounced += surface_base(b).rgb * (1.0 - surface_metal_rough(b).x) * Db;
 #else
         bounced += scene_composite(b, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
-#endif
 #endif
     }
     return world_irradiance(s.n) * light_ratio(seen, all) + bounced / float(SCENE_INDIRECT_SAMPLES);
@@ -320,9 +341,25 @@ vec3 indirect_light(Surface s, vec2 pos) {
 // floor), which the blurred world alone shows as sky. (Ending the blend at 0.4, the fidelity corpus gave
 // FLIP 0.284 on its metals scene and 0.254 under a sunny HDRI; with it 0.257 and 0.213; the interior's
 // rough walls 0.147 -> 0.115.)
-// Defines: SCENE_REFLECTIONS (the world or an emitter has light to reflect).
+// Defines: SCENE_REFLECTIONS (the world or an emitter has light to reflect), SCENE_WORLD_LIT (the world
+// is not black).
 const float REFLECTION_SHARP = 0.1;
 const float REFLECTION_ROUGH = 1.5;
+// The world's light at the surface a mirror ray hits: as the expensive channel sees it at the pixel
+// (unoccluded without one; else through HIT_WORLD_RAYS rays, as far as ambient occlusion looks or without
+// end for the diffuse bounce). The world's irradiance unoccluded lit the walls of a room as if they stood
+// outside, several times what reaches them: reflected in a glossy floor, that was the floor's largest error
+// against Cycles.
+const int HIT_WORLD_RAYS = 4;
+vec3 hit_world_light(Surface b, vec2 pos) {
+#if !SCENE_WORLD_LIT
+    return vec3(0.0);
+#elif SCENE_INDIRECT == 2
+    return world_light_seen(b, pattern_rotation(pos, 2u), HIT_WORLD_RAYS, SCENE_INF);
+#else
+    return world_irradiance(b.n);
+#endif
+}
 // The parts of the mirror reflection that belong to the surface point and not to what the ray hits: the
 // lobe's reflectance (weight), the mirror direction, the blurred world there and how far the roughness
 // lets the world replace the hit.
@@ -356,7 +393,7 @@ bool mirror_hit(Surface s, Mirror m, vec2 pos, out vec3 hit, out float t) {
     vec3 Db;
     float Sb;
     direct_light(b, -m.r, 1.0, pos, 0, Db, Sb);
-    Db += world_irradiance(b.n);
+    Db += hit_world_light(b, pos);
     hit = scene_composite(b, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
     return true;
 }

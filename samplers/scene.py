@@ -333,7 +333,7 @@ class SceneSampler:
         world = self.scene.world
         maps = world.maps()
         out = {"SCENE_HAS_ENVIRONMENT": int(maps is not None), "SCENE_ENV_PEAK": 0,
-               "SCENE_REFLECTIONS": int(self.reflects)}
+               "SCENE_REFLECTIONS": int(self.reflects), "SCENE_WORLD_LIT": int(not world.black)}
         if maps is not None:
             out.update(SCENE_ENV_PROJECTION=maps.projection, SCENE_ENV_FIRST=len(self.scene.textures),
                        SCENE_ENV_LEVELS=len(maps.levels), SCENE_ENV_WIDTH=repr(maps.width0),
