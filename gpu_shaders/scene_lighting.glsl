@@ -320,10 +320,13 @@ vec3 indirect_light(Surface s, vec2 pos) {
 #endif
         // what the bounce point sends back: its diffuse colour (no specular at a bounce) and its emission,
         // unless the emitters are a light (then direct_light counted it already)
+        vec2 mr = surface_metal_rough(b);
+        float layer = diffuse_layer(mr.y, dot(b.n, -dir));
 #if SCENE_HAS_EMITTERS
-        bounced += surface_base(b).rgb * (1.0 - surface_metal_rough(b).x) * Db;
+        bounced += surface_base(b).rgb * layer * (1.0 - mr.x) * Db;
 #else
-        bounced += scene_composite(b, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
+        bounced += scene_compose(surface_base(b).rgb, layer, mr.x, material_emission(b.material), vec4(Db, 0.0),
+                                 vec3(0.0)).rgb;
 #endif
     }
     return world_irradiance(s.n) * light_ratio(seen, all) + bounced / float(SCENE_INDIRECT_SAMPLES);
@@ -394,7 +397,9 @@ bool mirror_hit(Surface s, Mirror m, vec2 pos, out vec3 hit, out float t) {
     float Sb;
     direct_light(b, -m.r, 1.0, pos, 0, Db, Sb);
     Db += hit_world_light(b, pos);
-    hit = scene_composite(b, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
+    vec2 mr = surface_metal_rough(b);
+    hit = scene_compose(surface_base(b).rgb, diffuse_layer(mr.y, dot(b.n, -m.r)), mr.x, material_emission(b.material),
+                        vec4(Db, 0.0), vec3(0.0)).rgb;
     return true;
 }
 

@@ -201,7 +201,8 @@ vec4 scene_sample(vec2 pos) {
 #else
     vec4 base = surface_base(s);
     vec3 reflection = surface_reflection(s, d, base.rgb, mr.x, roughness, pos);
-    return scene_compose(base.rgb, mr.x, material_emission(s.material), vec4(D, S), reflection);  // (mr looked up once)
+    vec2 shares = surface_shares(diffuse_layer(roughness, dot(s.n, -d)), mr.x);  // (mr looked up once)
+    return scene_compose(base.rgb, shares.x, shares.y, material_emission(s.material), vec4(D, S), reflection);
 #endif
 }
 
@@ -380,13 +381,16 @@ vec3 pixel_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic,
 }
 
 // Stores what the composite needs of output pixel `pixel` in the Albedo/Depth and shading images: surface s
-// (where found) with its base colour, metallic and reflection, else the background seen along d. Returns the
-// shading texel it stored (a < 0: no surface, rgb the background).
-vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, float metallic, vec3 reflection) {
+// (where found) with its base colour, and in the shading texel its reflection plus emission (what the
+// composite adds), its metallic and the share its diffuse gets under the specular layer (encode_surface);
+// else the background seen along d. Returns the shading texel it stored (a < 0: no surface, rgb the
+// background).
+vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, vec2 mr, vec3 reflection) {
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
     vec4 shading;
     if (found) {
-        shading = vec4(reflection, encode_material(s.material, metallic));
+        shading = vec4(reflection + material_emission(s.material),
+                       encode_surface(diffuse_layer(mr.y, dot(s.n, -d)), mr.x));
         aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
     } else {
         shading = vec4(scene_background(d).rgb, -1.0);
@@ -413,7 +417,7 @@ vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base) {
         reflection = pixel_reflection(pixel, s, d, base.rgb, mr.x, mr.y);
 #endif
     }
-    return store_surface(pixel, found, s, d, base, mr.x, reflection);
+    return store_surface(pixel, found, s, d, base, mr, reflection);
 }
 
 #if SCENE_RASTER_PRIMARY
@@ -448,7 +452,7 @@ int store_pixel_surface_untraced(ivec2 pixel, out Surface s) {
         if (!untraced_reflection(pixel, s, d, base.rgb, mr.x, mr.y, reflection)) return -1;
 #endif
     }
-    store_surface(pixel, r > 0, s, d, base, mr.x, reflection);
+    store_surface(pixel, r > 0, s, d, base, mr, reflection);
     return r;
 }
 #endif
@@ -481,6 +485,12 @@ bool pyramid_guide_untraced(ivec2 pixel, out uvec4 guide) {
 }
 #endif
 
+// scene_compose from a stored shading texel (store_surface) and base colour: the same bits whether the
+// texel was stored by an earlier pass or just now.
+vec4 stored_compose(vec3 base, vec4 shading, vec4 value) {
+    return scene_compose(base, decoded_layer(shading.a), decoded_metallic(shading.a), vec3(0.0), value, shading.rgb);
+}
+
 vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #if BVH_COUNT_STEPS
     return value;  // the count passes through; no Albedo/Depth
@@ -488,9 +498,7 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #if SCENE_DEMULTIPLEX
     vec4 shading = texelFetch(scene_shading_in, pixel, 0);
     if (shading.a < 0.0) return background_of(shading);
-    int m = decoded_material(shading.a);
-    return scene_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, decoded_metallic(shading.a), material_emission(m),
-                         value, shading.rgb);
+    return stored_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, shading, value);
 #else
     return value;
 #endif
@@ -499,9 +507,7 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
     vec4 base;
     vec4 shading = store_pixel_surface(pixel, s, base);
 #if SCENE_DEMULTIPLEX
-    return shading.a < 0.0 ? background_of(shading)
-                           : scene_compose(base.rgb, decoded_metallic(shading.a), material_emission(s.material), value,
-                                           shading.rgb);
+    return shading.a < 0.0 ? background_of(shading) : stored_compose(base.rgb, shading, value);
 #else
     return value;  // the pyramid carried the colour itself
 #endif

@@ -148,14 +148,16 @@ vec4 material_base(int m, vec2 uv) {
 }
 
 // colour = albedo * D + F0 * S + reflection + emission of a surface with base colour base, metallic and
-// emission, lit by light (D rgb, S a); reflection: the radiance it reflects in its mirror direction
-// (scene_lighting.glsl: surface_reflection).
+// emission, lit by light (D rgb, S a); the albedo is the base colour times layer, the share of the light its
+// diffuse gets under the specular layer (scene_world.glsl: diffuse_layer), and the metal's F0 the base
+// colour itself; reflection: the radiance it reflects in its mirror direction (scene_lighting.glsl:
+// surface_reflection).
 // Light is never negative; the pyramid's linear extrapolation past the frame's last row and column can
 // overshoot below zero next to a shadow edge, so it is clamped here (scene_reference.py: _composite).
-vec4 scene_compose(vec3 base, float metallic, vec3 emission, vec4 light_in, vec3 reflection) {
+vec4 scene_compose(vec3 base, float layer, float metallic, vec3 emission, vec4 light_in, vec3 reflection) {
     vec4 light = max(light_in, vec4(0.0));
     vec3 f0 = mix(vec3(0.04), base, metallic);
-    vec3 c = base * (1.0 - metallic) * light.rgb + f0 * light.a + reflection;
+    vec3 c = base * layer * (1.0 - metallic) * light.rgb + f0 * light.a + reflection;
 #if SCENE_HAS_EMISSION
     c += emission;
 #endif
@@ -198,14 +200,21 @@ vec2 surface_metal_rough(Surface s) { return material_metal_rough(s.material, s.
 // material index plus half the metallic (exact for index 0; a material index below 2^15 leaves 8 bits or
 // more for it); a < 0 is no surface. Every final pass composites with the decoded value, so a pass that
 // finds the surface and one that reads it stored give the same image.
-float encode_material(int m, float metallic) { return float(m) + 0.5 * clamp(metallic, 0.0, 1.0); }
-int decoded_material(float a) { return int(a); }
-float decoded_metallic(float a) { return 2.0 * fract(a); }
-
-// scene_compose at surface s.
-vec4 scene_composite(Surface s, vec4 base, vec4 light, vec3 reflection) {
-    return scene_compose(base.rgb, surface_metal_rough(s).x, material_emission(s.material), light, reflection);
+// A surface's diffuse layer share (diffuse_layer) and metallic in one float, each in 1/4095 steps: the
+// integer 4096 x layer steps + metallic steps (below 2^24, so exact; >= 0, the background's -1 apart).
+// Every composite of a pixel rounds them so (surface_shares), stored or not, so both give the same bits.
+float encode_surface(float layer, float metallic) {
+    return round(clamp(layer, 0.0, 1.0) * 4095.0) * 4096.0 + round(clamp(metallic, 0.0, 1.0) * 4095.0);
 }
+float decoded_layer(float a) { return floor(a * (1.0 / 4096.0)) / 4095.0; }
+float decoded_metallic(float a) { return (a - floor(a * (1.0 / 4096.0)) * 4096.0) / 4095.0; }
+// (layer, metallic) as a pixel's composite uses them.
+vec2 surface_shares(float layer, float metallic) {
+    float a = encode_surface(layer, metallic);
+    return vec2(decoded_layer(a), decoded_metallic(a));
+}
+
+
 
 #if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES
 // The shading normal of s through its material's tangent-space Normal Map and Bump from an image

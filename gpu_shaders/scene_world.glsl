@@ -136,3 +136,12 @@ vec2 env_brdf(float roughness, float nv) {
     float a004 = min(r.x * r.x, exp2(-9.28 * nv)) * r.x + r.y;
     return vec2(-1.04, 1.04) * a004 + r.zw;
 }
+
+// The share of the light that a dielectric's diffuse base gets under its specular layer, seen at cosine nv:
+// 1 - the layer's directional albedo (the split-sum fit at F0 0.04), as Cycles' Principled BSDF layers the
+// two. It darkens the diffuse towards grazing angles: a glossy floor seen far off by about a quarter, which
+// the composite without it showed that much brighter than Cycles.
+float diffuse_layer(float roughness, float nv) {
+    vec2 ab = env_brdf(roughness, max(nv, 1e-4));
+    return 1.0 - (0.04 * ab.x + ab.y);
+}

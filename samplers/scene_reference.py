@@ -131,6 +131,20 @@ def env_brdf(roughness, nv):
     return (np.array([-1.04, 1.04], F32) * a004[:, None] + r[:, 2:]).astype(F32)
 
 
+def diffuse_layer(roughness, nv):
+    """(n,): scene_world.glsl diffuse_layer, the share of light the diffuse base gets under the specular
+    layer: 1 - (0.04 A + B)."""
+    ab = env_brdf(roughness, np.maximum(nv, F32(1e-4)))
+    return (F32(1) - (F32(0.04) * ab[:, 0] + ab[:, 1])).astype(F32)
+
+
+def surface_shares(layer, metallic):
+    """scene_surface.glsl surface_shares: (layer, metallic) rounded to the 1/4095 steps a pixel stores."""
+    ql = np.round(np.clip(layer, 0, 1).astype(F32) * F32(4095))
+    qm = np.round(np.clip(metallic, 0, 1).astype(F32) * F32(4095))
+    return (ql / F32(4095)).astype(F32), (qm / F32(4095)).astype(F32)
+
+
 class SceneReferenceSampler:
     """The scene sampler in numpy (see the module docstring); same constructor options as SceneSampler."""
 
@@ -394,7 +408,8 @@ class SceneReferenceSampler:
             D = D + self._world_irradiance(b["n"])
             m = self.mats[b["material"]]
             bm = m[:, 2, 0]
-            colour[h] = self._base(b, m) * (1 - bm)[:, None] * D + m[:, 1, :3]
+            layer = diffuse_layer(m[:, 2, 1], _dot(b["n"], -r[h]))
+            colour[h] = (self._base(b, m) * layer[:, None]) * (1 - bm)[:, None] * D + m[:, 1, :3]
             found[h] = True
             dist[h] = hit["t"]
         return colour, found, dist
@@ -441,7 +456,8 @@ class SceneReferenceSampler:
             out[miss, 3] = 1.0
 
     def _composite(self, s, d, m, light, pixels=None):
-        """colour = albedo * D + F0 * S + reflection + emission (scene_surface.glsl: scene_compose), the light
+        """colour = albedo * D + F0 * S + reflection + emission (scene_surface.glsl: scene_compose; the albedo
+        the base colour under the specular layer, diffuse_layer), the light
         D, S clamped at 0 (an extrapolated pixel at the frame's edge can overshoot below it); ``pixels``:
         the output pixels (x, y) of a final pass, whose reflections may come from the reflection grid."""
         light = np.maximum(light, F32(0))
@@ -451,8 +467,9 @@ class SceneReferenceSampler:
             reflection = self._reflection(s, d, base, metallic, m[:, 2, 1])
         else:
             reflection = self._pixel_reflections(pixels, s, d, base, metallic, m[:, 2, 1])
+        layer, metallic = surface_shares(diffuse_layer(m[:, 2, 1], _dot(s["n"], -d)), metallic)
         f0 = F32(0.04) * (1 - metallic[:, None]) + base * metallic[:, None]
-        c = base * (1 - metallic)[:, None] * light[:, :3] + f0 * light[:, 3:4] + reflection
+        c = base * layer[:, None] * (1 - metallic)[:, None] * light[:, :3] + f0 * light[:, 3:4] + reflection
         return c + m[:, 1, :3]
 
     def sample(self, x, y):
