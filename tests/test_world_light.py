@@ -14,12 +14,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from test_scene_sampler import box, look_at, perspective
 
 from pyramid.core.config import DEFAULT
 from pyramid.gpu.pyramid import GPUPyramid
 from pyramid.samplers.scene import SceneSampler
 from pyramid.scene.data import Camera, Material, MeshData, SceneData, World
-from test_scene_sampler import box, look_at, perspective
 
 
 def _camera(eye, target, w, h, fov=50.0, up=(0, 0, 1)):
