@@ -502,7 +502,8 @@ class GPUPyramid:
                 counters = self._buffer("counters", 4 * 32)
                 counters.write(np.zeros(1, np.uint32).tobytes(), offset=4 * GUIDE_DEFERRED_COUNTER)
                 counters.bind_to_storage_buffer(0)
-                self._list_texture(width * height).bind_to_image(5, read=False, write=True)
+                listed = self._list_texture(width * height)
+                listed.bind_to_image(5, read=False, write=True)
             y0 = 0
             while y0 < height:
                 before = getattr(sampler, "gl_before_guide", None)
@@ -522,9 +523,9 @@ class GPUPyramid:
                     yield
                     if deferred is not None:  # (again: a preview may have bound other things)
                         counters.bind_to_storage_buffer(0)
-                        self._tex("sample_list").bind_to_image(5, read=False, write=True)
+                        listed.bind_to_image(5, read=False, write=True)
             if deferred is not None:
-                self._guide_deferred(counters)
+                self._guide_deferred(counters, listed)
             after = getattr(sampler, "gl_after_guide", None)
             if after is not None:
                 after(self.ctx, self.sampler.frame)
@@ -532,8 +533,9 @@ class GPUPyramid:
         check_error(self.ctx, "the geometry guide")
         self._guide_view = self._view_key(width, height)
 
-    def _guide_deferred(self, counters):
-        """The guide at the pixels the guide pass listed (``p_guide_deferred``; paced in bands of the list)."""
+    def _guide_deferred(self, counters, listed):
+        """The guide at the pixels the guide pass listed in ``listed`` (``p_guide_deferred``; paced in bands of
+        the list)."""
         self.ctx.memory_barrier()
         count = int(np.frombuffer(counters.read(4, offset=4 * GUIDE_DEFERRED_COUNTER), np.uint32)[0])
         if count == 0:
@@ -541,7 +543,7 @@ class GPUPyramid:
         prog = self.p_guide_deferred
         self.sampler.bind(self.ctx, prog)
         counters.bind_to_storage_buffer(0)
-        self._tex("sample_list").bind_to_image(5, read=True, write=False)
+        listed.bind_to_image(5, read=True, write=False)
         self._tex("guide").bind_to_image(GUIDE_IMAGE_UNIT, read=False, write=True)
         self.pace.dispatch(prog, 1, _groups(count, 64))  # (64: pass_guide_deferred.glsl's local_size_x)
         self.ctx.memory_barrier()

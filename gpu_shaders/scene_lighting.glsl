@@ -268,6 +268,13 @@ vec3 light_ratio(vec3 seen, vec3 all) {
     return vec3(all.r > 0.0 ? seen.r / all.r : 0.0, all.g > 0.0 ? seen.g / all.g : 0.0, all.b > 0.0 ? seen.b / all.b : 0.0);
 }
 
+// scene_compose at surface s seen along d, with its own metallic, diffuse layer share and emission.
+vec4 scene_composite(Surface s, vec3 d, vec4 base, vec4 light, vec3 reflection) {
+    vec2 mr = surface_metal_rough(s);
+    return scene_compose(base.rgb, diffuse_layer(mr.y, dot(s.n, -d)), mr.x, material_emission(s.material), light,
+                         reflection);
+}
+
 // The world's diffuse light at s as far as the scene lets it through, from n rays (a ratio estimate, as
 // indirect_light's) that look at most `reach` far.
 vec3 world_light_seen(Surface s, vec2 rot, int n, float reach) {
@@ -320,13 +327,11 @@ vec3 indirect_light(Surface s, vec2 pos) {
 #endif
         // what the bounce point sends back: its diffuse colour (no specular at a bounce) and its emission,
         // unless the emitters are a light (then direct_light counted it already)
-        vec2 mr = surface_metal_rough(b);
-        float layer = diffuse_layer(mr.y, dot(b.n, -dir));
 #if SCENE_HAS_EMITTERS
-        bounced += surface_base(b).rgb * layer * (1.0 - mr.x) * Db;
+        vec2 mr = surface_metal_rough(b);
+        bounced += surface_base(b).rgb * diffuse_layer(mr.y, dot(b.n, -dir)) * (1.0 - mr.x) * Db;
 #else
-        bounced += scene_compose(surface_base(b).rgb, layer, mr.x, material_emission(b.material), vec4(Db, 0.0),
-                                 vec3(0.0)).rgb;
+        bounced += scene_composite(b, dir, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
 #endif
     }
     return world_irradiance(s.n) * light_ratio(seen, all) + bounced / float(SCENE_INDIRECT_SAMPLES);
@@ -348,11 +353,11 @@ vec3 indirect_light(Surface s, vec2 pos) {
 // is not black).
 const float REFLECTION_SHARP = 0.1;
 const float REFLECTION_ROUGH = 1.5;
-// The world's light at the surface a mirror ray hits: as the expensive channel sees it at the pixel
-// (unoccluded without one; else through HIT_WORLD_RAYS rays, as far as ambient occlusion looks or without
-// end for the diffuse bounce). The world's irradiance unoccluded lit the walls of a room as if they stood
-// outside, several times what reaches them: reflected in a glossy floor, that was the floor's largest error
-// against Cycles.
+// The world's light at the surface a mirror ray hits: with the diffuse bounce, what the scene lets through
+// to it along HIT_WORLD_RAYS rays; with ambient occlusion or none, the world's irradiance unoccluded (as
+// cheap as the pixel's own estimate). Unoccluded, it lit the walls of a room as if they stood outside,
+// several times what reaches them: reflected in a glossy floor, that was the floor's largest error against
+// Cycles.
 const int HIT_WORLD_RAYS = 4;
 vec3 hit_world_light(Surface b, vec2 pos) {
 #if !SCENE_WORLD_LIT
@@ -397,9 +402,7 @@ bool mirror_hit(Surface s, Mirror m, vec2 pos, out vec3 hit, out float t) {
     float Sb;
     direct_light(b, -m.r, 1.0, pos, 0, Db, Sb);
     Db += hit_world_light(b, pos);
-    vec2 mr = surface_metal_rough(b);
-    hit = scene_compose(surface_base(b).rgb, diffuse_layer(mr.y, dot(b.n, -m.r)), mr.x, material_emission(b.material),
-                        vec4(Db, 0.0), vec3(0.0)).rgb;
+    hit = scene_composite(b, m.r, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
     return true;
 }
 

@@ -196,13 +196,10 @@ vec2 material_metal_rough(int m, vec2 uv) {
 
 vec2 surface_metal_rough(Surface s) { return material_metal_rough(s.material, s.uv); }
 
-// A surface pixel's material and metallic in one float of the stored shading image (its alpha): the
-// material index plus half the metallic (exact for index 0; a material index below 2^15 leaves 8 bits or
-// more for it); a < 0 is no surface. Every final pass composites with the decoded value, so a pass that
-// finds the surface and one that reads it stored give the same image.
-// A surface's diffuse layer share (diffuse_layer) and metallic in one float, each in 1/4095 steps: the
-// integer 4096 x layer steps + metallic steps (below 2^24, so exact; >= 0, the background's -1 apart).
-// Every composite of a pixel rounds them so (surface_shares), stored or not, so both give the same bits.
+// A surface pixel's diffuse layer share (diffuse_layer) and metallic in one float of the stored shading
+// image (its alpha), each in 1/4095 steps: the integer 4096 x layer steps + metallic steps (below 2^24, so
+// exact; >= 0, where a < 0 is no surface). Every composite of a pixel rounds them so (surface_shares), so
+// a pass that finds the surface and one that reads it stored give the same bits.
 float encode_surface(float layer, float metallic) {
     return round(clamp(layer, 0.0, 1.0) * 4095.0) * 4096.0 + round(clamp(metallic, 0.0, 1.0) * 4095.0);
 }
@@ -213,8 +210,6 @@ vec2 surface_shares(float layer, float metallic) {
     float a = encode_surface(layer, metallic);
     return vec2(decoded_layer(a), decoded_metallic(a));
 }
-
-
 
 #if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES
 // The shading normal of s through its material's tangent-space Normal Map and Bump from an image
