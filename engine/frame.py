@@ -149,7 +149,7 @@ class FrameRenderer:
         try:
             if options.naive or options.error_pass:
                 say(0.2, "naive render")
-                naive_image, naive_ms = pyramid.render_naive(w, h)
+                naive_image, naive_ms = pyramid.render_naive(w, h, test_break=test_break)
                 stats["naive_ms"] = naive_ms
                 check()
             if options.naive:

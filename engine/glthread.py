@@ -21,6 +21,7 @@ import traceback
 
 _lock = threading.Lock()
 _thread: _GLThread | None = None
+_waiting = 0  # callers of run_gl waiting for their function (a final render, an operator)
 
 
 class _GLThread(threading.Thread):
@@ -76,15 +77,28 @@ def submit(fn):
     _running_thread().jobs.put((fn, None, None))
 
 
+def others_waiting() -> bool:
+    """True while a caller of :func:`run_gl` waits for its function: the viewport's long passes stop
+    between their bands and resume after it, so a final render (F12, and its Esc) does not wait for them."""
+    return _waiting > 0
+
+
 def run_gl(fn):
     """Run ``fn()`` in the GL thread and return its result (exceptions are re-raised here)."""
+    global _waiting
     if in_gl_thread():
         return fn()
     thread = _running_thread()
     box: list = []
     done = threading.Event()
-    thread.jobs.put((fn, box, done))
-    done.wait()
+    with _lock:
+        _waiting += 1
+    try:
+        thread.jobs.put((fn, box, done))
+        done.wait()
+    finally:
+        with _lock:
+            _waiting -= 1
     ok, value = box[0]
     if not ok:
         raise value

@@ -263,11 +263,16 @@ class ViewportSession:
     bvh_cache : BVHCache, optional
         The scene BVH of an earlier session on the same scene (:attr:`bvh_cache` of a freed session): its
         meshes' BVHs are taken over where the export hands back the same meshes.
+    yield_to : callable, optional
+        True while other work waits for the GL thread (``glthread.others_waiting``: a final render). The
+        session's one-pass renders (Naive mode, the error overlay's reference), which can take minutes with
+        many diffuse rays, stop between their bands then, and start again in a later redraw.
     """
 
     def __init__(self, *, clock=time.perf_counter, debounce_s: float = DEBOUNCE_S, frame_time=None, ctx=None,
-                 bvh_cache: BVHCache | None = None):
+                 bvh_cache: BVHCache | None = None, yield_to=None):
         self.clock = clock
+        self.yield_to = yield_to
         self.debounce_s = float(debounce_s)
         self.frame_time = frame_time
         self.ctx = ctx
@@ -509,7 +514,10 @@ class ViewportSession:
         if opts.naive:
             if self._naive_pending:
                 w, h = self._view.render_size
-                self._image, ms = self._pyramid.render_naive(w, h)
+                rendered = self._yielding(lambda: self._pyramid.render_naive(w, h, test_break=self.yield_to))
+                if rendered is None:
+                    return True
+                self._image, ms = rendered
                 self._frame_ms = self._render_ms = ms
                 self._naive_pending = False
             return False
@@ -645,9 +653,22 @@ class ViewportSession:
                 self._reference_announced = True
                 return True
             w, h = self._view.render_size
-            self._reference = self._pyramid.render_naive(w, h)[0]
+            rendered = self._yielding(lambda: self._pyramid.render_naive(w, h, test_break=self.yield_to))
+            if rendered is None:
+                return True
+            self._reference = rendered[0]
             self._reference_announced = False
         return False
+
+    @staticmethod
+    def _yielding(render):
+        """``render()``, or None when it stopped for other work (:attr:`yield_to`): a later redraw redoes it."""
+        from ..gpu.pyramid import Cancelled
+
+        try:
+            return render()
+        except Cancelled:
+            return None
 
     # -- frames -----------------------------------------------------------------------------------
     def _frame(self, *, state, redraw) -> ViewportFrame:
@@ -907,7 +928,7 @@ class _EngineState:
         global _parked
         export_cache, bvh_cache = _parked if _parked is not None else (None, None)
         _parked = None
-        self.session = ViewportSession(bvh_cache=bvh_cache)
+        self.session = ViewportSession(bvh_cache=bvh_cache, yield_to=glthread.others_waiting)
         self.driver = ViewportDriver(self.session, submit=glthread.submit, tag_redraw=_redraw_later(engine))
         self.export_cache = export_cache
         self.textures = None

@@ -21,6 +21,7 @@ that way than through compute image stores; the same float32 operations run eith
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 
@@ -76,6 +77,10 @@ class Pace:
     before the next and followed by a yield of the GIL, with the band height adapted so a band takes about
     ``slice_ms``; readbacks go in bands too. Without it (``None``, for benchmarks and batch work) every pass
     is one draw.
+
+    ``test_break`` (set by a render for its duration) is checked after every band: a final render's one
+    pass can take minutes (a naive render with hundreds of diffuse rays per pixel), and Esc must stop it
+    within a band, not after it. It raises :class:`Cancelled`.
     """
 
     FIRST_BAND_PIXELS = 256  # the first piece of a pass's first paced draw (a traced sample with a 32-ray
@@ -91,6 +96,7 @@ class Pace:
             raise ValueError(f"slice_ms must be positive or None, got {slice_ms!r}")
         self.ctx = ctx
         self.slice_ms = slice_ms
+        self.test_break = None
         self._dispatch_rates = {}  # id(program) -> work-group rows per ms of its last paced band (a hint)
 
     def draw(self, pass_, fbo, rect):
@@ -125,7 +131,7 @@ class Pace:
                     row, col = row + rect[3], x
                 else:
                     col += rect[2]
-                time.sleep(0)  # let the other threads take the GIL
+                self._between_bands()
         finally:
             fbo.scissor = None
 
@@ -153,9 +159,23 @@ class Pace:
                 self._dispatch_rates[id(program)] = rate
                 row += n
                 rows = max(1, min(2 * n, int(self.slice_ms * rate)))
-                time.sleep(0)  # let the other threads take the GIL
+                self._between_bands()
         finally:
             _set(program, row_uniform, 0)
+
+    @contextlib.contextmanager
+    def cancelled_by(self, test_break):
+        """Check ``test_break`` after every band while the block runs."""
+        self.test_break = test_break
+        try:
+            yield
+        finally:
+            self.test_break = None
+
+    def _between_bands(self):
+        time.sleep(0)  # let the other threads take the GIL
+        if self.test_break is not None and self.test_break():
+            raise Cancelled("render cancelled")
 
     def read_into(self, fbo, out: np.ndarray, *, attachment: int = 0, dtype: str = "f4"):
         """``out`` ((h, w, c), rows bottom to top) from ``fbo``'s colour attachment (moderngl ``dtype``: "f4"
@@ -449,8 +469,9 @@ class GPUPyramid:
         self.ctx.finish()
         t0 = time.perf_counter()
         st = self.stepper(width, height, threshold, test_break=test_break)
-        while st.step():
-            pass
+        with self.pace.cancelled_by(test_break):
+            while st.step():
+                pass
         result = st.result(keep_levels=keep_levels)
         result.timings_ms["total"] = (time.perf_counter() - t0) * 1000.0
         return result
@@ -680,21 +701,24 @@ class GPUPyramid:
             metric=metric,
         )
 
-    def render_naive(self, width: int, height: int) -> tuple[np.ndarray, float]:
-        """One sample per output pixel (plus the sampler's final pass): (image, milliseconds)."""
+    def render_naive(self, width: int, height: int, *, test_break=None) -> tuple[np.ndarray, float]:
+        """One sample per output pixel (plus the sampler's final pass): (image, milliseconds).
+
+        ``test_break``: checked between the bands of a paced render (``slice_ms``); :class:`Cancelled`."""
         ctx = self.ctx
         self._texture("naive_image", (width, height), 4, "f4")
         ctx.finish()
         t0 = time.perf_counter()
         self.sampler.begin_frame()
-        if self.denoise_steps:
-            image = self._naive_denoised(width, height)
-        else:
-            p = self._final_pass("naive")
-            fbo = self._fbo("naive_image")
-            p.draw(fbo, pace=self.pace)
-            image = np.empty((height, width, 4), np.float32)
-            self.pace.read_into(fbo, image)
+        with self.pace.cancelled_by(test_break):
+            if self.denoise_steps:
+                image = self._naive_denoised(width, height)
+            else:
+                p = self._final_pass("naive")
+                fbo = self._fbo("naive_image")
+                p.draw(fbo, pace=self.pace)
+                image = np.empty((height, width, 4), np.float32)
+                self.pace.read_into(fbo, image)
         ms = (time.perf_counter() - t0) * 1000.0
         check_error(ctx, "the naive pass")
         return image[:, :, : self.sampler.output_channels], ms

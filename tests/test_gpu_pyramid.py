@@ -372,6 +372,39 @@ def test_paced_dispatch_runs_every_work_group_row_once(gl):
         pyr.release()
 
 
+def test_a_paced_naive_render_stops_within_its_pass(gl):
+    """Esc during a final render's one long pass: with pacing, ``test_break`` is asked after every band, so
+    a naive render stops at the band where it first says yes (here the third of many, 400x300 at a tiny
+    slice), raises Cancelled, and leaves the pyramid usable: the next naive render, and a pyramid render
+    cancelled inside its passes, are followed by renders bit for bit the unpaced ones."""
+    from pyramid.gpu.pyramid import Cancelled
+
+    sampler = ImageSampler(zoneplate_source(), 400, 300)
+    plain, paced = GPUPyramid(sampler, DEFAULT), GPUPyramid(sampler, DEFAULT, slice_ms=0.02)
+    try:
+        calls = []
+
+        def third_band():
+            calls.append(1)
+            return len(calls) >= 3
+
+        with pytest.raises(Cancelled):
+            paced.render_naive(400, 300, test_break=third_band)
+        assert len(calls) == 3
+        assert paced.pace.test_break is None
+        assert np.array_equal(paced.render_naive(400, 300)[0], plain.render_naive(400, 300)[0])
+
+        calls.clear()
+        with pytest.raises(Cancelled):  # asked by every step and every band: it stops at the fourth call
+            paced.render(400, 300, 0.05, test_break=lambda: calls.append(1) or len(calls) >= 4)
+        assert len(calls) == 4
+        a, b = plain.render(400, 300, 0.05), paced.render(400, 300, 0.05)
+        assert np.array_equal(a.image, b.image) and np.array_equal(a.sample_mask, b.sample_mask)
+    finally:
+        plain.release()
+        paced.release()
+
+
 def test_pace_refuses_a_slice_that_is_not_positive():
     from pyramid.gpu.pyramid import Pace
 

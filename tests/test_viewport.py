@@ -339,6 +339,66 @@ def test_naive_mode_draws_one_sample_per_pixel(gl):
     assert np.array_equal(frames[0].image, ref)
 
 
+@pytest.mark.parametrize("overlay", ["none", "error"])
+def test_one_pass_renders_give_way_to_other_gl_work_and_finish_after_it(gl, overlay):
+    """Naive mode's image and the error overlay's reference are one long pass each (minutes at 1280x720 with
+    256 diffuse rays on llvmpipe): while ``yield_to`` says other work waits for the GL thread (a final
+    render, whose Esc waits for it too), the pass stops between its bands and the redraw asks for another;
+    when nothing waits any more, a redraw renders it whole, the same image as without the yield."""
+    naive = overlay == "none"
+    options = RenderOptions(**{**OPTIONS.__dict__, "naive": naive})
+    settings = ViewportSettings(options, overlay=overlay)
+    waiting = [True]
+    asked = []
+
+    def yield_to():
+        asked.append(1)
+        return waiting[0]
+
+    s, data = session(settings, yield_to=yield_to)
+    v = view()
+    for _ in range(50):
+        f = s.draw(v)
+        if asked:
+            break
+    assert asked and f.redraw  # the pass asked, stopped, and wants another redraw
+    assert (f.image is None) if naive else (s.reference is None)
+    waiting[0] = False
+    frames = [f, *run(s, v)]
+    assert not frames[-1].redraw
+    plain, _ = session(settings)
+    ref = run(plain, v)[-1]
+    if naive:
+        assert np.array_equal(frames[-1].image, ref.image)
+    else:
+        assert np.array_equal(s.reference, plain.reference)
+
+
+def test_others_waiting_counts_the_callers_of_run_gl():
+    """``glthread.others_waiting`` is True exactly while a caller blocks in ``run_gl`` (what the viewport's
+    one-pass renders give way to), and False again once it returned, also when its function raised."""
+    import threading
+
+    from pyramid.engine import glthread
+
+    release = threading.Event()
+    glthread.submit(release.wait)  # the GL thread is busy with the viewport's job
+    results = []
+    caller = threading.Thread(target=lambda: results.append(glthread.run_gl(lambda: 7)))
+    caller.start()
+    for _ in range(200):
+        if glthread.others_waiting():
+            break
+        threading.Event().wait(0.01)
+    assert glthread.others_waiting()
+    release.set()
+    caller.join(10)
+    assert results == [7] and not glthread.others_waiting()
+    with pytest.raises(ZeroDivisionError):
+        glthread.run_gl(lambda: 1 / 0)
+    assert not glthread.others_waiting()
+
+
 @pytest.mark.parametrize("kind", ["levels", "mask", "error"])
 def test_overlays_are_the_figure_8_maps_of_the_finished_render(gl, kind):
     settings = ViewportSettings(OPTIONS, overlay=kind, overlay_mode="instead", overlay_opacity=0.4)
