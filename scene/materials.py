@@ -689,7 +689,7 @@ def _bump(node, stack: tuple, textures: TextureTable, say: _Notes) -> dict:
 
 # Principled BSDF inputs the engine reads (the others are named when they are linked).
 _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Color", "Emission Strength",
-                    "Normal")
+                    "Normal", "Transmission Weight")
 
 
 def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -> Material:
@@ -710,6 +710,7 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
     emission = tuple(c * strength for c in _colour_value(node, "Emission Color", stack, say))
     (roughness, metallic), read = _metal_rough(node, stack, textures, say, ("Roughness", "Metallic"))
     read.update(_normal_map(node, stack, textures, say))
+    alpha *= 1.0 - _transmitted(node, stack, say, metallic if "mr_texture" not in read else 0.0)
     return Material(
         name,
         base_color=base,
@@ -724,6 +725,20 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
         vertex_color=vertex_color,
         source="principled",
     )
+
+
+def _transmitted(node, stack: tuple, say: _Notes, metallic: float) -> float:
+    """The share of a Principled BSDF that transmits: Transmission Weight under the metallic layer (a
+    texture's metallic counts as 0). No transmission is traced; as a Glass BSDF is, that share is left
+    see-through (the alpha is multiplied by what is left, so a glass of weight 1 is a hole for every ray)."""
+    if "Transmission Weight" not in node.inputs:
+        return 0.0
+    weight = min(max(_float_input(node, "Transmission Weight", stack, say), 0.0), 1.0)
+    share = weight * (1.0 - min(max(metallic, 0.0), 1.0))
+    if share > 0.0:
+        say.add(f"{_node_name(node)}: light through the surface (Transmission Weight {weight:g}) is not "
+                f"traced; that share, {share:g}, is left see-through (its reflection is left out)")
+    return share
 
 
 def export_world(world, notes: list | None = None, textures: TextureTable | None = None):

@@ -197,7 +197,9 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     see-through; Add Shader of a green Diffuse and a white Emission of strength 3 is that surface glowing 3;
     a Fresnel factor from a Diffuse to a Glossy is the diffuse colour with the glossy roughness; Mix at 0.75
     onto Transparent covers 0.75; Sheen is read as diffuse of its colour; a Holdout in a Mix is left out.
-    What is approximated or left out is named, per material and node."""
+    A Principled BSDF's transmission is left see-through as Glass is, by its share under the metallic layer:
+    weight 1 alpha 0 (a hole), weight 0.3 alpha 0.7 (opaque under the clip at 0.5), under metallic 1 no
+    share at all (and nothing said). What is approximated or left out is named, per material and node."""
     r = probe("shaders", home)
     mats = {m["name"]: m for m in r["materials"]}
     mc = mats["MixConst"]
@@ -218,6 +220,11 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     assert "material 'Glass': 'Glass BSDF'" in said and "see-through" in said
     assert "material 'Velvet': 'Sheen BSDF'" in said and "sheen is left out" in said
     assert "material 'Holdout': 'Holdout'" in said
+    assert mats["Clear"]["alpha"] == pytest.approx(0.0) and mats["Clear"]["source"] == "principled"
+    assert mats["Frosted"]["alpha"] == pytest.approx(0.7, abs=1e-6)
+    assert mats["Plated"]["alpha"] == pytest.approx(1.0) and mats["Plated"]["metallic"] == pytest.approx(1.0)
+    assert "material 'Clear': 'Principled BSDF'" in said and "Transmission Weight 1" in said
+    assert "material 'Frosted'" in said and "material 'Plated'" not in said
     # An image times a colour (Mix Multiply, or the legacy MixRGB) is the base colour times the image: at
     # factor 1 the colour, at 0.5 (1 - 0.5) + 0.5 x colour; times a colour attribute, both; a Screen is
     # not a product: named, the base colour's own value used.

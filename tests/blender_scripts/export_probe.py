@@ -466,6 +466,12 @@ elif kind == "shaders":
         return mix(nt, bsdf(nt, "ShaderNodeBsdfTransparent"),
                    bsdf(nt, "ShaderNodeBsdfPrincipled", Base_Color=(0.5, 0.5, 0.5, 1.0)), 0.75)
 
+    def transmitting(weight, metallic=0.0):
+        def build(nt):
+            return bsdf(nt, "ShaderNodeBsdfPrincipled", Base_Color=(0.9, 0.9, 0.9, 1.0), Metallic=metallic,
+                        Roughness=0.0, Transmission_Weight=weight).outputs[0]
+        return build
+
     def velvet(nt):
         return bsdf(nt, "ShaderNodeBsdfSheen", Color=(0.3, 0.1, 0.1, 1.0)).outputs[0]
 
@@ -505,7 +511,8 @@ elif kind == "shaders":
     builds = {"MixConst": mix_const, "Cutout": cutout, "Glass": glass, "Glow": glow, "Fresnel": fresnel,
               "Half": half, "Velvet": velvet, "Holdout": holdout, "Tinted": multiplied(),
               "Faded": multiplied(fac=0.5), "Legacy": multiplied(legacy=True, b=(0.2, 0.4, 0.6, 1.0)),
-              "Painted": multiplied(attribute=True), "Screened": multiplied(blend="SCREEN")}
+              "Painted": multiplied(attribute=True), "Screened": multiplied(blend="SCREEN"),
+              "Clear": transmitting(1.0), "Frosted": transmitting(0.3), "Plated": transmitting(1.0, 1.0)}
     for name, build in builds.items():
         bpy.context.object.data.materials.append(shader_material(name, build))
     bpy.context.object.data.polygons.foreach_set("material_index", np.arange(6, dtype=np.int32) % len(builds))
