@@ -271,8 +271,9 @@ vec3 light_ratio(vec3 seen, vec3 all) {
 // scene_compose at surface s seen along d, with its own metallic, diffuse layer share and emission.
 vec4 scene_composite(Surface s, vec3 d, vec4 base, vec4 light, vec3 reflection) {
     vec2 mr = surface_metal_rough(s);
-    return scene_compose(base.rgb, diffuse_layer(mr.y, dot(s.n, -d)), mr.x, material_emission(s.material), light,
-                         reflection);
+    float specular = material_specular(s.material);
+    return scene_compose(base.rgb, diffuse_layer(mr.y, dot(s.n, -d), specular), mr.x, specular,
+                         material_emission(s.material), light, reflection);
 }
 
 // The world's diffuse light at s as far as the scene lets it through, from n rays (a ratio estimate, as
@@ -329,7 +330,8 @@ vec3 indirect_light(Surface s, vec2 pos) {
         // unless the emitters are a light (then direct_light counted it already)
 #if SCENE_HAS_EMITTERS
         vec2 mr = surface_metal_rough(b);
-        bounced += surface_base(b).rgb * diffuse_layer(mr.y, dot(b.n, -dir)) * (1.0 - mr.x) * Db;
+        bounced += surface_base(b).rgb * diffuse_layer(mr.y, dot(b.n, -dir), material_specular(b.material))
+                   * (1.0 - mr.x) * Db;
 #else
         bounced += scene_composite(b, dir, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
 #endif
@@ -382,7 +384,7 @@ Mirror surface_mirror(Surface s, vec3 d, vec3 base, float metallic, float roughn
     Mirror m;
     float nv = max(dot(s.n, -d), 1e-4);
     vec2 ab = env_brdf(roughness, nv);
-    m.weight = mix(vec3(0.04), base, metallic) * ab.x + ab.y;
+    m.weight = layer_reflectance(ab, base, metallic, material_specular(s.material));
     m.r = reflect(d, s.n);
     if (dot(m.r, s.ng) <= 0.0) m.r = reflect(d, s.ng);  // an interpolated normal turned it into the surface
     m.sky = world_radiance(m.r, world_reflection_lod(roughness));

@@ -201,8 +201,10 @@ vec4 scene_sample(vec2 pos) {
 #else
     vec4 base = surface_base(s);
     vec3 reflection = surface_reflection(s, d, base.rgb, mr.x, roughness, pos);
-    vec2 shares = surface_shares(diffuse_layer(roughness, dot(s.n, -d)), mr.x);  // (mr looked up once)
-    return scene_compose(base.rgb, shares.x, shares.y, material_emission(s.material), vec4(D, S), reflection);
+    float specular = material_specular(s.material);
+    vec3 shares = surface_shares(diffuse_layer(roughness, dot(s.n, -d), specular), mr.x, specular);  // (mr once)
+    return scene_compose(base.rgb, shares.x, shares.y, shares.z, material_emission(s.material), vec4(D, S),
+                         reflection);
 #endif
 }
 
@@ -382,15 +384,16 @@ vec3 pixel_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic,
 
 // Stores what the composite needs of output pixel `pixel` in the Albedo/Depth and shading images: surface s
 // (where found) with its base colour, and in the shading texel its reflection plus emission (what the
-// composite adds), its metallic and the share its diffuse gets under the specular layer (encode_surface);
-// else the background seen along d. Returns the shading texel it stored (a < 0: no surface, rgb the
-// background).
+// composite adds), its metallic, its dielectric F0 and the share its diffuse gets under the specular layer
+// (encode_surface); else the background seen along d. Returns the shading texel it stored (a < 0: no
+// surface, rgb the background).
 vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, vec2 mr, vec3 reflection) {
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
     vec4 shading;
     if (found) {
+        float specular = material_specular(s.material);
         shading = vec4(reflection + material_emission(s.material),
-                       encode_surface(diffuse_layer(mr.y, dot(s.n, -d)), mr.x));
+                       encode_surface(diffuse_layer(mr.y, dot(s.n, -d), specular), mr.x, specular));
         aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
     } else {
         shading = vec4(scene_background(d).rgb, -1.0);
@@ -488,7 +491,8 @@ bool pyramid_guide_untraced(ivec2 pixel, out uvec4 guide) {
 // scene_compose from a stored shading texel (store_surface) and base colour: the same bits whether the
 // texel was stored by an earlier pass or just now.
 vec4 stored_compose(vec3 base, vec4 shading, vec4 value) {
-    return scene_compose(base, decoded_layer(shading.a), decoded_metallic(shading.a), vec3(0.0), value, shading.rgb);
+    vec3 k = decoded_surface(shading.a);
+    return scene_compose(base, k.x, k.y, k.z, vec3(0.0), value, shading.rgb);
 }
 
 vec4 pyramid_final(ivec2 pixel, vec4 value) {

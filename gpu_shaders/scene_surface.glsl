@@ -149,20 +149,24 @@ vec4 material_base(int m, vec2 uv) {
 
 // colour = albedo * D + F0 * S + reflection + emission of a surface with base colour base, metallic and
 // emission, lit by light (D rgb, S a); the albedo is the base colour times layer, the share of the light its
-// diffuse gets under the specular layer (scene_world.glsl: diffuse_layer), and the metal's F0 the base
-// colour itself; reflection: the radiance it reflects in its mirror direction (scene_lighting.glsl:
-// surface_reflection).
+// diffuse gets under the specular layer (scene_world.glsl: diffuse_layer), F0 the dielectric's specular
+// and the metal's base colour; reflection: the radiance it reflects in its mirror direction
+// (scene_lighting.glsl: surface_reflection).
 // Light is never negative; the pyramid's linear extrapolation past the frame's last row and column can
 // overshoot below zero next to a shadow edge, so it is clamped here (scene_reference.py: _composite).
-vec4 scene_compose(vec3 base, float layer, float metallic, vec3 emission, vec4 light_in, vec3 reflection) {
+vec4 scene_compose(vec3 base, float layer, float metallic, float specular, vec3 emission, vec4 light_in,
+                   vec3 reflection) {
     vec4 light = max(light_in, vec4(0.0));
-    vec3 f0 = mix(vec3(0.04), base, metallic);
+    vec3 f0 = mix(vec3(specular), base, metallic);
     vec3 c = base * layer * (1.0 - metallic) * light.rgb + f0 * light.a + reflection;
 #if SCENE_HAS_EMISSION
     c += emission;
 #endif
     return vec4(c, 1.0);
 }
+
+// The dielectric's reflectance at normal incidence, F0 (scene/data.py Material.specular).
+float material_specular(int m) { return material_vec(m, 11).z; }
 
 vec3 material_emission(int m) {
 #if SCENE_HAS_EMISSION
@@ -196,19 +200,26 @@ vec2 material_metal_rough(int m, vec2 uv) {
 
 vec2 surface_metal_rough(Surface s) { return material_metal_rough(s.material, s.uv); }
 
-// A surface pixel's diffuse layer share (diffuse_layer) and metallic in one float of the stored shading
-// image (its alpha), each in 1/4095 steps: the integer 4096 x layer steps + metallic steps (below 2^24, so
-// exact; >= 0, where a < 0 is no surface). Every composite of a pixel rounds them so (surface_shares), so
-// a pass that finds the surface and one that reads it stored give the same bits.
-float encode_surface(float layer, float metallic) {
-    return round(clamp(layer, 0.0, 1.0) * 4095.0) * 4096.0 + round(clamp(metallic, 0.0, 1.0) * 4095.0);
+// A surface pixel's diffuse layer share (diffuse_layer, in 1/1023 steps), metallic (1/127 steps) and
+// dielectric F0 (specular, in 1/SPECULAR_STEPS steps up to 127 of them: the material table holds it on
+// those steps already) in one float of the stored shading image (its alpha): the integer 16384 x layer
+// steps + 128 x metallic steps + specular steps (below 2^24, so exact; >= 0, where a < 0 is no surface).
+// Every composite of a pixel rounds them so (surface_shares), so a pass that finds the surface and one
+// that reads it stored give the same bits.
+const float SPECULAR_STEPS = 500.0;  // scene/data.py SPECULAR_STEPS: F0 0.04 (IOR 1.5) is 20 steps
+float encode_surface(float layer, float metallic, float specular) {
+    return round(clamp(layer, 0.0, 1.0) * 1023.0) * 16384.0 + round(clamp(metallic, 0.0, 1.0) * 127.0) * 128.0
+           + round(clamp(specular * SPECULAR_STEPS, 0.0, 127.0));
 }
-float decoded_layer(float a) { return floor(a * (1.0 / 4096.0)) / 4095.0; }
-float decoded_metallic(float a) { return (a - floor(a * (1.0 / 4096.0)) * 4096.0) / 4095.0; }
-// (layer, metallic) as a pixel's composite uses them.
-vec2 surface_shares(float layer, float metallic) {
-    float a = encode_surface(layer, metallic);
-    return vec2(decoded_layer(a), decoded_metallic(a));
+vec3 decoded_surface(float a) {
+    float l = floor(a * (1.0 / 16384.0));
+    float rest = a - l * 16384.0;
+    float m = floor(rest * (1.0 / 128.0));
+    return vec3(l / 1023.0, m / 127.0, (rest - m * 128.0) / SPECULAR_STEPS);
+}
+// (layer, metallic, specular) as a pixel's composite uses them.
+vec3 surface_shares(float layer, float metallic, float specular) {
+    return decoded_surface(encode_surface(layer, metallic, specular));
 }
 
 #if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES

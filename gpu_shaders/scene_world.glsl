@@ -137,11 +137,22 @@ vec2 env_brdf(float roughness, float nv) {
     return vec2(-1.04, 1.04) * a004 + r.zw;
 }
 
-// The share of the light that a dielectric's diffuse base gets under its specular layer, seen at cosine nv:
-// 1 - the layer's directional albedo (the split-sum fit at F0 0.04), as Cycles' Principled BSDF layers the
-// two. It darkens the diffuse towards grazing angles: a glossy floor seen far off by about a quarter, which
-// the composite without it showed that much brighter than Cycles.
-float diffuse_layer(float roughness, float nv) {
+// How much of the split-sum fit's grazing term B a dielectric of F0 `specular` keeps: all of it from F0
+// 0.04 (IOR 1.5) up, less below, down to nothing at F0 0 (Specular IOR Level 0, or IOR 1: Cycles then
+// reflects nothing, where the fit would still give B towards grazing angles).
+float specular_grazing(float specular) { return min(specular * 25.0, 1.0); }
+
+// The specular layer's reflectance from env_brdf's (A, B): f0 A + B for a metal (f0 its base colour), and
+// for a dielectric of F0 `specular` specular A + B specular_grazing(specular); mixed by metallic.
+vec3 layer_reflectance(vec2 ab, vec3 base, float metallic, float specular) {
+    return mix(vec3(specular), base, metallic) * ab.x + ab.y * mix(specular_grazing(specular), 1.0, metallic);
+}
+
+// The share of the light that a dielectric's diffuse base gets under its specular layer (F0 `specular`),
+// seen at cosine nv: 1 - the layer's directional albedo (the split-sum fit), as Cycles' Principled BSDF
+// layers the two. It darkens the diffuse towards grazing angles: a glossy floor seen far off by about a
+// quarter, which the composite without it showed that much brighter than Cycles.
+float diffuse_layer(float roughness, float nv, float specular) {
     vec2 ab = env_brdf(roughness, max(nv, 1e-4));
-    return 1.0 - (0.04 * ab.x + ab.y);
+    return 1.0 - (specular * ab.x + ab.y * specular_grazing(specular));
 }

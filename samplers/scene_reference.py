@@ -30,6 +30,7 @@ from ..scene.data import (
     LIGHT_SUN,
     LIGHT_VEC4,
     LIGHT_WORLD_PEAK,
+    SPECULAR_STEPS,
     pack_materials,
     pack_triangle_attributes,
     pack_triangle_colors,
@@ -131,18 +132,36 @@ def env_brdf(roughness, nv):
     return (np.array([-1.04, 1.04], F32) * a004[:, None] + r[:, 2:]).astype(F32)
 
 
-def diffuse_layer(roughness, nv):
+def specular_grazing(specular):
+    """scene_world.glsl specular_grazing: the share of the fit's grazing term B a dielectric of F0
+    ``specular`` keeps (all from 0.04 up)."""
+    return np.minimum(np.asarray(specular, F32) * F32(25), F32(1)).astype(F32)
+
+
+def layer_reflectance(ab, base, metallic, specular):
+    """(n, 3): scene_world.glsl layer_reflectance, the specular layer's reflectance from env_brdf's (A, B)."""
+    m = np.asarray(metallic, F32)[:, None]
+    sp = np.asarray(specular, F32)[:, None]
+    f0 = sp * (1 - m) + base * m
+    return (f0 * ab[:, :1] + ab[:, 1:] * (specular_grazing(sp) * (1 - m) + m)).astype(F32)
+
+
+def diffuse_layer(roughness, nv, specular):
     """(n,): scene_world.glsl diffuse_layer, the share of light the diffuse base gets under the specular
-    layer: 1 - (0.04 A + B)."""
+    layer of F0 ``specular``: 1 - (specular A + B specular_grazing(specular))."""
     ab = env_brdf(roughness, np.maximum(nv, F32(1e-4)))
-    return (F32(1) - (F32(0.04) * ab[:, 0] + ab[:, 1])).astype(F32)
+    sp = np.asarray(specular, F32)
+    return (F32(1) - (sp * ab[:, 0] + ab[:, 1] * specular_grazing(sp))).astype(F32)
 
 
-def surface_shares(layer, metallic):
-    """scene_surface.glsl surface_shares: (layer, metallic) rounded to the 1/4095 steps a pixel stores."""
-    ql = np.round(np.clip(layer, 0, 1).astype(F32) * F32(4095))
-    qm = np.round(np.clip(metallic, 0, 1).astype(F32) * F32(4095))
-    return (ql / F32(4095)).astype(F32), (qm / F32(4095)).astype(F32)
+def surface_shares(layer, metallic, specular):
+    """scene_surface.glsl surface_shares: (layer, metallic, specular) on the steps a pixel stores them in
+    (1/1023, 1/127, 1/SPECULAR_STEPS up to 127 steps)."""
+    ql = np.round(np.clip(layer, 0, 1).astype(F32) * F32(1023))
+    qm = np.round(np.clip(metallic, 0, 1).astype(F32) * F32(127))
+    qs = np.round(np.clip(np.asarray(specular, F32) * F32(SPECULAR_STEPS), 0, 127))
+    return ((ql / F32(1023)).astype(F32), (qm / F32(127)).astype(F32),
+            (qs.astype(F32) / F32(SPECULAR_STEPS)).astype(F32))
 
 
 class SceneReferenceSampler:
@@ -167,7 +186,8 @@ class SceneReferenceSampler:
         rows = sampler.packed_lights()
         self.light_entries = sampler.light_entries
         self.lights = rows[: LIGHT_VEC4 * max(self.light_entries, 1)].reshape(-1, LIGHT_VEC4, 4)
-        self.emitter_rows = rows[LIGHT_VEC4 * self.light_entries:].reshape(-1, EMITTER_VEC4, 4)
+        # (a scene without lights has one empty entry)
+        self.emitter_rows = rows[LIGHT_VEC4 * max(self.light_entries, 1):].reshape(-1, EMITTER_VEC4, 4)
         self.normal_rows = normal_matrices(self.scene.instance_matrix)
         self.colors = pack_triangle_colors(self.scene.meshes)
         self.has_colors = bool(self.scene.features()["colors"])
@@ -373,8 +393,7 @@ class SceneReferenceSampler:
         """scene_lighting.glsl surface_mirror: (weight, mirror direction, ray origin, blurred world, rough)."""
         nv = np.maximum(_dot(s["n"], -d), F32(1e-4))
         ab = env_brdf(roughness, nv)
-        f0 = F32(0.04) * (1 - metallic[:, None]) + base * metallic[:, None]
-        weight = (f0 * ab[:, :1] + ab[:, 1:]).astype(F32)
+        weight = layer_reflectance(ab, base, metallic, self.mats[s["material"]][:, 11, 2])
 
         def reflect(nrm):
             return (d - F32(2) * _dot(nrm, d)[:, None] * nrm).astype(F32)
@@ -408,7 +427,7 @@ class SceneReferenceSampler:
             D = D + self._world_irradiance(b["n"])
             m = self.mats[b["material"]]
             bm = m[:, 2, 0]
-            layer = diffuse_layer(m[:, 2, 1], _dot(b["n"], -r[h]))
+            layer = diffuse_layer(m[:, 2, 1], _dot(b["n"], -r[h]), m[:, 11, 2])
             colour[h] = (self._base(b, m) * layer[:, None]) * (1 - bm)[:, None] * D + m[:, 1, :3]
             found[h] = True
             dist[h] = hit["t"]
@@ -467,8 +486,10 @@ class SceneReferenceSampler:
             reflection = self._reflection(s, d, base, metallic, m[:, 2, 1])
         else:
             reflection = self._pixel_reflections(pixels, s, d, base, metallic, m[:, 2, 1])
-        layer, metallic = surface_shares(diffuse_layer(m[:, 2, 1], _dot(s["n"], -d)), metallic)
-        f0 = F32(0.04) * (1 - metallic[:, None]) + base * metallic[:, None]
+        specular = m[:, 11, 2]
+        layer, metallic, specular = surface_shares(diffuse_layer(m[:, 2, 1], _dot(s["n"], -d), specular), metallic,
+                                                   specular)
+        f0 = specular[:, None] * (1 - metallic[:, None]) + base * metallic[:, None]
         c = base * layer[:, None] * (1 - metallic)[:, None] * light[:, :3] + f0 * light[:, 3:4] + reflection
         return c + m[:, 1, :3]
 

@@ -60,6 +60,8 @@ class Material:
     metallic: float = 0.0
     roughness: float = 0.5
     emission: tuple = (0.0, 0.0, 0.0)  # colour times strength
+    specular: float = 0.04  # a dielectric's reflectance at normal incidence, F0 (Principled BSDF: from IOR and
+    # Specular IOR Level; 0.04 at their defaults 1.5 and 0.5; 0 for a Diffuse BSDF, which has no specular)
     texture: int = NO_TEXTURE  # base colour texture (index into SceneData.textures)
     alpha_from_texture: bool = False
     vertex_color: str | None = None  # the colour attribute that multiplies the base colour ("": the default)
@@ -307,7 +309,8 @@ def pack_materials(materials: list) -> np.ndarray:
     0) (``Material.uv_transform``); the metallic/roughness image (``c, f, mr_texture`` index bits, channels
     ``roughness + 8 metallic``), its UV transform (a, b, d, e) and (c, f, roughness scale, metallic
     scale); the Normal Map's UV transform (a, b, d, e) and (c, f, image index bits, strength); the Bump's
-    UV transform (a, b, d, e), (c, f, distance, strength) and (image index bits, channel, 0, 0)."""
+    UV transform (a, b, d, e), (c, f, distance, strength) and (image index bits, channel, specular, 0)
+    (``specular`` on the steps a pixel stores it in: :func:`stored_specular`)."""
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
 
@@ -333,8 +336,17 @@ def pack_materials(materials: list) -> np.ndarray:
         out[i, 8, 2:] = (bits(m.normal_texture), m.normal_strength)
         uv(9, m.bump_uv_transform)
         out[i, 10, 2:] = (m.bump_distance, m.bump_strength)
-        out[i, 11, :2] = (bits(m.bump_texture), m.bump_channel)
+        out[i, 11, :3] = (bits(m.bump_texture), m.bump_channel, stored_specular(m.specular))
     return out
+
+
+SPECULAR_STEPS = 500  # a stored pixel's dielectric F0 steps per unit (scene_surface.glsl: encode_surface)
+
+
+def stored_specular(specular: float) -> float:
+    """A dielectric F0 on the 1/SPECULAR_STEPS steps (at most 127 of them, F0 0.254: IOR 3) that a stored
+    pixel keeps it in, so a surface found again and one read back stored composite alike."""
+    return float(np.float32(min(max(round(float(specular) * SPECULAR_STEPS), 0), 127)) / np.float32(SPECULAR_STEPS))
 
 
 def pack_triangle_colors(meshes: list) -> np.ndarray:

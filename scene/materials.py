@@ -310,11 +310,11 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
         if kind in _AS_DIFFUSE:
             say.add(f"{_node_name(node)} is read as a diffuse surface of its colour; {_AS_DIFFUSE[kind]} is "
                     "left out")
-        colour = node.inputs.get("Color")
+        colour = node.inputs.get("Color")  # (a Diffuse BSDF has no specular layer: specular 0)
         if colour is None:
-            return Material(roughness=1.0, source="diffuse")
+            return Material(roughness=1.0, specular=0.0, source="diffuse")
         base, tex, uv, attribute = _colour_input(node, colour, stack, textures, say)
-        return Material(base_color=base, texture=tex, uv_transform=uv, roughness=1.0, source="diffuse",
+        return Material(base_color=base, texture=tex, uv_transform=uv, roughness=1.0, specular=0.0, source="diffuse",
                         vertex_color=attribute, **_normal_map(node, stack, textures, say))
     if kind in _GLOSSY:
         base, tex, uv, attribute = _colour_input(node, node.inputs["Color"], stack, textures, say)
@@ -376,9 +376,13 @@ def _mix_shader(node, stack, textures, say, depth) -> Material | None:
         cut, surface = (a, b) if a.source == "transparent" else (b, a)
         if cut.source == "transparent" and surface.texture != NO_TEXTURE and textures.add(fnode) == surface.texture:
             return dataclasses.replace(surface, alpha=1.0, alpha_from_texture=True)
-    # A Fresnel-like factor from a diffuse to a glossy shader: a dielectric with the glossy roughness.
+    # A Fresnel-like factor from a diffuse to a glossy shader: a dielectric with the glossy roughness (and the
+    # Fresnel node's IOR; Layer Weight's blend is read as the default F0).
     if fnode is not None and fnode.bl_idname in _FRESNEL and a.source == "diffuse" and b.source == "glossy":
-        return dataclasses.replace(a, roughness=b.roughness, source="diffuse+glossy")
+        specular = Material.specular
+        if fnode.bl_idname == "ShaderNodeFresnel":
+            specular = dielectric_f0(_float_input(fnode, "IOR", feeder.stack, say), 0.5)
+        return dataclasses.replace(a, roughness=b.roughness, specular=specular, source="diffuse+glossy")
     say.linked_input(node, fac_socket, "its value", stack)
     return _blend_materials(a, b, min(1.0, max(0.0, float(fac_socket.default_value))), say, node)
 
@@ -414,6 +418,7 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         alpha=(1.0 - f) * a.alpha + f * b.alpha,
         metallic=ka * a.metallic + kb * b.metallic,
         roughness=ka * a.roughness + kb * b.roughness,
+        specular=ka * a.specular + kb * b.specular,
         emission=_rgb((1.0 - f) * np.asarray(a.emission, np.float64) + f * np.asarray(b.emission, np.float64)),
         texture=texture,
         uv_transform=a.uv_transform if texture == a.texture else b.uv_transform,
@@ -689,7 +694,7 @@ def _bump(node, stack: tuple, textures: TextureTable, say: _Notes) -> dict:
 
 # Principled BSDF inputs the engine reads (the others are named when they are linked).
 _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Color", "Emission Strength",
-                    "Normal", "Transmission Weight")
+                    "Normal", "Transmission Weight", "IOR", "Specular IOR Level")
 
 
 def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -> Material:
@@ -717,6 +722,7 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
         alpha=alpha,
         metallic=metallic,
         roughness=roughness,
+        specular=_dielectric_f0(node, stack, say),
         **read,
         emission=emission,
         texture=tex,
@@ -725,6 +731,26 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
         vertex_color=vertex_color,
         source="principled",
     )
+
+
+def dielectric_f0(ior: float, level: float) -> float:
+    """A Principled BSDF's dielectric reflectance at normal incidence, as Cycles takes it: the Fresnel F0 of
+    its IOR, ((IOR - 1) / (IOR + 1))^2, times 2 x Specular IOR Level (0.5 leaves it, 0 removes the specular,
+    1 doubles it); 0.04 at the defaults (IOR 1.5, level 0.5)."""
+    ior = max(float(ior), 1.0)
+    return ((ior - 1.0) / (ior + 1.0)) ** 2 * 2.0 * max(float(level), 0.0)
+
+
+def _dielectric_f0(node, stack: tuple, say: _Notes) -> float:
+    if "IOR" not in node.inputs or "Specular IOR Level" not in node.inputs:
+        return Material.specular
+    tint = node.inputs.get("Specular Tint")
+    if tint is not None:
+        value = constant(tint, stack)
+        colour = as_colour(value)[:3] if value is not None else None
+        if colour is None or any(abs(c - 1.0) > 1e-6 for c in colour):
+            say.add(f"{_node_name(node)} input 'Specular Tint' is not evaluated; the specular is left untinted")
+    return dielectric_f0(_float_input(node, "IOR", stack, say), _float_input(node, "Specular IOR Level", stack, say))
 
 
 def _transmitted(node, stack: tuple, say: _Notes, metallic: float) -> float:

@@ -199,7 +199,10 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     onto Transparent covers 0.75; Sheen is read as diffuse of its colour; a Holdout in a Mix is left out.
     A Principled BSDF's transmission is left see-through as Glass is, by its share under the metallic layer:
     weight 1 alpha 0 (a hole), weight 0.3 alpha 0.7 (opaque under the clip at 0.5), under metallic 1 no
-    share at all (and nothing said). What is approximated or left out is named, per material and node."""
+    share at all (and nothing said). The dielectric's F0 follows Cycles: ((IOR - 1) / (IOR + 1))^2 times 2 x
+    Specular IOR Level (0.04 at the defaults, 0.0201 for IOR 1.33, 0 and 0.08 at levels 0 and 1); a Diffuse
+    BSDF has none, a Fresnel mix takes its node's IOR (1.33 here), a mix blends it; a Specular Tint
+    is named. What is approximated or left out is named, per material and node."""
     r = probe("shaders", home)
     mats = {m["name"]: m for m in r["materials"]}
     mc = mats["MixConst"]
@@ -225,6 +228,12 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     assert mats["Plated"]["alpha"] == pytest.approx(1.0) and mats["Plated"]["metallic"] == pytest.approx(1.0)
     assert "material 'Clear': 'Principled BSDF'" in said and "Transmission Weight 1" in said
     assert "material 'Frosted'" in said and "material 'Plated'" not in said
+    f0 = {name: mats[name]["specular"] for name in ("Clear", "Water", "Matte", "Shiny", "Velvet", "Fresnel",
+                                                    "MixConst")}
+    assert f0 == pytest.approx({"Clear": 0.04, "Water": (0.33 / 2.33) ** 2, "Matte": 0.0, "Shiny": 0.08,
+                                "Velvet": 0.0, "Fresnel": (0.33 / 2.33) ** 2, "MixConst": 0.25 * 0.04}, abs=1e-6)
+    assert "material 'Rosy'" in said and "Specular Tint" in said
+    assert all(f"material '{name}'" not in said for name in ("Water", "Matte", "Shiny"))
     # An image times a colour (Mix Multiply, or the legacy MixRGB) is the base colour times the image: at
     # factor 1 the colour, at 0.5 (1 - 0.5) + 0.5 x colour; times a colour attribute, both; a Screen is
     # not a product: named, the base colour's own value used.

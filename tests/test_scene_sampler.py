@@ -73,9 +73,10 @@ def sphere(n=16):
 def scene(width=40, height=30, lights=("point", "sun", "spot", "area")):
     plane = MeshData(np.array([[-5, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0]], np.float32),
                      np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.full(2, 2, np.int32), name="ground")
-    mats = [Material("red", (0.8, 0.1, 0.1), roughness=0.3), Material("gold", (1.0, 0.8, 0.3), metallic=0.8,
-                                                                       roughness=0.4),
-            Material("grey", (0.6, 0.6, 0.6), emission=(0.05, 0.0, 0.0))]
+    # (the red one's F0 is water's, IOR 1.33; the ground's has no specular, as a Diffuse BSDF)
+    mats = [Material("red", (0.8, 0.1, 0.1), roughness=0.3, specular=0.02),
+            Material("gold", (1.0, 0.8, 0.3), metallic=0.8, roughness=0.4),
+            Material("grey", (0.6, 0.6, 0.6), emission=(0.05, 0.0, 0.0), specular=0.0)]
     m_box2 = np.eye(4)
     m_box2[:3, :3] = np.diag([0.6, 1.4, 0.8]) @ np.array([[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1]])
     m_box2[:3, 3] = (1.3, 0.6, 0.0)
@@ -419,6 +420,46 @@ def test_metal_reflects_a_uniform_world(gl):
     finally:
         pyr.release()
         sampler.release()
+
+
+@pytest.mark.parametrize("specular", [0.0, 0.04, 0.08])
+def test_a_dielectrics_specular_follows_its_f0(gl, specular):
+    """A plane alone under a uniform world W, no lights, nothing occluding (indirect "none": its irradiance
+    is W), seen from above at angles from 27 to 70 degrees off its normal. With no specular layer (F0 0, a
+    Diffuse BSDF or Specular IOR Level 0) it shows exactly its albedo times W: no reflection, and the diffuse
+    not darkened under a layer. With F0 0.04 and 0.08 the layer reflects W, more towards grazing angles, and
+    the sum stays near W where the albedo is 1 (energy the layer takes from the diffuse). GLSL as numpy."""
+    plane = MeshData(np.array([[-50, -50, 0], [50, -50, 0], [50, 50, 0], [-50, 50, 0]], np.float32),
+                     np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.zeros(2, np.int32), name="plane")
+    w, h = 24, 32
+    cam = Camera(look_at((0.0, -2.0, 2.0), (0.0, 1.0, 0.0)), perspective(math.radians(50), w / h, 0.1, 200.0),
+                 False, 0.1, 200.0, (w, h), (0, 0, w, h))
+    images = {}
+    for albedo in (0.5, 1.0):
+        sc = SceneData([plane], np.array([0], np.int32), np.eye(4)[None],
+                       [Material("plane", (albedo,) * 3, roughness=0.3, specular=specular)], [], [],
+                       World((1.0, 1.0, 1.0)), cam)
+        sampler = SceneSampler(sc, indirect="none", light_samples=1)
+        pyr = GPUPyramid(sampler, DEFAULT)
+        try:
+            image, _ = pyr.render_naive(w, h)
+            ref_s = SceneReferenceSampler(sampler)
+            y, x = np.mgrid[0:h, 0:w]
+            ref = ref_s.final(ref_s.sample((x.ravel() + 0.5).astype(np.float32),
+                                           (y.ravel() + 0.5).astype(np.float32)).reshape(h, w, 4))
+        finally:
+            pyr.release()
+            sampler.release()
+        assert compare(image, ref)[0] == 1.0
+        images[albedo] = image[..., :3]
+    half, white = images[0.5], images[1.0]
+    if specular == 0.0:
+        assert np.abs(half - 0.5).max() < 1e-5 and np.abs(white - 1.0).max() < 1e-5
+        return
+    near, far = half[0].mean(), half[-1].mean()  # rows bottom to top: the bottom row looks most steeply down
+    assert 0.5 + 0.4 * specular < near < far, (near, far)
+    assert far - near > 0.01
+    assert np.abs(white - 1.0).max() < 0.06, np.abs(white - 1.0).max()
 
 
 def test_emissive_triangles_light_the_scene(gl):

@@ -459,6 +459,7 @@ elif kind == "shaders":
 
     def fresnel(nt):
         f = nt.nodes.new("ShaderNodeFresnel")
+        f.inputs["IOR"].default_value = 1.33
         return mix(nt, bsdf(nt, "ShaderNodeBsdfDiffuse", Color=(0.2, 0.4, 0.6, 1.0)),
                    bsdf(nt, "ShaderNodeBsdfGlossy", Roughness=0.3), f.outputs[0])
 
@@ -470,6 +471,11 @@ elif kind == "shaders":
         def build(nt):
             return bsdf(nt, "ShaderNodeBsdfPrincipled", Base_Color=(0.9, 0.9, 0.9, 1.0), Metallic=metallic,
                         Roughness=0.0, Transmission_Weight=weight).outputs[0]
+        return build
+
+    def specular(**inputs):
+        def build(nt):
+            return bsdf(nt, "ShaderNodeBsdfPrincipled", **inputs).outputs[0]
         return build
 
     def velvet(nt):
@@ -512,7 +518,9 @@ elif kind == "shaders":
               "Half": half, "Velvet": velvet, "Holdout": holdout, "Tinted": multiplied(),
               "Faded": multiplied(fac=0.5), "Legacy": multiplied(legacy=True, b=(0.2, 0.4, 0.6, 1.0)),
               "Painted": multiplied(attribute=True), "Screened": multiplied(blend="SCREEN"),
-              "Clear": transmitting(1.0), "Frosted": transmitting(0.3), "Plated": transmitting(1.0, 1.0)}
+              "Clear": transmitting(1.0), "Frosted": transmitting(0.3), "Plated": transmitting(1.0, 1.0),
+              "Water": specular(IOR=1.33), "Matte": specular(Specular_IOR_Level=0.0),
+              "Shiny": specular(Specular_IOR_Level=1.0), "Rosy": specular(Specular_Tint=(1.0, 0.5, 0.5, 1.0))}
     for name, build in builds.items():
         bpy.context.object.data.materials.append(shader_material(name, build))
     bpy.context.object.data.polygons.foreach_set("material_index", np.arange(6, dtype=np.int32) % len(builds))
