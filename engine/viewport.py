@@ -513,8 +513,7 @@ class ViewportSession:
         opts = self.settings.options
         if opts.naive:
             if self._naive_pending:
-                w, h = self._view.render_size
-                rendered = self._yielding(lambda: self._pyramid.render_naive(w, h, test_break=self.yield_to))
+                rendered = self._naive_unless_others_wait()
                 if rendered is None:
                     return True
                 self._image, ms = rendered
@@ -652,21 +651,21 @@ class ViewportSession:
             if not self._reference_announced:
                 self._reference_announced = True
                 return True
-            w, h = self._view.render_size
-            rendered = self._yielding(lambda: self._pyramid.render_naive(w, h, test_break=self.yield_to))
+            rendered = self._naive_unless_others_wait()
             if rendered is None:
                 return True
             self._reference = rendered[0]
             self._reference_announced = False
         return False
 
-    @staticmethod
-    def _yielding(render):
-        """``render()``, or None when it stopped for other work (:attr:`yield_to`): a later redraw redoes it."""
+    def _naive_unless_others_wait(self):
+        """The view's naive render (image, ms), or None when it stopped for other GL work (:attr:`yield_to`):
+        a later redraw redoes it."""
         from ..gpu.pyramid import Cancelled
 
+        w, h = self._view.render_size
         try:
-            return render()
+            return self._pyramid.render_naive(w, h, test_break=self.yield_to)
         except Cancelled:
             return None
 

@@ -147,6 +147,9 @@ vec4 material_base(int m, vec2 uv) {
     return base;
 }
 
+// The specular layer's F0: the dielectric's specular mixed towards the base colour by metallic.
+vec3 layer_f0(vec3 base, float metallic, float specular) { return mix(vec3(specular), base, metallic); }
+
 // colour = albedo * D + F0 * S + reflection + emission of a surface with base colour base, metallic and
 // emission, lit by light (D rgb, S a); the albedo is the base colour times layer, the share of the light its
 // diffuse gets under the specular layer (scene_world.glsl: diffuse_layer), F0 the dielectric's specular
@@ -157,7 +160,7 @@ vec4 material_base(int m, vec2 uv) {
 vec4 scene_compose(vec3 base, float layer, float metallic, float specular, vec3 emission, vec4 light_in,
                    vec3 reflection) {
     vec4 light = max(light_in, vec4(0.0));
-    vec3 f0 = mix(vec3(specular), base, metallic);
+    vec3 f0 = layer_f0(base, metallic, specular);
     vec3 c = base * layer * (1.0 - metallic) * light.rgb + f0 * light.a + reflection;
 #if SCENE_HAS_EMISSION
     c += emission;

@@ -145,7 +145,7 @@ float specular_grazing(float specular) { return min(specular * 25.0, 1.0); }
 // The specular layer's reflectance from env_brdf's (A, B): f0 A + B for a metal (f0 its base colour), and
 // for a dielectric of F0 `specular` specular A + B specular_grazing(specular); mixed by metallic.
 vec3 layer_reflectance(vec2 ab, vec3 base, float metallic, float specular) {
-    return mix(vec3(specular), base, metallic) * ab.x + ab.y * mix(specular_grazing(specular), 1.0, metallic);
+    return layer_f0(base, metallic, specular) * ab.x + ab.y * mix(specular_grazing(specular), 1.0, metallic);
 }
 
 // The share of the light that a dielectric's diffuse base gets under its specular layer (F0 `specular`),

@@ -138,12 +138,18 @@ def specular_grazing(specular):
     return np.minimum(np.asarray(specular, F32) * F32(25), F32(1)).astype(F32)
 
 
+def layer_f0(base, metallic, specular):
+    """(n, 3): the specular layer's F0, the dielectric's ``specular`` mixed towards the base colour by
+    metallic (scene_surface.glsl scene_compose, scene_world.glsl layer_reflectance)."""
+    m = np.asarray(metallic, F32)[:, None]
+    return (np.asarray(specular, F32)[:, None] * (1 - m) + base * m).astype(F32)
+
+
 def layer_reflectance(ab, base, metallic, specular):
     """(n, 3): scene_world.glsl layer_reflectance, the specular layer's reflectance from env_brdf's (A, B)."""
     m = np.asarray(metallic, F32)[:, None]
-    sp = np.asarray(specular, F32)[:, None]
-    f0 = sp * (1 - m) + base * m
-    return (f0 * ab[:, :1] + ab[:, 1:] * (specular_grazing(sp) * (1 - m) + m)).astype(F32)
+    grazing = specular_grazing(np.asarray(specular, F32)[:, None])
+    return (layer_f0(base, metallic, specular) * ab[:, :1] + ab[:, 1:] * (grazing * (1 - m) + m)).astype(F32)
 
 
 def diffuse_layer(roughness, nv, specular):
@@ -489,7 +495,7 @@ class SceneReferenceSampler:
         specular = m[:, 11, 2]
         layer, metallic, specular = surface_shares(diffuse_layer(m[:, 2, 1], _dot(s["n"], -d), specular), metallic,
                                                    specular)
-        f0 = specular[:, None] * (1 - metallic[:, None]) + base * metallic[:, None]
+        f0 = layer_f0(base, metallic, specular)
         c = base * layer[:, None] * (1 - metallic)[:, None] * light[:, :3] + f0 * light[:, 3:4] + reflection
         return c + m[:, 1, :3]
 

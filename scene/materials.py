@@ -745,11 +745,10 @@ def _dielectric_f0(node, stack: tuple, say: _Notes) -> float:
     if "IOR" not in node.inputs or "Specular IOR Level" not in node.inputs:
         return Material.specular
     tint = node.inputs.get("Specular Tint")
-    if tint is not None:
-        value = constant(tint, stack)
-        colour = as_colour(value)[:3] if value is not None else None
-        if colour is None or any(abs(c - 1.0) > 1e-6 for c in colour):
-            say.add(f"{_node_name(node)} input 'Specular Tint' is not evaluated; the specular is left untinted")
+    value = constant(tint, stack) if tint is not None else None
+    # (a linked tint is named with the other linked inputs the engine does not read)
+    if value is not None and any(abs(c - 1.0) > 1e-6 for c in as_colour(value)[:3]):
+        say.add(f"{_node_name(node)} input 'Specular Tint' is not evaluated; the specular is left untinted")
     return dielectric_f0(_float_input(node, "IOR", stack, say), _float_input(node, "Specular IOR Level", stack, say))
 
 
