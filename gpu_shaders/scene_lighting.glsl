@@ -387,7 +387,7 @@ Mirror surface_mirror(Surface s, vec3 d, vec3 base, float metallic, float roughn
     m.weight = layer_reflectance(ab, base, metallic, material_specular(s.material));
     m.r = reflect(d, s.n);
     if (dot(m.r, s.ng) <= 0.0) m.r = reflect(d, s.ng);  // an interpolated normal turned it into the surface
-    m.sky = world_radiance(m.r, world_reflection_lod(roughness));
+    m.sky = world_reflection(s.n, m.r, roughness);
     m.rough = smoothstep(REFLECTION_SHARP, REFLECTION_ROUGH, roughness);
     return m;
 }

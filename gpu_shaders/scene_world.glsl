@@ -116,14 +116,31 @@ vec3 world_irradiance(vec3 n) {
 #endif
 }
 
-// The level a glossy lobe reads: texels about as wide as the lobe (GGX alpha = roughness^2 radians on
-// either side of the mirror direction).
-float world_reflection_lod(float roughness) {
+// What a glossy lobe of `roughness` around mirror direction r of a surface of normal n reflects of the world:
+// the prefiltered levels read at texels LOBE_TEXELS x 2 GGX alpha wide (alpha = roughness^2 radians; the
+// lobe's half energy), and where the surface's horizon cuts the lobe's reach (LOBE_REACH alpha), at the
+// middle of what lies above it with the blur narrowed to its width (scene/environment.py:
+// reflection_lookup, whose comment has the measurements).
+const float LOBE_TEXELS = 1.7;
+const float LOBE_REACH = 4.0;
+const float SHARPEST = 0.002;
+vec3 world_reflection(vec3 n, vec3 r, float roughness) {
 #if SCENE_HAS_ENVIRONMENT
-    float a = max(roughness * roughness, 0.002);
-    return clamp(log2(float(SCENE_ENV_WIDTH) * a / SCENE_PI), 0.0, float(SCENE_ENV_LEVELS - 1));
+    float a = roughness * roughness;  // GGX alpha
+    float reach = LOBE_REACH * max(a, SHARPEST);
+    float e = asin(clamp(dot(n, r), 0.0, 1.0));
+    float lo = max(e - reach, 0.0), hi = e + reach;
+    float centre = min(max(e, 0.5 * (lo + hi)), 0.5 * SCENE_PI);
+    float narrow = (hi - lo) / (2.0 * reach);
+    vec3 along = r - sin(e) * n;
+    float len = length(along);
+    along = len > 1e-6 ? along / len : vec3(0.0);
+    vec3 dir = cos(centre) * along + sin(centre) * n;
+    float lod = clamp(log2(float(SCENE_ENV_WIDTH) * max(LOBE_TEXELS * a * narrow, SHARPEST) / SCENE_PI), 0.0,
+                      float(SCENE_ENV_LEVELS - 1));
+    return world_radiance(dir, lod);
 #else
-    return 0.0;
+    return world_color;
 #endif
 }
 

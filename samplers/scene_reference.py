@@ -35,7 +35,7 @@ from ..scene.data import (
     pack_triangle_attributes,
     pack_triangle_colors,
 )
-from ..scene.environment import reflection_lod
+from ..scene.environment import reflection_lookup
 from .scene import INDIRECT_MODES, SPECULAR_SAMPLES, normal_matrices
 
 F32 = np.float32
@@ -409,10 +409,10 @@ class SceneReferenceSampler:
         r[into] = reflect(s["ng"])[into]
         o = offset_ray_origin(s["p"], s["ng"])
         if self.maps is not None:
-            lod = reflection_lod(roughness, self.maps.width0, len(self.maps.levels))
+            look, lod = reflection_lookup(s["n"], r, roughness, self.maps.width0, len(self.maps.levels))
+            sky = self._world_radiance(look, lod)
         else:
-            lod = np.zeros(len(d), F32)
-        sky = self._world_radiance(r, lod)
+            sky = self._world_radiance(r, np.zeros(len(d), F32))
         x = np.clip((roughness - F32(REFLECTION_SHARP)) / F32(REFLECTION_ROUGH - REFLECTION_SHARP), 0, 1)
         rough = (x * x * (3 - 2 * x)).astype(F32)
         return weight, r, o, sky, rough

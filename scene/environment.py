@@ -5,7 +5,7 @@ the image's centre column and the zenith at its top row, or a mirror ball seen f
 looks up (:class:`EnvironmentMaps`):
 
 - a chain of prefiltered levels (each a 2x2 box average of the one before): level 0 is the background seen
-  by the camera, coarser levels stand in for a glossy lobe (:func:`reflection_lod`, from the roughness) and
+  by the camera, coarser levels stand in for a glossy lobe (:func:`reflection_lookup`, from the roughness) and
   for the directions of the diffuse and AO rays (``diffuse_lod``: a cosine lobe needs no detail finer than a
   few degrees, and a blurred image gives those rays less variance);
 - the world split in two at a luminance ``clamp``: the *peak* (what exceeds the clamp in the brightest
@@ -95,11 +95,42 @@ def _halve(px: np.ndarray) -> np.ndarray:
     return (0.25 * (px[0::2, 0::2] + px[1::2, 0::2] + px[0::2, 1::2] + px[1::2, 1::2])).astype(F32)
 
 
-def reflection_lod(roughness, width0: float, levels: int):
-    """The level a glossy lobe of ``roughness`` reads: its texels about as wide as the lobe (GGX alpha =
-    roughness^2 radians on either side of the mirror direction), between 0 and ``levels - 1``."""
-    alpha = np.maximum(np.asarray(roughness, F32) ** 2, F32(0.002))
-    return np.clip(np.log2(F32(width0) * alpha / F32(math.pi)), 0, levels - 1).astype(F32)
+# The levels a glossy lobe reads (:func:`reflection_lookup`). Their texels are LOBE_TEXELS x 2 GGX alpha
+# wide (alpha = roughness^2 radians): the lobe holds half its energy within 2 alpha of the mirror direction
+# (half-vector slopes up to alpha), and a level (a chain of 2x2 box averages read bilinearly) blurs about as
+# a Gaussian whose sigma is half its texel width, which holds half its energy within 1.18 sigma; so texels
+# 2 x 2 / 1.18 = 3.4 alpha wide. The lobe reaches LOBE_REACH alpha from the mirror direction (4/5 of its
+# energy); seen at a grazing angle, the surface's horizon cuts that reach, and the part below it (which the
+# surface cannot reflect) is not read: the levels are read at the middle of what lies above the horizon,
+# with their blur narrowed to its width. Measured against the lobe integrated from level 0 (GGX with its
+# masking, importance sampled, 3000 directions) for 120 random views of each of Blender's 8 studio HDRIs
+# at roughness 0.15, 0.3 and 0.5: the mean error of the looked-up luminance (tone mapped y / (1 + y)) is
+# 0.038 (views below 0.35 of the normal: 0.045), where texels 2 alpha wide read at the mirror direction
+# gave 0.048 (0.060) and the wider texels alone 0.045 (0.062); reaches of 2, 3 and 5 alpha gave 0.042,
+# 0.040 and 0.040. (With the lobe taken as the split sum takes it, symmetric around the mirror direction,
+# texels 1.7 x 2 alpha wide also gave the least error of 1, 1.4, 1.7, 2, 2.8 and 4: 0.031 against 0.040.)
+LOBE_TEXELS = 1.7
+LOBE_REACH = 4.0
+SHARPEST = 0.002  # texels at least 2 x 0.002 radians wide (a mirror: level 0 up to 1571 texels wide)
+
+
+def reflection_lookup(n, r, roughness, width0: float, levels: int):
+    """Where and at which level (between 0 and ``levels - 1``) the prefiltered levels are read for glossy
+    lobes of ``roughness`` ((k,)) around mirror directions ``r`` of surfaces of normal ``n`` ((k, 3) unit
+    vectors): ((k, 3) float32 directions, (k,) float32 levels)."""
+    n, r = np.asarray(n, F32), np.asarray(r, F32)
+    lobe = np.asarray(roughness, F32) ** 2  # GGX alpha
+    reach = F32(LOBE_REACH) * np.maximum(lobe, F32(SHARPEST))
+    e = np.arcsin(np.clip(np.sum(n * r, -1), 0, 1)).astype(F32)  # the mirror direction's elevation
+    lo, hi = np.maximum(e - reach, F32(0)), e + reach
+    centre = np.minimum(np.maximum(e, F32(0.5) * (lo + hi)), F32(math.pi / 2))
+    narrow = (hi - lo) / (F32(2) * reach)
+    along = r - np.sin(e)[:, None] * n
+    length = np.linalg.norm(along, axis=-1, keepdims=True)
+    along = np.where(length > F32(1e-6), along / np.maximum(length, F32(1e-6)), F32(0))
+    d = (np.cos(centre)[:, None] * along + np.sin(centre)[:, None] * n).astype(F32)
+    lod = np.log2(F32(width0) * np.maximum(F32(LOBE_TEXELS) * lobe * narrow, F32(SHARPEST)) / F32(math.pi))
+    return d, np.clip(lod, 0, levels - 1).astype(F32)
 
 
 @dataclass

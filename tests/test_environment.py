@@ -11,7 +11,8 @@ from pyramid.scene.environment import (
     PROJECTIONS,
     direction_to_uv,
     environment_maps,
-    reflection_lod,
+    luminance,
+    reflection_lookup,
     uv_to_direction_equirect,
 )
 from pyramid.scene.materials import euler_xyz_matrix, mapping_direction_matrix
@@ -68,7 +69,8 @@ def test_levels_halve_down_to_a_few_texels_and_keep_the_mean(size):
     if w % 4096 == 0 or w == 64:
         for lv in maps.levels:
             assert lv[..., :3].mean() == pytest.approx(px[..., :3].mean(), rel=1e-4)
-    lods = reflection_lod(np.linspace(0, 1, 11), maps.width0, len(maps.levels))
+    up = np.tile(np.float32([0, 0, 1]), (11, 1))
+    _, lods = reflection_lookup(up, up, np.linspace(0, 1, 11), maps.width0, len(maps.levels))
     assert lods[0] < 1 and np.all(np.diff(lods) >= 0) and lods[-1] <= len(maps.levels) - 1
 
 
@@ -125,3 +127,65 @@ def test_peak_is_sampled_by_its_power_and_estimates_its_irradiance():
     # The rest's irradiance: the sky's 1 and what the clamp left of the sun, far below the sun's share.
     up = maps.irradiance_at(n[None].astype(np.float32))[0, 0]
     assert 1.0 <= up < 1.0 + 0.2 * direct / np.pi
+
+
+def ggx_reflection(maps, n, v, roughness, samples=40000, seed=1):
+    """The world that a GGX lobe (with its masking and shadowing, Smith) of a surface of normal n reflects
+    towards v, normalised by the lobe's reflectance: importance-sampled from level 0 (float64)."""
+    a = roughness**2
+    t = np.cross([1.0, 0, 0] if abs(n[2]) > 0.9 else [0, 0, 1.0], n)
+    t /= np.linalg.norm(t)
+    b = np.cross(n, t)
+    u = np.random.default_rng(seed).random((samples, 2))
+    ct = np.sqrt((1 - u[:, 0]) / (1 + (a * a - 1) * u[:, 0]))
+    st, ph = np.sqrt(1 - ct * ct), 2 * np.pi * u[:, 1]
+    h = (st * np.cos(ph))[:, None] * t + (st * np.sin(ph))[:, None] * b + ct[:, None] * n
+    vh = h @ v
+    l_dir = 2 * vh[:, None] * h - v
+
+    def g1(x):
+        return 2 * x / (x + np.sqrt(a * a + (1 - a * a) * x * x))
+
+    nl = l_dir @ n
+    w = np.where(nl > 0, g1(np.clip(nl, 1e-6, 1)) * g1(n @ v) * vh / (ct * (n @ v)), 0.0)
+    return (maps.radiance(l_dir.astype(np.float32), 0.0) * w[:, None]).sum(0) / w.sum()
+
+
+@pytest.mark.parametrize(("nv", "roughness"), [(0.2, 0.3), (0.2, 0.5), (0.35, 0.5)])
+def test_a_grazing_lobe_reads_what_lies_above_the_surfaces_horizon(nv, roughness):
+    """A dim sky (0.05) over a band 100 times as bright from 17 degrees below to 3 degrees above the horizon
+    (a sunlit wall behind the floor of a courtyard), seen from a floor at a grazing angle: the lobe reflects
+    the sky, as the band lies mostly below the floor's horizon. Read at the mirror direction, the blurred
+    levels gave 3 to 10 times the lobe's luminance; the lookup's error is at most 1/3 of that one's and at
+    most 0.15 (truth 0.07 to 0.12; importance sampling's own noise about 0.003)."""
+    def band(d):  # the sine of the elevation between -0.3 and 0.05
+        return np.where(((d[:, 2] > -0.3) & (d[:, 2] < 0.05))[:, None], 5.0, 0.05) * np.ones(3)
+
+    maps = environment_maps(image_of(band, 512, 256), EQUI, np.eye(3))
+    n = np.array([0.0, 0.0, 1.0])
+    v = np.array([np.sqrt(1 - nv * nv), 0.0, nv])
+    r = (2 * nv * n - v)[None].astype(np.float32)
+    truth = luminance(ggx_reflection(maps, n, v, roughness)[None].astype(np.float32))[0]
+    d, lod = reflection_lookup(n[None], r, np.float32([roughness]), maps.width0, len(maps.levels))
+    _, plain_lod = reflection_lookup(n[None], n[None], np.float32([roughness]), maps.width0, len(maps.levels))
+    got = luminance(maps.radiance(d, lod))[0]
+    plain = luminance(maps.radiance(r, plain_lod))[0]
+    assert plain > 3 * truth
+    assert abs(got - truth) <= min(abs(plain - truth) / 3, 0.15)
+    assert d[0, 2] > r[0, 2] and lod[0] < plain_lod[0]  # read higher up, less blurred
+
+
+@pytest.mark.parametrize("roughness", [0.0, 0.2, 0.6])
+def test_a_lobe_clear_of_the_horizon_reads_at_its_mirror_direction(roughness):
+    """Seen along the normal, or with the lobe's reach above the horizon, the lookup is the mirror direction
+    itself at the full blur; a mirror's reach (4 x 0.002 radians) is cut only within half a degree of the
+    horizon."""
+    n = np.tile(np.float32([0, 0, 1]), (3, 1))
+    e = np.float32([np.pi / 2, 1.2, 0.05])  # elevations of the mirror direction
+    r = np.stack([np.cos(e), np.zeros(3), np.sin(e)], -1).astype(np.float32)
+    d, lod = reflection_lookup(n, r, np.full(3, roughness, np.float32), 2048, 12)
+    _, full = reflection_lookup(n[:1], n[:1], np.float32([roughness]), 2048, 12)
+    clear = 4.0 * max(roughness**2, 0.002) <= e
+    np.testing.assert_allclose(d[clear], r[clear], atol=2e-6)
+    np.testing.assert_allclose(lod[clear], full[0], atol=1e-5)  # (float32 rounding of the narrowing)
+    assert roughness > 0.1 or clear.all()
