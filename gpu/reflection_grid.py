@@ -6,10 +6,11 @@ that pass on the interior demo (960x540: 368 ms, 155 ms without the mirror rays)
 blurs what it reflects over several pixels (from roughness ``REFLECTION_SHARP`` 0.1 on, where the hit begins
 to give way to the blurred world), so tracing it at every pixel buys little that interpolation loses. The
 grid holds, at each anchor (the output pixels whose frame coordinates are multiples of :data:`SPACING`),
-what the mirror ray of the rough surface there brings back (and whether it hit a surface) and that
-surface's guide texel (``core/guide.py``). A pixel on a rough surface takes the bilinear mean of what the
-anchors around it on its surface brought back (the guide's same-surface rule, weights renormalised; an
-anchor whose ray escaped counts as the pixel's own world), under its own lobe reflectance and world lookup,
+what the mirror ray of the rough surface there brings back (and the share of the lobe that the surface
+it hit stands for: ``lobe_blocked_share``) and that surface's guide texel (``core/guide.py``). A pixel on a
+rough surface takes the bilinear mean of what the anchors around it on its surface brought back (the
+guide's same-surface rule, weights renormalised; the share of an anchor's lobe that its hit does not stand
+for, all of it where its ray escaped, counts as the pixel's own world), under its own lobe reflectance and world lookup,
 so a texture's metallic or roughness edge on one surface stays sharp; it traces its own ray where no anchor
 is on its surface (an outline, a thin object), as does every pixel of a sharper surface. The interior's
 pass then takes 246 ms (382 without the grid), the grid's own 27 of them; the naive image moves by E 0.38%

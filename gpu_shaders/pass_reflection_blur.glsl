@@ -15,7 +15,7 @@
 // Defines: REFLECTION_GRID_SPACING, LOBE_SIGMA, BLUR_MIN, BLUR_REACH, and guide_rule.glsl's.
 #include "guide_rule.glsl"
 
-uniform sampler2D grid_value;   // rgb the radiance the anchor's mirror ray brought back, a 1 where it hit
+uniform sampler2D grid_value;   // a the share of the lobe the hit stands for (0: escaped), rgb its radiance x a
 uniform usampler2D grid_guide;  // the anchor's guide texel (GUIDE_NONE: no rough surface there)
 uniform sampler2D grid_lobe;    // alpha, t (0: none), fo, fd (scene_sampler.glsl: reflection_anchor)
 uniform ivec2 blur_axis;        // (1, 0) along rows, (0, 1) along columns

@@ -350,7 +350,8 @@ vec3 indirect_light(Surface s, vec2 pos) {
 // occludes the world in it (the floor in the lower half of a metal sphere, an object beside a metal
 // floor), which the blurred world alone shows as sky. (Ending the blend at 0.4, the fidelity corpus gave
 // FLIP 0.284 on its metals scene and 0.254 under a sunny HDRI; with it 0.257 and 0.213; the interior's
-// rough walls 0.147 -> 0.115.)
+// rough walls 0.147 -> 0.115.) From REFLECTION_SHARP on, the hit stands only for the share of the lobe
+// that the scene blocks (lobe_blocked_share), the blurred world for the rest.
 // Defines: SCENE_REFLECTIONS (the world or an emitter has light to reflect), SCENE_WORLD_LIT (the world
 // is not black).
 const float REFLECTION_SHARP = 0.1;
@@ -394,6 +395,35 @@ Mirror surface_mirror(Surface s, vec3 d, vec3 base, float metallic, float roughn
 
 // The radiance that the mirror ray of m from s brings back from the surface it hits, and how far that is
 // (t); false where it escapes to the world (or the world replaces the hit entirely).
+// The share of a rough lobe's reflection that the surface its mirror ray hit stands for: of LOBE_RAYS
+// directions drawn from the GGX lobe of s seen along d (half-vectors from its distribution at the pattern's
+// points), those the scene blocks, out of those above the surface; the rest of the lobe sees the world
+// past what the mirror ray hit (a metal cube's side reflects the floor in front of it and, in part, the
+// horizon beyond), which the blurred world stands for (Mirror.sky). One ray stands for the whole lobe only
+// where the lobe is narrow: traced from roughness REFLECTION_SHARP on (the reflection grid's anchors and
+// the rough pixels that trace their own mirror ray), and only where the mirror ray hit a surface.
+const int LOBE_RAYS = 8;
+float lobe_blocked_share(Surface s, vec3 d, float roughness, vec2 pos) {
+    float a = roughness * roughness;
+    vec3 t, b;
+    basis(s.n, t, b);
+    vec2 rot = pattern_rotation(pos, 4u);
+    vec3 o = offset_ray_origin(s.p, s.ng);
+    float blocked = 0.0, counted = 0.0;
+    for (int k = 0; k < LOBE_RAYS; ++k) {
+        vec2 u = pattern_point(k, LOBE_RAYS, rot);
+        float ct = sqrt((1.0 - u.x) / (1.0 + (a * a - 1.0) * u.x));
+        float st = sqrt(max(1.0 - ct * ct, 0.0));
+        float phi = 2.0 * SCENE_PI * u.y;
+        vec3 h = (st * cos(phi)) * t + (st * sin(phi)) * b + ct * s.n;
+        vec3 l = reflect(d, h);
+        if (dot(l, s.ng) <= 0.0 || dot(l, s.n) <= 0.0) continue;
+        counted += 1.0;
+        if (scene_occluded(o, l, 0.0, SCENE_INF)) blocked += 1.0;
+    }
+    return counted > 0.0 ? blocked / counted : 1.0;
+}
+
 bool mirror_hit(Surface s, Mirror m, vec2 pos, out vec3 hit, out float t) {
     Surface b;
     hit = vec3(0.0);
@@ -424,6 +454,10 @@ vec3 surface_reflection(Surface s, vec3 d, vec3 base, float metallic, float roug
     if (!mirror_hit(s, m, pos, hit, t)) {
         precise vec3 reflected = m.weight * m.sky;
         return reflected;
+    }
+    if (roughness >= REFLECTION_SHARP) {
+        float share = lobe_blocked_share(s, d, roughness, pos);
+        hit = hit * share + m.sky * (1.0 - share);
     }
     return mirror_reflection(m, hit);
 #else

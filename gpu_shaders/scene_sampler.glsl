@@ -297,8 +297,9 @@ ivec2 reflection_anchor_pixel(ivec2 g) {
     return REFLECTION_GRID_SPACING * (g + reflection_grid_first) - ivec2(floor(window_origin));
 }
 
-// The reflection grid's texels at anchor g: rgb the radiance its mirror ray brought back, a 1 where it hit
-// a surface (0: the world); the guide texel; and what the grid's blur needs (pass_reflection_blur.glsl):
+// The reflection grid's texels at anchor g: a the share of the lobe that the surface its mirror ray hit
+// stands for (lobe_blocked_share; 0: the ray escaped, the world stands for the lobe), rgb that surface's
+// radiance times the share; the guide texel; and what the grid's blur needs (pass_reflection_blur.glsl):
 // the lobe's GGX alpha (roughness squared), how far the ray went (0: it escaped), and the world size of a
 // pixel at distance z from the camera, fo + fd z (|delta origin| and |delta direction| of the camera rays of
 // neighbouring pixels: exact for a perspective and an orthographic camera).
@@ -322,11 +323,12 @@ vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
     vec3 hit;
     float t;
     bool found = mirror_hit(s, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), vec2(pixel) + 0.5, hit, t);
+    float share = found ? lobe_blocked_share(s, d, mr.y, vec2(pixel) + 0.5) : 0.0;
     vec3 o1, d1;
     float tmax1;
     camera_ray(vec2(pixel) + vec2(1.5, 0.5), o1, d1, tmax1);
     lobe = vec4(mr.y * mr.y, t, length(o1 - o), length(d1 - d));
-    return vec4(hit, found ? 1.0 : 0.0);
+    return vec4(hit * share, share);
 }
 #endif
 
@@ -374,7 +376,7 @@ bool grid_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, 
 
 // The reflection at output pixel `pixel` of surface s seen along d (surface_reflection), with what its mirror
 // ray brings back taken from the reflection grid where it may be: the mean of the anchors' (the world's
-// own where an anchor's ray escaped), while the lobe's reflectance and the world are the pixel's own (a
+// own for the share of an anchor's lobe that its hit does not stand for), while the lobe's reflectance and the world are the pixel's own (a
 // texture's metallic or roughness edge on one surface stays sharp).
 vec3 pixel_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, float roughness) {
     vec3 r;

@@ -41,6 +41,7 @@ from .scene import INDIRECT_MODES, SPECULAR_SAMPLES, normal_matrices
 F32 = np.float32
 PI = F32(3.14159265358979)
 REFLECTION_SHARP, REFLECTION_ROUGH = 0.1, 1.5  # scene_lighting.glsl: surface_reflection
+LOBE_RAYS = 8  # scene_lighting.glsl: lobe_blocked_share
 NO_DEPTH = F32(1e10)
 
 
@@ -439,6 +440,28 @@ class SceneReferenceSampler:
             dist[h] = hit["t"]
         return colour, found, dist
 
+    def _lobe_blocked_share(self, s, d, roughness):
+        """scene_lighting.glsl lobe_blocked_share: (n,) the share of the GGX lobes' directions (LOBE_RAYS
+        of them, half-vectors at the pattern's points) above the surfaces that the scene blocks (1 where
+        none is above)."""
+        a = (roughness * roughness).astype(F32)
+        t, b = basis(s["n"])
+        rot = pattern_rotation(self.s.seed, 4)
+        o = offset_ray_origin(s["p"], s["ng"])
+        blocked = np.zeros(len(d), F32)
+        counted = np.zeros(len(d), F32)
+        for k in range(LOBE_RAYS):
+            u = pattern_point(k, LOBE_RAYS, rot)
+            ct = np.sqrt((F32(1) - u[0]) / (F32(1) + (a * a - F32(1)) * u[0])).astype(F32)
+            st = np.sqrt(np.maximum(F32(1) - ct * ct, F32(0)))
+            phi = F32(2) * PI * u[1]
+            h = ((st * np.cos(phi))[:, None] * t + (st * np.sin(phi))[:, None] * b + ct[:, None] * s["n"]).astype(F32)
+            ray = (d - F32(2) * _dot(h, d)[:, None] * h).astype(F32)
+            up = np.flatnonzero((_dot(ray, s["ng"]) > 0) & (_dot(ray, s["n"]) > 0))
+            counted[up] += 1
+            blocked[up[self._occluded(o[up], ray[up], np.inf)]] += 1
+        return np.where(counted > 0, blocked / np.maximum(counted, F32(1)), F32(1)).astype(F32)
+
     def _reflection(self, s, d, base, metallic, roughness):
         """scene_lighting.glsl surface_reflection."""
         if not self.reflections:
@@ -446,6 +469,10 @@ class SceneReferenceSampler:
         weight, r, o, sky, rough = self._mirror(s, d, base, metallic, roughness)
         out = (weight * sky).astype(F32)
         colour, found, _ = self._mirror_hit(o, r, rough)
+        lobe = found & (roughness >= F32(REFLECTION_SHARP))
+        if lobe.any():
+            share = self._lobe_blocked_share({k: v[lobe] for k, v in s.items()}, d[lobe], roughness[lobe])
+            colour[lobe] = colour[lobe] * share[:, None] + sky[lobe] * (1 - share)[:, None]
         f = rough[found, None]
         out[found] = weight[found] * (colour[found] * (1 - f) + sky[found] * f)
         return out
@@ -617,9 +644,10 @@ class SceneReferenceSampler:
 
     def _reflection_grid(self):
         """The reflection grid of this view (gpu/reflection_grid.py; scene_sampler.glsl: reflection_anchor):
-        (rows, columns, 4) the radiance the mirror rays of the rough surfaces at the anchors bring back and
-        1 where they hit (0: the world), after the grid's blur (gpu/reflection_grid.py: blur_grid), and
-        (rows, columns, 4) guide texels (NONE but on rough surfaces)."""
+        (rows, columns, 4) the radiance the mirror rays of the rough surfaces at the anchors bring back times
+        the share of the lobe that it stands for, and that share (0: the ray escaped to the world), after
+        the grid's blur (gpu/reflection_grid.py: blur_grid), and (rows, columns, 4) guide texels (NONE but
+        on rough surfaces)."""
         cam = self.scene.camera
         first, (gw, gh) = grid_range(cam.window, cam.full_size, GRID_SPACING)
         origin = window_origin(cam.window)
@@ -641,8 +669,12 @@ class SceneReferenceSampler:
             m = m[rough]
             _, ray, ro, _, blend = self._mirror(s, d[r], self._base(s, m), m[:, 2, 0], m[:, 2, 1])
             colour, found, dist = self._mirror_hit(ro, ray, blend)
-            value[r, :3] = colour
-            value[r, 3] = found
+            share = np.zeros(len(r), F32)
+            if found.any():
+                share[found] = self._lobe_blocked_share({k: v[found] for k, v in s.items()}, d[r][found],
+                                                        m[found, 2, 1])
+            value[r, :3] = colour * share[:, None]
+            value[r, 3] = share
             guide[r] = self._surface_guide(s)
             o1, d1, _ = self.scene.camera.rays((px[r] + 1.5).astype(F32), (py[r] + 0.5).astype(F32), self.origin)
             lobe[r, 0] = m[:, 2, 1] * m[:, 2, 1]

@@ -710,3 +710,31 @@ def test_guide_pass_traces_only_where_a_ray_is_needed(gl):
     extra = deferred & rough
     assert extra.sum() < 0.1 * rough.sum(), (extra.sum(), rough.sum())
     assert not deferred[~hit & ~outline].any()  # the world seen past everything needs no ray
+
+
+def test_a_rough_lobe_beside_an_object_sees_the_world_past_it():
+    """The mirror ray of a rough ground's pixel hits a wall 1 in front of it at height 0.5 (scene_lighting.glsl:
+    lobe_blocked_share, here the numpy twin's; the GLSL's is tested against it in the shading tests): the
+    hit stands for the share of the lobe's 8 directions that the scene blocks, the world for the rest.
+    Nothing in front: no share; a wall 100 high: the whole lobe; a wall 0.6 high: part of the lobe passes
+    over it, more of the rougher one (measured: 0.75 of it blocked at roughness 0.15, 0.57 at 0.5)."""
+    d = np.float32([[0.0, 6.0, -3.0]]) / np.float32(math.hypot(6.0, 3.0))
+    up = np.float32([[0, 0, 1], [0, 0, 1]])
+    ground = {"p": np.zeros((2, 3), np.float32), "n": up, "ng": up}
+    shares = {}
+    for height in (None, 100.0, 0.6):
+        sc = scene(lights=("sun",))
+        if height is None:
+            sc = replace(sc, instance_mesh=np.array([2], np.int32), instance_matrix=np.eye(4)[None])
+        else:
+            wall = np.diag([10.0, 0.1, height, 1.0])
+            wall[:3, 3] = (0.0, 1.05, 0.0)  # its face towards the pixel at y = 1
+            sc = replace(sc, instance_mesh=np.array([0, 2], np.int32), instance_matrix=np.stack([wall, np.eye(4)]))
+        sampler = SceneSampler(sc, indirect="none")
+        ref = SceneReferenceSampler(sampler)
+        at = dict(ground, p=(ground["p"] - ref.origin).astype(np.float32))  # (traced relative to the camera)
+        shares[height] = ref._lobe_blocked_share(at, np.repeat(d, 2, 0), np.float32([0.15, 0.5]))
+        sampler.release()
+    np.testing.assert_array_equal(shares[None], 0.0)
+    np.testing.assert_array_equal(shares[100.0], 1.0)
+    assert 0.0 < shares[0.6][1] < shares[0.6][0] < 1.0, shares
