@@ -341,9 +341,9 @@ vec3 indirect_light(Surface s, vec2 pos) {
 }
 
 // What surface s, seen along d, reflects in its mirror direction, times the split-sum reflectance of its
-// lobe (one glossy bounce; the lobe is not sampled): the world, from the level the roughness blurs it to,
-// or the surface the ray hits, whose diffuse light stands for its radiance there (its direct light, one
-// shadow ray per light, and the world's irradiance unoccluded), plus its emission. One ray shows a sharp
+// lobe (one glossy bounce; the lobe is sampled for occlusion only): the world, from the level the roughness
+// blurs it to, or the surface the ray hits, whose diffuse light stands for its radiance there (its direct
+// light, one shadow ray per light, and the world's irradiance unoccluded), plus its emission. One ray shows a sharp
 // image of what it hits, right for a smooth surface only: from roughness REFLECTION_SHARP on, the hit gives
 // way to the blurred world, which a rough lobe averages over, but never entirely (REFLECTION_ROUGH lies past
 // the largest roughness, 1, where the hit keeps 0.29): for a rough lobe the mirror ray stands for what
@@ -393,8 +393,6 @@ Mirror surface_mirror(Surface s, vec3 d, vec3 base, float metallic, float roughn
     return m;
 }
 
-// The radiance that the mirror ray of m from s brings back from the surface it hits, and how far that is
-// (t); false where it escapes to the world (or the world replaces the hit entirely).
 // The share of a rough lobe's reflection that the surface its mirror ray hit stands for: of LOBE_RAYS
 // directions drawn from the GGX lobe of s seen along d (half-vectors from its distribution at the pattern's
 // points), those the scene blocks, out of those above the surface; the rest of the lobe sees the world
@@ -424,6 +422,8 @@ float lobe_blocked_share(Surface s, vec3 d, float roughness, vec2 pos) {
     return counted > 0.0 ? blocked / counted : 1.0;
 }
 
+// The radiance that the mirror ray of m from s brings back from the surface it hits, and how far that is
+// (t); false where it escapes to the world (or the world replaces the hit entirely).
 bool mirror_hit(Surface s, Mirror m, vec2 pos, out vec3 hit, out float t) {
     Surface b;
     hit = vec3(0.0);

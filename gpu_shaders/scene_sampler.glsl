@@ -376,8 +376,8 @@ bool grid_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, 
 
 // The reflection at output pixel `pixel` of surface s seen along d (surface_reflection), with what its mirror
 // ray brings back taken from the reflection grid where it may be: the mean of the anchors' (the world's
-// own for the share of an anchor's lobe that its hit does not stand for), while the lobe's reflectance and the world are the pixel's own (a
-// texture's metallic or roughness edge on one surface stays sharp).
+// own for the share of an anchor's lobe that its hit does not stand for), while the lobe's reflectance and
+// the world are the pixel's own (a texture's metallic or roughness edge on one surface stays sharp).
 vec3 pixel_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, float roughness) {
     vec3 r;
     if (grid_reflection(pixel, s, d, base, metallic, roughness, r)) return r;
