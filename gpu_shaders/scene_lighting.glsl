@@ -422,14 +422,19 @@ float lobe_blocked_share(Surface s, vec3 d, float roughness, vec2 pos) {
     return counted > 0.0 ? blocked / counted : 1.0;
 }
 
-// The radiance that the mirror ray of m from s brings back from the surface it hits, and how far that is
-// (t); false where it escapes to the world (or the world replaces the hit entirely).
-bool mirror_hit(Surface s, Mirror m, vec2 pos, out vec3 hit, out float t) {
+// The radiance that the mirror ray of m from s (seen along d, of `roughness`) brings back from the surface
+// it hits, how far that is (t) and the share of the lobe that it stands for (1 below REFLECTION_SHARP, else
+// lobe_blocked_share); false where it escapes to the world (or the world replaces the hit entirely), with
+// share 0.
+bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3 hit, out float t,
+                out float share) {
     Surface b;
     hit = vec3(0.0);
     t = 0.0;
+    share = 0.0;
     if (m.rough >= 1.0 || !scene_trace(offset_ray_origin(s.p, s.ng), m.r, 0.0, SCENE_INF, b)) return false;
     t = b.t;
+    share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
     vec3 Db;
     float Sb;
     direct_light(b, -m.r, 1.0, pos, 0, Db, Sb);
@@ -450,15 +455,12 @@ vec3 surface_reflection(Surface s, vec3 d, vec3 base, float metallic, float roug
 #if SCENE_REFLECTIONS
     Mirror m = surface_mirror(s, d, base, metallic, roughness);
     vec3 hit;
-    float t;
-    if (!mirror_hit(s, m, pos, hit, t)) {
+    float t, share;
+    if (!mirror_hit(s, d, m, roughness, pos, hit, t, share)) {
         precise vec3 reflected = m.weight * m.sky;
         return reflected;
     }
-    if (roughness >= REFLECTION_SHARP) {
-        float share = lobe_blocked_share(s, d, roughness, pos);
-        hit = hit * share + m.sky * (1.0 - share);
-    }
+    if (share < 1.0) hit = hit * share + m.sky * (1.0 - share);
     return mirror_reflection(m, hit);
 #else
     return vec3(0.0);

@@ -321,9 +321,8 @@ vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
     if (mr.y < REFLECTION_SHARP) return vec4(0.0);
     guide = surface_guide(s);
     vec3 hit;
-    float t;
-    bool found = mirror_hit(s, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), vec2(pixel) + 0.5, hit, t);
-    float share = found ? lobe_blocked_share(s, d, mr.y, vec2(pixel) + 0.5) : 0.0;
+    float t, share;
+    mirror_hit(s, d, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), mr.y, vec2(pixel) + 0.5, hit, t, share);
     vec3 o1, d1;
     float tmax1;
     camera_ray(vec2(pixel) + vec2(1.5, 0.5), o1, d1, tmax1);

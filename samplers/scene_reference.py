@@ -418,11 +418,13 @@ class SceneReferenceSampler:
         rough = (x * x * (3 - 2 * x)).astype(F32)
         return weight, r, o, sky, rough
 
-    def _mirror_hit(self, o, r, rough):
-        """scene_lighting.glsl mirror_hit: the radiance the mirror rays bring back, where they hit, and how
-        far away (0 where they escape)."""
+    def _mirror_hit(self, s, d, o, r, rough, roughness):
+        """scene_lighting.glsl mirror_hit: the radiance the mirror rays of surfaces ``s`` seen along ``d``
+        bring back, where they hit, the share of the lobe the hit stands for (1 below REFLECTION_SHARP, else
+        :meth:`_lobe_blocked_share`; 0 where they escape) and how far away (0 where they escape)."""
         colour = np.zeros((len(o), 3), F32)
         found = np.zeros(len(o), bool)
+        share = np.zeros(len(o), F32)
         dist = np.zeros(len(o), F32)
         traced = np.flatnonzero(rough < 1)
         hit = self._trace(o[traced], r[traced], 0.0, np.inf)
@@ -438,7 +440,11 @@ class SceneReferenceSampler:
             colour[h] = (self._base(b, m) * layer[:, None]) * (1 - bm)[:, None] * D + m[:, 1, :3]
             found[h] = True
             dist[h] = hit["t"]
-        return colour, found, dist
+            share[h] = 1
+            lobe = h[roughness[h] >= F32(REFLECTION_SHARP)]
+            if len(lobe):
+                share[lobe] = self._lobe_blocked_share({k: v[lobe] for k, v in s.items()}, d[lobe], roughness[lobe])
+        return colour, found, share, dist
 
     def _lobe_blocked_share(self, s, d, roughness):
         """scene_lighting.glsl lobe_blocked_share: (n,) the share of the GGX lobes' directions (LOBE_RAYS
@@ -468,11 +474,9 @@ class SceneReferenceSampler:
             return np.zeros((len(d), 3), F32)
         weight, r, o, sky, rough = self._mirror(s, d, base, metallic, roughness)
         out = (weight * sky).astype(F32)
-        colour, found, _ = self._mirror_hit(o, r, rough)
-        lobe = found & (roughness >= F32(REFLECTION_SHARP))
-        if lobe.any():
-            share = self._lobe_blocked_share({k: v[lobe] for k, v in s.items()}, d[lobe], roughness[lobe])
-            colour[lobe] = colour[lobe] * share[:, None] + sky[lobe] * (1 - share)[:, None]
+        colour, found, share, _ = self._mirror_hit(s, d, o, r, rough, roughness)
+        part = share < 1
+        colour[part] = colour[part] * share[part, None] + sky[part] * (1 - share[part])[:, None]
         f = rough[found, None]
         out[found] = weight[found] * (colour[found] * (1 - f) + sky[found] * f)
         return out
@@ -668,11 +672,7 @@ class SceneReferenceSampler:
             s = {k: v[rough] for k, v in s.items()}
             m = m[rough]
             _, ray, ro, _, blend = self._mirror(s, d[r], self._base(s, m), m[:, 2, 0], m[:, 2, 1])
-            colour, found, dist = self._mirror_hit(ro, ray, blend)
-            share = np.zeros(len(r), F32)
-            if found.any():
-                share[found] = self._lobe_blocked_share({k: v[found] for k, v in s.items()}, d[r][found],
-                                                        m[found, 2, 1])
+            colour, _, share, dist = self._mirror_hit(s, d[r], ro, ray, blend, m[:, 2, 1])
             value[r, :3] = colour * share[:, None]
             value[r, 3] = share
             guide[r] = self._surface_guide(s)
