@@ -232,7 +232,7 @@ def outdoor(width=640, height=400, *, instances=12000):
     sun.data.energy = 4.0
     sun.data.angle = math.radians(2.0)
     _camera((0.0, -22.0, 4.0), (0.0, 0.0, 0.0), lens=35.0)
-    _settings(scene, indirect="ao", indirect_samples=16, ao_distance=1.5, light_samples=2, threshold=1.0)
+    _settings(scene, indirect="diffuse", indirect_samples=16, light_samples=2, threshold=1.0)
     return scene
 
 
@@ -255,7 +255,7 @@ def highpoly(width=640, height=400, *, levels=5):
     bpy.ops.object.light_add(type="POINT", location=(-3.0, -2.0, 3.0))
     bpy.context.object.data.energy = 300.0
     _camera((0.0, -6.5, 2.6), (0.0, 0.0, 1.1), lens=45.0)
-    _settings(scene, indirect="ao", indirect_samples=16, ao_distance=1.0, light_samples=4, threshold=1.0)
+    _settings(scene, indirect="diffuse", indirect_samples=16, light_samples=4, threshold=1.0)
     return scene
 
 
