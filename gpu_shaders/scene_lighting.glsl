@@ -217,9 +217,9 @@ float unshadowed_specular(int i, Surface s, vec3 v, float roughness, vec2 rot, i
     return spec / float(n);
 }
 
-// Direct light at a surface: diffuse D (rgb) and specular S (scalar) for view direction v. At a bounce
-// (bounce >= 0, the index of the indirect ray) each light gets one shadow ray, point `bounce` of the
-// indirect pattern, so the N bounces of a sample still spread over the light's area.
+// Direct light at a surface: diffuse D (rgb) and, `with_specular`, specular S (scalar) for view direction v
+// (else 0). At a bounce (bounce >= 0, the index of the indirect ray) each light gets one shadow ray, point
+// `bounce` of the indirect pattern, so the N bounces of a sample still spread over the light's area.
 // A soft light's specular is a ratio estimate (Heitz et al. 2018, "Combining analytic direct illumination
 // and stochastic shadows"): its unshadowed specular over SPECULAR_SAMPLES points (or as many as the shadow
 // rays, where they are more), times the share of the
@@ -227,10 +227,10 @@ float unshadowed_specular(int i, Surface s, vec3 v, float roughness, vec2 rot, i
 // lobe). A glossy highlight of an area light is the lobe's view of the light's area, which a few shadow
 // rays per pixel sampled as sparkles (decorrelated) or as a few copies of the highlight (shared); their
 // visibility alone still draws the shadow.
-void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out vec3 D, out float S) {
+void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, bool with_specular, out vec3 D,
+                  out float S) {
     D = vec3(0.0);
     S = 0.0;
-    bool with_specular = bounce < 0;
     for (int i = 0; i < light_count; ++i) {
         int n = bounce < 0 ? light_samples(i) : 1;
         vec2 rot = pattern_rotation(pos, uint(16 + i));
@@ -290,14 +290,23 @@ vec3 world_light_seen(Surface s, vec2 rot, int n, float reach) {
     return world_irradiance(s.n) * light_ratio(seen, all);
 }
 
+// The roughness a bounce point's specular is seen with, for a diffuse bounce ray at cosine `cos_in` to the
+// normal it left: Cycles' Filter Glossy (its default, 1.0) raises a lobe's alpha to at least
+// 0.5 sqrt(1 - pdf) after a ray of density pdf (cos_in / pi), so a highlight seen through a bounce is a blur,
+// not a few fireflies.
+float bounce_roughness(float roughness, float cos_in) {
+    float alpha = 0.5 * sqrt(max(1.0 - cos_in / SCENE_PI, 0.0));
+    return max(roughness, sqrt(alpha));
+}
+
 // The expensive channel's contribution to D at a surface. The world's share is its irradiance map at the
 // normal (exact for a surface that sees the whole sky) times the fraction of the world's light along the
 // rays that the scene lets through (a ratio estimate: a few rays cannot find a small bright sun in an
 // environment image, but they can tell how much of the sky is blocked); a uniform world gives the plain
 // count of unblocked rays. The diffuse bounce adds what the rays that hit a surface bring back: the
-// lights' direct light there, and the world's through one more ray per bounce (the world lighting a wall
-// that lights the floor: without it, a room's floor lost about 40% of its share of the world's light
-// against Cycles with one diffuse bounce).
+// lights' direct light there (diffuse and specular), and the world's through one more ray per bounce (the
+// world lighting a wall that lights the floor: without it, a room's floor lost about 40% of its share of the
+// world's light against Cycles with one diffuse bounce).
 vec3 indirect_light(Surface s, vec2 pos) {
 #if SCENE_INDIRECT == 0
     return world_irradiance(s.n);  // the whole world, unoccluded
@@ -318,23 +327,27 @@ vec3 indirect_light(Surface s, vec2 pos) {
             seen += sky;
             continue;
         }
+        // What the bounce point sends back: its diffuse colour and its specular of the lights (as a path
+        // tracer's light sample at a bounce weighs the whole surface), its lobe blurred as Cycles' Filter
+        // Glossy does after a diffuse bounce (bounce_roughness), and its emission unless the emitters are
+        // a light (then direct_light counted them already). No mirror ray from a bounce (one bounce).
+        vec2 mr = surface_metal_rough(b);
         vec3 Db;
         float Sb;
-        direct_light(b, -dir, 1.0, pos, k, Db, Sb);
+        direct_light(b, -dir, bounce_roughness(mr.y, dot(s.n, dir)), pos, k, true, Db, Sb);
 #if SCENE_WORLD_LIT
         vec3 wd = cosine_direction(b.n, pattern_point(k, SCENE_INDIRECT_SAMPLES, rot_w));
         if (dot(wd, b.ng) > 0.0 && !scene_occluded(offset_ray_origin(b.p, b.ng), wd, 0.0, SCENE_INF))
             Db += world_diffuse_radiance(wd);
 #endif
-        // what the bounce point sends back: its diffuse colour (no specular at a bounce) and its emission,
-        // unless the emitters are a light (then direct_light counted it already)
+        float specular = material_specular(b.material);
 #if SCENE_HAS_EMITTERS
-        vec2 mr = surface_metal_rough(b);
-        bounced += surface_base(b).rgb * diffuse_layer(mr.y, dot(b.n, -dir), material_specular(b.material))
-                   * (1.0 - mr.x) * Db;
+        vec3 emission = vec3(0.0);
 #else
-        bounced += scene_composite(b, dir, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
+        vec3 emission = material_emission(b.material);
 #endif
+        bounced += scene_compose(surface_base(b).rgb, diffuse_layer(mr.y, dot(b.n, -dir), specular), mr.x,
+                                 specular, emission, vec4(Db, Sb), vec3(0.0)).rgb;
     }
     return world_irradiance(s.n) * light_ratio(seen, all) + bounced / float(SCENE_INDIRECT_SAMPLES);
 #endif
@@ -437,7 +450,7 @@ bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3
     share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
     vec3 Db;
     float Sb;
-    direct_light(b, -m.r, 1.0, pos, 0, Db, Sb);
+    direct_light(b, -m.r, 1.0, pos, 0, false, Db, Sb);
     Db += hit_world_light(b, pos);
     hit = scene_composite(b, m.r, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
     return true;
