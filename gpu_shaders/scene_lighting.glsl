@@ -436,7 +436,8 @@ float lobe_blocked_share(Surface s, vec3 d, float roughness, vec2 pos) {
 }
 
 // The radiance that the mirror ray of m from s (seen along d, of `roughness`) brings back from the surface
-// it hits, how far that is (t) and the share of the lobe that it stands for (1 below REFLECTION_SHARP, else
+// it hits (its diffuse and specular light of the lights, one shadow ray each, and its world light), how far
+// that is (t) and the share of the lobe that it stands for (1 below REFLECTION_SHARP, else
 // lobe_blocked_share); false where it escapes to the world (or the world replaces the hit entirely), with
 // share 0.
 bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3 hit, out float t,
@@ -450,9 +451,9 @@ bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3
     share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
     vec3 Db;
     float Sb;
-    direct_light(b, -m.r, 1.0, pos, 0, false, Db, Sb);
+    direct_light(b, -m.r, surface_metal_rough(b).y, pos, 0, true, Db, Sb);
     Db += hit_world_light(b, pos);
-    hit = scene_composite(b, m.r, surface_base(b), vec4(Db, 0.0), vec3(0.0)).rgb;
+    hit = scene_composite(b, m.r, surface_base(b), vec4(Db, Sb), vec3(0.0)).rgb;
     return true;
 }
 

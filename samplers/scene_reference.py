@@ -434,12 +434,14 @@ class SceneReferenceSampler:
         hit = {k: v[hit["instance"] >= 0] for k, v in hit.items()}
         if len(h):
             b = self._surface(o[h], r[h], hit)
-            D, _ = self._direct(b, -r[h], np.ones(len(h), F32), bounce=0, with_specular=False)
-            D = D + self._world_irradiance(b["n"])
             m = self.mats[b["material"]]
-            bm = m[:, 2, 0]
-            layer = diffuse_layer(m[:, 2, 1], _dot(b["n"], -r[h]), m[:, 11, 2])
-            colour[h] = (self._base(b, m) * layer[:, None]) * (1 - bm)[:, None] * D + m[:, 1, :3]
+            bm, br = m[:, 2, 0], m[:, 2, 1]
+            D, S = self._direct(b, -r[h], br, bounce=0)
+            D = D + self._world_irradiance(b["n"])
+            layer = diffuse_layer(br, _dot(b["n"], -r[h]), m[:, 11, 2])
+            base = self._base(b, m)
+            colour[h] = ((base * layer[:, None]) * (1 - bm)[:, None] * D + layer_f0(base, bm, m[:, 11, 2])
+                         * np.maximum(S, 0)[:, None] + m[:, 1, :3])
             found[h] = True
             dist[h] = hit["t"]
             share[h] = 1

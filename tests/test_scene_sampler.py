@@ -422,6 +422,40 @@ def test_metal_reflects_a_uniform_world(gl):
         sampler.release()
 
 
+def test_a_mirror_shows_the_highlight_of_what_it_reflects(gl):
+    """A mirror-like metal ground under a point light reflects a glossy dark sphere, whose highlight is most of
+    its brightness: the surface a mirror ray hits is lit by the lights' specular as well as their diffuse (as a
+    path tracer's light sample at the hit weighs its whole surface), so the reflected highlight is there, and
+    gone when the sphere has no specular layer. GLSL as numpy, both times."""
+    brightest = {}
+    for specular in (0.0, 0.08):
+        sc = scene(lights=("point",))
+        sc.materials[1] = Material("glossy", (0.05, 0.05, 0.05), roughness=0.3, specular=specular)
+        sc.materials[2] = Material("mirror", (0.9, 0.9, 0.9), metallic=1.0, roughness=0.02)
+        sampler = SceneSampler(sc, indirect="none", light_samples=1)
+        pyr = GPUPyramid(sampler, DEFAULT)
+        try:
+            image, _ = pyr.render_naive(40, 30)
+            ref_s = SceneReferenceSampler(sampler)
+            y, x = np.mgrid[0:30, 0:40]
+            px, py = (x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32)
+            ref = ref_s.final(ref_s.sample(px, py).reshape(30, 40, 4))
+            o, d, hit = ref_s._primary(px, py)
+            # the ground's pixels whose mirror ray (z flipped at the plane z = 0) meets the sphere
+            p = (o + d * hit["t"][:, None]).astype(np.float32)
+            mirrored = (d * np.array([1, 1, -1], np.float32)).astype(np.float32)
+            seen = ref_s._trace(p + np.float32(1e-3) * mirrored, mirrored, 0.0, np.inf)["instance"]
+            on_sphere = ((hit["instance"] == 3) & (seen == 2)).reshape(30, 40)
+        finally:
+            pyr.release()
+            sampler.release()
+        assert compare(image, ref)[0] >= 0.98
+        assert on_sphere.sum() > 10
+        brightest[specular] = float(image[on_sphere, :3].mean(-1).max())
+    # the highlight reflected: several times the dark sphere's diffuse (about 0.05 x the light's)
+    assert brightest[0.08] > 3 * brightest[0.0] and brightest[0.08] > 0.05, brightest
+
+
 @pytest.mark.parametrize("specular", [0.0, 0.04, 0.08])
 def test_a_dielectrics_specular_follows_its_f0(gl, specular):
     """A plane alone under a uniform world W, no lights, nothing occluding (indirect "none": its irradiance
