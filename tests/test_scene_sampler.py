@@ -109,6 +109,23 @@ def compare(gpu, ref):
     return ok.all(-1).mean(), diff.mean()
 
 
+def glsl_and_numpy(sc, w=40, h=30, **options):
+    """The naive GLSL render of ``sc`` (SceneSampler ``options``) and the numpy twin's image of it, with the
+    twin and the pixel centres (x, y) it sampled, for looking up what lies under them."""
+    sampler = SceneSampler(sc, **options)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    try:
+        image, _ = pyr.render_naive(w, h)
+        ref_s = SceneReferenceSampler(sampler)
+        y, x = np.mgrid[0:h, 0:w]
+        px, py = (x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32)
+        ref = ref_s.final(ref_s.sample(px, py).reshape(h, w, 4))
+    finally:
+        pyr.release()
+        sampler.release()
+    return image, ref, ref_s, px, py
+
+
 @pytest.mark.parametrize("indirect, lights", [("none", ("point", "sun")), ("ao", ("spot", "area")),
                                               ("ao", ("point", "sun", "spot", "area"))])
 def test_glsl_shading_matches_numpy(gl, indirect, lights):
@@ -400,26 +417,15 @@ def test_metal_reflects_a_uniform_world(gl):
     sc.lights = []
     sc.materials[1] = Material("chrome", (0.9, 0.9, 0.9), metallic=1.0, roughness=0.05)
     sc.world = World((0.5, 0.6, 0.7))
-    sampler = SceneSampler(sc, indirect="none", light_samples=1)
-    pyr = GPUPyramid(sampler, DEFAULT)
-    try:
-        image, _ = pyr.render_naive(40, 30)
-        ref_s = SceneReferenceSampler(sampler)
-        y, x = np.mgrid[0:30, 0:40]
-        ref = ref_s.final(ref_s.sample((x.ravel() + 0.5).astype(np.float32),
-                                       (y.ravel() + 0.5).astype(np.float32)).reshape(30, 40, 4))
-        o, d, hit = ref_s._primary((x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32))
-        inst = hit["instance"].reshape(30, 40)
-        sphere_px = inst == 2  # the sphere's instance, chrome (material 1)
-        assert sphere_px.sum() > 20
-        colour = image[sphere_px, :3]
-        # Most of the sphere sees the sky in its mirror direction: near 0.9 x world there.
-        top = np.quantile(colour / np.array([0.5, 0.6, 0.7]), 0.75, axis=0)
-        assert np.all(top > 0.75) and np.all(top < 1.0), top
-        assert compare(image, ref)[0] >= 0.98
-    finally:
-        pyr.release()
-        sampler.release()
+    image, ref, ref_s, px, py = glsl_and_numpy(sc, indirect="none", light_samples=1)
+    inst = ref_s._primary(px, py)[2]["instance"].reshape(30, 40)
+    sphere_px = inst == 2  # the sphere's instance, chrome (material 1)
+    assert sphere_px.sum() > 20
+    colour = image[sphere_px, :3]
+    # Most of the sphere sees the sky in its mirror direction: near 0.9 x world there.
+    top = np.quantile(colour / np.array([0.5, 0.6, 0.7]), 0.75, axis=0)
+    assert np.all(top > 0.75) and np.all(top < 1.0), top
+    assert compare(image, ref)[0] >= 0.98
 
 
 def test_a_mirror_shows_the_highlight_of_what_it_reflects(gl):
@@ -432,23 +438,13 @@ def test_a_mirror_shows_the_highlight_of_what_it_reflects(gl):
         sc = scene(lights=("point",))
         sc.materials[1] = Material("glossy", (0.05, 0.05, 0.05), roughness=0.3, specular=specular)
         sc.materials[2] = Material("mirror", (0.9, 0.9, 0.9), metallic=1.0, roughness=0.02)
-        sampler = SceneSampler(sc, indirect="none", light_samples=1)
-        pyr = GPUPyramid(sampler, DEFAULT)
-        try:
-            image, _ = pyr.render_naive(40, 30)
-            ref_s = SceneReferenceSampler(sampler)
-            y, x = np.mgrid[0:30, 0:40]
-            px, py = (x.ravel() + 0.5).astype(np.float32), (y.ravel() + 0.5).astype(np.float32)
-            ref = ref_s.final(ref_s.sample(px, py).reshape(30, 40, 4))
-            o, d, hit = ref_s._primary(px, py)
-            # the ground's pixels whose mirror ray (z flipped at the plane z = 0) meets the sphere
-            p = (o + d * hit["t"][:, None]).astype(np.float32)
-            mirrored = (d * np.array([1, 1, -1], np.float32)).astype(np.float32)
-            seen = ref_s._trace(p + np.float32(1e-3) * mirrored, mirrored, 0.0, np.inf)["instance"]
-            on_sphere = ((hit["instance"] == 3) & (seen == 2)).reshape(30, 40)
-        finally:
-            pyr.release()
-            sampler.release()
+        image, ref, ref_s, px, py = glsl_and_numpy(sc, indirect="none", light_samples=1)
+        o, d, hit = ref_s._primary(px, py)
+        # the ground's pixels whose mirror ray (z flipped at the plane z = 0) meets the sphere
+        p = (o + d * hit["t"][:, None]).astype(np.float32)
+        mirrored = (d * np.array([1, 1, -1], np.float32)).astype(np.float32)
+        seen = ref_s._trace(p + np.float32(1e-3) * mirrored, mirrored, 0.0, np.inf)["instance"]
+        on_sphere = ((hit["instance"] == 3) & (seen == 2)).reshape(30, 40)
         assert compare(image, ref)[0] >= 0.98
         assert on_sphere.sum() > 10
         brightest[specular] = float(image[on_sphere, :3].mean(-1).max())
@@ -473,17 +469,7 @@ def test_a_dielectrics_specular_follows_its_f0(gl, specular):
         sc = SceneData([plane], np.array([0], np.int32), np.eye(4)[None],
                        [Material("plane", (albedo,) * 3, roughness=0.3, specular=specular)], [], [],
                        World((1.0, 1.0, 1.0)), cam)
-        sampler = SceneSampler(sc, indirect="none", light_samples=1)
-        pyr = GPUPyramid(sampler, DEFAULT)
-        try:
-            image, _ = pyr.render_naive(w, h)
-            ref_s = SceneReferenceSampler(sampler)
-            y, x = np.mgrid[0:h, 0:w]
-            ref = ref_s.final(ref_s.sample((x.ravel() + 0.5).astype(np.float32),
-                                           (y.ravel() + 0.5).astype(np.float32)).reshape(h, w, 4))
-        finally:
-            pyr.release()
-            sampler.release()
+        image, ref = glsl_and_numpy(sc, w, h, indirect="none", light_samples=1)[:2]
         assert compare(image, ref)[0] == 1.0
         images[albedo] = image[..., :3]
     half, white = images[0.5], images[1.0]
