@@ -217,8 +217,8 @@ float unshadowed_specular(int i, Surface s, vec3 v, float roughness, vec2 rot, i
     return spec / float(n);
 }
 
-// Direct light at a surface: diffuse D (rgb) and, `with_specular`, specular S (scalar) for view direction v
-// (else 0). At a bounce (bounce >= 0, the index of the indirect ray) each light gets one shadow ray, point
+// Direct light at a surface: diffuse D (rgb) and specular S (scalar) for view direction v. At a bounce or a
+// mirror ray's hit (bounce >= 0, the index of the indirect ray) each light gets one shadow ray, point
 // `bounce` of the indirect pattern, so the N bounces of a sample still spread over the light's area.
 // A soft light's specular is a ratio estimate (Heitz et al. 2018, "Combining analytic direct illumination
 // and stochastic shadows"): its unshadowed specular over SPECULAR_SAMPLES points (or as many as the shadow
@@ -227,8 +227,7 @@ float unshadowed_specular(int i, Surface s, vec3 v, float roughness, vec2 rot, i
 // lobe). A glossy highlight of an area light is the lobe's view of the light's area, which a few shadow
 // rays per pixel sampled as sparkles (decorrelated) or as a few copies of the highlight (shared); their
 // visibility alone still draws the shadow.
-void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, bool with_specular, out vec3 D,
-                  out float S) {
+void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out vec3 D, out float S) {
     D = vec3(0.0);
     S = 0.0;
     for (int i = 0; i < light_count; ++i) {
@@ -245,7 +244,7 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, bool
             float cos_s = dot(s.n, l);
             if (cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
             vec3 ei = e * cos_s;
-            float w = with_specular ? luminance(ei) * specular_brdf(s.n, v, l, roughness) : 0.0;
+            float w = luminance(ei) * specular_brdf(s.n, v, l, roughness);
             spec_all += w;
             if (shadowed(s.p, s.ng, l, dist * 0.9999)) continue;
             acc += ei;
@@ -253,7 +252,6 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, bool
             ++seen;
         }
         D += acc / (SCENE_PI * float(n));
-        if (!with_specular) continue;
         if (n > 1) {
             float share = spec_all > 0.0 ? spec / spec_all : float(seen) / float(n);
             S += unshadowed_specular(i, s, v, roughness, rot, max(SPECULAR_SAMPLES, n)) * share;
@@ -334,7 +332,7 @@ vec3 indirect_light(Surface s, vec2 pos) {
         vec2 mr = surface_metal_rough(b);
         vec3 Db;
         float Sb;
-        direct_light(b, -dir, bounce_roughness(mr.y, dot(s.n, dir)), pos, k, true, Db, Sb);
+        direct_light(b, -dir, bounce_roughness(mr.y, dot(s.n, dir)), pos, k, Db, Sb);
 #if SCENE_WORLD_LIT
         vec3 wd = cosine_direction(b.n, pattern_point(k, SCENE_INDIRECT_SAMPLES, rot_w));
         if (dot(wd, b.ng) > 0.0 && !scene_occluded(offset_ray_origin(b.p, b.ng), wd, 0.0, SCENE_INF))
@@ -451,7 +449,7 @@ bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3
     share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
     vec3 Db;
     float Sb;
-    direct_light(b, -m.r, surface_metal_rough(b).y, pos, 0, true, Db, Sb);
+    direct_light(b, -m.r, surface_metal_rough(b).y, pos, 0, Db, Sb);
     Db += hit_world_light(b, pos);
     hit = scene_composite(b, m.r, surface_base(b), vec4(Db, Sb), vec3(0.0)).rgb;
     return true;

@@ -194,7 +194,7 @@ vec4 scene_sample(vec2 pos) {
     float roughness = mr.y;
     vec3 D;
     float S;
-    direct_light(s, -d, roughness, pos, -1, true, D, S);
+    direct_light(s, -d, roughness, pos, -1, D, S);
     D += reused_indirect_light(s, pos, o, d);
 #if SCENE_DEMULTIPLEX
     return vec4(D, S);

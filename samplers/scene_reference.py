@@ -325,9 +325,9 @@ class SceneReferenceSampler:
         e = radiance * (cos_l * rows[k, 1, 3] / (d2 * np.maximum(pt, F32(1e-30))))[:, None]
         return lv, dist, e.astype(F32), (pt > 0) & (cos_l > 0) & np.ones(n, bool)
 
-    def _direct(self, s, v, roughness, bounce=-1, with_specular=True):
-        """direct_light: at a bounce (``bounce`` >= 0) one shadow ray per light, point ``bounce`` of the
-        indirect pattern; S is 0 unless ``with_specular``."""
+    def _direct(self, s, v, roughness, bounce=-1):
+        """direct_light: at a bounce or a mirror ray's hit (``bounce`` >= 0) one shadow ray per light, point
+        ``bounce`` of the indirect pattern."""
         n = len(s["p"])
         D = np.zeros((n, 3), F32)
         S = np.zeros(n, F32)
@@ -346,9 +346,7 @@ class SceneReferenceSampler:
                 cos_s = _dot(s["n"], lv)
                 ok = ok & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
                 ei = e * cos_s[:, None]
-                w = np.zeros(n, F32)
-                if with_specular:
-                    w = np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), F32(0)).astype(F32)
+                w = np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), F32(0)).astype(F32)
                 spec_all += w
                 if self.s.shadows:
                     idx = np.flatnonzero(ok)
@@ -359,8 +357,6 @@ class SceneReferenceSampler:
                 spec += np.where(ok, w, 0)
                 seen += ok
             D += acc / (PI * F32(ns))
-            if not with_specular:
-                continue
             if ns > 1:  # the ratio estimate (scene_lighting.glsl: direct_light)
                 with np.errstate(divide="ignore", invalid="ignore"):
                     share = np.where(spec_all > 0, spec / spec_all, seen.astype(F32) / F32(ns)).astype(F32)
