@@ -441,10 +441,12 @@ def test_a_mirror_shows_the_highlight_of_what_it_reflects(gl):
         image, ref, ref_s, px, py = glsl_and_numpy(sc, indirect="none", light_samples=1)
         o, d, hit = ref_s._primary(px, py)
         # the ground's pixels whose mirror ray (z flipped at the plane z = 0) meets the sphere
-        p = (o + d * hit["t"][:, None]).astype(np.float32)
-        mirrored = (d * np.array([1, 1, -1], np.float32)).astype(np.float32)
-        seen = ref_s._trace(p + np.float32(1e-3) * mirrored, mirrored, 0.0, np.inf)["instance"]
-        on_sphere = ((hit["instance"] == 3) & (seen == 2)).reshape(30, 40)
+        g = np.flatnonzero(hit["instance"] == 3)
+        p = (o[g] + d[g] * hit["t"][g, None]).astype(np.float32)
+        mirrored = (d[g] * np.array([1, 1, -1], np.float32)).astype(np.float32)
+        on_sphere = np.zeros(30 * 40, bool)
+        on_sphere[g] = ref_s._trace(p + np.float32(1e-3) * mirrored, mirrored, 0.0, np.inf)["instance"] == 2
+        on_sphere = on_sphere.reshape(30, 40)
         assert compare(image, ref)[0] >= 0.98
         assert on_sphere.sum() > 10
         brightest[specular] = float(image[on_sphere, :3].mean(-1).max())
