@@ -266,12 +266,12 @@ vec3 light_ratio(vec3 seen, vec3 all) {
     return vec3(all.r > 0.0 ? seen.r / all.r : 0.0, all.g > 0.0 ? seen.g / all.g : 0.0, all.b > 0.0 ? seen.b / all.b : 0.0);
 }
 
-// scene_compose at surface s seen along d, with its own metallic, diffuse layer share and emission.
-vec4 scene_composite(Surface s, vec3 d, vec4 base, vec4 light, vec3 reflection) {
-    vec2 mr = surface_metal_rough(s);
+// scene_compose at surface s seen along d, with its metallic and roughness mr (surface_metal_rough, which the
+// caller has read for its lights already), its diffuse layer share, and `emission`.
+vec4 scene_composite(Surface s, vec3 d, vec4 base, vec2 mr, vec3 emission, vec4 light, vec3 reflection) {
     float specular = material_specular(s.material);
-    return scene_compose(base.rgb, diffuse_layer(mr.y, dot(s.n, -d), specular), mr.x, specular,
-                         material_emission(s.material), light, reflection);
+    return scene_compose(base.rgb, diffuse_layer(mr.y, dot(s.n, -d), specular), mr.x, specular, emission, light,
+                         reflection);
 }
 
 // The world's diffuse light at s as far as the scene lets it through, from n rays (a ratio estimate, as
@@ -338,14 +338,12 @@ vec3 indirect_light(Surface s, vec2 pos) {
         if (dot(wd, b.ng) > 0.0 && !scene_occluded(offset_ray_origin(b.p, b.ng), wd, 0.0, SCENE_INF))
             Db += world_diffuse_radiance(wd);
 #endif
-        float specular = material_specular(b.material);
 #if SCENE_HAS_EMITTERS
         vec3 emission = vec3(0.0);
 #else
         vec3 emission = material_emission(b.material);
 #endif
-        bounced += scene_compose(surface_base(b).rgb, diffuse_layer(mr.y, dot(b.n, -dir), specular), mr.x,
-                                 specular, emission, vec4(Db, Sb), vec3(0.0)).rgb;
+        bounced += scene_composite(b, dir, surface_base(b), mr, emission, vec4(Db, Sb), vec3(0.0)).rgb;
     }
     return world_irradiance(s.n) * light_ratio(seen, all) + bounced / float(SCENE_INDIRECT_SAMPLES);
 #endif
@@ -449,9 +447,10 @@ bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3
     share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
     vec3 Db;
     float Sb;
-    direct_light(b, -m.r, surface_metal_rough(b).y, pos, 0, Db, Sb);
+    vec2 mr = surface_metal_rough(b);
+    direct_light(b, -m.r, mr.y, pos, 0, Db, Sb);
     Db += hit_world_light(b, pos);
-    hit = scene_composite(b, m.r, surface_base(b), vec4(Db, Sb), vec3(0.0)).rgb;
+    hit = scene_composite(b, m.r, surface_base(b), mr, material_emission(b.material), vec4(Db, Sb), vec3(0.0)).rgb;
     return true;
 }
 

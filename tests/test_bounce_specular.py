@@ -15,10 +15,10 @@ answers without the bounce's specular and without the blur lie 43% below and 19%
 from __future__ import annotations
 
 import numpy as np
-from test_world_light import _camera, _render
+from test_world_light import _camera, _render, ground_and_wall
 
 from pyramid.samplers.scene_reference import specular_brdf
-from pyramid.scene.data import LIGHT_SUN, Light, Material, MeshData, SceneData, World
+from pyramid.scene.data import LIGHT_SUN, Light, Material, SceneData, World
 
 F32 = np.float32
 
@@ -46,10 +46,7 @@ def _reflected(to_sun, wall_roughness, blur=True):
 
 def test_a_metal_wall_reflects_the_sun_onto_the_ground_through_the_bounce(gl):
     w, h = 64, 48
-    ground = MeshData(np.array([[-60, -60, 0], [60, -60, 0], [60, 60, 0], [-60, 60, 0]], np.float32),
-                      np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.zeros(2, np.int32), name="ground")
-    wall = MeshData(np.array([[-60, 0, 0], [60, 0, 0], [60, 0, 60], [-60, 0, 60]], np.float32),
-                    np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.ones(2, np.int32), name="wall")
+    ground, wall = ground_and_wall()
     albedo, E, roughness = 0.5, 2.0, 0.3
     to_sun = np.array([0.0, -1.0, 1.0], F32) / np.sqrt(F32(2))  # 45 degrees up, on the ground's side
     sun = Light(LIGHT_SUN, np.zeros(3), -to_sun.astype(np.float64), np.full(3, E))

@@ -38,6 +38,16 @@ def _render(sc, w, h, **options):
     return image
 
 
+def ground_and_wall():
+    """A ground plane (z = 0, material 0) and a tall wall standing on it along the x axis (y = 0, material 1),
+    both 120 wide: for a camera near their foot, as good as infinite."""
+    ground = MeshData(np.array([[-60, -60, 0], [60, -60, 0], [60, 60, 0], [-60, 60, 0]], np.float32),
+                      np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.zeros(2, np.int32), name="ground")
+    wall = MeshData(np.array([[-60, 0, 0], [60, 0, 0], [60, 0, 60], [-60, 0, 60]], np.float32),
+                    np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.ones(2, np.int32), name="wall")
+    return ground, wall
+
+
 def test_a_closed_room_under_a_bright_world_is_black(gl):
     """Nothing of the world gets into a closed box: not through the bounce, not in the reflections of its
     glossy walls (the walls a mirror ray hits once counted the world's light as if they stood outside)."""
@@ -62,10 +72,7 @@ def test_the_world_lights_the_ground_through_a_wall_it_lights(gl):
     """At the foot of a tall white wall under a uniform world, the ground's diffuse light is 3/4 of the
     world's: half from the sky, a quarter from the wall (without the world's light at the bounce it was 1/2)."""
     w, h = 64, 48
-    ground = MeshData(np.array([[-60, -60, 0], [60, -60, 0], [60, 60, 0], [-60, 60, 0]], np.float32),
-                      np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.zeros(2, np.int32), name="ground")
-    wall = MeshData(np.array([[-60, 0, 0], [60, 0, 0], [60, 0, 60], [-60, 0, 60]], np.float32),
-                    np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.ones(2, np.int32), name="wall")
+    ground, wall = ground_and_wall()
     W = 1.5
     albedo = 0.5
     sc = SceneData([ground, wall], np.array([0, 1], np.int32), np.stack([np.eye(4), np.eye(4)]),
