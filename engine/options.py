@@ -25,6 +25,7 @@ class RenderOptions:
     demultiplex: bool = True
     error_pass: bool = False
     reuse_frames: bool = True
+    antialias: bool = True
 
     @classmethod
     def from_settings(cls, s, *, viewport: bool = False) -> RenderOptions:
@@ -46,10 +47,11 @@ class RenderOptions:
             light_samples=int(s.light_samples), ao_distance=float(s.ao_distance),
             pattern=s.viewport_sample_pattern if viewport else s.sample_pattern,
             shadows=bool(s.shadows), demultiplex=bool(s.demultiplex), error_pass=bool(s.error_pass),
-            reuse_frames=bool(s.reuse_frames),
+            reuse_frames=bool(s.reuse_frames), antialias=bool(s.antialias),
         )
 
     def sampler_options(self) -> dict:
         return {"indirect": self.indirect, "indirect_samples": self.indirect_samples,
                 "light_samples": self.light_samples, "ao_distance": self.ao_distance,
-                "pattern": self.pattern, "shadows": self.shadows, "demultiplex": self.demultiplex}
+                "pattern": self.pattern, "shadows": self.shadows, "demultiplex": self.demultiplex,
+                "antialias": self.antialias}

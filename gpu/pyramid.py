@@ -47,6 +47,8 @@ LIST_WIDTH = 1 << LIST_WIDTH_LOG2
 MIN_SAMPLE_CHUNK = 64  # the smallest adapted chunk (one work group of pass_sample)
 GUIDE_DEFERRED_COUNTER = 31  # the counter (of the 32) that counts the guide's deferred pixels (pass_guide.glsl)
 GUIDE_IMAGE_UNIT = 4  # where pass_guide_deferred.glsl writes the guide
+OUTLINE_COUNTER = 30  # the counter that counts the output's outline pixels (pass_outline_list.glsl)
+OUTLINE_IMAGE_UNIT = 4  # where pass_outline.glsl rewrites the output image (a pass of its own, not the guide's)
 INFO_BAD = 64  # pass_output's info byte: origin | own << 5 | non-finite << 6
 MAX_CHANNELS = 4
 # Texture units of the pyramid's own inputs; samplers use units 0-7 for theirs. Image units: 0-3 levels
@@ -310,6 +312,8 @@ class GPUPyramid:
             "APRON": self.apron,
             "LIST_WIDTH_LOG2": LIST_WIDTH_LOG2,
             "GUIDE_DEFERRED_COUNTER": GUIDE_DEFERRED_COUNTER,
+            "OUTLINE_COUNTER": OUTLINE_COUNTER,
+            "OUTLINE_IMAGE_UNIT": OUTLINE_IMAGE_UNIT,
             "COMPACT_TILE": COMPACT_TILE,
             "COMPACT_GROUP": COMPACT_GROUP,
             "PYRAMID_CHANNELS": ch,
@@ -372,7 +376,16 @@ class GPUPyramid:
         self.p_guide_deferred = None
         if self.p_guide is not None and self.sampler.defines.get("PYRAMID_GUIDE_UNTRACED"):
             self.p_guide_deferred = cached_compute(ctx, "pass_guide_deferred.glsl", common, virtual)
-        # The light filter (core/denoise.py), and the naive render's samples alone for it.
+        # Outline antialiasing after the output pass, where the sampler has it and the output is the 1:1
+        # level's (a supersampled one is area-filtered already): its outline pixels listed, then shaded again.
+        self.p_outline_list = self.p_outline = None
+        self.outline_pixels = 0  # how many the last output antialiased
+        if self.sampler.defines.get("PYRAMID_HAS_ANTIALIAS") and config.supersample == 0:
+            self.p_outline_list = cached_compute(ctx, "pass_outline_list.glsl", common, virtual)
+            self.p_outline = cached_compute(ctx, "pass_outline.glsl", common, virtual)
+            if "level_values" in self._texture_units:
+                _set(self.p_outline, "level_values", UNIT["level_values"])
+        # The light filter (core/denoise.py), and the naive render's samples alone for it (or for the outlines).
         self.p_denoise = self.p_denoise_first = self.p_despeckle = self.p_naive_light = None
         if self.denoise_steps:
             atrous = {**common, "LIGHT_FLOOR": repr(float(denoise.LIGHT_FLOOR)),
@@ -382,6 +395,7 @@ class GPUPyramid:
             self.p_despeckle = render_pass("pass_denoise.glsl", {
                 **common, "DESPECKLE": 1, "DESPECKLED_LIGHT": 0, "DESPECKLE_RANK": denoise.DESPECKLE_RANK,
                 "DESPECKLE_MIN": denoise.DESPECKLE_MIN})
+        if self.denoise_steps or self.p_outline is not None:
             self.p_naive_light = render_pass("pass_naive.glsl", {**common, "STORAGE_U8": False, "NAIVE_LIGHT": 1},
                                              virtual)
         if self.p_fill is not None and "guide_in" in self._texture_units:
@@ -669,11 +683,43 @@ class GPUPyramid:
         _set(p, "level_size", (finest.width, finest.height))
         fbo = self._fbo("out_image", "out_info")
         p.draw(fbo, pace=self.pace)
+        if self.p_outline is not None:
+            self._antialias(width, height)
         image = np.empty((height, width, 4), np.float32)  # fresh each time: results never alias
         self.pace.read_into(fbo, image, attachment=0)
         info = np.empty((height, width, 1), np.uint8)
         self.pace.read_into(fbo, info, attachment=1, dtype="u1")
         return image, info[:, :, 0]
+
+    def _antialias(self, width, height):
+        """Outline antialiasing of the output image just drawn (the level values it read still bound): the
+        sampler's outline pixels listed (pass_outline_list.glsl), then each one's colour from more camera
+        rays (pass_outline.glsl). ``outline_pixels`` counts them."""
+        ctx = self.ctx
+        ctx.memory_barrier()  # the final pass's stores of the surfaces, which the list reads
+        counters = self._buffer("counters", 4 * 32)
+        counters.write(np.zeros(1, np.uint32).tobytes(), offset=4 * OUTLINE_COUNTER)
+        counters.bind_to_storage_buffer(0)
+        listed = self._list_texture(width * height)
+        listed.bind_to_image(5, read=False, write=True)
+        prog = self.p_outline_list
+        self.sampler.bind(ctx, prog)
+        _set(prog, "out_size", (width, height))
+        self.pace.dispatch(prog, _groups(width, 8), _groups(height, 8))
+        ctx.memory_barrier()
+        count = int(np.frombuffer(counters.read(4, offset=4 * OUTLINE_COUNTER), np.uint32)[0])
+        self.outline_pixels = count
+        if count == 0:
+            return
+        prog = self.p_outline
+        self.sampler.bind(ctx, prog)
+        _set(prog, "out_size", (width, height))
+        counters.bind_to_storage_buffer(0)
+        listed.bind_to_image(5, read=True, write=False)
+        self._tex("out_image").bind_to_image(OUTLINE_IMAGE_UNIT, read=True, write=True)
+        self.pace.dispatch(prog, 1, _groups(count, 64))  # (64: pass_outline.glsl's local_size_x)
+        ctx.memory_barrier()
+        check_error(ctx, "the outlines' antialiasing")
 
     def _read_level(self, lv: Level, keys, metric_key) -> LevelState:
         values_tex, flags_tex = self._tex(keys[0]), self._tex(keys[1])
@@ -711,8 +757,8 @@ class GPUPyramid:
         t0 = time.perf_counter()
         self.sampler.begin_frame()
         with self.pace.cancelled_by(test_break):
-            if self.denoise_steps:
-                image = self._naive_denoised(width, height)
+            if self.p_naive_light is not None:  # (the light filter or the outlines read the light)
+                image = self._naive_through_output(width, height)
             else:
                 p = self._final_pass("naive")
                 fbo = self._fbo("naive_image")
@@ -723,9 +769,10 @@ class GPUPyramid:
         check_error(ctx, "the naive pass")
         return image[:, :, : self.sampler.output_channels], ms
 
-    def _naive_denoised(self, width, height) -> np.ndarray:
-        """The naive render through the light filter: every pixel's sample into a texture laid out as a 1:1
-        level, filtered, then the output pass (as the pyramid's finest level)."""
+    def _naive_through_output(self, width, height) -> np.ndarray:
+        """The naive render through the output pass, as the pyramid's finest level: every pixel's sample into a
+        texture laid out as a 1:1 level, through the light filter (if any), then the output pass and its
+        outline antialiasing (if any)."""
         a = self.apron
         size = (width + 2 * a, height + 2 * a)
         self._texture("naive_light", size, self._components, "f4")

@@ -383,6 +383,9 @@ vec3 pixel_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic,
     return surface_reflection(s, d, base, metallic, roughness, vec2(pixel) + 0.5);
 }
 
+// The camera-plane distance of point p (relative to the BVH origin): the Depth pass's.
+float camera_depth(vec3 p) { return dot(p - camera_position, view_axis); }
+
 // Stores what the composite needs of output pixel `pixel` in the Albedo/Depth and shading images: surface s
 // (where found) with its base colour, and in the shading texel its reflection plus emission (what the
 // composite adds), its metallic, its dielectric F0 and the share its diffuse gets under the specular layer
@@ -395,7 +398,7 @@ vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, vec2 m
         float specular = material_specular(s.material);
         shading = vec4(reflection + material_emission(s.material),
                        encode_surface(diffuse_layer(mr.y, dot(s.n, -d), specular), mr.x, specular));
-        aux = vec4(base.rgb, dot(s.p, view_axis));  // camera-plane distance (the origin is the camera)
+        aux = vec4(base.rgb, camera_depth(s.p));
     } else {
         shading = vec4(scene_background(d).rgb, -1.0);
     }
@@ -518,3 +521,77 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #endif
 #endif
 }
+
+#if PYRAMID_HAS_ANTIALIAS
+// Outline antialiasing (pass_outline_list.glsl, pass_outline.glsl; samplers/scene_reference.py: antialias).
+// An output pixel lies on an outline where one of its 4 neighbours shows the background and it does not (or
+// the other way round), or where their camera-plane depths differ by more than OUTLINE_DEPTH of the nearer;
+// read from the Depth pass the final pass stored.
+bool depth_break(float a, float b) {
+    bool fa = a < SCENE_NO_DEPTH, fb = b < SCENE_NO_DEPTH;
+    return fa != fb || (fa && abs(a - b) > OUTLINE_DEPTH * min(abs(a), abs(b)));
+}
+
+bool pyramid_outline(ivec2 p, ivec2 size) {
+    float z = imageLoad(scene_aux, p).w;
+    ivec2 hi = size - 1;
+    return depth_break(z, imageLoad(scene_aux, min(p + ivec2(1, 0), hi)).w)
+        || depth_break(z, imageLoad(scene_aux, max(p - ivec2(1, 0), ivec2(0))).w)
+        || depth_break(z, imageLoad(scene_aux, min(p + ivec2(0, 1), hi)).w)
+        || depth_break(z, imageLoad(scene_aux, max(p - ivec2(0, 1), ivec2(0))).w);
+}
+
+#ifdef PYRAMID_ANTIALIAS_PASS
+// Rotated-grid offsets of an outline pixel's extra camera rays from its centre, in pixels (samplers/scene.py).
+const vec2 OUTLINE_OFFSETS[OUTLINE_SAMPLES] = vec2[](OUTLINE_OFFSET_LIST);
+
+// The colour of outline pixel `pixel` (`colour`: its centre's): the mean of the centre's and of those of
+// OUTLINE_SAMPLES camera rays through the pixel, each composited from its own surface (albedo, reflection,
+// emission) with the light (the pass's pyramid_light_at) of the pixel itself where the ray's hit continues
+// its surface (no depth_break), else of the pixel of the 3x3 around whose depth is nearest the hit's; or the
+// background it sees. A ray whose hit has no surface pixel around (geometry thinner than the pixels'
+// spacing) or no finite light there is left out.
+vec4 pyramid_antialias(ivec2 pixel, vec4 colour, ivec2 size) {
+    vec4 acc = colour;
+    float n = 1.0;
+    ivec2 hi = size - 1;
+    for (int k = 0; k < OUTLINE_SAMPLES; ++k) {
+        vec3 o, d;
+        float tmax;
+        camera_ray(vec2(pixel) + 0.5 + OUTLINE_OFFSETS[k], o, d, tmax);
+        Surface s;
+        if (!scene_trace(o, d, 0.0, tmax, s)) {
+            acc += scene_background(d);
+            n += 1.0;
+            continue;
+        }
+        float z = camera_depth(s.p);
+        bool elsewhere = depth_break(imageLoad(scene_aux, pixel).w, z);
+        ivec2 best = elsewhere ? ivec2(-1) : pixel;
+        float gap = 3.0e38;
+        for (int j = -1; j <= 1 && elsewhere; ++j) {
+            for (int i = -1; i <= 1; ++i) {
+                ivec2 q = clamp(pixel + ivec2(i, j), ivec2(0), hi);
+                float zq = imageLoad(scene_aux, q).w;
+                float g = abs(zq - z);
+                if (zq < SCENE_NO_DEPTH && g < gap) {
+                    gap = g;
+                    best = q;
+                }
+            }
+        }
+        if (best.x < 0) continue;
+        vec4 light = pyramid_light_at(best);
+        if (!finite_v(light)) continue;
+        vec4 base = surface_base(s);
+        vec2 mr = surface_metal_rough(s);
+        vec3 reflection = pixel_reflection(pixel, s, d, base.rgb, mr.x, mr.y);
+        float specular = material_specular(s.material);
+        vec3 k3 = surface_shares(diffuse_layer(mr.y, dot(s.n, -d), specular), mr.x, specular);
+        acc += scene_compose(base.rgb, k3.x, k3.y, k3.z, material_emission(s.material), light, reflection);
+        n += 1.0;
+    }
+    return acc / n;
+}
+#endif
+#endif

@@ -48,6 +48,10 @@ ALBEDO_UNIT, SHADING_UNIT = 5, 6  # texture units of the Albedo/Depth and shadin
 # storage buffer: a buffer holds at most GL_MAX_SHADER_STORAGE_BLOCK_SIZE (128 MiB on llvmpipe, 8.4 million
 # pixels at 16 bytes), an image 16384 pixels per side, so 8K frames (7680x4320) fit in one piece.
 AUX_IMAGE_UNIT = 9
+# Outline antialiasing (scene_sampler.glsl: pyramid_outline, pyramid_antialias): the relative depth step
+# between neighbours that makes an outline, and the rotated-grid offsets of its pixels' extra camera rays.
+OUTLINE_DEPTH = 0.05
+OUTLINE_OFFSETS = ((0.125, 0.375), (0.375, -0.125), (-0.125, -0.375), (-0.375, 0.125))
 SHADING_IMAGE_UNIT = 10  # the material and the world's reflection under each output pixel, beside the
 # Albedo/Depth image (the final passes after the first of a render composite from these two instead of
 # finding the surfaces again)
@@ -126,6 +130,10 @@ class SceneSampler:
         Rough surfaces' mirror rays traced at the reflection grid's anchors (one pixel in 16) and what
         they bring back interpolated on each surface (``gpu/reflection_grid.py``); False: traced at every
         pixel.
+    antialias : bool
+        Outline antialiasing in the output (demultiplexed renders): at the output pixels whose neighbours show
+        another depth or the background, OUTLINE_SAMPLES more camera rays, each composited from its own
+        surface with the light of the neighbour nearest its depth (``scene_sampler.glsl``: pyramid_antialias).
     """
 
     glsl_file = "scene_sampler.glsl"
@@ -135,7 +143,8 @@ class SceneSampler:
     def __init__(self, scene: SceneData, *, indirect: str = "ao", indirect_samples: int = 16,
                  light_samples: int = 8, ao_distance: float = 1.0, pattern: str = "shared",
                  shadows: bool = True, demultiplex: bool = True, seed: int = 0, bvh=None, ctx=None,
-                 count_steps: bool = False, primary: str = "auto", reuse=None, reflection_grid: bool = True):
+                 count_steps: bool = False, primary: str = "auto", reuse=None, reflection_grid: bool = True,
+                 antialias: bool = False):
         _check_options(indirect, indirect_samples, light_samples, ao_distance, pattern)
         if scene.camera is None:
             raise ValueError("the scene has no camera to render from")
@@ -183,6 +192,7 @@ class SceneSampler:
         self._surfaces_for = None  # (render number, camera) whose surfaces the two images hold
         self._surfaces_cached = 0
         self.reflection_grid = bool(reflection_grid)
+        self.antialias = bool(antialias)
         self._grid = None  # gpu/reflection_grid.py ReflectionGrid, made on first use
         self._grid_ready = False  # whether the next final or guide pass may read the grid
 
@@ -191,6 +201,11 @@ class SceneSampler:
         """Whether the surfaces' pass takes rough reflections from the reflection grid: asked for, and there
         are reflections, composited after the pyramid."""
         return self.reflection_grid and self.demultiplex and self.reflects
+
+    @property
+    def antialiases(self) -> bool:
+        """Whether the output antialiases outlines: asked for, on a demultiplexed image of a scene."""
+        return self.antialias and self.demultiplex and not self.count_steps and not self.bvh.empty
 
     @property
     def denoise_steps(self) -> tuple:
@@ -248,6 +263,10 @@ class SceneSampler:
             "BVH_COUNT_STEPS": int(self.count_steps),
             "SCENE_RASTER_PRIMARY": int(self.raster_primary),
             "SCENE_REFLECTION_GRID": int(self.uses_reflection_grid),
+            "PYRAMID_HAS_ANTIALIAS": int(self.antialiases),
+            "OUTLINE_SAMPLES": len(OUTLINE_OFFSETS),
+            "OUTLINE_DEPTH": repr(OUTLINE_DEPTH),
+            "OUTLINE_OFFSET_LIST": ", ".join(f"vec2({x!r}, {y!r})" for x, y in OUTLINE_OFFSETS),
             "REFLECTION_GRID_SPACING": GRID_SPACING,
             **(guide_rule.GLSL_DEFINES if self.uses_reflection_grid else {}),
             **self._reuse_defines(empty),

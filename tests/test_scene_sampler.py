@@ -109,11 +109,11 @@ def compare(gpu, ref):
     return ok.all(-1).mean(), diff.mean()
 
 
-def glsl_and_numpy(sc, w=40, h=30, **options):
-    """The naive GLSL render of ``sc`` (SceneSampler ``options``) and the numpy twin's image of it, with the
-    twin and the pixel centres (x, y) it sampled, for looking up what lies under them."""
+def glsl_and_numpy(sc, w=40, h=30, config=DEFAULT, **options):
+    """The naive GLSL render of ``sc`` (SceneSampler ``options``, pyramid ``config``) and the numpy twin's
+    image of it, with the twin and the pixel centres (x, y) it sampled, for looking up what lies under them."""
     sampler = SceneSampler(sc, **options)
-    pyr = GPUPyramid(sampler, DEFAULT)
+    pyr = GPUPyramid(sampler, config)
     try:
         image, _ = pyr.render_naive(w, h)
         ref_s = SceneReferenceSampler(sampler)

@@ -119,6 +119,9 @@ class RENDER_PT_pyramid_channels(PyramidButtonsPanel, bpy.types.Panel):  # noqa:
         layout = self.split_layout()
         settings = context.scene.pyramid
         layout.prop(settings, "demultiplex")
+        sub = layout.column()
+        sub.active = settings.demultiplex
+        sub.prop(settings, "antialias")
         layout.prop(settings, "indirect")
         col = layout.column()
         col.active = settings.indirect != "none"

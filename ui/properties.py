@@ -108,6 +108,15 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
         default=True,
         update=_redraw_viewports,
     )
+    antialias: BoolProperty(
+        name="Antialias Outlines",
+        description="Where an object's outline crosses a pixel (a neighbour shows another depth or the "
+                    "background), trace 4 more camera rays through it and average their surfaces' colours, "
+                    "each with the light of the neighbour on its surface; with Film Transparent the outline's "
+                    "alpha becomes its coverage",
+        default=True,
+        update=_redraw_viewports,
+    )
     mode: EnumProperty(name="Refine By", description="Fixed threshold, or a threshold searched to a sample "
                        "budget", items=MODE_ITEMS, default="threshold", update=_redraw_viewports)
     threshold: FloatProperty(
