@@ -62,15 +62,23 @@ def test_percentage_and_film_transparent(tmp_path):
     assert ex["Combined"].shape == (24, 32, 4)
     alpha = ex["Combined"][..., 3]
     sky = ex["Depth"][..., 0] >= 1e9
-    assert np.all(alpha[sky] == 0.0) and np.all(alpha[~sky] == 1.0)
-    assert np.all(ex["Combined"][sky][:, :3] == 0.0)
+    # Away from the outlines the film is clear or opaque; on them (Antialias Outlines) alpha is the coverage.
+    padded = np.pad(sky, 1, mode="edge")
+    inner = np.ones_like(sky)
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        inner &= padded[1 + dy : 25 + dy, 1 + dx : 33 + dx] == sky
+    assert np.all(alpha[sky & inner] == 0.0) and np.all(alpha[~sky & inner] == 1.0)
+    assert np.all((alpha >= 0.0) & (alpha <= 1.0)) and ((alpha > 0.0) & (alpha < 1.0)).sum() >= 10
+    assert np.all(ex["Combined"][alpha == 0.0][:, :3] == 0.0)
 
 
 @pytest.mark.parametrize("crop", [True, False])
 def test_border_render_matches_the_same_pixels_of_a_full_render(tmp_path, crop):
     """Naive mode (one ray per pixel, deterministic): the border's pixels equal the full frame's within
     float32 rounding of the camera rays (1e-5). With the shared pattern: the decorrelated one's light filter
-    sees only the border's own pixels, so within its reach (14 pixels) of the border's edge it differs."""
+    sees only the border's own pixels, so within its reach (14 pixels) of the border's edge it differs; so
+    does the outline antialiasing in the border's outermost pixels, whose neighbours outside it are not
+    rendered."""
     settings = {"naive": True, "sample_pattern": "shared"}
     _, full = render(tmp_path, "full.exr", settings=settings)
     border = {"use_border": True, "use_crop_to_border": crop, "border_min_x": 0.25, "border_max_x": 0.75,
@@ -82,10 +90,11 @@ def test_border_render_matches_the_same_pixels_of_a_full_render(tmp_path, crop):
     window = a[48 - 24:48 - 6, 16:48]
     if crop:
         assert b.shape == (18, 32, 4)
-        assert np.abs(b - window).max() < 1e-5
     else:
         assert b.shape == a.shape
-        assert np.abs(b[48 - 24:48 - 6, 16:48] - window).max() < 1e-5
+        b = b[48 - 24:48 - 6, 16:48]
+    assert np.abs(b - window)[1:-1, 1:-1].max() < 1e-5
+    assert np.abs(b - window).max() < 0.5
 
 
 def test_animation_writes_each_frame_and_keeps_unchanged_meshes(tmp_path):
