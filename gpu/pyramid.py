@@ -298,11 +298,14 @@ class GPUPyramid:
         # reads the geometry guide, and runs where the finest level is the output (no supersampling).
         glsl_guide = bool(self.sampler.defines.get("PYRAMID_HAS_GUIDE"))
         self.denoise_steps = denoise.filter_steps(sampler, config.supersample, glsl_guide or hasattr(sampler, "guide"))
+        # Outline antialiasing after the output pass, where the sampler has it (with a GLSL guide) and the
+        # output is the 1:1 level's (a supersampled one is area-filtered already).
+        antialias = bool(self.sampler.defines.get("PYRAMID_HAS_ANTIALIAS")) and glsl_guide and config.supersample == 0
         # The geometry guide (core/guide.py): drawn by the sampler's GLSL (pyramid_guide), or its numpy guide;
-        # for the guided pyramid and for the light filter.
+        # for the guided pyramid, the light filter and the outlines.
         self.guide_source = None
         self._guide_view = None  # (sampler's guide_key(), width, height) of the guide texture
-        if config.guide or self.denoise_steps:
+        if config.guide or self.denoise_steps or antialias:
             if glsl_guide:
                 self.guide_source = "glsl"
             elif hasattr(sampler, "guide"):
@@ -376,15 +379,16 @@ class GPUPyramid:
         self.p_guide_deferred = None
         if self.p_guide is not None and self.sampler.defines.get("PYRAMID_GUIDE_UNTRACED"):
             self.p_guide_deferred = cached_compute(ctx, "pass_guide_deferred.glsl", common, virtual)
-        # Outline antialiasing after the output pass, where the sampler has it and the output is the 1:1
-        # level's (a supersampled one is area-filtered already): its outline pixels listed, then shaded again.
+        # The outlines' antialiasing: their pixels listed, then shaded again (see _antialias).
         self.p_outline_list = self.p_outline = None
         self.outline_pixels = 0  # how many the last output antialiased
-        if self.sampler.defines.get("PYRAMID_HAS_ANTIALIAS") and config.supersample == 0:
-            self.p_outline_list = cached_compute(ctx, "pass_outline_list.glsl", common, virtual)
+        if antialias:
+            self.p_outline_list = cached_compute(ctx, "pass_outline_list.glsl", common, {})
             self.p_outline = cached_compute(ctx, "pass_outline.glsl", common, virtual)
-            if "level_values" in self._texture_units:
-                _set(self.p_outline, "level_values", UNIT["level_values"])
+            for name in ("level_values", "guide_in"):
+                if name in self._texture_units:
+                    for prog in (self.p_outline_list, self.p_outline):
+                        _set(prog, name, UNIT[name])
         # The light filter (core/denoise.py), and the naive render's samples alone for it (or for the outlines).
         self.p_denoise = self.p_denoise_first = self.p_despeckle = self.p_naive_light = None
         if self.denoise_steps:
@@ -693,17 +697,20 @@ class GPUPyramid:
 
     def _antialias(self, width, height):
         """Outline antialiasing of the output image just drawn (the level values it read still bound): the
-        sampler's outline pixels listed (pass_outline_list.glsl), then each one's colour from more camera
-        rays (pass_outline.glsl). ``outline_pixels`` counts them."""
+        pixels that are not on the same surface as a neighbour (the geometry guide, drawn here if this view
+        has none) listed (pass_outline_list.glsl), then each one's colour from more camera rays
+        (pass_outline.glsl). ``outline_pixels`` counts them."""
         ctx = self.ctx
-        ctx.memory_barrier()  # the final pass's stores of the surfaces, which the list reads
+        if not self._guide_drawn_for(width, height):
+            for _ in self._guide(width, height):
+                pass
+        self._use("guide", "guide_in")
         counters = self._buffer("counters", 4 * 32)
         counters.write(np.zeros(1, np.uint32).tobytes(), offset=4 * OUTLINE_COUNTER)
         counters.bind_to_storage_buffer(0)
         listed = self._list_texture(width * height)
         listed.bind_to_image(5, read=False, write=True)
         prog = self.p_outline_list
-        self.sampler.bind(ctx, prog)
         _set(prog, "out_size", (width, height))
         self.pace.dispatch(prog, _groups(width, 8), _groups(height, 8))
         ctx.memory_barrier()

@@ -2,7 +2,9 @@
 // guided passes (guide.glsl) and the scene sampler's reflection grid (scene_sampler.glsl). A guide texel is
 // (surface id, distance bits, plane offset bits, octahedral normal 16+16); GUIDE_NONE where no surface is.
 // Defines: GUIDE_NORMAL_COS, GUIDE_PLANE_TOLERANCE, GUIDE_NORMAL_SCALE (2/65535 as float32; core/guide.py
-// GLSL_DEFINES).
+// GLSL_DEFINES). Included once however many files include it.
+#ifndef GUIDE_RULE_INCLUDED
+#define GUIDE_RULE_INCLUDED 1
 
 const uint GUIDE_NONE = 0xFFFFFFFFu;
 
@@ -33,3 +35,4 @@ bool same_surface(uvec4 a, uvec4 b) {
     precise float d = (na.x * nb.x + na.y * nb.y) + na.z * nb.z;
     return same_surface_cos(a, b, d);
 }
+#endif

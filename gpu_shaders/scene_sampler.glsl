@@ -522,39 +522,25 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #endif
 }
 
-#if PYRAMID_HAS_ANTIALIAS
-// Outline antialiasing (pass_outline_list.glsl, pass_outline.glsl; samplers/scene_reference.py: antialias).
-// An output pixel lies on an outline where one of its 4 neighbours shows the background and it does not (or
-// the other way round), or where their camera-plane depths differ by more than OUTLINE_DEPTH of the nearer;
-// read from the Depth pass the final pass stored.
-bool depth_break(float a, float b) {
-    bool fa = a < SCENE_NO_DEPTH, fb = b < SCENE_NO_DEPTH;
-    return fa != fb || (fa && abs(a - b) > OUTLINE_DEPTH * min(abs(a), abs(b)));
-}
-
-bool pyramid_outline(ivec2 p, ivec2 size) {
-    float z = imageLoad(scene_aux, p).w;
-    ivec2 hi = size - 1;
-    return depth_break(z, imageLoad(scene_aux, min(p + ivec2(1, 0), hi)).w)
-        || depth_break(z, imageLoad(scene_aux, max(p - ivec2(1, 0), ivec2(0))).w)
-        || depth_break(z, imageLoad(scene_aux, min(p + ivec2(0, 1), hi)).w)
-        || depth_break(z, imageLoad(scene_aux, max(p - ivec2(0, 1), ivec2(0))).w);
-}
-
 #ifdef PYRAMID_ANTIALIAS_PASS
+// Outline antialiasing (pass_outline_list.glsl, pass_outline.glsl; samplers/scene_reference.py: _antialias).
+#include "guide_rule.glsl"
+
 // Rotated-grid offsets of an outline pixel's extra camera rays from its centre, in pixels (samplers/scene.py).
 const vec2 OUTLINE_OFFSETS[OUTLINE_SAMPLES] = vec2[](OUTLINE_OFFSET_LIST);
 
 // The colour of outline pixel `pixel` (`colour`: its centre's): the mean of the centre's and of those of
 // OUTLINE_SAMPLES camera rays through the pixel, each composited from its own surface (albedo, reflection,
-// emission) with the light (the pass's pyramid_light_at) of the pixel itself where the ray's hit continues
-// its surface (no depth_break), else of the pixel of the 3x3 around whose depth is nearest the hit's; or the
-// background it sees. A ray whose hit has no surface pixel around (geometry thinner than the pixels'
-// spacing) or no finite light there is left out.
+// emission) with the light (the pass's pyramid_light_at) of the pixel itself where the ray's hit lies on
+// its surface (the geometry guide's rule, the pass's pyramid_guide_at), else of the pixel of the 3x3 around
+// on that surface, else of the one whose distance is nearest the hit's; or the background it sees. A ray
+// whose hit has no surface pixel around (geometry thinner than the pixels' spacing) or no finite light
+// there is left out. Ties go to the first in row order.
 vec4 pyramid_antialias(ivec2 pixel, vec4 colour, ivec2 size) {
     vec4 acc = colour;
     float n = 1.0;
     ivec2 hi = size - 1;
+    uvec4 own = pyramid_guide_at(pixel);
     for (int k = 0; k < OUTLINE_SAMPLES; ++k) {
         vec3 o, d;
         float tmax;
@@ -565,18 +551,25 @@ vec4 pyramid_antialias(ivec2 pixel, vec4 colour, ivec2 size) {
             n += 1.0;
             continue;
         }
-        float z = camera_depth(s.p);
-        bool elsewhere = depth_break(imageLoad(scene_aux, pixel).w, z);
-        ivec2 best = elsewhere ? ivec2(-1) : pixel;
-        float gap = 3.0e38;
-        for (int j = -1; j <= 1 && elsewhere; ++j) {
-            for (int i = -1; i <= 1; ++i) {
-                ivec2 q = clamp(pixel + ivec2(i, j), ivec2(0), hi);
-                float zq = imageLoad(scene_aux, q).w;
-                float g = abs(zq - z);
-                if (zq < SCENE_NO_DEPTH && g < gap) {
-                    gap = g;
-                    best = q;
+        uvec4 g = surface_guide(s);
+        ivec2 best = pixel;
+        if (!same_surface(own, g)) {
+            best = ivec2(-1);
+            bool best_on = false;
+            float best_gap = 3.0e38;
+            float dist = uintBitsToFloat(g.y);
+            for (int j = -1; j <= 1; ++j) {
+                for (int i = -1; i <= 1; ++i) {
+                    ivec2 q = clamp(pixel + ivec2(i, j), ivec2(0), hi);
+                    uvec4 gq = pyramid_guide_at(q);
+                    if (gq.x == GUIDE_NONE) continue;
+                    bool on = same_surface(gq, g);
+                    float gap = abs(uintBitsToFloat(gq.y) - dist);
+                    if ((on && !best_on) || (on == best_on && gap < best_gap)) {
+                        best_on = on;
+                        best_gap = gap;
+                        best = q;
+                    }
                 }
             }
         }
@@ -593,5 +586,4 @@ vec4 pyramid_antialias(ivec2 pixel, vec4 colour, ivec2 size) {
     }
     return acc / n;
 }
-#endif
 #endif

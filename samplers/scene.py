@@ -48,9 +48,8 @@ ALBEDO_UNIT, SHADING_UNIT = 5, 6  # texture units of the Albedo/Depth and shadin
 # storage buffer: a buffer holds at most GL_MAX_SHADER_STORAGE_BLOCK_SIZE (128 MiB on llvmpipe, 8.4 million
 # pixels at 16 bytes), an image 16384 pixels per side, so 8K frames (7680x4320) fit in one piece.
 AUX_IMAGE_UNIT = 9
-# Outline antialiasing (scene_sampler.glsl: pyramid_outline, pyramid_antialias): the relative depth step
-# between neighbours that makes an outline, and the rotated-grid offsets of its pixels' extra camera rays.
-OUTLINE_DEPTH = 0.05
+# Outline antialiasing (scene_sampler.glsl: pyramid_antialias): the rotated-grid offsets of an outline
+# pixel's extra camera rays.
 OUTLINE_OFFSETS = ((0.125, 0.375), (0.375, -0.125), (-0.125, -0.375), (-0.375, 0.125))
 SHADING_IMAGE_UNIT = 10  # the material and the world's reflection under each output pixel, beside the
 # Albedo/Depth image (the final passes after the first of a render composite from these two instead of
@@ -131,9 +130,10 @@ class SceneSampler:
         they bring back interpolated on each surface (``gpu/reflection_grid.py``); False: traced at every
         pixel.
     antialias : bool
-        Outline antialiasing in the output (demultiplexed renders): at the output pixels whose neighbours show
-        another depth or the background, OUTLINE_SAMPLES more camera rays, each composited from its own
-        surface with the light of the neighbour nearest its depth (``scene_sampler.glsl``: pyramid_antialias).
+        Outline antialiasing in the output (demultiplexed renders): at the output pixels that do not lie on
+        the same surface as a neighbour (the geometry guide's rule; the background counts as one), 4 more
+        camera rays, each composited from its own surface with the light of a pixel around on that surface
+        (``scene_sampler.glsl``: pyramid_antialias).
     """
 
     glsl_file = "scene_sampler.glsl"
@@ -265,7 +265,6 @@ class SceneSampler:
             "SCENE_REFLECTION_GRID": int(self.uses_reflection_grid),
             "PYRAMID_HAS_ANTIALIAS": int(self.antialiases),
             "OUTLINE_SAMPLES": len(OUTLINE_OFFSETS),
-            "OUTLINE_DEPTH": repr(OUTLINE_DEPTH),
             "OUTLINE_OFFSET_LIST": ", ".join(f"vec2({x!r}, {y!r})" for x, y in OUTLINE_OFFSETS),
             "REFLECTION_GRID_SPACING": GRID_SPACING,
             **(guide_rule.GLSL_DEFINES if self.uses_reflection_grid else {}),

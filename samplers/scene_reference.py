@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.bvh import offset_ray_origin, trace_reference
-from ..core.guide import NONE, decode_normal, encode_guide, same_surface_cos, surface_ids
+from ..core.guide import NONE, decode_normal, encode_guide, same_surface, same_surface_cos, surface_ids
 from ..core.metrics import hash_u32
 from ..gpu.reflection_grid import SPACING as GRID_SPACING
 from ..gpu.reflection_grid import blur_grid, grid_range, window_origin
@@ -36,7 +36,7 @@ from ..scene.data import (
     pack_triangle_colors,
 )
 from ..scene.environment import reflection_lookup
-from .scene import INDIRECT_MODES, OUTLINE_DEPTH, OUTLINE_OFFSETS, SPECULAR_SAMPLES, normal_matrices
+from .scene import INDIRECT_MODES, OUTLINE_OFFSETS, SPECULAR_SAMPLES, normal_matrices
 
 F32 = np.float32
 PI = F32(3.14159265358979)
@@ -169,13 +169,6 @@ def surface_shares(layer, metallic, specular):
     qs = np.round(np.clip(np.asarray(specular, F32) * F32(SPECULAR_STEPS), 0, 127))
     return ((ql / F32(1023)).astype(F32), (qm / F32(127)).astype(F32),
             (qs.astype(F32) / F32(SPECULAR_STEPS)).astype(F32))
-
-
-def _depth_step(a, b):
-    """Whether camera-plane depths ``a`` and ``b`` (NO_DEPTH: the background) lie on two sides of an outline
-    (scene_sampler.glsl: depth_break)."""
-    fa, fb = a < NO_DEPTH, b < NO_DEPTH
-    return (fa != fb) | (fa & fb & (np.abs(a - b) > F32(OUTLINE_DEPTH) * np.minimum(np.abs(a), np.abs(b))))
 
 
 class SceneReferenceSampler:
@@ -747,62 +740,62 @@ class SceneReferenceSampler:
         y, x = np.mgrid[0:hgt, 0:wid]
         xs = (x.ravel() + 0.5).astype(F32)
         ys = (y.ravel() + 0.5).astype(F32)
-        value = image.reshape(-1, 4)
-        out, depth = self._final_at(xs, ys, np.stack([x.ravel(), y.ravel()], -1), value)
+        out = self._final_at(xs, ys, np.stack([x.ravel(), y.ravel()], -1), image.reshape(-1, 4))
         out = out.reshape(hgt, wid, 4)
         if self.s.antialiases:
-            self._antialias(out, depth.reshape(hgt, wid), image)
+            self._antialias(out, self.guide(wid, hgt), image)
         return out
 
     def _final_at(self, xs, ys, pixels, value, around=None):
         """The composite of camera rays through output positions (xs, ys) of output pixels ``pixels``
-        ((n, 2) x, y), and the camera-plane depth of their hits (NO_DEPTH: none). ``value``: the light of each
-        position's pixel; or with ``around`` (the Depth pass and the light image), each ray takes the light
-        that :meth:`_nearest_light` picks for its hit (scene_sampler.glsl: pyramid_antialias), and its colour
-        is NaN where there is none or it is not finite (the ray is left out)."""
+        ((n, 2) x, y). ``value``: the light of each position's pixel; or with ``around`` (the guide and the
+        light image), each ray takes the light that :meth:`_light_around` picks for its hit
+        (scene_sampler.glsl: pyramid_antialias), and its colour is NaN where there is none or it is not
+        finite (the ray is left out)."""
         o, d, hit = self._primary(xs, ys)
         out = np.zeros((len(xs), 4), F32)
-        z = np.full(len(xs), NO_DEPTH, F32)
         hitm = hit["instance"] >= 0
         self._background(out, ~hitm, d)
         h = np.flatnonzero(hitm)
         if len(h):
             s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
-            z[h] = _dot((s["p"] - self.s.camera_offset()).astype(F32), self.scene.camera.forward.astype(F32))
-            light = value[h] if around is None else self._nearest_light(pixels[h], z[h], *around)
+            light = value[h] if around is None else self._light_around(pixels[h], self._surface_guide(s), *around)
             out[h, :3] = self._composite(s, d[h], self.mats[s["material"]], light, pixels[h])
             out[h, 3] = 1.0
-        return out, z
+        return out
 
-    def _nearest_light(self, pixels, z, depth, image):
-        """The light (``image``, (h, w, 4)) of each of ``pixels`` where depth ``z`` continues its ``depth``
-        (no depth step), else of the pixel of the 3x3 around whose depth is nearest ``z`` (the first in row
-        order among equals); NaN where none has a surface."""
-        hgt, wid = depth.shape
-        best = np.full(len(z), np.inf, F32)
-        light = np.full((len(z), 4), np.nan, F32)
-        own = ~_depth_step(depth[pixels[:, 1], pixels[:, 0]], z)
+    def _light_around(self, pixels, g, guide, image):
+        """The light (``image``, (h, w, 4)) for hits of guide texels ``g`` through ``pixels``: the pixel's own
+        where the hit lies on its surface (``guide``), else that of the pixel of the 3x3 around on the hit's
+        surface, else of the one whose distance is nearest the hit's (the first in row order among equals);
+        NaN where every one shows the background."""
+        hgt, wid = guide.shape[:2]
+        light = np.full((len(g), 4), np.nan, F32)
+        own = same_surface(guide[pixels[:, 1], pixels[:, 0]], g)
         light[own] = image[pixels[own, 1], pixels[own, 0]]
-        best[own] = -1  # (taken)
+        best_on = np.zeros(len(g), bool)
+        best_gap = np.full(len(g), np.inf, F32)
+        dist = g[:, 1].view(F32)
         for j in (-1, 0, 1):
             for i in (-1, 0, 1):
                 qx = np.clip(pixels[:, 0] + i, 0, wid - 1)
                 qy = np.clip(pixels[:, 1] + j, 0, hgt - 1)
-                zq = depth[qy, qx]
-                gap = np.abs(zq - z)
-                take = (zq < NO_DEPTH) & (gap < best)
-                best[take] = gap[take]
+                gq = guide[qy, qx]
+                on = same_surface(gq, g)
+                gap = np.abs(gq[:, 1].view(F32) - dist)
+                take = ~own & (gq[:, 0] != NONE) & ((on & ~best_on) | ((on == best_on) & (gap < best_gap)))
+                best_on[take], best_gap[take] = on[take], gap[take]
                 light[take] = image[qy[take], qx[take]]
         return light
 
-    def _antialias(self, out, depth, image):
-        """Outline antialiasing of the final image ``out`` (h, w, 4) in place (scene_sampler.glsl:
-        pyramid_outline, pyramid_antialias), from the Depth pass ``depth`` and the light ``image``."""
-        pad = np.pad(depth, 1, mode="edge")
-        hgt, wid = depth.shape
-        outline = np.zeros(depth.shape, bool)
+    def _antialias(self, out, guide, image):
+        """Outline antialiasing of the final image ``out`` (h, w, 4) in place (pass_outline_list.glsl,
+        scene_sampler.glsl: pyramid_antialias), from the geometry guide and the light ``image``."""
+        pad = np.pad(guide, ((1, 1), (1, 1), (0, 0)), mode="edge")
+        hgt, wid = guide.shape[:2]
+        outline = np.zeros((hgt, wid), bool)
         for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-            outline |= _depth_step(depth, pad[1 + dy : 1 + dy + hgt, 1 + dx : 1 + dx + wid])
+            outline |= ~same_surface(guide, pad[1 + dy : 1 + dy + hgt, 1 + dx : 1 + dx + wid])
         outline &= np.isfinite(out).all(axis=-1)
         y, x = np.nonzero(outline)
         if len(y) == 0:
@@ -811,8 +804,8 @@ class SceneReferenceSampler:
         acc = out[y, x].astype(F32)
         n = np.ones(len(y), F32)
         for ox, oy in OUTLINE_OFFSETS:
-            c, _ = self._final_at((x + F32(0.5) + F32(ox)).astype(F32), (y + F32(0.5) + F32(oy)).astype(F32),
-                                  pixels, None, (depth, image))
+            c = self._final_at((x + F32(0.5) + F32(ox)).astype(F32), (y + F32(0.5) + F32(oy)).astype(F32),
+                               pixels, None, (guide, image))
             ok = np.isfinite(c).all(axis=-1)
             acc[ok] += c[ok]
             n[ok] += 1
