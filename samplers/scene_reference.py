@@ -6,8 +6,8 @@ reference of the GLSL traversal's triangle test, brute force over every triangle
 GGX specular, ambient occlusion and the world term, the world's environment image and its reflection
 (``scene/environment.py``), the reflection grid (``gpu/reflection_grid.py``), the final composite and its
 outline antialiasing. Not modelled here: image textures, alpha clipping and the diffuse bounce (the GLSL has
-them; the Blender tests cover them). Of reuse across frames (``samplers/reuse.py``), the rule that picks a sample's record of the
-previous frame (:meth:`reuse_lookup`).
+them; the Blender tests cover them). Of reuse across frames (``samplers/reuse.py``), the rule that picks a
+sample's record of the previous frame (:meth:`reuse_lookup`).
 Transcendental functions differ in the last bits between numpy and llvmpipe, so comparisons use a
 tolerance and allow the rare shadow or AO ray that grazes an edge to flip.
 """
