@@ -187,7 +187,8 @@ def _stamp(engine, st: dict):
                        ("Pyramid naive ms", f"{st.get('naive_ms', nan):.1f}"),
                        ("Pyramid error E", f"{st.get('error_e', nan):.4f}"),
                        ("Pyramid reused meshes", str(st["reused_meshes"])),
-                       ("Pyramid reused frame", "yes" if st.get("reused_frame") else "no")):
+                       ("Pyramid reused frame", "yes" if st.get("reused_frame") else "no"),
+                       ("Pyramid antialiased outline pixels", str(st.get("outline_pixels", 0)))):
         full.stamp_data_add_field(key, value)
     if st.get("warnings"):  # what was left out or stood in for, one per line (summary.json lists them)
         full.stamp_data_add_field("Pyramid warnings", "\n".join(st["warnings"]))

@@ -173,6 +173,7 @@ class FrameRenderer:
                              mode=options.mode, samples_per_level=result.samples_per_level,
                              nonfinite=result.nonfinite,
                              reused_frame=bool(sampler.reuses and sampler.reuse.mode == MODE_REUSE))
+            stats["outline_pixels"] = pyramid.outline_pixels  # (antialiased in the image's output pass)
         except Cancelled:
             raise RenderCancelled("render cancelled") from None
         finally:

@@ -32,6 +32,7 @@ def test_f12_render_writes_every_pass(tmp_path):
     meta = ex["_meta"]
     spp = float(meta["Pyramid spp"])
     assert 0.05 < spp < 1.0
+    assert 0 < int(meta["Pyramid antialiased outline pixels"]) < 0.5 * 48 * 64  # the objects' outlines
     # The sample mask marks output pixels whose value is their own sample: at most the samples taken.
     assert ex["Sample Mask"].mean() <= spp + 1e-6
     levels = ex["Pyramid Level"][..., 0]
