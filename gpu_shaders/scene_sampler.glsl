@@ -279,6 +279,13 @@ uniform int reflection_grid_ready;         // 1 where the grid holds this render
 uniform ivec2 reflection_grid_first;       // the grid's first anchor, in anchors from the frame's origin
                                            // (gpu/reflection_grid.py: grid_range)
 
+// Whether the grid reflects surface s of roughness `roughness`: a rough one (REFLECTION_SHARP or more) whose
+// shading normal no image bends (a Normal Map or a Bump turns the mirror ray from pixel to pixel, which the
+// anchors 4 pixels apart cannot follow: those pixels trace their own).
+bool grid_reflects(Surface s, float roughness) {
+    return roughness >= REFLECTION_SHARP && !material_normal_mapped(s.material);
+}
+
 // v / REFLECTION_GRID_SPACING rounded down (a window may start left of or below the frame).
 ivec2 grid_floor(ivec2 v) {
     return ivec2(floor(vec2(v) / float(REFLECTION_GRID_SPACING)));
@@ -318,7 +325,7 @@ vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
     lobe = vec4(0.0);
     if (!(inside ? primary_surface(pixel, o, d, tmax, s) : scene_trace(o, d, 0.0, tmax, s))) return vec4(0.0);
     vec2 mr = surface_metal_rough(s);
-    if (mr.y < REFLECTION_SHARP) return vec4(0.0);
+    if (!grid_reflects(s, mr.y)) return vec4(0.0);
     guide = surface_guide(s);
     vec3 hit;
     float t, share;
@@ -332,11 +339,11 @@ vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
 #endif
 
 // The reflection from the reflection grid alone (r); false where no anchor around the pixel lies on its
-// surface, or the surface is sharper than the grid's (REFLECTION_SHARP), so the pixel traces its own ray.
+// surface, or the grid does not reflect the surface (grid_reflects), so the pixel traces its own ray.
 bool grid_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, float roughness, out vec3 r) {
     r = vec3(0.0);
 #if SCENE_REFLECTION_GRID
-    if (reflection_grid_ready != 0 && roughness >= REFLECTION_SHARP) {
+    if (reflection_grid_ready != 0 && grid_reflects(s, roughness)) {
         ivec2 offset;
         ivec2 g0 = reflection_grid_index(pixel, offset);
         uvec4 own = surface_guide(s);

@@ -225,6 +225,15 @@ vec3 surface_shares(float layer, float metallic, float specular) {
     return decoded_surface(encode_surface(layer, metallic, specular));
 }
 
+// Whether material m bends its shading normal by an image (a Normal Map or a Bump; see normal_mapped).
+bool material_normal_mapped(int m) {
+#if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES
+    return floatBitsToInt(material_vec(m, 8).z) >= 0 || floatBitsToInt(material_vec(m, 11).x) >= 0;
+#else
+    return false;
+#endif
+}
+
 #if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES
 // The shading normal of s through its material's tangent-space Normal Map and Bump from an image
 // (scene/data.py: Material.normal_texture, bump_texture), both in the frame of the triangle's UVs (from its

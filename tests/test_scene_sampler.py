@@ -30,6 +30,7 @@ from pyramid.scene.data import (
     Material,
     MeshData,
     SceneData,
+    Texture,
     World,
 )
 
@@ -591,6 +592,43 @@ def _naive(sc, bvh=None, **options):
     finally:
         pyr.release()
         sampler.release()
+
+
+def test_a_normal_mapped_rough_surface_traces_its_own_reflections(gl):
+    """A Normal Map turns the mirror ray from texel to texel, which the reflection grid's anchors 4 pixels
+    apart cannot follow: on a rough metal ground with one (8x8 texels of normals tilted every way) each pixel
+    traces its own ray, as without the grid, while the rough boxes beside it still take the grid's."""
+    sc = scene(80, 60, lights=("point", "sun"))
+    rng = np.random.default_rng(3)
+    n = np.concatenate([rng.uniform(-0.5, 0.5, (8, 8, 2)), np.ones((8, 8, 1))], -1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    tex = np.concatenate([0.5 * n + 0.5, np.ones((8, 8, 1))], -1).astype(np.float32)
+    ground = sc.meshes[2]
+    uv = ((ground.vertices[ground.triangles][..., :2] + 5.0) / 10.0 * 4.0).astype(np.float32)  # 4 repeats
+    sc = replace(sc, meshes=[*sc.meshes[:2], replace(ground, uv=uv)],
+                 materials=[*sc.materials[:2], Material("bumpy metal", (0.9, 0.9, 0.9), metallic=1.0,
+                                                        roughness=0.3, normal_texture=0)],
+                 textures=[Texture("normals", tex, "REPEAT", "Closest")])
+    images = []
+    for grid in (True, False):
+        # (outlines antialiased: the pass draws the guide, which says what lies under each pixel)
+        sampler = SceneSampler(sc, indirect="none", light_samples=2, reflection_grid=grid, antialias=True)
+        pyr = GPUPyramid(sampler, DEFAULT)
+        try:
+            images.append(pyr.render_naive(80, 60)[0])
+            guide = np.frombuffer(pyr._tex("guide").read(), np.uint32).reshape(60, 80, 4)
+        finally:
+            pyr.release()
+            sampler.release()
+    diff = np.abs(images[0] - images[1])[..., :3].max(-1)
+    material = guide[..., 0] & 0xFFF
+    hit = guide[..., 0] != 0xFFFFFFFF
+    on_ground, on_boxes = hit & (material == 2), hit & (material != 2)
+    # (the ground's outline pixels antialias with rays that may hit a box)
+    inner = on_ground.copy()
+    inner[1:-1, 1:-1] &= on_ground[:-2, 1:-1] & on_ground[2:, 1:-1] & on_ground[1:-1, :-2] & on_ground[1:-1, 2:]
+    assert inner.sum() > 1000 and diff[inner].max() < 1e-6, diff[inner].max()
+    assert (diff[on_boxes] > 1e-5).mean() > 0.2  # the grid is in use on the boxes
 
 
 def test_reflection_grid_interpolates_rough_reflections_on_their_surface(gl):
