@@ -49,6 +49,7 @@ GUIDE_DEFERRED_COUNTER = 31  # the counter (of the 32) that counts the guide's d
 GUIDE_IMAGE_UNIT = 4  # where pass_guide_deferred.glsl writes the guide
 OUTLINE_COUNTER = 30  # the counter that counts the output's outline pixels (pass_outline_list.glsl)
 OUTLINE_IMAGE_UNIT = 4  # where pass_outline.glsl rewrites the output image (a pass of its own, not the guide's)
+OUTLINE_COLOURS_UNIT = 6  # and where it keeps the new colours between its two dispatches
 INFO_BAD = 64  # pass_output's info byte: origin | own << 5 | non-finite << 6
 MAX_CHANNELS = 4
 # Texture units of the pyramid's own inputs; samplers use units 0-7 for theirs. Image units: 0-3 levels
@@ -317,6 +318,7 @@ class GPUPyramid:
             "GUIDE_DEFERRED_COUNTER": GUIDE_DEFERRED_COUNTER,
             "OUTLINE_COUNTER": OUTLINE_COUNTER,
             "OUTLINE_IMAGE_UNIT": OUTLINE_IMAGE_UNIT,
+            "OUTLINE_COLOURS_UNIT": OUTLINE_COLOURS_UNIT,
             "COMPACT_TILE": COMPACT_TILE,
             "COMPACT_GROUP": COMPACT_GROUP,
             "PYRAMID_CHANNELS": ch,
@@ -380,15 +382,15 @@ class GPUPyramid:
         if self.p_guide is not None and self.sampler.defines.get("PYRAMID_GUIDE_UNTRACED"):
             self.p_guide_deferred = cached_compute(ctx, "pass_guide_deferred.glsl", common, virtual)
         # The outlines' antialiasing: their pixels listed, then shaded again (see _antialias).
-        self.p_outline_list = self.p_outline = None
+        self.p_outline_list = self.p_outline = self.p_outline_apply = None
         self.outline_pixels = 0  # how many the last output antialiased
         if antialias:
             self.p_outline_list = cached_compute(ctx, "pass_outline_list.glsl", common, {})
-            self.p_outline = cached_compute(ctx, "pass_outline.glsl", common, virtual)
-            for name in ("level_values", "guide_in"):
-                if name in self._texture_units:
-                    for prog in (self.p_outline_list, self.p_outline):
-                        _set(prog, name, UNIT[name])
+            self.p_outline = cached_compute(ctx, "pass_outline.glsl", {**common, "OUTLINE_APPLY": 0}, virtual)
+            self.p_outline_apply = cached_compute(ctx, "pass_outline.glsl", {**common, "OUTLINE_APPLY": 1}, virtual)
+            if "guide_in" in self._texture_units:
+                for prog in (self.p_outline_list, self.p_outline):
+                    _set(prog, "guide_in", UNIT["guide_in"])
         # The light filter (core/denoise.py), and the naive render's samples alone for it (or for the outlines).
         self.p_denoise = self.p_denoise_first = self.p_despeckle = self.p_naive_light = None
         if self.denoise_steps:
@@ -696,10 +698,10 @@ class GPUPyramid:
         return image, info[:, :, 0]
 
     def _antialias(self, width, height):
-        """Outline antialiasing of the output image just drawn (the level values it read still bound): the
-        pixels that are not on the same surface as a neighbour (the geometry guide, drawn here if this view
-        has none) listed (pass_outline_list.glsl), then each one's colour from more camera rays
-        (pass_outline.glsl). ``outline_pixels`` counts them."""
+        """Outline antialiasing of the output image just drawn: the pixels that are not on the same surface as
+        a neighbour (the geometry guide, drawn here if this view has none) listed (pass_outline_list.glsl),
+        then each one's colour from more camera rays and the colours around it (pass_outline.glsl).
+        ``outline_pixels`` counts them."""
         ctx = self.ctx
         if not self._guide_drawn_for(width, height):
             for _ in self._guide(width, height):
@@ -718,14 +720,18 @@ class GPUPyramid:
         self.outline_pixels = count
         if count == 0:
             return
-        prog = self.p_outline
-        self.sampler.bind(ctx, prog)
-        _set(prog, "out_size", (width, height))
-        counters.bind_to_storage_buffer(0)
-        listed.bind_to_image(5, read=True, write=False)
-        self._tex("out_image").bind_to_image(OUTLINE_IMAGE_UNIT, read=True, write=True)
-        self.pace.dispatch(prog, 1, _groups(count, 64))  # (64: pass_outline.glsl's local_size_x)
-        ctx.memory_barrier()
+        colours = self._texture("outline_colours", (LIST_WIDTH, _groups(count, LIST_WIDTH)), 4, "f4")
+        out = self._tex("out_image")
+        for prog, read_out in ((self.p_outline, True), (self.p_outline_apply, False)):
+            if read_out:
+                self.sampler.bind(ctx, prog)
+            _set(prog, "out_size", (width, height))
+            counters.bind_to_storage_buffer(0)
+            listed.bind_to_image(5, read=True, write=False)
+            out.bind_to_image(OUTLINE_IMAGE_UNIT, read=read_out, write=not read_out)
+            colours.bind_to_image(OUTLINE_COLOURS_UNIT, read=not read_out, write=read_out)
+            self.pace.dispatch(prog, 1, _groups(count, 64))  # (64: pass_outline.glsl's local_size_x)
+            ctx.memory_barrier()
         check_error(ctx, "the outlines' antialiasing")
 
     def _read_level(self, lv: Level, keys, metric_key) -> LevelState:

@@ -536,13 +536,13 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 // Rotated-grid offsets of an outline pixel's extra camera rays from its centre, in pixels (samplers/scene.py).
 const vec2 OUTLINE_OFFSETS[OUTLINE_SAMPLES] = vec2[](OUTLINE_OFFSET_LIST);
 
-// The colour of outline pixel `pixel` (`colour`: its centre's): the mean of the centre's and of those of
-// OUTLINE_SAMPLES camera rays through the pixel, each composited from its own surface (albedo, reflection,
-// emission) with the light (the pass's pyramid_light_at) of the pixel itself where the ray's hit lies on
-// its surface (the geometry guide's rule, the pass's pyramid_guide_at), else of the pixel of the 3x3 around
-// on that surface, else of the one whose distance is nearest the hit's; or the background it sees. A ray
-// whose hit has no surface pixel around (geometry thinner than the pixels' spacing) or no finite light
-// there is left out. Ties go to the first in row order.
+// The colour of outline pixel `pixel` (`colour`: its centre's): the mean of the centre's and of what
+// OUTLINE_SAMPLES camera rays through the pixel see. A ray that hits the pixel's own surface (the geometry
+// guide's rule, the pass's pyramid_guide_at) brings the centre's colour; one that hits another surface the
+// colour (the pass's pyramid_colour_at, before this pass) of the pixel of the 3x3 around on that surface
+// nearest the hit's distance (the first in row order among equals); one that escapes the background it
+// sees. A ray whose surface no pixel around shows (geometry thinner than the pixels' spacing), or whose
+// colour there is not finite, is left out. No ray is shaded: the outlines' pixels take their coverage.
 vec4 pyramid_antialias(ivec2 pixel, vec4 colour, ivec2 size) {
     vec4 acc = colour;
     float n = 1.0;
@@ -559,36 +559,29 @@ vec4 pyramid_antialias(ivec2 pixel, vec4 colour, ivec2 size) {
             continue;
         }
         uvec4 g = surface_guide(s);
-        ivec2 best = pixel;
-        if (!same_surface(own, g)) {
-            best = ivec2(-1);
-            bool best_on = false;
-            float best_gap = 3.0e38;
-            float dist = uintBitsToFloat(g.y);
-            for (int j = -1; j <= 1; ++j) {
-                for (int i = -1; i <= 1; ++i) {
-                    ivec2 q = clamp(pixel + ivec2(i, j), ivec2(0), hi);
-                    uvec4 gq = pyramid_guide_at(q);
-                    if (gq.x == GUIDE_NONE) continue;
-                    bool on = same_surface(gq, g);
-                    float gap = abs(uintBitsToFloat(gq.y) - dist);
-                    if ((on && !best_on) || (on == best_on && gap < best_gap)) {
-                        best_on = on;
-                        best_gap = gap;
-                        best = q;
-                    }
+        if (same_surface(own, g)) {
+            acc += colour;
+            n += 1.0;
+            continue;
+        }
+        ivec2 best = ivec2(-1);
+        float best_gap = 3.0e38;
+        float dist = uintBitsToFloat(g.y);
+        for (int j = -1; j <= 1; ++j) {
+            for (int i = -1; i <= 1; ++i) {
+                ivec2 q = clamp(pixel + ivec2(i, j), ivec2(0), hi);
+                uvec4 gq = pyramid_guide_at(q);
+                float gap = abs(uintBitsToFloat(gq.y) - dist);
+                if (same_surface(gq, g) && gap < best_gap) {
+                    best_gap = gap;
+                    best = q;
                 }
             }
         }
         if (best.x < 0) continue;
-        vec4 light = pyramid_light_at(best);
-        if (!finite_v(light)) continue;
-        vec4 base = surface_base(s);
-        vec2 mr = surface_metal_rough(s);
-        vec3 reflection = pixel_reflection(pixel, s, d, base.rgb, mr.x, mr.y);
-        float specular = material_specular(s.material);
-        vec3 k3 = surface_shares(diffuse_layer(mr.y, dot(s.n, -d), specular), mr.x, specular);
-        acc += scene_compose(base.rgb, k3.x, k3.y, k3.z, material_emission(s.material), light, reflection);
+        vec4 c = pyramid_colour_at(best);
+        if (!finite_v(c)) continue;
+        acc += c;
         n += 1.0;
     }
     return acc / n;

@@ -132,8 +132,8 @@ class SceneSampler:
     antialias : bool
         Outline antialiasing in the output (demultiplexed renders): at the output pixels that do not lie on
         the same surface as a neighbour (the geometry guide's rule; the background counts as one), 4 more
-        camera rays, each composited from its own surface with the light of a pixel around on that surface
-        (``scene_sampler.glsl``: pyramid_antialias).
+        camera rays, each bringing the colour of the pixel around that shows the surface it hits, or the
+        background (``scene_sampler.glsl``: pyramid_antialias).
     """
 
     glsl_file = "scene_sampler.glsl"

@@ -743,15 +743,12 @@ class SceneReferenceSampler:
         out = self._final_at(xs, ys, np.stack([x.ravel(), y.ravel()], -1), image.reshape(-1, 4))
         out = out.reshape(hgt, wid, 4)
         if self.s.antialiases:
-            self._antialias(out, self.guide(wid, hgt), image)
+            self._antialias(out, self.guide(wid, hgt))
         return out
 
-    def _final_at(self, xs, ys, pixels, value, around=None):
+    def _final_at(self, xs, ys, pixels, value):
         """The composite of camera rays through output positions (xs, ys) of output pixels ``pixels``
-        ((n, 2) x, y). ``value``: the light of each position's pixel; or with ``around`` (the guide and the
-        light image), each ray takes the light that :meth:`_light_around` picks for its hit
-        (scene_sampler.glsl: pyramid_antialias), and its colour is NaN where there is none or it is not
-        finite (the ray is left out)."""
+        ((n, 2) x, y) with the light ``value`` of each."""
         o, d, hit = self._primary(xs, ys)
         out = np.zeros((len(xs), 4), F32)
         hitm = hit["instance"] >= 0
@@ -759,53 +756,49 @@ class SceneReferenceSampler:
         h = np.flatnonzero(hitm)
         if len(h):
             s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
-            light = value[h] if around is None else self._light_around(pixels[h], self._surface_guide(s), *around)
-            out[h, :3] = self._composite(s, d[h], self.mats[s["material"]], light, pixels[h])
+            out[h, :3] = self._composite(s, d[h], self.mats[s["material"]], value[h], pixels[h])
             out[h, 3] = 1.0
         return out
 
-    def _light_around(self, pixels, g, guide, image):
-        """The light (``image``, (h, w, 4)) for hits of guide texels ``g`` through ``pixels``: the pixel's own
-        where the hit lies on its surface (``guide``), else that of the pixel of the 3x3 around on the hit's
-        surface, else of the one whose distance is nearest the hit's (the first in row order among equals);
-        NaN where every one shows the background."""
-        hgt, wid = guide.shape[:2]
-        light = np.full((len(g), 4), np.nan, F32)
-        own = same_surface(guide[pixels[:, 1], pixels[:, 0]], g)
-        light[own] = image[pixels[own, 1], pixels[own, 0]]
-        best_on = np.zeros(len(g), bool)
-        best_gap = np.full(len(g), np.inf, F32)
-        dist = g[:, 1].view(F32)
-        for j in (-1, 0, 1):
-            for i in (-1, 0, 1):
-                qx = np.clip(pixels[:, 0] + i, 0, wid - 1)
-                qy = np.clip(pixels[:, 1] + j, 0, hgt - 1)
-                gq = guide[qy, qx]
-                on = same_surface(gq, g)
-                gap = np.abs(gq[:, 1].view(F32) - dist)
-                take = ~own & (gq[:, 0] != NONE) & ((on & ~best_on) | ((on == best_on) & (gap < best_gap)))
-                best_on[take], best_gap[take] = on[take], gap[take]
-                light[take] = image[qy[take], qx[take]]
-        return light
-
-    def _antialias(self, out, guide, image):
+    def _antialias(self, out, guide):
         """Outline antialiasing of the final image ``out`` (h, w, 4) in place (pass_outline_list.glsl,
-        scene_sampler.glsl: pyramid_antialias), from the geometry guide and the light ``image``."""
+        scene_sampler.glsl: pyramid_antialias), from the geometry guide."""
         pad = np.pad(guide, ((1, 1), (1, 1), (0, 0)), mode="edge")
         hgt, wid = guide.shape[:2]
         outline = np.zeros((hgt, wid), bool)
         for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
             outline |= ~same_surface(guide, pad[1 + dy : 1 + dy + hgt, 1 + dx : 1 + dx + wid])
-        outline &= np.isfinite(out).all(axis=-1)
+        before = out.copy()
+        outline &= np.isfinite(before).all(axis=-1)
         y, x = np.nonzero(outline)
         if len(y) == 0:
             return
-        pixels = np.stack([x, y], -1)
-        acc = out[y, x].astype(F32)
+        own = guide[y, x]
+        acc = before[y, x].astype(F32)
         n = np.ones(len(y), F32)
         for ox, oy in OUTLINE_OFFSETS:
-            c = self._final_at((x + F32(0.5) + F32(ox)).astype(F32), (y + F32(0.5) + F32(oy)).astype(F32),
-                               pixels, None, (guide, image))
+            o, d, hit = self._primary((x + F32(0.5) + F32(ox)).astype(F32), (y + F32(0.5) + F32(oy)).astype(F32))
+            c = np.full((len(y), 4), np.nan, F32)
+            miss = hit["instance"] < 0
+            c[miss] = 0.0
+            self._background(c, miss, d)
+            h = np.flatnonzero(~miss)
+            if len(h):
+                g = self._surface_guide(self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()}))
+                mine = same_surface(own[h], g)
+                c[h[mine]] = before[y[h[mine]], x[h[mine]]]
+                # else the colour of the pixel of the 3x3 around on the hit's surface nearest its distance
+                best = np.full(len(h), np.inf, F32)
+                dist = g[:, 1].view(F32)
+                for j in (-1, 0, 1):
+                    for i in (-1, 0, 1):
+                        qx = np.clip(x[h] + i, 0, wid - 1)
+                        qy = np.clip(y[h] + j, 0, hgt - 1)
+                        gq = guide[qy, qx]
+                        gap = np.abs(gq[:, 1].view(F32) - dist)
+                        take = ~mine & same_surface(gq, g) & (gap < best)
+                        best[take] = gap[take]
+                        c[h[take]] = before[qy[take], qx[take]]
             ok = np.isfinite(c).all(axis=-1)
             acc[ok] += c[ok]
             n[ok] += 1

@@ -110,10 +110,10 @@ class PyramidSceneSettings(bpy.types.PropertyGroup):
     )
     antialias: BoolProperty(
         name="Antialias Outlines",
-        description="Where an object's outline crosses a pixel (a neighbour shows another depth or the "
-                    "background), trace 4 more camera rays through it and average their surfaces' colours, "
-                    "each with the light of the neighbour on its surface; with Film Transparent the outline's "
-                    "alpha becomes its coverage",
+        description="Where an outline crosses a pixel (a neighbour shows another surface or the "
+                    "background), trace 4 more camera rays through it and average what they see: the colour "
+                    "of the pixel around that shows the surface each one hits, or the background; with Film "
+                    "Transparent the outline's alpha becomes its coverage",
         default=True,
         update=_redraw_viewports,
     )
