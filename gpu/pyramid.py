@@ -589,13 +589,14 @@ class GPUPyramid:
         self.pace.dispatch(prog, 1, _groups(count, 64))  # (64: pass_guide_deferred.glsl's local_size_x)
         self.ctx.memory_barrier()
 
-    def _list_texture(self, entries: int):
-        """The sample list's image, with room for at least ``entries`` (kept where it already has)."""
+    def _list_texture(self, entries: int, key="sample_list", components=1, dtype="u4"):
+        """The sample list's image (or another laid out as it, ``key``), with room for at least ``entries``
+        (kept where it already has)."""
         rows = max(1, -(-entries // LIST_WIDTH))
-        tex = self._textures.get("sample_list")
+        tex = self._textures.get(key)
         if tex is not None and tex.size[1] >= rows:
             return tex
-        return self._texture("sample_list", (LIST_WIDTH, rows), 1, "u4")
+        return self._texture(key, (LIST_WIDTH, rows), components, dtype)
 
     def _final_pass(self, name, *, every_pixel: bool = True) -> _Pass:
         """Pass ``p_<name>``, which runs the sampler's final pass, ready to draw: the sampler's own work for it
@@ -720,7 +721,7 @@ class GPUPyramid:
         self.outline_pixels = count
         if count == 0:
             return
-        colours = self._texture("outline_colours", (LIST_WIDTH, _groups(count, LIST_WIDTH)), 4, "f4")
+        colours = self._list_texture(count, "outline_colours", 4, "f4")
         out = self._tex("out_image")
         for prog, read_out in ((self.p_outline, True), (self.p_outline_apply, False)):
             if read_out:
