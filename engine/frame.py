@@ -11,13 +11,14 @@ materials, world or sampling settings starts over).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..core.errors import error_e, error_map
 from ..core.solve import solve_for_counts
 from ..samplers.reuse import MODE_REUSE, FrameReuse, changed_boxes
+from ..scene.camera import margin_window
 from .options import RenderOptions
 
 
@@ -126,6 +127,10 @@ class FrameRenderer:
             if progress is not None:
                 progress(fraction, text)
 
+        border = tuple(int(v) for v in scene.camera.window)
+        window = margin_window(border, scene.camera.full_size, options.config.start)
+        if window != border:  # a border render traces a margin around it (scene/camera.py: margin_window)
+            scene = replace(scene, camera=replace(scene.camera, window=window))
         stats: dict = {"export_ms": scene.timings_ms.get("export", 0.0), "reused_meshes": scene.reused_meshes,
                        "triangles": scene.triangle_count, "instances": int(len(scene.instance_mesh)),
                        "meshes": len(scene.meshes), "lights": len(scene.lights)}
@@ -180,11 +185,19 @@ class FrameRenderer:
             pyramid.release()
         say(0.95, "passes")
         albedo, depth = sampler.read_aux()
+        if window != border:  # the border's own pixels (rows bottom to top, as the window's origin)
+            x, y = border[0] - window[0], border[1] - window[1]
+            w, h = border[2], border[3]
+            image, level_map, mask, albedo, depth = (
+                np.ascontiguousarray(a[y:y + h, x:x + w]) for a in (image, level_map, mask, albedo, depth))
+            if naive_image is not None:
+                naive_image = np.ascontiguousarray(naive_image[y:y + h, x:x + w])
+            stats["traced_window"] = list(window)
         error = None
         if options.error_pass:  # the benchmarks' measures: non-finite pixels are NaN and left out of E
             error = error_map(image, naive_image)
             stats["error_e"] = error_e(image, naive_image)
-        stats.update(width=w, height=h, frame=list(scene.camera.full_size), window=list(scene.camera.window),
+        stats.update(width=w, height=h, frame=list(scene.camera.full_size), window=list(border),
                      config=options.config.spec(), indirect=options.indirect,
                      indirect_samples=options.indirect_samples)
         return FrameResult(np.ascontiguousarray(image, np.float32), level_map.astype(np.uint8), mask, albedo,

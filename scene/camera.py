@@ -36,6 +36,34 @@ def border_window(render, width: int, height: int) -> tuple[int, int, int, int]:
     return x0, y0, x1 - x0, y1 - y0
 
 
+# A border render traces its window grown by this many of the pyramid's coarsest spacings on each side (32
+# pixels at the default 1/4 start) and keeps the border: everything that reads neighbours (the light filter,
+# the levels' filters and metric, the reflection grid, the outlines' antialiasing) then sees what a full
+# frame's pixel sees, so tiles of a frame rendered as borders join without a seam. Measured at 480x300 on
+# the demo scenes (the default configuration and threshold): without the margin a border's pixels differ
+# from the full frame's up to 21 pixels in from its edge (by up to 0.095); with 16 pixels up to 6 in; with
+# 32 pixels by at most 4e-7 (float32 rounding of the camera rays).
+BORDER_MARGIN_SPACINGS = 8
+
+
+def margin_window(window, full_size, spacing: int) -> tuple[int, int, int, int]:
+    """The window (x0, y0, w, h) a render of border ``window`` traces in a frame of ``full_size`` (W, H):
+    grown by :data:`BORDER_MARGIN_SPACINGS` times ``spacing`` (the coarsest level's, in pixels) on each
+    side, its origin moved down onto the frame's lattice of that spacing (so the pyramid's levels sample the
+    same pixels as in the full frame), and clipped to the frame. The whole frame stays itself."""
+    x0, y0, w, h = (int(v) for v in window)
+    fw, fh = (int(v) for v in full_size)
+    if (x0, y0, w, h) == (0, 0, fw, fh):
+        return x0, y0, w, h
+    spacing = max(1, int(spacing))
+    m = BORDER_MARGIN_SPACINGS * spacing
+    a0 = max(0, (x0 - m) // spacing * spacing)
+    b0 = max(0, (y0 - m) // spacing * spacing)
+    a1 = min(fw, x0 + w + m)
+    b1 = min(fh, y0 + h + m)
+    return a0, b0, a1 - a0, b1 - b0
+
+
 NO_CAMERA = ("the scene has no active camera: add a camera and make it the scene camera "
              "(Scene Properties > Camera)")
 

@@ -73,29 +73,34 @@ def test_percentage_and_film_transparent(tmp_path):
     assert np.all(ex["Combined"][alpha == 0.0][:, :3] == 0.0)
 
 
-@pytest.mark.parametrize("crop", [True, False])
-def test_border_render_matches_the_same_pixels_of_a_full_render(tmp_path, crop):
-    """Naive mode (one ray per pixel, deterministic): the border's pixels equal the full frame's within
-    float32 rounding of the camera rays (1e-5). With the shared pattern: the decorrelated one's light filter
-    sees only the border's own pixels, so within its reach (14 pixels) of the border's edge it differs; so
-    does the outline antialiasing in the border's outermost pixels, whose neighbours outside it are not
-    rendered."""
-    settings = {"naive": True, "sample_pattern": "shared"}
-    _, full = render(tmp_path, "full.exr", settings=settings)
-    border = {"use_border": True, "use_crop_to_border": crop, "border_min_x": 0.25, "border_max_x": 0.75,
-              "border_min_y": 0.125, "border_max_y": 0.5}
+@pytest.mark.parametrize(("crop", "naive"), [(True, True), (False, False)])
+def test_border_render_matches_the_same_pixels_of_a_full_render(tmp_path, crop, naive):
+    """A border (a tile of a frame split across a farm) traces a margin of 32 pixels around it
+    (scene/camera.py: margin_window), so its pixels equal the full frame's within float32 rounding of the
+    camera rays (1e-5): the light filter, the outlines' antialiasing and, in pyramid mode, every level's
+    decisions see what they see in the full frame. The frame is large enough that the margin is not the
+    whole frame."""
+    settings = {"naive": naive}
+    size = {"resolution_x": 192, "resolution_y": 144}
+    _, full = render(tmp_path, "full.exr", settings=settings, render=size)
+    border = {**size, "use_border": True, "use_crop_to_border": crop, "border_min_x": 0.25,
+              "border_max_x": 0.75, "border_min_y": 0.125, "border_max_y": 0.5}
     _, part = render(tmp_path, "part.exr", settings=settings, render=border)
-    a = read_exr(full)["Combined"]
-    b = read_exr(part)["Combined"]
-    # Blender's border: x from int(0.25*64)=16 to 48, y (bottom-up) from 6 to 24, i.e. rows 24..42 top-down.
-    window = a[48 - 24:48 - 6, 16:48]
-    if crop:
-        assert b.shape == (18, 32, 4)
-    else:
-        assert b.shape == a.shape
-        b = b[48 - 24:48 - 6, 16:48]
-    assert np.abs(b - window)[1:-1, 1:-1].max() < 1e-5
-    assert np.abs(b - window).max() < 0.5
+    a, b = read_exr(full), read_exr(part)
+    # Blender's border: x from int(0.25*192)=48 to 144, y (bottom-up) from 18 to 72, i.e. rows 72..126
+    # top-down.
+    rows, cols = slice(144 - 72, 144 - 18), slice(48, 144)
+    for name in ("Combined", "Pyramid Level", "Sample Mask"):
+        window = a[name][rows, cols]
+        if crop:
+            assert b[name].shape == (54, 96, a[name].shape[2])
+            got = b[name]
+        else:
+            assert b[name].shape == a[name].shape
+            got = b[name][rows, cols]
+        assert np.abs(got - window).max() < 1e-5, name
+    if not naive:  # a pyramid render, with samples on more than one level
+        assert 0.0 < b["Sample Mask"].mean() < 0.9 and len(np.unique(b["Pyramid Level"])) > 1
 
 
 def test_animation_writes_each_frame_and_keeps_unchanged_meshes(tmp_path):

@@ -382,3 +382,19 @@ def test_a_bump_from_an_image_tilts_the_normal_as_in_cycles(home):
         want = max(0.0, n @ to_sun / np.linalg.norm(n)) / to_sun[2]
         assert got / base == pytest.approx(want, abs=0.01), col
         assert abs(got - ref) < 0.02, col
+
+
+def test_a_border_traces_a_margin_on_the_frames_coarse_lattice_within_the_frame():
+    """margin_window (no Blender needed): 8 coarsest spacings on each side, the origin moved down onto the
+    frame's lattice of that spacing, clipped to the frame; the whole frame is left as it is."""
+    from pyramid.scene.camera import BORDER_MARGIN_SPACINGS, margin_window
+
+    assert BORDER_MARGIN_SPACINGS * 4 == 32
+    assert margin_window((0, 0, 640, 400), (640, 400), 4) == (0, 0, 640, 400)
+    # inside the frame: 32 pixels each side, the origin on the 4-pixel lattice (101 - 32 = 69 -> 68)
+    assert margin_window((101, 150, 200, 100), (640, 400), 4) == (68, 116, 265, 166)
+    # at the frame's edges the margin is clipped (the full frame has no pixels there either)
+    assert margin_window((0, 350, 620, 50), (640, 400), 4) == (0, 316, 640, 84)
+    # a coarser start has a wider margin on its own lattice
+    assert margin_window((300, 200, 10, 10), (640, 400), 8) == (232, 136, 142, 138)
+    assert margin_window((5, 5, 1, 1), (8, 8), 4) == (0, 0, 8, 8)
