@@ -490,8 +490,38 @@ def pbr_maps():
     _camera((0, -6, 2.8), (0, 0, 0.6))
 
 
+def glass():
+    """Surfaces that let light through, as scenes made by others have them: a ball of Glass BSDF, a block of
+    Principled BSDF at Transmission Weight 1 tinted blue (what Blender's glTF importer makes of
+    KHR_materials_transmission) and a pane of glass (one plane), in front of coloured boxes on a tiled floor,
+    under a sun and a sky colour."""
+    bpy = _bpy()
+    _start()
+    _uniform_world((0.5, 0.6, 0.75), 0.8)
+    _sun(energy=3.0, rotation=(0.6, 0.2, 2.4))
+    floor = _material("Tiled", (1, 1, 1), Roughness=0.7)
+    nt = floor.node_tree
+    tex = shader_node(nt, "ShaderNodeTexImage")
+    tex.image = _checker_image("Tiles")
+    mapping = shader_node(nt, "ShaderNodeMapping", Scale=(4.0, 4.0, 1.0))
+    nt.links.new(shader_node(nt, "ShaderNodeTexCoord").outputs["UV"], mapping.inputs["Vector"])
+    nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+    nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
+    _object(bpy.ops.mesh.primitive_plane_add, floor, size=10)
+    for x, colour in ((-1.6, (0.8, 0.15, 0.1)), (0.0, (0.15, 0.7, 0.2)), (1.6, (0.9, 0.7, 0.1))):
+        _object(bpy.ops.mesh.primitive_cube_add, _material(f"Box {x:g}", colour, Roughness=0.5), size=0.9,
+                location=(x, 1.6, 0.45))
+    mat, nt, surface = bare_material("Glass")
+    nt.links.new(shader_node(nt, "ShaderNodeBsdfGlass", IOR=1.45, Roughness=0.0).outputs[0], surface)
+    _object(bpy.ops.mesh.primitive_uv_sphere_add, mat, smooth=True, radius=0.6, location=(-0.9, -0.2, 0.6))
+    block = _material("Tinted glass", (0.6, 0.8, 1.0), Roughness=0.0, IOR=1.5, **{"Transmission Weight": 1.0})
+    _object(bpy.ops.mesh.primitive_cube_add, block, size=0.8, location=(0.9, -0.3, 0.4))
+    _object(bpy.ops.mesh.primitive_plane_add, mat, size=1.0, location=(0.1, -1.2, 0.9), rotation=(1.5708, 0, 0.3))
+    _camera((0, -6, 2.2), (0, 0, 0.6))
+
+
 SCENES = {f.__name__: f for f in (hdri_metal, hdri_sun, lamps, node_groups, textures, emission, gltf,
-                                  vertex_colours, shader_mixes, pbr_maps)}
+                                  vertex_colours, shader_mixes, pbr_maps, glass)}
 
 
 def build_corpus(folder, names=None) -> list[Path]:

@@ -431,6 +431,17 @@ float lobe_blocked_share(Surface s, vec3 d, float roughness, vec2 pos) {
     return counted > 0.0 ? blocked / counted : 1.0;
 }
 
+// What surface b, hit by a ray along dir from a reflecting or transmitting surface, sends back along it:
+// its diffuse and specular light of the lights (one shadow ray each) and its world light, composited.
+vec3 hit_light(Surface b, vec3 dir, vec2 pos) {
+    vec3 Db;
+    float Sb;
+    vec2 mr = surface_metal_rough(b);
+    direct_light(b, -dir, mr.y, pos, 0, Db, Sb);
+    Db += hit_world_light(b, pos);
+    return scene_composite(b, dir, surface_base(b), mr, material_emission(b.material), vec4(Db, Sb), vec3(0.0)).rgb;
+}
+
 // The radiance that the mirror ray of m from s (seen along d, of `roughness`) brings back from the surface
 // it hits (its diffuse and specular light of the lights, one shadow ray each, and its world light), how far
 // that is (t) and the share of the lobe that it stands for (1 below REFLECTION_SHARP, else
@@ -445,13 +456,54 @@ bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3
     if (m.rough >= 1.0 || !scene_trace(offset_ray_origin(s.p, s.ng), m.r, 0.0, SCENE_INF, b)) return false;
     t = b.t;
     share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
-    vec3 Db;
-    float Sb;
-    vec2 mr = surface_metal_rough(b);
-    direct_light(b, -m.r, mr.y, pos, 0, Db, Sb);
-    Db += hit_world_light(b, pos);
-    hit = scene_composite(b, m.r, surface_base(b), mr, material_emission(b.material), vec4(Db, Sb), vec3(0.0)).rgb;
+    hit = hit_light(b, m.r, pos);
     return true;
+}
+
+#if SCENE_HAS_TRANSMISSION
+// The light that reaches the eye through transmitting surface s seen along d, before its tint and share (a
+// simplified refraction, as through a smooth surface): the ray refracts into s by its IOR; where it next meets
+// the same object's far side (a closed glass) it refracts out there, or reflects where it cannot (total
+// internal reflection) and takes the world in that direction; where it meets anything else first (a sheet
+// of glass with no far side) it goes on unrefracted from s, as through a thin pane. What it then hits
+// brings its light (hit_light), or the world where it escapes.
+vec3 transmitted_light(Surface s, vec3 d, vec2 pos) {
+    float ior = material_ior(s.material);
+    vec3 o = offset_ray_origin(s.p, -s.ng);
+    vec3 dir = refract(d, s.n, 1.0 / ior);
+    if (dot(dir, dir) == 0.0 || dot(dir, s.ng) >= 0.0) dir = d;  // (a normal map may turn n past ng)
+    Surface b;
+    if (scene_trace(o, dir, 0.0, SCENE_INF, b) && b.instance == s.instance && b.material == s.material) {
+        vec3 out_dir = refract(dir, b.n, ior);  // (b's normals face the ray: into the glass)
+        if (dot(out_dir, out_dir) == 0.0) return world_radiance(reflect(dir, b.n), 0.0);
+        o = offset_ray_origin(b.p, -b.ng);
+        dir = out_dir;
+    } else {
+        dir = d;
+    }
+    if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) return world_radiance(dir, 0.0);
+    return hit_light(b, dir, pos);
+}
+#endif
+
+// What transmitting surface s (seen along d, of base colour `base` and roughness `roughness`) adds to its
+// composite: its transmitting share of what its specular layer leaves (diffuse_layer), tinted by its base
+// colour, of the light through it (transmitted_light); its diffuse takes the rest (surface_diffuse_share).
+vec3 surface_transmission(Surface s, vec3 d, vec3 base, float roughness, vec2 pos) {
+#if SCENE_HAS_TRANSMISSION
+    float share = material_transmission(s.material);
+    if (share <= 0.0) return vec3(0.0);
+    float layer = diffuse_layer(roughness, dot(s.n, -d), material_specular(s.material));
+    precise vec3 through = (share * layer) * base * transmitted_light(s, d, pos);
+    return through;
+#else
+    return vec3(0.0);
+#endif
+}
+
+// The share of the light a surface's diffuse base gets (diffuse_layer), less what it transmits.
+float surface_diffuse_share(Surface s, vec3 d, float roughness, float specular) {
+    return diffuse_layer(roughness, dot(s.n, -d), specular) * (1.0 - material_transmission(s.material));
 }
 
 // The reflection of m where its mirror ray brought back `hit`.

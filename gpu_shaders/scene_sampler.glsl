@@ -200,9 +200,10 @@ vec4 scene_sample(vec2 pos) {
     return vec4(D, S);
 #else
     vec4 base = surface_base(s);
-    vec3 reflection = surface_reflection(s, d, base.rgb, mr.x, roughness, pos);
+    vec3 reflection = surface_reflection(s, d, base.rgb, mr.x, roughness, pos)
+                      + surface_transmission(s, d, base.rgb, roughness, pos);
     float specular = material_specular(s.material);
-    vec3 shares = surface_shares(diffuse_layer(roughness, dot(s.n, -d), specular), mr.x, specular);  // (mr once)
+    vec3 shares = surface_shares(surface_diffuse_share(s, d, roughness, specular), mr.x, specular);  // (mr once)
     return scene_compose(base.rgb, shares.x, shares.y, shares.z, material_emission(s.material), vec4(D, S),
                          reflection);
 #endif
@@ -404,7 +405,7 @@ vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, vec2 m
     if (found) {
         float specular = material_specular(s.material);
         shading = vec4(reflection + material_emission(s.material),
-                       encode_surface(diffuse_layer(mr.y, dot(s.n, -d), specular), mr.x, specular));
+                       encode_surface(surface_diffuse_share(s, d, mr.y, specular), mr.x, specular));
         aux = vec4(base.rgb, camera_depth(s.p));
     } else {
         shading = vec4(scene_background(d).rgb, -1.0);
@@ -428,7 +429,8 @@ vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base) {
         base = surface_base(s);
 #if SCENE_DEMULTIPLEX
         mr = surface_metal_rough(s);
-        reflection = pixel_reflection(pixel, s, d, base.rgb, mr.x, mr.y);
+        reflection = pixel_reflection(pixel, s, d, base.rgb, mr.x, mr.y)
+                     + surface_transmission(s, d, base.rgb, mr.y, vec2(pixel) + 0.5);
 #endif
     }
     return store_surface(pixel, found, s, d, base, mr, reflection);
@@ -460,6 +462,9 @@ int store_pixel_surface_untraced(ivec2 pixel, out Surface s) {
     vec2 mr = vec2(0.0);
     vec3 reflection = vec3(0.0);
     if (r > 0) {
+#if SCENE_HAS_TRANSMISSION
+        if (material_transmission(s.material) > 0.0) return -1;  // (its light through is traced)
+#endif
         base = surface_base(s);
 #if SCENE_DEMULTIPLEX
         mr = surface_metal_rough(s);

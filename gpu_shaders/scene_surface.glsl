@@ -9,6 +9,7 @@
 //                        read them (material vec4 2, w)
 //   SCENE_HAS_ALPHA      materials with alpha < 0.5 are holes for every ray (alpha-clip)
 //   SCENE_HAS_EMISSION   emissive materials
+//   SCENE_HAS_TRANSMISSION materials that let light through, refracted (scene_lighting.glsl: transmitted_light)
 //   SCENE_EMPTY          no triangle at all: every ray misses, nothing is traced
 // the SSBO bindings SCENE_*_BINDING (samplers/scene.py BINDINGS) and the vec4 per entry of each packed
 // array: SCENE_TRIANGLE_VEC4, SCENE_MATERIAL_VEC4, SCENE_LIGHT_VEC4 (scene/data.py) and
@@ -170,6 +171,17 @@ vec4 scene_compose(vec3 base, float layer, float metallic, float specular, vec3 
 
 // The dielectric's reflectance at normal incidence, F0 (scene/data.py Material.specular).
 float material_specular(int m) { return material_vec(m, 11).z; }
+
+// The share of material m that lets light through, refracted (scene/data.py Material.transmission), and
+// its index of refraction.
+float material_transmission(int m) {
+#if SCENE_HAS_TRANSMISSION
+    return material_vec(m, 12).x;
+#else
+    return 0.0;
+#endif
+}
+float material_ior(int m) { return material_vec(m, 12).y; }
 
 vec3 material_emission(int m) {
 #if SCENE_HAS_EMISSION

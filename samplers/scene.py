@@ -248,6 +248,7 @@ class SceneSampler:
             **self._world_defines(empty),
             "SCENE_HAS_ALPHA": int(f["alpha"]),
             "SCENE_HAS_EMISSION": int(f["emission"]),
+            "SCENE_HAS_TRANSMISSION": int(f["transmission"] and not empty),
             "SCENE_HAS_EMITTERS": int(self.emitters is not None),
             "SCENE_HAS_COLORS": int(f["colors"]),
             "SCENE_HAS_SMOOTH": int(f["smooth"]),

@@ -49,6 +49,16 @@ def _dot(a, b):
     return (a * b).sum(-1)
 
 
+def _refract(i, n, eta):
+    """GLSL's refract(i, n, eta) per row (eta per row or one), float32; zero rows where it cannot refract."""
+    eta = np.broadcast_to(np.asarray(eta, F32), (len(i),))
+    c = _dot(n, i)
+    k = (F32(1) - eta * eta * (F32(1) - c * c)).astype(F32)
+    out = (eta[:, None] * i - (eta * c + np.sqrt(np.maximum(k, F32(0))))[:, None] * n).astype(F32)
+    out[k < 0] = 0
+    return out
+
+
 def _normalize(v):
     return (v / np.sqrt(_dot(v, v))[..., None]).astype(F32)
 
@@ -429,15 +439,7 @@ class SceneReferenceSampler:
         h = traced[hit["instance"] >= 0]
         hit = {k: v[hit["instance"] >= 0] for k, v in hit.items()}
         if len(h):
-            b = self._surface(o[h], r[h], hit)
-            m = self.mats[b["material"]]
-            bm, br = m[:, 2, 0], m[:, 2, 1]
-            D, S = self._direct(b, -r[h], br, bounce=0)
-            D = D + self._world_irradiance(b["n"])
-            layer = diffuse_layer(br, _dot(b["n"], -r[h]), m[:, 11, 2])
-            base = self._base(b, m)
-            colour[h] = ((base * layer[:, None]) * (1 - bm)[:, None] * D + layer_f0(base, bm, m[:, 11, 2])
-                         * np.maximum(S, 0)[:, None] + m[:, 1, :3])
+            colour[h] = self._hit_light(self._surface(o[h], r[h], hit), r[h])
             found[h] = True
             dist[h] = hit["t"]
             share[h] = 1
@@ -445,6 +447,66 @@ class SceneReferenceSampler:
             if len(lobe):
                 share[lobe] = self._lobe_blocked_share({k: v[lobe] for k, v in s.items()}, d[lobe], roughness[lobe])
         return colour, found, share, dist
+
+    def _hit_light(self, b, r):
+        """scene_lighting.glsl hit_light: what surfaces ``b``, hit by rays along ``r``, send back along them
+        (their diffuse and specular light of the lights and their world light, composited)."""
+        m = self.mats[b["material"]]
+        bm, br = m[:, 2, 0], m[:, 2, 1]
+        D, S = self._direct(b, -r, br, bounce=0)
+        D = D + self._world_irradiance(b["n"])
+        layer = diffuse_layer(br, _dot(b["n"], -r), m[:, 11, 2])
+        base = self._base(b, m)
+        return ((base * layer[:, None]) * (1 - bm)[:, None] * D + layer_f0(base, bm, m[:, 11, 2])
+                * np.maximum(S, 0)[:, None] + m[:, 1, :3])
+
+    def _transmitted_light(self, s, d):
+        """scene_lighting.glsl transmitted_light: (n, 3) the light through transmitting surfaces ``s`` seen
+        along ``d`` (refracted in, and out of the same object's far side, or on unrefracted through a
+        sheet), before their tint and share."""
+        ior = self.mats[s["material"], 12, 1]
+        o = offset_ray_origin(s["p"], -s["ng"])
+        ray = _refract(d, s["n"], (F32(1) / ior).astype(F32))
+        straight = (_dot(ray, ray) == 0) | (_dot(ray, s["ng"]) >= 0)
+        ray[straight] = d[straight]
+        out = np.zeros((len(d), 3), F32)
+        go_o, go_d = o.copy(), d.copy()  # a sheet (or nothing behind): on from s along d
+        go = np.ones(len(d), bool)
+        hit = self._trace(o, ray, 0.0, np.inf)
+        h = np.flatnonzero(hit["instance"] >= 0)
+        if len(h):
+            b = self._surface(o[h], ray[h], {k: v[h] for k, v in hit.items()})
+            far = (b["instance"] == s["instance"][h]) & (b["material"] == s["material"][h])
+            j = h[far]
+            bn, bng, bp = b["n"][far], b["ng"][far], b["p"][far]
+            out_ray = _refract(ray[j], bn, ior[j])
+            tir = _dot(out_ray, out_ray) == 0
+            if tir.any():
+                inner = (ray[j[tir]] - F32(2) * _dot(bn[tir], ray[j[tir]])[:, None] * bn[tir]).astype(F32)
+                out[j[tir]] = self._world_radiance(inner, 0.0)
+                go[j[tir]] = False
+            go_o[j[~tir]] = offset_ray_origin(bp[~tir], -bng[~tir])
+            go_d[j[~tir]] = out_ray[~tir]
+        g = np.flatnonzero(go)
+        hit = self._trace(go_o[g], go_d[g], 0.0, np.inf)
+        seen = hit["instance"] >= 0
+        out[g[~seen]] = self._world_radiance(go_d[g[~seen]], 0.0)
+        k = g[seen]
+        if len(k):
+            b = self._surface(go_o[k], go_d[k], {key: v[seen] for key, v in hit.items()})
+            out[k] = self._hit_light(b, go_d[k])
+        return out
+
+    def _transmission(self, s, d, base, m):
+        """scene_lighting.glsl surface_transmission: what transmitting surfaces add to their composite."""
+        out = np.zeros((len(d), 3), F32)
+        share = m[:, 12, 0]
+        t = np.flatnonzero(share > 0)
+        if len(t):
+            layer = diffuse_layer(m[t, 2, 1], _dot(s["n"][t], -d[t]), m[t, 11, 2])
+            light = self._transmitted_light({k: v[t] for k, v in s.items()}, d[t])
+            out[t] = ((share[t] * layer)[:, None] * base[t] * light).astype(F32)
+        return out
 
     def _lobe_blocked_share(self, s, d, roughness):
         """scene_lighting.glsl lobe_blocked_share: (n,) the share of the GGX lobes' directions (LOBE_RAYS
@@ -523,9 +585,10 @@ class SceneReferenceSampler:
             reflection = self._reflection(s, d, base, metallic, m[:, 2, 1])
         else:
             reflection = self._pixel_reflections(pixels, s, d, base, metallic, m[:, 2, 1])
+        reflection = reflection + self._transmission(s, d, base, m)
         specular = m[:, 11, 2]
-        layer, metallic, specular = surface_shares(diffuse_layer(m[:, 2, 1], _dot(s["n"], -d), specular), metallic,
-                                                   specular)
+        layer = diffuse_layer(m[:, 2, 1], _dot(s["n"], -d), specular) * (F32(1) - m[:, 12, 0])
+        layer, metallic, specular = surface_shares(layer, metallic, specular)
         f0 = layer_f0(base, metallic, specular)
         c = base * layer[:, None] * (1 - metallic)[:, None] * light[:, :3] + f0 * light[:, 3:4] + reflection
         return c + m[:, 1, :3]

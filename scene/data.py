@@ -19,7 +19,7 @@ LIGHT_EMITTERS = 5  # the emissive triangles of the scene, one light sampled by 
 LIGHT_WORLD_PEAK = 6  # the environment's peak, sampled from its power table (scene/environment.py)
 LIGHT_VEC4 = 5
 EMITTER_VEC4 = 4
-MATERIAL_VEC4 = 12
+MATERIAL_VEC4 = 13
 TRIANGLE_ATTR_VEC4 = 4
 NO_TEXTURE = -1
 # Material.mr_channels: which channel of its image a value reads (0-2 r, g, b; scene_surface.glsl:
@@ -80,6 +80,9 @@ class Material:
     # the scale of the height's Math multiply
     bump_strength: float = 1.0
     bump_uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # that image's lookup (as uv_transform)
+    transmission: float = 0.0  # the share of the surface that lets light through, refracted (a Glass BSDF: 1;
+    # a Principled BSDF: Transmission Weight under its metallic layer), tinted by the base colour
+    ior: float = 1.5  # the index of refraction of what transmits
     source: str = "default"  # "principled", "emission", "viewport" (fallback) or "default"
 
 
@@ -266,6 +269,7 @@ class SceneData:
             "normal_map": any(t != NO_TEXTURE for m in mats for t in (m.normal_texture, m.bump_texture)),
             "alpha": any(m.alpha < 1.0 or m.alpha_from_texture for m in mats),
             "emission": any(max(m.emission) > 0.0 for m in mats),
+            "transmission": any(m.transmission > 0.0 for m in mats),
             "metallic": any(m.metallic > 0.0 or m.mr_channels[1] != CHANNEL_NONE for m in mats),
             "smooth": any(m.normals is not None for m in self.meshes),
             "uv": any(m.uv is not None for m in self.meshes),
@@ -304,13 +308,13 @@ def pack_triangle_attributes(meshes: list) -> np.ndarray:
 
 
 def pack_materials(materials: list) -> np.ndarray:
-    """(N, 12, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
+    """(N, 13, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
     alpha from texture, base times the vertex colour), the texture's UV transform (a, b, d, e) and (c, f, 0,
     0) (``Material.uv_transform``); the metallic/roughness image (``c, f, mr_texture`` index bits, channels
     ``roughness + 8 metallic``), its UV transform (a, b, d, e) and (c, f, roughness scale, metallic
     scale); the Normal Map's UV transform (a, b, d, e) and (c, f, image index bits, strength); the Bump's
     UV transform (a, b, d, e), (c, f, distance, strength) and (image index bits, channel, specular, 0)
-    (``specular`` on the steps a pixel stores it in: :func:`stored_specular`)."""
+    (``specular`` on the steps a pixel stores it in: :func:`stored_specular`); (transmission, IOR, 0, 0)."""
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
 
@@ -337,6 +341,7 @@ def pack_materials(materials: list) -> np.ndarray:
         uv(9, m.bump_uv_transform)
         out[i, 10, 2:] = (m.bump_distance, m.bump_strength)
         out[i, 11, :3] = (bits(m.bump_texture), m.bump_channel, stored_specular(m.specular))
+        out[i, 12, :2] = (min(max(m.transmission, 0.0), 1.0), max(m.ior, 1.0))
     return out
 
 

@@ -291,7 +291,8 @@ _FRESNEL = ("ShaderNodeFresnel", "ShaderNodeLayerWeight")  # a Mix Shader factor
 def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Material | None:
     """The shader at output ``src`` (a :class:`~pyramid.scene.nodes.Source`) as one Material, or None
     where nothing stands in for it. Principled, Diffuse, Glossy and Emission are read; Transparent is a
-    cut-out (alpha 0); Glass and Refraction are left see-through (the engine traces no transmission);
+    cut-out (alpha 0); Glass and Refraction transmit (refracted through the surface, Glass with its
+    dielectric reflection too);
     Mix Shader blends the two shaders' parameters by its factor (a factor from an image's alpha with a
     Transparent side is that image's alpha cut-out; from Fresnel or Layer Weight between a diffuse and a
     glossy shader, the diffuse colour with the glossy roughness, as a Principled BSDF's specular is);
@@ -325,9 +326,15 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
     if kind == "ShaderNodeBsdfTransparent":
         return Material(alpha=0.0, source="transparent")
     if kind in _SEE_THROUGH:
-        say.add(f"{_node_name(node)}: light through the surface is not traced; the surface is left "
-                "see-through (its reflection is left out)")
-        return Material(alpha=0.0, source="see-through")
+        base, tex, uv, attribute = _colour_input(node, node.inputs["Color"], stack, textures, say)
+        (roughness,), read = _metal_rough(node, stack, textures, say, ("Roughness",))
+        read.update(_normal_map(node, stack, textures, say))
+        ior = _float_input(node, "IOR", stack, say) if "IOR" in node.inputs else Material.ior
+        _note_rough_transmission(node, roughness, say)
+        # A Refraction BSDF only refracts: no dielectric reflection (specular 0).
+        specular = dielectric_f0(ior, 0.5) if kind == "ShaderNodeBsdfGlass" else 0.0
+        return Material(base_color=base, texture=tex, uv_transform=uv, roughness=roughness, specular=specular,
+                        transmission=1.0, ior=max(ior, 1.0), source="glass", **read, vertex_color=attribute)
     if kind == "ShaderNodeMixShader":
         return _mix_shader(node, stack, textures, say, depth)
     if kind == "ShaderNodeAddShader":
@@ -419,6 +426,8 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         metallic=ka * a.metallic + kb * b.metallic,
         roughness=ka * a.roughness + kb * b.roughness,
         specular=ka * a.specular + kb * b.specular,
+        transmission=ka * a.transmission + kb * b.transmission,
+        ior=a.ior if kb == 0 or (ka > 0 and a.transmission >= b.transmission) else b.ior,
         emission=_rgb((1.0 - f) * np.asarray(a.emission, np.float64) + f * np.asarray(b.emission, np.float64)),
         texture=texture,
         uv_transform=a.uv_transform if texture == a.texture else b.uv_transform,
@@ -715,7 +724,8 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
     emission = tuple(c * strength for c in _colour_value(node, "Emission Color", stack, say))
     (roughness, metallic), read = _metal_rough(node, stack, textures, say, ("Roughness", "Metallic"))
     read.update(_normal_map(node, stack, textures, say))
-    alpha *= 1.0 - _transmitted(node, stack, say, metallic if "mr_texture" not in read else 0.0)
+    transmission = _transmitted(node, stack, say, metallic if "mr_texture" not in read else 0.0, roughness)
+    ior = _float_input(node, "IOR", stack, say) if "IOR" in node.inputs else Material.ior
     return Material(
         name,
         base_color=base,
@@ -723,6 +733,8 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
         metallic=metallic,
         roughness=roughness,
         specular=_dielectric_f0(node, stack, say),
+        transmission=transmission,
+        ior=max(ior, 1.0),
         **read,
         emission=emission,
         texture=tex,
@@ -752,18 +764,24 @@ def _dielectric_f0(node, stack: tuple, say: _Notes) -> float:
     return dielectric_f0(_float_input(node, "IOR", stack, say), _float_input(node, "Specular IOR Level", stack, say))
 
 
-def _transmitted(node, stack: tuple, say: _Notes, metallic: float) -> float:
+def _transmitted(node, stack: tuple, say: _Notes, metallic: float, roughness: float) -> float:
     """The share of a Principled BSDF that transmits: Transmission Weight under the metallic layer (a
-    texture's metallic counts as 0). No transmission is traced; as a Glass BSDF is, that share is left
-    see-through (the alpha is multiplied by what is left, so a glass of weight 1 is a hole for every ray)."""
+    texture's metallic counts as 0), refracted through the surface and tinted by the base colour."""
     if "Transmission Weight" not in node.inputs:
         return 0.0
     weight = min(max(_float_input(node, "Transmission Weight", stack, say), 0.0), 1.0)
     share = weight * (1.0 - min(max(metallic, 0.0), 1.0))
     if share > 0.0:
-        say.add(f"{_node_name(node)}: light through the surface (Transmission Weight {weight:g}) is not "
-                f"traced; that share, {share:g}, is left see-through (its reflection is left out)")
+        _note_rough_transmission(node, roughness, say)
     return share
+
+
+def _note_rough_transmission(node, roughness: float, say: _Notes):
+    """Name what a transmitting surface's refraction leaves out: it is traced as through a smooth surface
+    (one refracted ray in and one out; core of the engine: scene_lighting.glsl transmitted_light)."""
+    if roughness > 0.1:
+        say.add(f"{_node_name(node)}: the light through the surface is refracted as through a smooth one "
+                f"(roughness {roughness:g} does not blur it)")
 
 
 def export_world(world, notes: list | None = None, textures: TextureTable | None = None):

@@ -193,13 +193,13 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     """Surfaces built from shaders other than one Principled BSDF (tests/blender_scripts/export_probe.py,
     "shaders"): a Mix Shader at 0.25 from a red Diffuse to a blue Glossy at roughness 0.2 blends them by
     weight: base (0.75, 0, 0.25), metallic 0.25, roughness 0.75 x 1 + 0.25 x 0.2 = 0.8; an image's alpha
-    between Transparent and a Principled BSDF of that image is the image's alpha cut-out; Glass is left
-    see-through; Add Shader of a green Diffuse and a white Emission of strength 3 is that surface glowing 3;
+    between Transparent and a Principled BSDF of that image is the image's alpha cut-out; Glass transmits
+    (share 1, its IOR, opaque to the clip); Add Shader of a green Diffuse and a white Emission of strength 3 is that surface glowing 3;
     a Fresnel factor from a Diffuse to a Glossy is the diffuse colour with the glossy roughness; Mix at 0.75
     onto Transparent covers 0.75; Sheen is read as diffuse of its colour; a Holdout in a Mix is left out.
-    A Principled BSDF's transmission is left see-through as Glass is, by its share under the metallic layer:
-    weight 1 alpha 0 (a hole), weight 0.3 alpha 0.7 (opaque under the clip at 0.5), under metallic 1 no
-    share at all (and nothing said). The dielectric's F0 follows Cycles: ((IOR - 1) / (IOR + 1))^2 times 2 x
+    A Principled BSDF transmits as Glass does, by its share under the metallic layer: weight 1 share 1,
+    weight 0.3 share 0.3, under metallic 1 no share at all; all of them opaque (alpha 1), and nothing said
+    of smooth ones. The dielectric's F0 follows Cycles: ((IOR - 1) / (IOR + 1))^2 times 2 x
     Specular IOR Level (0.04 at the defaults, 0.0201 for IOR 1.33, 0 and 0.08 at levels 0 and 1); a Diffuse
     BSDF has none, a Fresnel mix takes its node's IOR (1.33 here), a mix blends it; a Specular Tint
     is named. What is approximated or left out is named, per material and node."""
@@ -210,7 +210,9 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     assert mc["metallic"] == pytest.approx(0.25) and mc["roughness"] == pytest.approx(0.8, abs=1e-6)
     cut = mats["Cutout"]
     assert cut["texture"] == 0 and cut["alpha_from_texture"] and cut["alpha"] == 1.0
-    assert mats["Glass"]["alpha"] == 0.0 and mats["Glass"]["source"] == "see-through"
+    glass = mats["Glass"]
+    assert glass["alpha"] == 1.0 and glass["source"] == "glass" and glass["transmission"] == 1.0
+    assert 1.4 < glass["ior"] < 1.6 and glass["specular"] == pytest.approx(((glass["ior"] - 1) / (glass["ior"] + 1)) ** 2)
     glow = mats["Glow"]
     assert glow["base_color"] == pytest.approx((0.0, 1.0, 0.0)) and glow["emission"] == pytest.approx((3, 3, 3))
     fr = mats["Fresnel"]
@@ -220,14 +222,15 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     assert mats["Velvet"]["base_color"] == pytest.approx((0.3, 0.1, 0.1), abs=1e-6)
     assert mats["Holdout"]["base_color"] == pytest.approx((0.1, 0.2, 0.3), abs=1e-6)
     said = "\n".join(r["warnings"])
-    assert "material 'Glass': 'Glass BSDF'" in said and "see-through" in said
+    assert "material 'Glass'" not in said and "see-through" not in said
     assert "material 'Velvet': 'Sheen BSDF'" in said and "sheen is left out" in said
     assert "material 'Holdout': 'Holdout'" in said
-    assert mats["Clear"]["alpha"] == pytest.approx(0.0) and mats["Clear"]["source"] == "principled"
-    assert mats["Frosted"]["alpha"] == pytest.approx(0.7, abs=1e-6)
-    assert mats["Plated"]["alpha"] == pytest.approx(1.0) and mats["Plated"]["metallic"] == pytest.approx(1.0)
-    assert "material 'Clear': 'Principled BSDF'" in said and "Transmission Weight 1" in said
-    assert "material 'Frosted'" in said and "material 'Plated'" not in said
+    assert mats["Clear"]["transmission"] == pytest.approx(1.0) and mats["Clear"]["source"] == "principled"
+    assert mats["Clear"]["ior"] == pytest.approx(1.5, abs=0.06)
+    assert mats["Frosted"]["transmission"] == pytest.approx(0.3, abs=1e-6)
+    assert mats["Plated"]["transmission"] == 0.0 and mats["Plated"]["metallic"] == pytest.approx(1.0)
+    assert all(mats[name]["alpha"] == pytest.approx(1.0) for name in ("Clear", "Frosted", "Plated"))
+    assert all(f"material '{name}'" not in said for name in ("Clear", "Frosted", "Plated"))
     f0 = {name: mats[name]["specular"] for name in ("Clear", "Water", "Matte", "Shiny", "Velvet", "Fresnel",
                                                     "MixConst")}
     assert f0 == pytest.approx({"Clear": 0.04, "Water": (0.33 / 2.33) ** 2, "Matte": 0.0, "Shiny": 0.08,
