@@ -194,7 +194,8 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     "shaders"): a Mix Shader at 0.25 from a red Diffuse to a blue Glossy at roughness 0.2 blends them by
     weight: base (0.75, 0, 0.25), metallic 0.25, roughness 0.75 x 1 + 0.25 x 0.2 = 0.8; an image's alpha
     between Transparent and a Principled BSDF of that image is the image's alpha cut-out; Glass transmits
-    (share 1, its IOR, opaque to the clip); Add Shader of a green Diffuse and a white Emission of strength 3 is that surface glowing 3;
+    (share 1, its IOR, opaque to the clip); Add Shader of a green Diffuse and a white Emission of strength 3
+    is that surface glowing 3;
     a Fresnel factor from a Diffuse to a Glossy is the diffuse colour with the glossy roughness; Mix at 0.75
     onto Transparent covers 0.75; Sheen is read as diffuse of its colour; a Holdout in a Mix is left out.
     A Principled BSDF transmits as Glass does, by its share under the metallic layer: weight 1 share 1,
@@ -212,7 +213,8 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     assert cut["texture"] == 0 and cut["alpha_from_texture"] and cut["alpha"] == 1.0
     glass = mats["Glass"]
     assert glass["alpha"] == 1.0 and glass["source"] == "glass" and glass["transmission"] == 1.0
-    assert 1.4 < glass["ior"] < 1.6 and glass["specular"] == pytest.approx(((glass["ior"] - 1) / (glass["ior"] + 1)) ** 2)
+    assert 1.4 < glass["ior"] < 1.6
+    assert glass["specular"] == pytest.approx(((glass["ior"] - 1) / (glass["ior"] + 1)) ** 2)
     glow = mats["Glow"]
     assert glow["base_color"] == pytest.approx((0.0, 1.0, 0.0)) and glow["emission"] == pytest.approx((3, 3, 3))
     fr = mats["Fresnel"]
