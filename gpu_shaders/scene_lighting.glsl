@@ -432,13 +432,14 @@ float lobe_blocked_share(Surface s, vec3 d, float roughness, vec2 pos) {
 }
 
 // What surface b, hit by a ray along dir from a reflecting or transmitting surface, sends back along it:
-// its diffuse and specular light of the lights (one shadow ray each) and its world light, composited.
-vec3 hit_light(Surface b, vec3 dir, vec2 pos) {
+// its diffuse and specular light of the lights (one shadow ray each) and its world light (`world`),
+// composited.
+vec3 hit_light(Surface b, vec3 dir, vec2 pos, vec3 world) {
     vec3 Db;
     float Sb;
     vec2 mr = surface_metal_rough(b);
     direct_light(b, -dir, mr.y, pos, 0, Db, Sb);
-    Db += hit_world_light(b, pos);
+    Db += world;
     return scene_composite(b, dir, surface_base(b), mr, material_emission(b.material), vec4(Db, Sb), vec3(0.0)).rgb;
 }
 
@@ -456,33 +457,38 @@ bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3
     if (m.rough >= 1.0 || !scene_trace(offset_ray_origin(s.p, s.ng), m.r, 0.0, SCENE_INF, b)) return false;
     t = b.t;
     share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
-    hit = hit_light(b, m.r, pos);
+    hit = hit_light(b, m.r, pos, hit_world_light(b, pos));
     return true;
 }
 
 #if SCENE_HAS_TRANSMISSION
-// The light that reaches the eye through transmitting surface s seen along d, before its tint and share (a
-// simplified refraction, as through a smooth surface): the ray refracts into s by its IOR; where it next meets
-// the same object's far side (a closed glass) it refracts out there, or reflects where it cannot (total
-// internal reflection) and takes the world in that direction; where it meets anything else first (a sheet
-// of glass with no far side) it goes on unrefracted from s, as through a thin pane. What it then hits
-// brings its light (hit_light), or the world where it escapes.
+// The light that reaches the eye through transmitting surface s seen along d, before its tint and share at
+// s (a simplified refraction, as through a smooth surface): the ray refracts into s by its IOR; where it next
+// meets the same object's far side (a closed glass) it refracts out there, tinted again by the colour there
+// and by what the specular layer lets out (as Cycles tints at every pass through the surface), or reflects
+// where it cannot (total internal reflection) and takes the world in that direction; where it meets
+// anything else first (a sheet of glass with no far side) it goes on unrefracted from s, as through a thin
+// pane. What it then hits brings its light (hit_light, with the world's irradiance unoccluded: the few rays
+// that would look for the world there leave noise that no filter removes), or the world where it escapes.
 vec3 transmitted_light(Surface s, vec3 d, vec2 pos) {
     float ior = material_ior(s.material);
     vec3 o = offset_ray_origin(s.p, -s.ng);
     vec3 dir = refract(d, s.n, 1.0 / ior);
     if (dot(dir, dir) == 0.0 || dot(dir, s.ng) >= 0.0) dir = d;  // (a normal map may turn n past ng)
+    vec3 tint = vec3(1.0);
     Surface b;
     if (scene_trace(o, dir, 0.0, SCENE_INF, b) && b.instance == s.instance && b.material == s.material) {
         vec3 out_dir = refract(dir, b.n, ior);  // (b's normals face the ray: into the glass)
-        if (dot(out_dir, out_dir) == 0.0) return world_radiance(reflect(dir, b.n), 0.0);
+        tint = surface_base(b).rgb;
+        if (dot(out_dir, out_dir) == 0.0) return tint * world_radiance(reflect(dir, b.n), 0.0);
+        tint *= diffuse_layer(surface_metal_rough(b).y, dot(b.n, -dir), material_specular(b.material));
         o = offset_ray_origin(b.p, -b.ng);
         dir = out_dir;
     } else {
         dir = d;
     }
-    if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) return world_radiance(dir, 0.0);
-    return hit_light(b, dir, pos);
+    if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) return tint * world_radiance(dir, 0.0);
+    return tint * hit_light(b, dir, pos, world_irradiance(b.n));  // (unoccluded: no rays, no noise)
 }
 #endif
 

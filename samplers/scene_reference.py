@@ -462,8 +462,8 @@ class SceneReferenceSampler:
 
     def _transmitted_light(self, s, d):
         """scene_lighting.glsl transmitted_light: (n, 3) the light through transmitting surfaces ``s`` seen
-        along ``d`` (refracted in, and out of the same object's far side, or on unrefracted through a
-        sheet), before their tint and share."""
+        along ``d`` (refracted in, and out of the same object's far side, tinted there, or on unrefracted
+        through a sheet), before their tint and share at ``s``."""
         ior = self.mats[s["material"], 12, 1]
         o = offset_ray_origin(s["p"], -s["ng"])
         ray = _refract(d, s["n"], (F32(1) / ior).astype(F32))
@@ -472,29 +472,35 @@ class SceneReferenceSampler:
         out = np.zeros((len(d), 3), F32)
         go_o, go_d = o.copy(), d.copy()  # a sheet (or nothing behind): on from s along d
         go = np.ones(len(d), bool)
+        tint = np.ones((len(d), 3), F32)
         hit = self._trace(o, ray, 0.0, np.inf)
         h = np.flatnonzero(hit["instance"] >= 0)
         if len(h):
             b = self._surface(o[h], ray[h], {k: v[h] for k, v in hit.items()})
             far = (b["instance"] == s["instance"][h]) & (b["material"] == s["material"][h])
             j = h[far]
-            bn, bng, bp = b["n"][far], b["ng"][far], b["p"][far]
+            bf = {k: v[far] for k, v in b.items()}
+            bn, bng, bp = bf["n"], bf["ng"], bf["p"]
+            m = self.mats[bf["material"]]
+            tint[j] = self._base(bf, m)[:, :3]
             out_ray = _refract(ray[j], bn, ior[j])
             tir = _dot(out_ray, out_ray) == 0
             if tir.any():
                 inner = (ray[j[tir]] - F32(2) * _dot(bn[tir], ray[j[tir]])[:, None] * bn[tir]).astype(F32)
-                out[j[tir]] = self._world_radiance(inner, 0.0)
+                out[j[tir]] = tint[j[tir]] * self._world_radiance(inner, 0.0)
                 go[j[tir]] = False
+            layer = diffuse_layer(m[:, 2, 1], _dot(bn, -ray[j]), m[:, 11, 2])
+            tint[j] = np.where(tir[:, None], tint[j], tint[j] * layer[:, None])
             go_o[j[~tir]] = offset_ray_origin(bp[~tir], -bng[~tir])
             go_d[j[~tir]] = out_ray[~tir]
         g = np.flatnonzero(go)
         hit = self._trace(go_o[g], go_d[g], 0.0, np.inf)
         seen = hit["instance"] >= 0
-        out[g[~seen]] = self._world_radiance(go_d[g[~seen]], 0.0)
+        out[g[~seen]] = tint[g[~seen]] * self._world_radiance(go_d[g[~seen]], 0.0)
         k = g[seen]
         if len(k):
             b = self._surface(go_o[k], go_d[k], {key: v[seen] for key, v in hit.items()})
-            out[k] = self._hit_light(b, go_d[k])
+            out[k] = tint[k] * self._hit_light(b, go_d[k])
         return out
 
     def _transmission(self, s, d, base, m):

@@ -96,7 +96,8 @@ def test_a_glass_ball_shows_the_wall_behind_it_upside_down(gl):
 
 def test_glass_of_ior_1_is_invisible_and_its_tint_filters(gl):
     """Glass of IOR 1 has no reflection and bends nothing: under the world alone (no shadow), the ball's
-    inner pixels show the wall as if the ball were not there (within 2%), and a tint multiplies them."""
+    inner pixels show the wall as if the ball were not there (within 2%), and a tint multiplies them once
+    on the way in and once on the way out (as Cycles tints at every pass through the surface)."""
     clear, _, ref_s, px, py = glsl_and_numpy(glass_scene(ior=1.0, lights=False), W, H, indirect="none")
     tinted = glsl_and_numpy(glass_scene(ior=1.0, tint=(0.5, 1.0, 1.0), lights=False), W, H, indirect="none")[0]
     sc = glass_scene(ior=1.0, lights=False)
@@ -108,7 +109,7 @@ def test_glass_of_ior_1_is_invisible_and_its_tint_filters(gl):
         inner &= np.roll(inst, (dy, dx), (0, 1)) == 2
     assert inner.sum() > 20
     assert np.allclose(clear[inner, :3], bare[inner, :3], rtol=0.02, atol=2e-3)
-    assert np.allclose(tinted[inner, 0], 0.5 * clear[inner, 0], rtol=0.02, atol=2e-3)
+    assert np.allclose(tinted[inner, 0], 0.25 * clear[inner, 0], rtol=0.02, atol=2e-3)
     assert np.allclose(tinted[inner, 1:3], clear[inner, 1:3], rtol=0.02, atol=2e-3)
 
 
@@ -127,3 +128,4 @@ def test_glass_takes_no_diffuse_light(gl):
     assert solid_l.max() > 1.4 * solid_l.min()
     assert glass_l.max() < 0.45 * solid_l.max()
     assert compare(image, ref)[0] >= 0.98
+
