@@ -462,14 +462,17 @@ bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3
 }
 
 #if SCENE_HAS_TRANSMISSION
+const int TRANSMIT_INSIDE = 3;  // the surfaces a refracted ray meets inside a glass at most
+
 // The light that reaches the eye through transmitting surface s seen along d, before its tint and share at
-// s (a simplified refraction, as through a smooth surface): the ray refracts into s by its IOR; where it next
-// meets the same object's far side (a closed glass) it refracts out there, tinted again by the colour there
-// and by what the specular layer lets out (as Cycles tints at every pass through the surface), or reflects
-// where it cannot (total internal reflection) and takes the world in that direction; where it meets
-// anything else first (a sheet of glass with no far side) it goes on unrefracted from s, as through a thin
-// pane. What it then hits brings its light (hit_light, with the world's irradiance unoccluded: the few rays
-// that would look for the world there leave noise that no filter removes), or the world where it escapes.
+// s (a simplified refraction, as through a smooth surface): the ray refracts into s by its IOR. Where it
+// next meets the same object (the far side of a closed glass) it is tinted by the colour there, as Cycles
+// tints at every event in a glass, and refracts out, weighed by what the specular layer lets out, or
+// reflects inside where it cannot (total internal reflection) and goes on to the next side; after
+// TRANSMIT_INSIDE sides it is dark, as Cycles' bounce limits leave it. Where it meets anything else first
+// (a sheet of glass, one face with no far side) it goes on refracted, as in Cycles. What the ray hits
+// outside brings its light (hit_light, with the world's irradiance unoccluded: the few rays that would
+// look for the world there leave noise that no filter removes), or the world where it escapes.
 vec3 transmitted_light(Surface s, vec3 d, vec2 pos) {
     float ior = material_ior(s.material);
     vec3 o = offset_ray_origin(s.p, -s.ng);
@@ -477,18 +480,23 @@ vec3 transmitted_light(Surface s, vec3 d, vec2 pos) {
     if (dot(dir, dir) == 0.0 || dot(dir, s.ng) >= 0.0) dir = d;  // (a normal map may turn n past ng)
     vec3 tint = vec3(1.0);
     Surface b;
-    if (scene_trace(o, dir, 0.0, SCENE_INF, b) && b.instance == s.instance && b.material == s.material) {
-        vec3 out_dir = refract(dir, b.n, ior);  // (b's normals face the ray: into the glass)
-        tint = surface_base(b).rgb;
-        if (dot(out_dir, out_dir) == 0.0) return tint * world_radiance(reflect(dir, b.n), 0.0);
-        tint *= diffuse_layer(surface_metal_rough(b).y, dot(b.n, -dir), material_specular(b.material));
-        o = offset_ray_origin(b.p, -b.ng);
-        dir = out_dir;
-    } else {
-        dir = d;
+    for (int k = 0; k <= TRANSMIT_INSIDE; ++k) {
+        if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) return tint * world_radiance(dir, 0.0);
+        if (b.instance != s.instance || b.material != s.material) break;  // (a sheet's ray goes on)
+        if (k == TRANSMIT_INSIDE) return vec3(0.0);  // still inside
+        tint *= surface_base(b).rgb;  // (b's normals face the ray: into the glass)
+        vec3 out_dir = refract(dir, b.n, ior);
+        if (dot(out_dir, out_dir) > 0.0) {
+            tint *= diffuse_layer(surface_metal_rough(b).y, dot(b.n, -dir), material_specular(b.material));
+            o = offset_ray_origin(b.p, -b.ng);
+            dir = out_dir;
+            if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) return tint * world_radiance(dir, 0.0);
+            break;
+        }
+        dir = reflect(dir, b.n);
+        o = offset_ray_origin(b.p, b.ng);
     }
-    if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) return tint * world_radiance(dir, 0.0);
-    return tint * hit_light(b, dir, pos, world_irradiance(b.n));  // (unoccluded: no rays, no noise)
+    return tint * hit_light(b, dir, pos, world_irradiance(b.n));
 }
 #endif
 

@@ -49,6 +49,9 @@ def _dot(a, b):
     return (a * b).sum(-1)
 
 
+TRANSMIT_INSIDE = 3  # scene_lighting.glsl
+
+
 def _refract(i, n, eta):
     """GLSL's refract(i, n, eta) per row (eta per row or one), float32; zero rows where it cannot refract."""
     eta = np.broadcast_to(np.asarray(eta, F32), (len(i),))
@@ -462,45 +465,60 @@ class SceneReferenceSampler:
 
     def _transmitted_light(self, s, d):
         """scene_lighting.glsl transmitted_light: (n, 3) the light through transmitting surfaces ``s`` seen
-        along ``d`` (refracted in, and out of the same object's far side, tinted there, or on unrefracted
-        through a sheet), before their tint and share at ``s``."""
+        along ``d`` (refracted in; inside, tinted at every side met and refracted out, or reflected on
+        where it cannot, dark after TRANSMIT_INSIDE sides; a sheet's ray goes on refracted), before their
+        tint and share at ``s``."""
         ior = self.mats[s["material"], 12, 1]
         o = offset_ray_origin(s["p"], -s["ng"])
         ray = _refract(d, s["n"], (F32(1) / ior).astype(F32))
         straight = (_dot(ray, ray) == 0) | (_dot(ray, s["ng"]) >= 0)
         ray[straight] = d[straight]
         out = np.zeros((len(d), 3), F32)
-        go_o, go_d = o.copy(), d.copy()  # a sheet (or nothing behind): on from s along d
-        go = np.ones(len(d), bool)
         tint = np.ones((len(d), 3), F32)
-        hit = self._trace(o, ray, 0.0, np.inf)
-        h = np.flatnonzero(hit["instance"] >= 0)
-        if len(h):
-            b = self._surface(o[h], ray[h], {k: v[h] for k, v in hit.items()})
-            far = (b["instance"] == s["instance"][h]) & (b["material"] == s["material"][h])
-            j = h[far]
-            bf = {k: v[far] for k, v in b.items()}
-            bn, bng, bp = bf["n"], bf["ng"], bf["p"]
+        shade_o, shade_d = np.zeros_like(o), np.zeros_like(d)  # the rays whose outside hit brings its light
+        shade = np.zeros(len(d), bool)
+        active = np.arange(len(d))
+        for k in range(TRANSMIT_INSIDE + 1):
+            if not len(active):
+                break
+            hit = self._trace(o[active], ray[active], 0.0, np.inf)
+            met = hit["instance"] >= 0
+            gone = active[~met]
+            out[gone] = tint[gone] * self._world_radiance(ray[gone], 0.0)
+            h = active[met]
+            if not len(h):
+                break
+            b = self._surface(o[h], ray[h], {key: v[met] for key, v in hit.items()})
+            same = (b["instance"] == s["instance"][h]) & (b["material"] == s["material"][h])
+            shade[h[~same]] = True  # a sheet's ray, on refracted
+            shade_o[h[~same]], shade_d[h[~same]] = o[h[~same]], ray[h[~same]]
+            j = h[same]
+            if k == TRANSMIT_INSIDE or not len(j):
+                break  # (rows still inside stay dark)
+            bf = {key: v[same] for key, v in b.items()}
             m = self.mats[bf["material"]]
-            tint[j] = self._base(bf, m)[:, :3]
-            out_ray = _refract(ray[j], bn, ior[j])
-            tir = _dot(out_ray, out_ray) == 0
-            if tir.any():
-                inner = (ray[j[tir]] - F32(2) * _dot(bn[tir], ray[j[tir]])[:, None] * bn[tir]).astype(F32)
-                out[j[tir]] = tint[j[tir]] * self._world_radiance(inner, 0.0)
-                go[j[tir]] = False
-            layer = diffuse_layer(m[:, 2, 1], _dot(bn, -ray[j]), m[:, 11, 2])
-            tint[j] = np.where(tir[:, None], tint[j], tint[j] * layer[:, None])
-            go_o[j[~tir]] = offset_ray_origin(bp[~tir], -bng[~tir])
-            go_d[j[~tir]] = out_ray[~tir]
-        g = np.flatnonzero(go)
-        hit = self._trace(go_o[g], go_d[g], 0.0, np.inf)
-        seen = hit["instance"] >= 0
-        out[g[~seen]] = tint[g[~seen]] * self._world_radiance(go_d[g[~seen]], 0.0)
-        k = g[seen]
+            tint[j] = tint[j] * self._base(bf, m)[:, :3]
+            out_ray = _refract(ray[j], bf["n"], ior[j])
+            leaves = _dot(out_ray, out_ray) > 0
+            x = j[leaves]
+            layer = diffuse_layer(m[leaves, 2, 1], _dot(bf["n"][leaves], -ray[x]), m[leaves, 11, 2])
+            tint[x] = tint[x] * layer[:, None]
+            shade[x] = True
+            shade_o[x] = offset_ray_origin(bf["p"][leaves], -bf["ng"][leaves])
+            shade_d[x] = out_ray[leaves]
+            r = j[~leaves]  # total internal reflection: on inside
+            bn = bf["n"][~leaves]
+            ray[r] = (ray[r] - F32(2) * _dot(bn, ray[r])[:, None] * bn).astype(F32)
+            o[r] = offset_ray_origin(bf["p"][~leaves], bf["ng"][~leaves])
+            active = r
+        g = np.flatnonzero(shade)
+        hit = self._trace(shade_o[g], shade_d[g], 0.0, np.inf)
+        met = hit["instance"] >= 0
+        out[g[~met]] = tint[g[~met]] * self._world_radiance(shade_d[g[~met]], 0.0)
+        k = g[met]
         if len(k):
-            b = self._surface(go_o[k], go_d[k], {key: v[seen] for key, v in hit.items()})
-            out[k] = tint[k] * self._hit_light(b, go_d[k])
+            b = self._surface(shade_o[k], shade_d[k], {key: v[met] for key, v in hit.items()})
+            out[k] = tint[k] * self._hit_light(b, shade_d[k])
         return out
 
     def _transmission(self, s, d, base, m):
