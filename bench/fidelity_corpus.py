@@ -162,6 +162,20 @@ def mix_shader(nt, fac, a, b):
     return m
 
 
+def _tiled_floor(rotation_z=0.0):
+    """A floor of 10 m tiled 4x4 by a checker image through a Mapping node (turned by ``rotation_z``)."""
+    bpy = _bpy()
+    floor = _material("Tiled", (1, 1, 1), Roughness=0.7)
+    nt = floor.node_tree
+    tex = shader_node(nt, "ShaderNodeTexImage")
+    tex.image = _checker_image("Tiles")
+    mapping = shader_node(nt, "ShaderNodeMapping", Rotation=(0.0, 0.0, rotation_z), Scale=(4.0, 4.0, 1.0))
+    nt.links.new(shader_node(nt, "ShaderNodeTexCoord").outputs["UV"], mapping.inputs["Vector"])
+    nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+    nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
+    _object(bpy.ops.mesh.primitive_plane_add, floor, size=10)
+
+
 # -- the scenes ------------------------------------------------------------------------------------
 
 def hdri_metal():
@@ -365,15 +379,7 @@ def shader_mixes():
     _uniform_world((0.5, 0.55, 0.65), 0.8)
     _sun(energy=2.5, rotation=(0.5, 0.3, 2.2))
 
-    floor = _material("Tiled", (1, 1, 1), Roughness=0.7)
-    nt = floor.node_tree
-    tex = shader_node(nt, "ShaderNodeTexImage")
-    tex.image = _checker_image("Tiles")
-    mapping = shader_node(nt, "ShaderNodeMapping", Rotation=(0.0, 0.0, 0.35), Scale=(4.0, 4.0, 1.0))
-    nt.links.new(shader_node(nt, "ShaderNodeTexCoord").outputs["UV"], mapping.inputs["Vector"])
-    nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
-    nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
-    _object(bpy.ops.mesh.primitive_plane_add, floor, size=10)
+    _tiled_floor(rotation_z=0.35)
 
     mat, nt, surface = bare_material("FresnelMix")
     m = mix_shader(nt, shader_node(nt, "ShaderNodeFresnel", IOR=1.5).outputs[0],
@@ -499,15 +505,7 @@ def glass():
     _start()
     _uniform_world((0.5, 0.6, 0.75), 0.8)
     _sun(energy=3.0, rotation=(0.6, 0.2, 2.4))
-    floor = _material("Tiled", (1, 1, 1), Roughness=0.7)
-    nt = floor.node_tree
-    tex = shader_node(nt, "ShaderNodeTexImage")
-    tex.image = _checker_image("Tiles")
-    mapping = shader_node(nt, "ShaderNodeMapping", Scale=(4.0, 4.0, 1.0))
-    nt.links.new(shader_node(nt, "ShaderNodeTexCoord").outputs["UV"], mapping.inputs["Vector"])
-    nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
-    nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
-    _object(bpy.ops.mesh.primitive_plane_add, floor, size=10)
+    _tiled_floor()
     for x, colour in ((-1.6, (0.8, 0.15, 0.1)), (0.0, (0.15, 0.7, 0.2)), (1.6, (0.9, 0.7, 0.1))):
         _object(bpy.ops.mesh.primitive_cube_add, _material(f"Box {x:g}", colour, Roughness=0.5), size=0.9,
                 location=(x, 1.6, 0.45))
