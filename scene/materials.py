@@ -284,7 +284,7 @@ _AS_DIFFUSE = {"ShaderNodeBsdfTranslucent": "its light through the surface",
                "ShaderNodeBsdfHair": "the hair shading", "ShaderNodeBsdfHairPrincipled": "the hair shading",
                "ShaderNodeBsdfRayPortal": "the portal"}
 _GLOSSY = ("ShaderNodeBsdfGlossy", "ShaderNodeBsdfAnisotropic")
-_SEE_THROUGH = ("ShaderNodeBsdfGlass", "ShaderNodeBsdfRefraction")
+_TRANSMITTING = ("ShaderNodeBsdfGlass", "ShaderNodeBsdfRefraction")
 _FRESNEL = ("ShaderNodeFresnel", "ShaderNodeLayerWeight")  # a Mix Shader factor that picks the glossy rim
 
 
@@ -325,7 +325,7 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
                         roughness=roughness, **read, vertex_color=attribute)
     if kind == "ShaderNodeBsdfTransparent":
         return Material(alpha=0.0, source="transparent")
-    if kind in _SEE_THROUGH:
+    if kind in _TRANSMITTING:
         base, tex, uv, attribute = _colour_input(node, node.inputs["Color"], stack, textures, say)
         (roughness,), read = _metal_rough(node, stack, textures, say, ("Roughness",))
         read.update(_normal_map(node, stack, textures, say))
@@ -427,7 +427,7 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         roughness=ka * a.roughness + kb * b.roughness,
         specular=ka * a.specular + kb * b.specular,
         transmission=ka * a.transmission + kb * b.transmission,
-        ior=a.ior if kb == 0 or (ka > 0 and a.transmission >= b.transmission) else b.ior,
+        ior=a.ior if ka * a.transmission >= kb * b.transmission else b.ior,  # the side that transmits more
         emission=_rgb((1.0 - f) * np.asarray(a.emission, np.float64) + f * np.asarray(b.emission, np.float64)),
         texture=texture,
         uv_transform=a.uv_transform if texture == a.texture else b.uv_transform,
@@ -778,7 +778,7 @@ def _transmitted(node, stack: tuple, say: _Notes, metallic: float, roughness: fl
 
 def _note_rough_transmission(node, roughness: float, say: _Notes):
     """Name what a transmitting surface's refraction leaves out: it is traced as through a smooth surface
-    (one refracted ray in and one out; core of the engine: scene_lighting.glsl transmitted_light)."""
+    (scene_lighting.glsl: transmitted_light)."""
     if roughness > 0.1:
         say.add(f"{_node_name(node)}: the light through the surface is refracted as through a smooth one "
                 f"(roughness {roughness:g} does not blur it)")
