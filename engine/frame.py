@@ -188,10 +188,9 @@ class FrameRenderer:
         if window != border:  # the border's own pixels (rows bottom to top, as the window's origin)
             x, y = border[0] - window[0], border[1] - window[1]
             w, h = border[2], border[3]
-            image, level_map, mask, albedo, depth = (
-                np.ascontiguousarray(a[y:y + h, x:x + w]) for a in (image, level_map, mask, albedo, depth))
-            if naive_image is not None:
-                naive_image = np.ascontiguousarray(naive_image[y:y + h, x:x + w])
+            image, level_map, mask, albedo, depth, naive_image = (
+                None if a is None else np.ascontiguousarray(a[y:y + h, x:x + w])
+                for a in (image, level_map, mask, albedo, depth, naive_image))
             stats["traced_window"] = list(window)
         error = None
         if options.error_pass:  # the benchmarks' measures: non-finite pixels are NaN and left out of E

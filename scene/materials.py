@@ -732,7 +732,7 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
         alpha=alpha,
         metallic=metallic,
         roughness=roughness,
-        specular=_dielectric_f0(node, stack, say),
+        specular=_dielectric_f0(node, stack, say, ior),
         transmission=transmission,
         ior=max(ior, 1.0),
         **read,
@@ -753,7 +753,9 @@ def dielectric_f0(ior: float, level: float) -> float:
     return ((ior - 1.0) / (ior + 1.0)) ** 2 * 2.0 * max(float(level), 0.0)
 
 
-def _dielectric_f0(node, stack: tuple, say: _Notes) -> float:
+def _dielectric_f0(node, stack: tuple, say: _Notes, ior: float) -> float:
+    """A Principled BSDF's F0 (:func:`dielectric_f0`) from its IOR ``ior`` (read once by the caller, which
+    keeps it for the refraction) and its Specular IOR Level; a Specular Tint is named."""
     if "IOR" not in node.inputs or "Specular IOR Level" not in node.inputs:
         return Material.specular
     tint = node.inputs.get("Specular Tint")
@@ -761,7 +763,7 @@ def _dielectric_f0(node, stack: tuple, say: _Notes) -> float:
     # (a linked tint is named with the other linked inputs the engine does not read)
     if value is not None and any(abs(c - 1.0) > 1e-6 for c in as_colour(value)[:3]):
         say.add(f"{_node_name(node)} input 'Specular Tint' is not evaluated; the specular is left untinted")
-    return dielectric_f0(_float_input(node, "IOR", stack, say), _float_input(node, "Specular IOR Level", stack, say))
+    return dielectric_f0(ior, _float_input(node, "Specular IOR Level", stack, say))
 
 
 def _transmitted(node, stack: tuple, say: _Notes, metallic: float, roughness: float) -> float:
