@@ -210,9 +210,9 @@ float unshadowed_specular(int i, Surface s, vec3 v, float roughness, vec2 rot, i
         vec3 l, e;
         float dist;
         if (!light_sample(i, s.p, pattern_point(m, n, rot), l, dist, e)) continue;
-        float cos_s = dot(s.n, l);
+        float cos_s = dot(s.ns, l);
         if (cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
-        spec += luminance(e * cos_s) * specular_brdf(s.n, v, l, roughness);
+        spec += luminance(e * cos_s) * specular_brdf(s.ns, v, l, roughness);
     }
     return spec / float(n);
 }
@@ -241,10 +241,10 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
             float dist;
             vec2 u = bounce < 0 ? pattern_point(j, n, rot) : pattern_point(bounce, SCENE_INDIRECT_SAMPLES, rot);
             if (!light_sample(i, s.p, u, l, dist, e)) continue;
-            float cos_s = dot(s.n, l);
-            if (cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
-            vec3 ei = e * cos_s;
-            float w = luminance(ei) * specular_brdf(s.n, v, l, roughness);
+            float cos_d = dot(s.n, l), cos_s = dot(s.ns, l);  // (the diffuse's normal and the lobe's)
+            if ((cos_d <= 0.0 && cos_s <= 0.0) || dot(s.ng, l) <= 0.0) continue;
+            vec3 ei = e * max(cos_d, 0.0);
+            float w = cos_s > 0.0 ? luminance(e * cos_s) * specular_brdf(s.ns, v, l, roughness) : 0.0;
             spec_all += w;
             if (shadowed(s.p, s.ng, l, dist * 0.9999)) continue;
             acc += ei;
@@ -270,7 +270,7 @@ vec3 light_ratio(vec3 seen, vec3 all) {
 // caller has read for its lights already), its diffuse layer share, and `emission`.
 vec4 scene_composite(Surface s, vec3 d, vec4 base, vec2 mr, vec3 emission, vec4 light, vec3 reflection) {
     float specular = material_specular(s.material);
-    return scene_compose(base.rgb, diffuse_layer(mr.y, dot(s.n, -d), specular), mr.x, specular, emission, light,
+    return scene_compose(base.rgb, diffuse_layer(mr.y, dot(s.ns, -d), specular), mr.x, specular, emission, light,
                          reflection);
 }
 
@@ -392,12 +392,12 @@ struct Mirror {
 
 Mirror surface_mirror(Surface s, vec3 d, vec3 base, float metallic, float roughness) {
     Mirror m;
-    float nv = max(dot(s.n, -d), 1e-4);
+    float nv = max(dot(s.ns, -d), 1e-4);
     vec2 ab = env_brdf(roughness, nv);
     m.weight = layer_reflectance(ab, base, metallic, material_specular(s.material));
-    m.r = reflect(d, s.n);
-    if (dot(m.r, s.ng) <= 0.0) m.r = reflect(d, s.ng);  // an interpolated normal turned it into the surface
-    m.sky = world_reflection(s.n, m.r, roughness);
+    m.r = reflect(d, s.ns);
+    if (dot(m.r, s.ng) <= 0.0) m.r = reflect(d, s.ng);  // (a view from behind ng: no normal reflects it off)
+    m.sky = world_reflection(s.ns, m.r, roughness);
     m.rough = smoothstep(REFLECTION_SHARP, REFLECTION_ROUGH, roughness);
     return m;
 }
@@ -413,7 +413,7 @@ const int LOBE_RAYS = 8;
 float lobe_blocked_share(Surface s, vec3 d, float roughness, vec2 pos) {
     float a = roughness * roughness;
     vec3 t, b;
-    basis(s.n, t, b);
+    basis(s.ns, t, b);
     vec2 rot = pattern_rotation(pos, 4u);
     vec3 o = offset_ray_origin(s.p, s.ng);
     float blocked = 0.0, counted = 0.0;
@@ -422,9 +422,9 @@ float lobe_blocked_share(Surface s, vec3 d, float roughness, vec2 pos) {
         float ct = sqrt((1.0 - u.x) / (1.0 + (a * a - 1.0) * u.x));
         float st = sqrt(max(1.0 - ct * ct, 0.0));
         float phi = 2.0 * SCENE_PI * u.y;
-        vec3 h = (st * cos(phi)) * t + (st * sin(phi)) * b + ct * s.n;
+        vec3 h = (st * cos(phi)) * t + (st * sin(phi)) * b + ct * s.ns;
         vec3 l = reflect(d, h);
-        if (dot(l, s.ng) <= 0.0 || dot(l, s.n) <= 0.0) continue;
+        if (dot(l, s.ng) <= 0.0 || dot(l, s.ns) <= 0.0) continue;
         counted += 1.0;
         if (scene_occluded(o, l, 0.0, SCENE_INF)) blocked += 1.0;
     }
@@ -476,7 +476,7 @@ const int TRANSMIT_INSIDE = 3;  // the surfaces a refracted ray meets inside a g
 vec3 transmitted_light(Surface s, vec3 d, vec2 pos) {
     float ior = material_ior(s.material);
     vec3 o = offset_ray_origin(s.p, -s.ng);
-    vec3 dir = refract(d, s.n, 1.0 / ior);
+    vec3 dir = refract(d, s.ns, 1.0 / ior);
     if (dot(dir, dir) == 0.0 || dot(dir, s.ng) >= 0.0) dir = d;  // (a normal map may turn n past ng)
     vec3 tint = vec3(1.0);
     Surface b;
@@ -485,15 +485,15 @@ vec3 transmitted_light(Surface s, vec3 d, vec2 pos) {
         if (b.instance != s.instance || b.material != s.material) break;  // (a sheet's ray goes on)
         if (k == TRANSMIT_INSIDE) return vec3(0.0);  // still inside
         tint *= surface_base(b).rgb;  // (b's normals face the ray: into the glass)
-        vec3 out_dir = refract(dir, b.n, ior);
+        vec3 out_dir = refract(dir, b.ns, ior);
         if (dot(out_dir, out_dir) > 0.0) {
-            tint *= diffuse_layer(surface_metal_rough(b).y, dot(b.n, -dir), material_specular(b.material));
+            tint *= diffuse_layer(surface_metal_rough(b).y, dot(b.ns, -dir), material_specular(b.material));
             o = offset_ray_origin(b.p, -b.ng);
             dir = out_dir;
             if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) return tint * world_radiance(dir, 0.0);
             break;
         }
-        dir = reflect(dir, b.n);
+        dir = reflect(dir, b.ns);
         o = offset_ray_origin(b.p, b.ng);
     }
     return tint * hit_light(b, dir, pos, world_irradiance(b.n));
@@ -507,7 +507,7 @@ vec3 surface_transmission(Surface s, vec3 d, vec3 base, float roughness, vec2 po
 #if SCENE_HAS_TRANSMISSION
     float share = material_transmission(s.material);
     if (share <= 0.0) return vec3(0.0);
-    float layer = diffuse_layer(roughness, dot(s.n, -d), material_specular(s.material));
+    float layer = diffuse_layer(roughness, dot(s.ns, -d), material_specular(s.material));
     precise vec3 through = (share * layer) * base * transmitted_light(s, d, pos);
     return through;
 #else
@@ -517,7 +517,7 @@ vec3 surface_transmission(Surface s, vec3 d, vec3 base, float roughness, vec2 po
 
 // The share of the light a surface's diffuse base gets (diffuse_layer), less what it transmits.
 float surface_diffuse_share(Surface s, vec3 d, float roughness, float specular) {
-    return diffuse_layer(roughness, dot(s.n, -d), specular) * (1.0 - material_transmission(s.material));
+    return diffuse_layer(roughness, dot(s.ns, -d), specular) * (1.0 - material_transmission(s.material));
 }
 
 // The reflection of m where its mirror ray brought back `hit`.

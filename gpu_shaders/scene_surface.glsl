@@ -43,6 +43,8 @@ struct Surface {
     vec3 ng;       // geometric normal, facing the incoming ray
     vec3 n;        // shading normal, same side as ng
     vec3 nb;       // the shading normal before a Normal Map: the surface's shape (the guide's and reuse's)
+    vec3 ns;       // the specular lobes' normal: n as far turned toward ng as the view needs to reflect off
+                   // the surface (valid_specular_normal)
     vec2 uv;
     int material;
     int instance;
@@ -246,6 +248,32 @@ bool material_normal_mapped(int m) {
 #endif
 }
 
+// The normal of the specular lobes (reflection, highlights, the layer's Fresnel, refraction) at a surface of
+// geometric normal ng and shading normal n seen from direction v (toward the viewer, on ng's side), as
+// Cycles' bump map correction gives it to its glossy closures (ensure_valid_specular_reflection; the diffuse
+// keeps n): n turned toward ng in their common plane just as far as its mirror direction of v needs to rise
+// min(0.9 v.ng, 0.01) over the surface. A Normal Map's normal tilted away from a grazing view faces away
+// from the viewer, and an interpolated normal does so at a smooth mesh's outline: their reflection turns
+// into the surface (the mirror ray fell back to ng's, an image of what lies the other way: black patches on
+// a normal-mapped metal, FLIP 0.228 -> 0.180 on the fidelity corpus's pbr_maps). With
+// n' = sin(th) x + cos(th) ng (x: n's part along the surface), the mirror direction's height over the
+// surface is vx sin(2 th) + vz cos(2 th) = r cos(2 th - a) (vx, vz: v along x and along ng; r, a: that
+// vector's length and angle from ng), which the least turn from n brings down to the bound at
+// 2 th = a + acos(bound / r) (at th = 0, ng itself, the height vz is above the bound).
+vec3 valid_specular_normal(vec3 ng, vec3 v, vec3 n) {
+    float vz = dot(v, ng);
+    float bound = min(0.9 * vz, 0.01);
+    if (!(vz > 0.0) || dot(reflect(-v, n), ng) >= bound) return n;
+    vec3 x = n - dot(n, ng) * ng;
+    float lx = length(x);
+    if (!(lx > 0.0)) return n;
+    x /= lx;
+    float vx = dot(v, x);
+    float r = sqrt(vx * vx + vz * vz);
+    float th = 0.5 * (atan(vx, vz) + acos(clamp(bound / r, -1.0, 1.0)));
+    return normalize(sin(th) * x + cos(th) * ng);
+}
+
 #if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES
 // The shading normal of s through its material's tangent-space Normal Map and Bump from an image
 // (scene/data.py: Material.normal_texture, bump_texture), both in the frame of the triangle's UVs (from its
@@ -360,6 +388,7 @@ Surface surface_at(vec3 o, vec3 d, Hit h) {
 #if SCENE_HAS_NORMAL_MAP && SCENE_HAS_TEXTURES
     s.n = normal_mapped(s, h, vec2(a0.w, a3.x), vec2(a1.w, a3.y), vec2(a2.w, a3.z));
 #endif
+    s.ns = valid_specular_normal(ng, -d, s.n);
     return s;
 }
 

@@ -66,6 +66,26 @@ def _normalize(v):
     return (v / np.sqrt(_dot(v, v))[..., None]).astype(F32)
 
 
+def valid_specular_normal(ng, v, n):
+    """scene_surface.glsl valid_specular_normal per row: shading normals ``n`` turned toward the geometric
+    normals ``ng`` just as far as their mirror directions of ``v`` (toward the viewer) need to rise
+    min(0.9 v.ng, 0.01) over the surfaces (Cycles' bump map correction of its glossy closures' normal)."""
+    vz = _dot(v, ng)
+    bound = np.minimum(F32(0.9) * vz, F32(0.01)).astype(F32)
+    r = (F32(2) * _dot(n, v)[:, None] * n - v).astype(F32)
+    x = (n - _dot(n, ng)[:, None] * ng).astype(F32)
+    lx = np.sqrt(_dot(x, x))
+    turn = np.flatnonzero((vz > 0) & (_dot(r, ng) < bound) & (lx > 0))
+    out = n.copy()
+    if len(turn):
+        xt = (x[turn] / lx[turn, None]).astype(F32)
+        vx, vzt = _dot(v[turn], xt), vz[turn]
+        rad = np.sqrt(vx * vx + vzt * vzt)
+        th = (F32(0.5) * (np.arctan2(vx, vzt) + np.arccos(np.clip(bound[turn] / rad, -1, 1)))).astype(F32)
+        out[turn] = _normalize(np.sin(th)[:, None] * xt + np.cos(th)[:, None] * ng[turn])
+    return out
+
+
 def _u32(x):
     return np.asarray(int(x) & 0xFFFFFFFF, np.uint32)
 
@@ -262,8 +282,8 @@ class SceneReferenceSampler:
         ng[back] = -ng[back]
         n[back] = -n[back]
         colour = np.einsum("kc,kcj->kj", w, self.colors[tri]).astype(F32)
-        return {"p": p, "ng": ng, "n": n, "uv": uv, "material": material, "t": t, "color": colour,
-                "instance": inst}
+        return {"p": p, "ng": ng, "n": n, "ns": valid_specular_normal(ng, -d, n), "uv": uv, "material": material,
+                "t": t, "color": colour, "instance": inst}
 
     def _base(self, s, m):
         """scene_surface.glsl surface_base: the material's base colour, times the vertex colour where the
@@ -356,10 +376,11 @@ class SceneReferenceSampler:
                 point = pattern_point(j, ns, rot) if bounce < 0 else pattern_point(bounce, self.s.indirect_samples, rot)
                 u = np.broadcast_to(point, (n, 2)).astype(F32)
                 lv, dist, e, ok = self._light_sample(i, s["p"], u)
-                cos_s = _dot(s["n"], lv)
-                ok = ok & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
-                ei = e * cos_s[:, None]
-                w = np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), F32(0)).astype(F32)
+                cos_d, cos_s = _dot(s["n"], lv), _dot(s["ns"], lv)  # (the diffuse's normal and the lobe's)
+                ok = ok & ((cos_d > 0) | (cos_s > 0)) & (_dot(s["ng"], lv) > 0)
+                ei = e * np.maximum(cos_d, F32(0))[:, None]
+                w = np.where(ok & (cos_s > 0), luminance(e * cos_s[:, None]) * specular_brdf(s["ns"], v, lv, roughness),
+                             F32(0)).astype(F32)
                 spec_all += w
                 if self.s.shadows:
                     idx = np.flatnonzero(ok)
@@ -385,10 +406,10 @@ class SceneReferenceSampler:
         for m in range(points):
             u = np.broadcast_to(pattern_point(m, points, rot), (n, 2)).astype(F32)
             lv, _, e, ok = self._light_sample(i, s["p"], u)
-            cos_s = _dot(s["n"], lv)
+            cos_s = _dot(s["ns"], lv)
             ok = ok & (cos_s > 0) & (_dot(s["ng"], lv) > 0)
             ei = e * cos_s[:, None]
-            spec += np.where(ok, luminance(ei) * specular_brdf(s["n"], v, lv, roughness), F32(0)).astype(F32)
+            spec += np.where(ok, luminance(ei) * specular_brdf(s["ns"], v, lv, roughness), F32(0)).astype(F32)
         return (spec / F32(points)).astype(F32)
 
     def _world_radiance(self, d, lod):
@@ -409,19 +430,19 @@ class SceneReferenceSampler:
 
     def _mirror(self, s, d, base, metallic, roughness):
         """scene_lighting.glsl surface_mirror: (weight, mirror direction, ray origin, blurred world, rough)."""
-        nv = np.maximum(_dot(s["n"], -d), F32(1e-4))
+        nv = np.maximum(_dot(s["ns"], -d), F32(1e-4))
         ab = env_brdf(roughness, nv)
         weight = layer_reflectance(ab, base, metallic, self.mats[s["material"]][:, 11, 2])
 
         def reflect(nrm):
             return (d - F32(2) * _dot(nrm, d)[:, None] * nrm).astype(F32)
 
-        r = reflect(s["n"])
+        r = reflect(s["ns"])
         into = _dot(r, s["ng"]) <= 0
         r[into] = reflect(s["ng"])[into]
         o = offset_ray_origin(s["p"], s["ng"])
         if self.maps is not None:
-            look, lod = reflection_lookup(s["n"], r, roughness, self.maps.width0, len(self.maps.levels))
+            look, lod = reflection_lookup(s["ns"], r, roughness, self.maps.width0, len(self.maps.levels))
             sky = self._world_radiance(look, lod)
         else:
             sky = self._world_radiance(r, np.zeros(len(d), F32))
@@ -458,7 +479,7 @@ class SceneReferenceSampler:
         bm, br = m[:, 2, 0], m[:, 2, 1]
         D, S = self._direct(b, -r, br, bounce=0)
         D = D + self._world_irradiance(b["n"])
-        layer = diffuse_layer(br, _dot(b["n"], -r), m[:, 11, 2])
+        layer = diffuse_layer(br, _dot(b["ns"], -r), m[:, 11, 2])
         base = self._base(b, m)
         return ((base * layer[:, None]) * (1 - bm)[:, None] * D + layer_f0(base, bm, m[:, 11, 2])
                 * np.maximum(S, 0)[:, None] + m[:, 1, :3])
@@ -470,7 +491,7 @@ class SceneReferenceSampler:
         tint and share at ``s``."""
         ior = self.mats[s["material"], 12, 1]
         o = offset_ray_origin(s["p"], -s["ng"])
-        ray = _refract(d, s["n"], (F32(1) / ior).astype(F32))
+        ray = _refract(d, s["ns"], (F32(1) / ior).astype(F32))
         straight = (_dot(ray, ray) == 0) | (_dot(ray, s["ng"]) >= 0)
         ray[straight] = d[straight]
         out = np.zeros((len(d), 3), F32)
@@ -498,16 +519,16 @@ class SceneReferenceSampler:
             bf = {key: v[same] for key, v in b.items()}
             m = self.mats[bf["material"]]
             tint[j] = tint[j] * self._base(bf, m)[:, :3]
-            out_ray = _refract(ray[j], bf["n"], ior[j])
+            out_ray = _refract(ray[j], bf["ns"], ior[j])
             leaves = _dot(out_ray, out_ray) > 0
             x = j[leaves]
-            layer = diffuse_layer(m[leaves, 2, 1], _dot(bf["n"][leaves], -ray[x]), m[leaves, 11, 2])
+            layer = diffuse_layer(m[leaves, 2, 1], _dot(bf["ns"][leaves], -ray[x]), m[leaves, 11, 2])
             tint[x] = tint[x] * layer[:, None]
             shade[x] = True
             shade_o[x] = offset_ray_origin(bf["p"][leaves], -bf["ng"][leaves])
             shade_d[x] = out_ray[leaves]
             r = j[~leaves]  # total internal reflection: on inside
-            bn = bf["n"][~leaves]
+            bn = bf["ns"][~leaves]
             ray[r] = (ray[r] - F32(2) * _dot(bn, ray[r])[:, None] * bn).astype(F32)
             o[r] = offset_ray_origin(bf["p"][~leaves], bf["ng"][~leaves])
             active = r
@@ -527,7 +548,7 @@ class SceneReferenceSampler:
         share = m[:, 12, 0]
         t = np.flatnonzero(share > 0)
         if len(t):
-            layer = diffuse_layer(m[t, 2, 1], _dot(s["n"][t], -d[t]), m[t, 11, 2])
+            layer = diffuse_layer(m[t, 2, 1], _dot(s["ns"][t], -d[t]), m[t, 11, 2])
             light = self._transmitted_light({k: v[t] for k, v in s.items()}, d[t])
             out[t] = ((share[t] * layer)[:, None] * base[t] * light).astype(F32)
         return out
@@ -537,7 +558,7 @@ class SceneReferenceSampler:
         of them, half-vectors at the pattern's points) above the surfaces that the scene blocks (1 where
         none is above)."""
         a = (roughness * roughness).astype(F32)
-        t, b = basis(s["n"])
+        t, b = basis(s["ns"])
         rot = pattern_rotation(self.s.seed, 4)
         o = offset_ray_origin(s["p"], s["ng"])
         blocked = np.zeros(len(d), F32)
@@ -547,9 +568,9 @@ class SceneReferenceSampler:
             ct = np.sqrt((F32(1) - u[0]) / (F32(1) + (a * a - F32(1)) * u[0])).astype(F32)
             st = np.sqrt(np.maximum(F32(1) - ct * ct, F32(0)))
             phi = F32(2) * PI * u[1]
-            h = ((st * np.cos(phi))[:, None] * t + (st * np.sin(phi))[:, None] * b + ct[:, None] * s["n"]).astype(F32)
+            h = ((st * np.cos(phi))[:, None] * t + (st * np.sin(phi))[:, None] * b + ct[:, None] * s["ns"]).astype(F32)
             ray = (d - F32(2) * _dot(h, d)[:, None] * h).astype(F32)
-            up = np.flatnonzero((_dot(ray, s["ng"]) > 0) & (_dot(ray, s["n"]) > 0))
+            up = np.flatnonzero((_dot(ray, s["ng"]) > 0) & (_dot(ray, s["ns"]) > 0))
             counted[up] += 1
             blocked[up[self._occluded(o[up], ray[up], np.inf)]] += 1
         return np.where(counted > 0, blocked / np.maximum(counted, F32(1)), F32(1)).astype(F32)
@@ -611,7 +632,7 @@ class SceneReferenceSampler:
             reflection = self._pixel_reflections(pixels, s, d, base, metallic, m[:, 2, 1])
         reflection = reflection + self._transmission(s, d, base, m)
         specular = m[:, 11, 2]
-        layer = diffuse_layer(m[:, 2, 1], _dot(s["n"], -d), specular) * (F32(1) - m[:, 12, 0])
+        layer = diffuse_layer(m[:, 2, 1], _dot(s["ns"], -d), specular) * (F32(1) - m[:, 12, 0])
         layer, metallic, specular = surface_shares(layer, metallic, specular)
         f0 = layer_f0(base, metallic, specular)
         c = base * layer[:, None] * (1 - metallic)[:, None] * light[:, :3] + f0 * light[:, 3:4] + reflection

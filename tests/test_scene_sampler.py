@@ -19,7 +19,7 @@ from pyramid.core.guide import same_surface
 from pyramid.gpu.pyramid import GPUPyramid
 from pyramid.gpu.reflection_grid import SPACING as GRID_SPACING
 from pyramid.samplers.scene import SceneSampler
-from pyramid.samplers.scene_reference import SceneReferenceSampler
+from pyramid.samplers.scene_reference import SceneReferenceSampler, valid_specular_normal
 from pyramid.scene.data import (
     LIGHT_AREA_RECT,
     LIGHT_POINT,
@@ -631,6 +631,103 @@ def test_a_normal_mapped_rough_surface_traces_its_own_reflections(gl):
     assert (diff[on_boxes] > 1e-5).mean() > 0.2  # the grid is in use on the boxes
 
 
+def test_valid_specular_normal_turns_only_as_far_as_the_reflection_needs():
+    """Cycles' bump map correction (scene_surface.glsl: valid_specular_normal; here the numpy twin's, which
+    the GLSL is tested against below): a shading normal whose mirror direction of the view would not rise
+    min(0.9 v.ng, 0.01) over the surface is turned toward the geometric normal, in their common plane, until
+    it rises exactly that much (the least turn); every other normal is left as it was. Hard cases: views
+    within 0.01 degrees of grazing, normals tilted up to 89.9 degrees, a normal equal to ng, a view along
+    ng."""
+    rng = np.random.default_rng(7)
+    n_rows = 20000
+    ng = _unit(rng.normal(size=(n_rows, 3)))
+    t = _unit(np.cross(ng, rng.normal(size=(n_rows, 3))))
+    b = np.cross(ng, t)
+
+    def around(elevation, azimuth):
+        return _unit(np.cos(elevation)[:, None] * (np.cos(azimuth)[:, None] * t + np.sin(azimuth)[:, None] * b)
+                     + np.sin(elevation)[:, None] * ng)
+
+    v = around(np.radians(rng.uniform(0.01, 90.0, n_rows)), rng.uniform(0, 2 * np.pi, n_rows))
+    n = around(np.radians(rng.uniform(0.1, 90.0, n_rows)), rng.uniform(0, 2 * np.pi, n_rows))
+    n[:100], v[100:200] = ng[:100], ng[100:200]
+    out = valid_specular_normal(ng, v, n)
+
+    def height(normal):
+        return _dot(2 * _dot(normal, v)[:, None] * normal - v, ng)
+
+    bound = np.minimum(0.9 * _dot(v, ng), 0.01)
+    valid = height(n) >= bound
+    assert 0.2 < valid.mean() < 0.9  # (both kinds, many of each)
+    np.testing.assert_array_equal(out[valid], n[valid])
+    turned = ~valid
+    np.testing.assert_allclose(np.linalg.norm(out, axis=-1), 1.0, atol=2e-6)
+    np.testing.assert_allclose(height(out)[turned], bound[turned], atol=1e-4)  # rises just to the bound
+    assert (_dot(out, ng)[turned] > _dot(n, ng)[turned]).all()  # turned toward ng
+    side = _unit(np.cross(n[turned], ng[turned]))
+    assert np.abs(_dot(out[turned], side)).max() < 2e-5  # in the plane of n and ng
+
+
+def _unit(v):
+    return (v / np.linalg.norm(v, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def _dot(a, b):
+    return (a * b).sum(-1)
+
+
+def test_a_normal_map_tilted_away_from_the_viewer_reflects_as_a_tilted_normal_does(gl):
+    """A Normal Map's normal and a smooth mesh's interpolated normal are corrected alike (the specular
+    lobes' normal, valid_specular_normal, for the mirror ray, the lobe, the highlights and the layer's
+    Fresnel; the diffuse keeps the shading normal). A rough metal and a glossy dielectric ground seen at
+    grazing angles, a box on it and a sun (no reflection grid: it leaves normal-mapped surfaces to their own
+    rays): with a Normal Map of one colour tilting every normal 30 degrees
+    away from the camera, the GLSL renders it as a ground whose corners carry that tilted normal, and that
+    one as its numpy twin (the shading tests' tolerance). Most of the ground's pixels need the correction
+    there: their shading normal faces away from the view."""
+    W, H = 60, 40
+    tilt = math.radians(30)
+    tilted = np.float32([0.0, math.sin(tilt), math.cos(tilt)])
+    base = scene(W, H, lights=("sun",))
+    ground = base.meshes[2]
+    cam = Camera(look_at((0.3, -6.0, 0.9), (0.0, 3.0, 0.2)), perspective(math.radians(40), W / H, 0.1, 100.0),
+                 False, 0.1, 100.0, (W, H), (0, 0, W, H))
+    tex = np.broadcast_to(np.float32([*(0.5 * tilted + 0.5), 1.0]), (2, 2, 4)).copy()
+    for ground_material in (Material("rough metal", (0.9, 0.8, 0.7), metallic=1.0, roughness=0.3),
+                            Material("glossy", (0.3, 0.4, 0.6), roughness=0.2)):
+        mapped = replace(base, meshes=[*base.meshes[:2], replace(ground, uv=(ground.vertices[ground.triangles][..., :2]
+                                                                          / 10.0 + 0.5).astype(np.float32))],
+                         materials=[*base.materials[:2], replace(ground_material, normal_texture=0)],
+                         textures=[Texture("tilt", tex, "REPEAT", "Closest")], camera=cam)
+        smooth = replace(base, meshes=[*base.meshes[:2], replace(ground, normals=np.broadcast_to(
+                             tilted, (len(ground.triangles), 3, 3)).copy())],
+                         materials=[*base.materials[:2], ground_material], camera=cam)
+        options = {"indirect": "none", "light_samples": 2, "antialias": False, "reflection_grid": False}
+        image_mapped = glsl_and_numpy_image(mapped, W, H, **options)
+        image, ref, ref_s, px, py = glsl_and_numpy(smooth, W, H, **options)
+        o, d, hit = ref_s._primary(px, py)
+        on_ground = hit["instance"] == 3
+        s = ref_s._surface(o[on_ground], d[on_ground], {k: v[on_ground] for k, v in hit.items()})
+        corrected = (np.abs(s["ns"] - s["n"]).max(-1) > 1e-4).mean()
+        assert on_ground.mean() > 0.4 and corrected > 0.5, (on_ground.mean(), corrected)
+        frac, mean = compare(image, ref)
+        assert frac >= 0.98 and mean < 1e-3, (ground_material.name, frac, mean)
+        ground_px = on_ground.reshape(H, W)
+        diff = np.abs(image_mapped - image)[..., :3].max(-1)
+        assert diff[ground_px].max() < 1e-3, (ground_material.name, diff[ground_px].max())
+
+
+def glsl_and_numpy_image(sc, w, h, **options):
+    """The naive GLSL render of ``sc`` alone (a scene the numpy twin does not model: image textures)."""
+    sampler = SceneSampler(sc, **options)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    try:
+        return pyr.render_naive(w, h)[0]
+    finally:
+        pyr.release()
+        sampler.release()
+
+
 def test_reflection_grid_interpolates_rough_reflections_on_their_surface(gl):
     """The reflection grid (gpu/reflection_grid.py): rough surfaces take their reflections from the anchors
     around them on the same surface, at anchors the reflection traced there (blurred); a sharp surface (the
@@ -780,7 +877,7 @@ def test_a_rough_lobe_beside_an_object_sees_the_world_past_it():
     over it, more of the rougher one (measured: 0.75 of it blocked at roughness 0.15, 0.57 at 0.5)."""
     d = np.float32([[0.0, 6.0, -3.0]]) / np.float32(math.hypot(6.0, 3.0))
     up = np.float32([[0, 0, 1], [0, 0, 1]])
-    ground = {"p": np.zeros((2, 3), np.float32), "n": up, "ng": up}
+    ground = {"p": np.zeros((2, 3), np.float32), "n": up, "ns": up, "ng": up}
     shares = {}
     for height in (None, 100.0, 0.6):
         sc = scene(lights=("sun",))
