@@ -255,7 +255,7 @@ bool material_normal_mapped(int m) {
 // min(0.9 v.ng, 0.01) over the surface. A Normal Map's normal tilted away from a grazing view faces away
 // from the viewer, and an interpolated normal does so at a smooth mesh's outline: their reflection turns
 // into the surface (the mirror ray fell back to ng's, an image of what lies the other way: black patches on
-// a normal-mapped metal, FLIP 0.228 -> 0.180 on the fidelity corpus's pbr_maps). With
+// a normal-mapped metal; FLIP 0.228 -> 0.165 on the fidelity corpus's pbr_maps). With
 // n' = sin(th) x + cos(th) ng (x: n's part along the surface), the mirror direction's height over the
 // surface is vx sin(2 th) + vz cos(2 th) = r cos(2 th - a) (vx, vz: v along x and along ng; r, a: that
 // vector's length and angle from ng), which the least turn from n brings down to the bound at
