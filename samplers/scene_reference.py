@@ -62,6 +62,11 @@ def _refract(i, n, eta):
     return out
 
 
+def _reflect(i, n):
+    """GLSL's reflect(i, n) per row, float32."""
+    return (i - F32(2) * _dot(n, i)[:, None] * n).astype(F32)
+
+
 def _normalize(v):
     return (v / np.sqrt(_dot(v, v))[..., None]).astype(F32)
 
@@ -72,7 +77,7 @@ def valid_specular_normal(ng, v, n):
     min(0.9 v.ng, 0.01) over the surfaces (Cycles' bump map correction of its glossy closures' normal)."""
     vz = _dot(v, ng)
     bound = np.minimum(F32(0.9) * vz, F32(0.01)).astype(F32)
-    r = (F32(2) * _dot(n, v)[:, None] * n - v).astype(F32)
+    r = _reflect(-v, n)
     x = (n - _dot(n, ng)[:, None] * ng).astype(F32)
     lx = np.sqrt(_dot(x, x))
     turn = np.flatnonzero((vz > 0) & (_dot(r, ng) < bound) & (lx > 0))
@@ -433,13 +438,9 @@ class SceneReferenceSampler:
         nv = np.maximum(_dot(s["ns"], -d), F32(1e-4))
         ab = env_brdf(roughness, nv)
         weight = layer_reflectance(ab, base, metallic, self.mats[s["material"]][:, 11, 2])
-
-        def reflect(nrm):
-            return (d - F32(2) * _dot(nrm, d)[:, None] * nrm).astype(F32)
-
-        r = reflect(s["ns"])
+        r = _reflect(d, s["ns"])
         into = _dot(r, s["ng"]) <= 0
-        r[into] = reflect(s["ng"])[into]
+        r[into] = _reflect(d[into], s["ng"][into])
         o = offset_ray_origin(s["p"], s["ng"])
         if self.maps is not None:
             look, lod = reflection_lookup(s["ns"], r, roughness, self.maps.width0, len(self.maps.levels))
@@ -496,8 +497,8 @@ class SceneReferenceSampler:
         ray[straight] = d[straight]
         out = np.zeros((len(d), 3), F32)
         tint = np.ones((len(d), 3), F32)
-        shade_o, shade_d = np.zeros_like(o), np.zeros_like(d)  # the rays whose outside hit brings its light
-        shade = np.zeros(len(d), bool)
+        shade_o, shade_d = np.zeros_like(o), np.zeros_like(d)  # the rays out of the glass, whose hit brings
+        shade = np.zeros(len(d), bool)  # its light
         active = np.arange(len(d))
         for k in range(TRANSMIT_INSIDE + 1):
             if not len(active):
@@ -511,8 +512,9 @@ class SceneReferenceSampler:
                 break
             b = self._surface(o[h], ray[h], {key: v[met] for key, v in hit.items()})
             same = (b["instance"] == s["instance"][h]) & (b["material"] == s["material"][h])
-            shade[h[~same]] = True  # a sheet's ray, on refracted
-            shade_o[h[~same]], shade_d[h[~same]] = o[h[~same]], ray[h[~same]]
+            sheet = h[~same]  # a sheet's ray, on refracted: what it hit brings its light
+            if len(sheet):
+                out[sheet] = tint[sheet] * self._hit_light({key: v[~same] for key, v in b.items()}, ray[sheet])
             j = h[same]
             if k == TRANSMIT_INSIDE or not len(j):
                 break  # (rows still inside stay dark)
@@ -528,8 +530,7 @@ class SceneReferenceSampler:
             shade_o[x] = offset_ray_origin(bf["p"][leaves], -bf["ng"][leaves])
             shade_d[x] = out_ray[leaves]
             r = j[~leaves]  # total internal reflection: on inside
-            bn = bf["ns"][~leaves]
-            ray[r] = (ray[r] - F32(2) * _dot(bn, ray[r])[:, None] * bn).astype(F32)
+            ray[r] = _reflect(ray[r], bf["ns"][~leaves])
             o[r] = offset_ray_origin(bf["p"][~leaves], bf["ng"][~leaves])
             active = r
         g = np.flatnonzero(shade)

@@ -318,18 +318,14 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
         return Material(base_color=base, texture=tex, uv_transform=uv, roughness=1.0, specular=0.0, source="diffuse",
                         vertex_color=attribute, **_normal_map(node, stack, textures, say))
     if kind in _GLOSSY:
-        base, tex, uv, attribute = _colour_input(node, node.inputs["Color"], stack, textures, say)
-        (roughness,), read = _metal_rough(node, stack, textures, say, ("Roughness",))
-        read.update(_normal_map(node, stack, textures, say))
+        base, tex, uv, attribute, roughness, read = _lobe_inputs(node, stack, textures, say)
         return Material(base_color=base, texture=tex, uv_transform=uv, metallic=1.0, source="glossy",
                         roughness=roughness, **read, vertex_color=attribute)
     if kind == "ShaderNodeBsdfTransparent":
         return Material(alpha=0.0, source="transparent")
     if kind in _TRANSMITTING:
-        base, tex, uv, attribute = _colour_input(node, node.inputs["Color"], stack, textures, say)
-        (roughness,), read = _metal_rough(node, stack, textures, say, ("Roughness",))
-        read.update(_normal_map(node, stack, textures, say))
-        ior = _float_input(node, "IOR", stack, say) if "IOR" in node.inputs else Material.ior
+        base, tex, uv, attribute, roughness, read = _lobe_inputs(node, stack, textures, say)
+        ior = _ior(node, stack, say)
         _note_rough_transmission(node, roughness, say)
         # A Refraction BSDF only refracts: no dielectric reflection (specular 0).
         specular = dielectric_f0(ior, 0.5) if kind == "ShaderNodeBsdfGlass" else 0.0
@@ -725,7 +721,7 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
     (roughness, metallic), read = _metal_rough(node, stack, textures, say, ("Roughness", "Metallic"))
     read.update(_normal_map(node, stack, textures, say))
     transmission = _transmitted(node, stack, say, metallic if "mr_texture" not in read else 0.0, roughness)
-    ior = _float_input(node, "IOR", stack, say) if "IOR" in node.inputs else Material.ior
+    ior = _ior(node, stack, say)
     return Material(
         name,
         base_color=base,
@@ -776,6 +772,20 @@ def _transmitted(node, stack: tuple, say: _Notes, metallic: float, roughness: fl
     if share > 0.0:
         _note_rough_transmission(node, roughness, say)
     return share
+
+
+def _lobe_inputs(node, stack: tuple, textures: TextureTable, say: _Notes):
+    """What a Glossy, Glass or Refraction BSDF's inputs give: its colour (base, texture, UV transform, colour
+    attribute), its roughness, and the Material fields its roughness image and Normal Map read."""
+    base, tex, uv, attribute = _colour_input(node, node.inputs["Color"], stack, textures, say)
+    (roughness,), read = _metal_rough(node, stack, textures, say, ("Roughness",))
+    read.update(_normal_map(node, stack, textures, say))
+    return base, tex, uv, attribute, roughness, read
+
+
+def _ior(node, stack: tuple, say: _Notes) -> float:
+    """A shader's IOR input (Material.ior's default where it has none)."""
+    return _float_input(node, "IOR", stack, say) if "IOR" in node.inputs else Material.ior
 
 
 def _note_rough_transmission(node, roughness: float, say: _Notes):

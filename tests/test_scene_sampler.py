@@ -703,7 +703,7 @@ def test_a_normal_map_tilted_away_from_the_viewer_reflects_as_a_tilted_normal_do
                              tilted, (len(ground.triangles), 3, 3)).copy())],
                          materials=[*base.materials[:2], ground_material], camera=cam)
         options = {"indirect": "none", "light_samples": 2, "antialias": False, "reflection_grid": False}
-        image_mapped = glsl_and_numpy_image(mapped, W, H, **options)
+        image_mapped = glsl_naive(mapped, W, H, **options)
         image, ref, ref_s, px, py = glsl_and_numpy(smooth, W, H, **options)
         o, d, hit = ref_s._primary(px, py)
         on_ground = hit["instance"] == 3
@@ -717,7 +717,7 @@ def test_a_normal_map_tilted_away_from_the_viewer_reflects_as_a_tilted_normal_do
         assert diff[ground_px].max() < 1e-3, (ground_material.name, diff[ground_px].max())
 
 
-def glsl_and_numpy_image(sc, w, h, **options):
+def glsl_naive(sc, w, h, **options):
     """The naive GLSL render of ``sc`` alone (a scene the numpy twin does not model: image textures)."""
     sampler = SceneSampler(sc, **options)
     pyr = GPUPyramid(sampler, DEFAULT)
