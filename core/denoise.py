@@ -92,11 +92,18 @@ def level_filter_steps(steps: tuple, spacing: float, filter_levels: bool = True)
     return LEVEL_STEPS if steps and filter_levels and spacing >= 1 else ()
 
 
-def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float = 1.0) -> np.ndarray:
+def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float = 1.0,
+            base: np.ndarray | None = None) -> np.ndarray:
     """``values`` (H, W, C) float32 filtered over the surfaces of ``guide`` (H, W, 4) uint32, one a-trous
     pass per entry of ``steps`` (in pixels of ``values``, a level of ``spacing`` output pixels: see
-    :func:`light_sigma`); a new array."""
+    :func:`light_sigma`); a new array.
+
+    ``base`` (H, W, C): where the values are a light less a base known at every pixel (a scene's light
+    base, samplers/scene.py), that base. The light weight then compares the values but scales by the light
+    itself (values plus base): the base's own detail is exact, neither noise nor an edge to keep, while the
+    noise grows with the whole light."""
     v = np.array(values, F32)
+    base = None if base is None else np.asarray(base, F32)
     h, w = v.shape[:2]
     check_guide(guide, w, h)
     nc = min(CHANNELS, v.shape[2])
@@ -104,10 +111,12 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float =
     normal = decode_normal(guide[..., 3])
     # the first step's light weight compares the despeckled light: a pixel far from all its neighbours
     # takes their taps and gives them its own (its light is spread, not lost)
-    light = _luminance(despeckle(v, guide, normal)) if steps else None
+    despeckled = despeckle(v, guide, normal) if steps else None
     for i, step in enumerate(steps):
         sigma = light_sigma(i, spacing)
-        luma = light if i == 0 else _luminance(v)
+        weighed = despeckled if i == 0 else v
+        luma = _luminance(weighed)
+        scaled = luma if base is None else _luminance(_with_base(weighed, base))
         centre_ok = hit & np.isfinite(v[..., :nc]).all(-1)
         acc = np.zeros((h, w, nc), F32)
         wsum = np.zeros((h, w), F32)
@@ -125,7 +134,7 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float =
                     c = c * c
                 lq = luma[iy][:, ix]
                 with np.errstate(invalid="ignore", over="ignore"):
-                    scale = sigma * np.maximum(np.maximum(luma, lq), F32(0)) + LIGHT_FLOOR
+                    scale = sigma * np.maximum(np.maximum(scaled, scaled[iy][:, ix]), F32(0)) + LIGHT_FLOOR
                     wl = np.exp(-np.abs(luma - lq) / scale).astype(F32)
                 k = (F32(TAPS[a + 2] * TAPS[b + 2]) * c) * wl
                 k = np.where(ok, k, F32(0))
@@ -136,6 +145,16 @@ def denoise(values: np.ndarray, guide: np.ndarray, steps=STEPS, spacing: float =
             out[..., :nc] = np.where(centre_ok[..., None], acc / wsum[..., None], v[..., :nc])
         v = out
     return v
+
+
+def _with_base(values: np.ndarray, base: np.ndarray | None) -> np.ndarray:
+    """The light of ``values`` whose base is ``base`` (pass_denoise.glsl: scale_luminance's)."""
+    if base is None:
+        return values
+    nc = min(values.shape[2], base.shape[2])
+    out = values.copy()
+    out[..., :nc] = (values[..., :nc] + base[..., :nc]).astype(F32)
+    return out
 
 
 def despeckle(values: np.ndarray, guide: np.ndarray, normal: np.ndarray | None = None) -> np.ndarray:

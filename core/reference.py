@@ -57,11 +57,12 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
     steps = filter_steps(sampler, config.supersample, hasattr(sampler, "guide"))
     filter_guide = sampler_guide(sampler, width, height, config.guide or bool(steps))  # asked for once
     guide = filter_guide if config.guide else None
+    filter_base = sampler_light_base(sampler, width, height) if steps else None
     states = []
     counts = []
     state = _sample_all(sampler, levels[0], config)
     if len(levels) > 1:
-        _filter_level(state, filter_guide, steps, config)
+        _filter_level(state, filter_guide, filter_base, steps, config)
     counts.append(levels[0].size)
     states.append(state)
     for fine in levels[1:]:
@@ -78,14 +79,14 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
             state = _refine_nested(sampler, coarse, fine, metric, threshold, config, guide if guided else None)
         state.metric = metric
         if fine is not levels[-1]:
-            _filter_level(state, filter_guide, steps, config)
+            _filter_level(state, filter_guide, filter_base, steps, config)
         counts.append(int(state.sampled.sum()))
         if not keep_levels and len(states) - 1 != output_level_index(config):
             states[-1] = None  # only the 1:1 level is needed again (for the sample mask when supersampling)
         states.append(state)
     image, level_map, mask = _to_output(states, levels, config, width, height)
     bad = ~np.isfinite(image).all(axis=-1)
-    image = apply_final(sampler, denoised(sampler, image, config.supersample, filter_guide))
+    image = apply_final(sampler, denoised(sampler, image, config.supersample, filter_guide, filter_base))
     return PyramidResult(
         image=image,
         level_map=level_map,
@@ -109,15 +110,18 @@ def render_naive(sampler, width: int, height: int) -> np.ndarray:
     return apply_final(sampler, denoised(sampler, values))
 
 
-def denoised(sampler, values: np.ndarray, supersample: int = 0, guide: np.ndarray | None = None) -> np.ndarray:
+def denoised(sampler, values: np.ndarray, supersample: int = 0, guide: np.ndarray | None = None,
+             base: np.ndarray | None = None) -> np.ndarray:
     """The 1:1 values through the light filter the sampler asks for (``denoise_steps``, core/denoise.py;
-    it reads the sampler's guide, ``guide`` where the caller has it already), or as they are: no filter
-    asked for, no guide, or a supersampled output (gpu/pyramid.py: GPUPyramid.denoise_steps)."""
+    it reads the sampler's guide and light base, ``guide`` and ``base`` where the caller has them already),
+    or as they are: no filter asked for, no guide, or a supersampled output (gpu/pyramid.py:
+    GPUPyramid.denoise_steps)."""
     steps = filter_steps(sampler, supersample, hasattr(sampler, "guide"))
     if not steps:
         return values
     h, w = values.shape[:2]
-    return denoise(values, sampler_guide(sampler, w, h) if guide is None else guide, steps)
+    return denoise(values, sampler_guide(sampler, w, h) if guide is None else guide, steps,
+                   base=sampler_light_base(sampler, w, h) if base is None else base)
 
 
 def sampler_guide(sampler, width: int, height: int, wanted: bool = True) -> np.ndarray | None:
@@ -128,14 +132,24 @@ def sampler_guide(sampler, width: int, height: int, wanted: bool = True) -> np.n
     return check_guide(sampler.guide(width, height), width, height)
 
 
-def _filter_level(state: LevelState, guide, steps: tuple, config: PyramidConfig) -> None:
+def sampler_light_base(sampler, width: int, height: int) -> np.ndarray | None:
+    """The base the sampler's values are a light less, at every output pixel (``light_base(width,
+    height)``: samplers/scene.py), or None for a sampler without one."""
+    if not hasattr(sampler, "light_base"):
+        return None
+    return sampler.light_base(width, height)
+
+
+def _filter_level(state: LevelState, guide, base, steps: tuple, config: PyramidConfig) -> None:
     """A finished level that is not the finest through the light filter's level steps, in place, before the
-    next level reads it (core/denoise.py: level_filter_steps; gpu/pyramid.py: GPUPyramid._filter_level)."""
+    next level reads it (core/denoise.py: level_filter_steps; gpu/pyramid.py: GPUPyramid._filter_level);
+    ``base``: the sampler's light base at output size, or None."""
     lv = state.level
     level_steps = level_filter_steps(steps, lv.spacing, config.filter_levels)
     if level_steps:
         g = level_guide(guide, lv.spacing, lv.height, lv.width)
-        state.values = quantize(denoise(state.values, g, level_steps, lv.spacing), config.storage)
+        b = None if base is None else level_guide(base, lv.spacing, lv.height, lv.width)
+        state.values = quantize(denoise(state.values, g, level_steps, lv.spacing, base=b), config.storage)
 
 
 def _check_threshold(threshold) -> float:

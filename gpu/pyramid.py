@@ -637,6 +637,9 @@ class GPUPyramid:
         bound and drawn), in textures of ``dtype`` keyed (``name``, 0 or 1), one size per name; (``name``, 2)
         holds the despeckled values that the first step's light weight reads."""
         size = self._tex(values_key).size
+        before = getattr(self.sampler.sampler, "gl_before_filter", None)
+        if before is not None:  # (a sampler whose values are its light less a base: pass_denoise.glsl)
+            before(self.ctx)
         for p in (self.p_despeckle, self.p_denoise_first, self.p_denoise):
             _set(p, "out_size", (lv.width, lv.height))
             _set(p, "guide_stride", max(1, int(lv.spacing)))

@@ -11,6 +11,10 @@
 // Compiled with DESPECKLE (and DESPECKLE_RANK, DESPECKLE_MIN), the pass before the first step instead: a
 // pixel whose light lies outside the DESPECKLE_RANK-th lowest and highest of its 8 neighbours on its surface
 // takes that neighbour's light (core/denoise.py: despeckle), for the first step's light weight.
+// PYRAMID_LIGHT_BASE: the sampler's values are its light less a base it knows at every output pixel (the
+// texture at PYRAMID_LIGHT_BASE_UNIT, output size). The light weight then compares the values, and scales
+// by the light itself (values plus base): the base's own detail is exact, neither noise nor an edge to keep,
+// while the noise grows with the whole light (core/denoise.py: denoise's `base`).
 #include "common.glsl"
 #include "guide.glsl"
 
@@ -30,6 +34,10 @@ uniform int denoise_step;
 uniform float light_sigma;
 uniform int guide_stride;  // output pixels per pixel of the filtered level (1: the 1:1 level)
 
+#if PYRAMID_LIGHT_BASE
+layout(binding = PYRAMID_LIGHT_BASE_UNIT) uniform sampler2D light_base_in;
+#endif
+
 float tap(int i) {
     return i == 0 ? 0.375 : (abs(i) == 1 ? 0.25 : 0.0625);
 }
@@ -40,6 +48,17 @@ float light_luminance(vec4 v) {
     return l;
 #else
     return v.x;
+#endif
+}
+
+// The luminance the light weight scales by at level pixel r whose value (or despeckled value) is v: of v
+// plus its base.
+float scale_luminance(ivec2 r, vec4 v) {
+#if PYRAMID_LIGHT_BASE
+    precise vec4 l = v + texelFetch(light_base_in, r * guide_stride, 0);
+    return light_luminance(l);
+#else
+    return light_luminance(v);
 #endif
 }
 
@@ -113,7 +132,8 @@ void main() {
 #else
 void main() {
     if (!load_pixel()) return;
-    float lp = light_luminance(LIGHT_OF(q, c));
+    vec4 vp = LIGHT_OF(q, c);
+    float lp = light_luminance(vp), sp = scale_luminance(q, vp);
     precise vec3 acc = vec3(0.0);
     precise float wsum = 0.0;
     for (int a = -2; a <= 2; ++a) {
@@ -124,8 +144,9 @@ void main() {
             if (!surface_tap(r, n, d)) continue;
             precise float c = max(d, 0.0);
             for (int i = 0; i < NORMAL_SQUARINGS; ++i) c = c * c;
-            float lq = light_luminance(LIGHT_OF(r, n));
-            precise float scale = light_sigma * max(max(lp, lq), 0.0) + LIGHT_FLOOR;
+            vec4 vq = LIGHT_OF(r, n);
+            float lq = light_luminance(vq);
+            precise float scale = light_sigma * max(max(sp, scale_luminance(r, vq)), 0.0) + LIGHT_FLOOR;
             float wl = exp(-abs(lp - lq) / scale);
             precise float k = ((tap(a) * tap(b)) * c) * wl;
             acc += k * n.rgb;

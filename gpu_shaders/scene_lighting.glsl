@@ -202,6 +202,22 @@ int light_samples(int i) {
     return soft ? SCENE_LIGHT_SAMPLES : 1;
 }
 
+// Point u of light i as it lights s seen from v, before any shadow ray: its direction l and distance, the
+// irradiance ei it delivers to the diffuse (at the shading normal's cosine) and its specular w (at the
+// lobe's normal, luminance-weighted); false where it reaches neither.
+bool light_point(int i, Surface s, vec3 v, float roughness, vec2 u, out vec3 l, out float dist, out vec3 ei,
+                 out float w) {
+    vec3 e;
+    ei = vec3(0.0);
+    w = 0.0;
+    if (!light_sample(i, s.p, u, l, dist, e)) return false;
+    float cos_d = dot(s.n, l), cos_s = dot(s.ns, l);  // (the diffuse's normal and the lobe's)
+    if ((cos_d <= 0.0 && cos_s <= 0.0) || dot(s.ng, l) <= 0.0) return false;
+    ei = e * max(cos_d, 0.0);
+    w = cos_s > 0.0 ? luminance(e * cos_s) * specular_brdf(s.ns, v, l, roughness) : 0.0;
+    return true;
+}
+
 // The specular of light i at s seen from v, unshadowed, over n points of the light (the pattern of its
 // shadow rays, with as many points): no rays, so many more points than shadow rays.
 float unshadowed_specular(int i, Surface s, vec3 v, float roughness, vec2 rot, int n) {
@@ -237,14 +253,10 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
         float spec = 0.0, spec_all = 0.0;
         int seen = 0;
         for (int j = 0; j < n; ++j) {
-            vec3 l, e;
-            float dist;
+            vec3 l, ei;
+            float dist, w;
             vec2 u = bounce < 0 ? pattern_point(j, n, rot) : pattern_point(bounce, SCENE_INDIRECT_SAMPLES, rot);
-            if (!light_sample(i, s.p, u, l, dist, e)) continue;
-            float cos_d = dot(s.n, l), cos_s = dot(s.ns, l);  // (the diffuse's normal and the lobe's)
-            if ((cos_d <= 0.0 && cos_s <= 0.0) || dot(s.ng, l) <= 0.0) continue;
-            vec3 ei = e * max(cos_d, 0.0);
-            float w = cos_s > 0.0 ? luminance(e * cos_s) * specular_brdf(s.ns, v, l, roughness) : 0.0;
+            if (!light_point(i, s, v, roughness, u, l, dist, ei, w)) continue;
             spec_all += w;
             if (shadowed(s.p, s.ng, l, dist * 0.9999)) continue;
             acc += ei;
@@ -259,6 +271,35 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
             S += spec;
         }
     }
+}
+
+// The light base of a camera ray's surface s seen from v (samplers/scene.py: the light base): the direct
+// light as if no shadow ray were blocked, known at every output pixel without a ray. The pyramid carries a
+// sample's light less its base (scene_sampler.glsl: scene_sample), what the shadows take away and the
+// indirect light adds, and the final pass adds the base back exactly, so the lights' falloff, a spot's
+// edge and the shading of a curved or bumped surface are never interpolated. D: each light's diffuse over
+// its points (direct_light's), unrotated for a soft light (the same at every pixel and seed: the base adds
+// no noise of its own; the difference to the sample's rotated points goes through the light filter). S: a
+// hard light's specular (its one point); a soft light's, a ratio estimate over many points, stays in the
+// sample (over as many points here, the guide pass that stores the base took three times as long).
+// (precise: every pass that finds the surfaces, and every one that samples, computes the same bits.)
+void light_base(Surface s, vec3 v, float roughness, out vec3 D, out float S) {
+    precise vec3 diffuse = vec3(0.0);
+    precise float specular = 0.0;
+    for (int i = 0; i < light_count; ++i) {
+        int n = light_samples(i);
+        precise vec3 acc = vec3(0.0);
+        for (int j = 0; j < n; ++j) {
+            vec3 l, ei;
+            float dist, w;
+            if (!light_point(i, s, v, roughness, pattern_point(j, n, vec2(0.0)), l, dist, ei, w)) continue;
+            acc += ei;
+            if (n == 1) specular += w;
+        }
+        diffuse += acc / (SCENE_PI * float(n));
+    }
+    D = diffuse;
+    S = specular;
 }
 
 // seen / all per channel (0 where all is 0): the fraction of the world's light that the rays saw.

@@ -1,8 +1,9 @@
 // Sampler: a Blender scene ray traced through the two-level BVH (samplers/scene.py).
 //
 // pyramid_sample(pos) traces the camera ray through output position pos and returns the light at the hit
-// (D rgb: diffuse light, a: specular light; see scene_lighting.glsl), the channel that is expensive and
-// smooth, so it goes through the pyramid. pyramid_final(pixel, value) runs once per output pixel: it
+// (D rgb: diffuse light, a: specular light; see scene_lighting.glsl) less its light base (light_base: the
+// lights unshadowed, which needs no ray), the channel that is expensive and smooth, so it goes through the
+// pyramid; the final pass adds the base back at every output pixel. pyramid_final(pixel, value) runs once per output pixel: it
 // traces the pixel's camera ray again, reads the surface's albedo, texture, metallic and emission there
 // and composites colour = albedo * D + F0 * S + the world's reflection + emission (paper section "Channel
 // Demultiplexing": texture detail stays sharp however coarse the light was). It also writes the Albedo and
@@ -29,6 +30,13 @@ layout(rgba32f, binding = SCENE_SHADING_UNIT) restrict uniform image2D scene_sha
 // than an image load on llvmpipe).
 uniform sampler2D scene_albedo_in;
 uniform sampler2D scene_shading_in;
+#if SCENE_DEMULTIPLEX
+// The light base under each output pixel (scene_lighting.glsl: light_base; 0 where no surface is), stored
+// beside the other two and read by the final passes and the light filter (pass_denoise.glsl) at
+// PYRAMID_LIGHT_BASE_UNIT.
+layout(rgba32f, binding = SCENE_LIGHT_BASE_IMAGE_UNIT) restrict writeonly uniform image2D scene_light_base;
+layout(binding = PYRAMID_LIGHT_BASE_UNIT) uniform sampler2D light_base_in;
+#endif
 uniform int film_transparent;
 
 const float SCENE_NO_DEPTH = 1e10;  // Blender's depth of the background
@@ -197,7 +205,10 @@ vec4 scene_sample(vec2 pos) {
     direct_light(s, -d, roughness, pos, -1, D, S);
     D += reused_indirect_light(s, pos, o, d);
 #if SCENE_DEMULTIPLEX
-    return vec4(D, S);
+    vec3 base_d;
+    float base_s;
+    light_base(s, -d, roughness, base_d, base_s);
+    return vec4(D - base_d, S - base_s);  // what the pyramid carries: the light less its base
 #else
     vec4 base = surface_base(s);
     vec3 reflection = surface_reflection(s, d, base.rgb, mr.x, roughness, pos)
@@ -399,10 +410,18 @@ float camera_depth(vec3 p) { return dot(p - camera_position, view_axis); }
 // composite adds), its metallic, its dielectric F0 and the share its diffuse gets under the specular layer
 // (encode_surface); else the background seen along d. Returns the shading texel it stored (a < 0: no
 // surface, rgb the background).
-vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, vec2 mr, vec3 reflection) {
+vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, vec2 mr, vec3 reflection,
+                   out vec4 light) {
     vec4 aux = vec4(0.0, 0.0, 0.0, SCENE_NO_DEPTH);
     vec4 shading;
+    light = vec4(0.0);
     if (found) {
+#if SCENE_DEMULTIPLEX
+        vec3 base_d;
+        float base_s;
+        light_base(s, -d, mr.y, base_d, base_s);
+        light = vec4(base_d, base_s);
+#endif
         float specular = material_specular(s.material);
         shading = vec4(reflection + material_emission(s.material),
                        encode_surface(surface_diffuse_share(s, d, mr.y, specular), mr.x, specular));
@@ -412,12 +431,15 @@ vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, vec2 m
     }
     imageStore(scene_aux, pixel, aux);
     imageStore(scene_shading, pixel, shading);
+#if SCENE_DEMULTIPLEX
+    imageStore(scene_light_base, pixel, light);
+#endif
     return shading;
 }
 
-// Finds the surface under output pixel `pixel` and stores what the composite needs (store_surface): done by
-// the first final pass of a render, or before it by the guide pass (pyramid_guide).
-vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base) {
+// Finds the surface under output pixel `pixel` and stores what the composite needs (store_surface; `light`
+// its light base): done by the first final pass of a render, or before it by the guide pass (pyramid_guide).
+vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base, out vec4 light) {
     vec3 o, d;
     float tmax;
     camera_ray(vec2(pixel) + 0.5, o, d, tmax);
@@ -433,7 +455,7 @@ vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base) {
                      + surface_transmission(s, d, base.rgb, mr.y, vec2(pixel) + 0.5);
 #endif
     }
-    return store_surface(pixel, found, s, d, base, mr, reflection);
+    return store_surface(pixel, found, s, d, base, mr, reflection, light);
 }
 
 #if SCENE_RASTER_PRIMARY
@@ -471,7 +493,8 @@ int store_pixel_surface_untraced(ivec2 pixel, out Surface s) {
         if (!untraced_reflection(pixel, s, d, base.rgb, mr.x, mr.y, reflection)) return -1;
 #endif
     }
-    store_surface(pixel, r > 0, s, d, base, mr, reflection);
+    vec4 light;
+    store_surface(pixel, r > 0, s, d, base, mr, reflection, light);
     return r;
 }
 #endif
@@ -486,8 +509,8 @@ vec4 background_of(vec4 shading) {
 // images.
 uvec4 pyramid_guide(ivec2 pixel) {
     Surface s;
-    vec4 base;
-    if (store_pixel_surface(pixel, s, base).a < 0.0) return uvec4(0xFFFFFFFFu, 0u, 0u, 0u);
+    vec4 base, light;
+    if (store_pixel_surface(pixel, s, base, light).a < 0.0) return uvec4(0xFFFFFFFFu, 0u, 0u, 0u);
     return surface_guide(s);
 }
 
@@ -518,16 +541,17 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 #if SCENE_DEMULTIPLEX
     vec4 shading = texelFetch(scene_shading_in, pixel, 0);
     if (shading.a < 0.0) return background_of(shading);
-    return stored_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, shading, value);
+    vec4 light = value + texelFetch(light_base_in, pixel, 0);
+    return stored_compose(texelFetch(scene_albedo_in, pixel, 0).rgb, shading, light);
 #else
     return value;
 #endif
 #else
     Surface s;
-    vec4 base;
-    vec4 shading = store_pixel_surface(pixel, s, base);
+    vec4 base, light;
+    vec4 shading = store_pixel_surface(pixel, s, base, light);
 #if SCENE_DEMULTIPLEX
-    return shading.a < 0.0 ? background_of(shading) : stored_compose(base.rgb, shading, value);
+    return shading.a < 0.0 ? background_of(shading) : stored_compose(base.rgb, shading, value + light);
 #else
     return value;  // the pyramid carried the colour itself
 #endif

@@ -54,6 +54,11 @@ OUTLINE_OFFSETS = ((0.125, 0.375), (0.375, -0.125), (-0.125, -0.375), (-0.375, 0
 SHADING_IMAGE_UNIT = 10  # the material and the world's reflection under each output pixel, beside the
 # Albedo/Depth image (the final passes after the first of a render composite from these two instead of
 # finding the surfaces again)
+# The light base under each output pixel (scene_lighting.glsl: light_base): the image unit the passes that
+# find the surfaces store it at, and the texture unit the final passes and the light filter read it from
+# (above the pyramid's units: the light filter is a pyramid pass that reads it too).
+LIGHT_BASE_IMAGE_UNIT = 14
+LIGHT_BASE_UNIT = 16
 BINDINGS = {"attributes": 10, "materials": 11, "lights": 12, "texels": 13, "texture_headers": 14,
             "normal_matrices": 15, "colors": 16}
 NORMAL_MATRIX_VEC4 = 3  # vec4 per instance in the normal-matrix buffer (normal_matrices)
@@ -188,7 +193,7 @@ class SceneSampler:
         self._ctx = ctx
         self._tracer = None
         self._buffers: dict = {}
-        self._aux = self._shading = None  # the Albedo/Depth and shading images (output size)
+        self._aux = self._shading = self._light_base = None  # the Albedo/Depth, shading and light base images
         self._surfaces_for = None  # (render number, camera) whose surfaces the two images hold
         self._surfaces_cached = 0
         self.reflection_grid = bool(reflection_grid)
@@ -235,6 +240,9 @@ class SceneSampler:
             "PYRAMID_GUIDE_UNTRACED": int(self.raster_primary),  # (scene_sampler.glsl: pyramid_guide_untraced)
             "SCENE_AUX_UNIT": AUX_IMAGE_UNIT,
             "SCENE_SHADING_UNIT": SHADING_IMAGE_UNIT,
+            "SCENE_LIGHT_BASE_IMAGE_UNIT": LIGHT_BASE_IMAGE_UNIT,
+            "PYRAMID_LIGHT_BASE": int(self.demultiplex and not self.count_steps),
+            "PYRAMID_LIGHT_BASE_UNIT": LIGHT_BASE_UNIT,
             **{f"SCENE_{name.upper()}_BINDING": binding for name, binding in BINDINGS.items()},
             "SCENE_TRIANGLE_VEC4": TRIANGLE_ATTR_VEC4,
             "SCENE_MATERIAL_VEC4": MATERIAL_VEC4,
@@ -391,6 +399,7 @@ class SceneSampler:
             self._buffers[name].bind_to_storage_buffer(binding)
         self._aux.bind_to_image(AUX_IMAGE_UNIT, read=True, write=True)
         self._shading.bind_to_image(SHADING_IMAGE_UNIT, read=True, write=True)
+        self._light_base.bind_to_image(LIGHT_BASE_IMAGE_UNIT, read=False, write=True)
         cam = self.camera
         values = {
             "camera_matrix": tuple(cam.ray_matrix(self.origin).T.ravel().tolist()),
@@ -445,6 +454,7 @@ class SceneSampler:
         # of bound texture formats (about a second for this shader), so the set stays the same.
         self._aux.use(ALBEDO_UNIT)
         self._shading.use(SHADING_UNIT)
+        self._light_base.use(LIGHT_BASE_UNIT)
         if fresh:
             ctx.memory_barrier()  # the image stores of the first pass, before texel fetches read them
             return True
@@ -475,6 +485,10 @@ class SceneSampler:
             self._grid.drawn_for = (frame, self.camera)
         self._grid.use()
         self._grid_ready = True
+
+    def gl_before_filter(self, ctx):
+        """Before a pass of the light filter, which reads the light base that the guide pass stored."""
+        self._light_base.use(LIGHT_BASE_UNIT)
 
     def gl_after_guide(self, ctx, frame):
         """After the guide pass, which stored every pixel's surface (scene_sampler.glsl: pyramid_guide): the
@@ -539,13 +553,14 @@ class SceneSampler:
         if self._aux is None:
             self._aux = ctx.texture((self.width, self.height), 4, dtype="f4")
             self._shading = ctx.texture((self.width, self.height), 4, dtype="f4")
+            self._light_base = ctx.texture((self.width, self.height), 4, dtype="f4")
             self._surfaces_for = None
 
     def _release_images(self):
-        for tex in (self._aux, self._shading):
+        for tex in (self._aux, self._shading, self._light_base):
             if tex is not None:
                 tex.release()
-        self._aux = self._shading = self._surfaces_for = None
+        self._aux = self._shading = self._light_base = self._surfaces_for = None
 
     def release(self):
         for b in self._buffers.values():

@@ -404,6 +404,43 @@ class SceneReferenceSampler:
                 S += spec
         return D, S
 
+    def _light_base(self, s, v, roughness):
+        """scene_lighting.glsl light_base: the direct light of surfaces ``s`` as if no shadow ray were blocked
+        (a soft light's diffuse over its points unrotated; a hard light's specular; a soft light's specular
+        stays in the sample)."""
+        n = len(s["p"])
+        D = np.zeros((n, 3), F32)
+        S = np.zeros(n, F32)
+        for i in range(self.light_entries):
+            kind = int(self.lights[i, 0, 3])
+            ns = self.s.light_samples if kind >= LIGHT_AREA_RECT or self.lights[i, 2, 3] > 0 else 1
+            acc = np.zeros((n, 3), F32)
+            for j in range(ns):
+                u = np.broadcast_to(pattern_point(j, ns, np.zeros(2, F32)), (n, 2)).astype(F32)
+                lv, _, e, ok = self._light_sample(i, s["p"], u)
+                cos_d, cos_s = _dot(s["n"], lv), _dot(s["ns"], lv)
+                ok = ok & ((cos_d > 0) | (cos_s > 0)) & (_dot(s["ng"], lv) > 0)
+                acc += np.where(ok[:, None], e * np.maximum(cos_d, F32(0))[:, None], F32(0))
+                if ns == 1:
+                    w = luminance(e * cos_s[:, None]) * specular_brdf(s["ns"], v, lv, roughness)
+                    S += np.where(ok & (cos_s > 0), w, F32(0)).astype(F32)
+            D += acc / (PI * F32(ns))
+        return D, S
+
+    def light_base(self, width, height):
+        """The light base (``_light_base``) under every output pixel centre, (height, width, 4) float32 (D rgb,
+        S; 0 where no surface is): what the GLSL passes that find the surfaces store (scene_sampler.glsl:
+        store_surface), and what the light filter adds to the values it weighs (core/denoise.py: denoise)."""
+        y, x = np.mgrid[0:height, 0:width]
+        o, d, hit = self._primary((x.ravel() + 0.5).astype(F32), (y.ravel() + 0.5).astype(F32))
+        out = np.zeros((width * height, 4), F32)
+        h = np.flatnonzero(hit["instance"] >= 0)
+        if self.s.demultiplex and len(h):
+            s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
+            D, S = self._light_base(s, -d[h], self.mats[s["material"], 2, 1])
+            out[h, :3], out[h, 3] = D, S
+        return out.reshape(height, width, 4)
+
     def _unshadowed_specular(self, i, s, v, roughness, rot, points):
         """scene_lighting.glsl unshadowed_specular over ``points`` points."""
         n = len(s["p"])
@@ -640,6 +677,16 @@ class SceneReferenceSampler:
         return c + m[:, 1, :3]
 
     def sample(self, x, y):
+        """What the pyramid carries for camera rays through output positions (x, y): demultiplexed, their
+        light less its base (scene_sampler.glsl: scene_sample)."""
+        return self._sample(x, y, less_base=True)
+
+    def light(self, x, y):
+        """The light (D rgb, S) of camera rays through output positions (x, y), its base included: what a
+        sample stands for once the final pass has added the base back."""
+        return self._sample(x, y, less_base=False)
+
+    def _sample(self, x, y, less_base):
         o, d, hit = self._primary(x, y)
         out = np.zeros((len(o), 4), F32)
         hitm = hit["instance"] >= 0
@@ -653,6 +700,9 @@ class SceneReferenceSampler:
         D, S = self._direct(s, -d[h], roughness)
         D = D + self._indirect(s)
         if self.s.demultiplex:
+            if less_base:
+                BD, BS = self._light_base(s, -d[h], roughness)
+                D, S = D - BD, S - BS
             out[h, :3] = D
             out[h, 3] = S
         else:
@@ -865,7 +915,9 @@ class SceneReferenceSampler:
         h = np.flatnonzero(hitm)
         if len(h):
             s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
-            out[h, :3] = self._composite(s, d[h], self.mats[s["material"]], value[h], pixels[h])
+            BD, BS = self._light_base(s, -d[h], self.mats[s["material"], 2, 1])
+            light = value[h] + np.concatenate([BD, BS[:, None]], axis=1)  # (the base added back)
+            out[h, :3] = self._composite(s, d[h], self.mats[s["material"]], light, pixels[h])
             out[h, 3] = 1.0
         return out
 

@@ -16,13 +16,34 @@ from pyramid.core.denoise import STEPS, denoise, despeckle
 from pyramid.core.guide import NONE
 from pyramid.core.reference import render_naive, render_reference
 from pyramid.gpu.pyramid import GPUPyramid
-from pyramid.samplers.scene import SceneSampler
+from pyramid.samplers.scene import LIGHT_BASE_UNIT, SceneSampler
 
 
 class NoisyImage(GuidedImage):
     """A guided image that asks for the light filter."""
 
     denoise_steps = STEPS
+
+
+class BasedImage(NoisyImage):
+    """A noisy guided image whose values are a light less a base known at every pixel, as a scene's light
+    base (samplers/scene.py): the base for the numpy filter (``light_base``) and the GLSL one (bound before
+    the filter, ``gl_before_filter``). Without a final pass the output is the filtered values."""
+
+    def __init__(self, image, guide, base):
+        super().__init__(image, guide)
+        self.base = np.ascontiguousarray(base, np.float32)
+        self.gl_defines = {"PYRAMID_LIGHT_BASE": 1, "PYRAMID_LIGHT_BASE_UNIT": LIGHT_BASE_UNIT}
+        self._base_texture = None
+
+    def light_base(self, width, height):
+        return self.base
+
+    def gl_before_filter(self, ctx):
+        if self._base_texture is None:
+            h, w = self.base.shape[:2]
+            self._base_texture = ctx.texture((w, h), 4, self.base.tobytes(), dtype="f4")
+        self._base_texture.use(LIGHT_BASE_UNIT)
 
 
 def noisy_case(seed=1, noise=0.1):
@@ -197,6 +218,43 @@ def test_gpu_filter_matches_numpy(gl, threshold):
     pyr.release()
     np.testing.assert_allclose(naive, render_naive(sampler, W, H), atol=1e-5)
     assert naive[10, 30, 0] > 0.85
+
+
+def test_filter_weighs_the_light_and_averages_what_lies_over_its_base(gl):
+    """Values that are a light less a known base (a scene's light base: the lights' shading at every pixel)
+    are averaged as they are, their light weight comparing them and scaling by the light itself (values
+    plus base), so the base keeps its detail however strong the filter. The noisy case's light over a base
+    of stripes two pixels wide (0 and 0.6, as a bumped surface's shading): the filtered values plus the
+    base are within 0.2 of the unfiltered error of the true light (measured 0.12), where filtering the light
+    itself blurs the stripes into an error larger than the noise (measured 2.0 times it). The GLSL filter
+    computes the same as the numpy one (1e-5), in the levels' filter and the output's, and in the naive
+    render (where it weighed without the base: 0.04 apart)."""
+    _, image, smooth, sid = noisy_case()
+    x, _ = grid()
+    stripes = np.where((x // 2) % 2 == 0, 0.0, 0.6).astype(np.float32)
+    base = np.stack([stripes, 0.8 * stripes, 0.6 * stripes, 0.0 * stripes], -1).astype(np.float32)
+    light = image + base
+    truth = smooth + stripes
+    values = (light - base).astype(np.float32)
+    sampler = BasedImage(values, flat_guide(sid), base)
+    on = sid == 1
+    noise = np.abs(light[..., 0] - truth)[on].mean()
+    with_base = denoise(values, flat_guide(sid), base=base)[..., 0] + stripes
+    plain = denoise(light, flat_guide(sid))[..., 0]
+    assert np.abs(with_base - truth)[on].mean() < 0.2 * noise
+    assert np.abs(plain - truth)[on].mean() > noise
+    for cfg in (GUIDED, PLAIN):
+        ref = render_reference(sampler, W, H, cfg, 0.05)
+        pyr = GPUPyramid(sampler, cfg)
+        try:
+            gpu = pyr.render(W, H, 0.05)
+            assert gpu.samples_per_level == ref.samples_per_level
+            np.testing.assert_allclose(gpu.image, ref.image, atol=1e-5)
+            naive, _ = pyr.render_naive(W, H)
+            np.testing.assert_allclose(naive, render_naive(sampler, W, H), atol=1e-5)
+            np.testing.assert_allclose(naive[..., 0] + stripes, with_base, atol=1e-5)
+        finally:
+            pyr.release()
 
 
 def test_filter_reads_images_or_textures_alike(gl):

@@ -506,7 +506,7 @@ def test_emissive_triangles_light_the_scene(gl):
     sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=4)
     assert sampler.emitters is not None and len(sampler.emitters) == 2
     ref_s = SceneReferenceSampler(sampler)
-    centre = ref_s.sample(np.array([W / 2], np.float32), np.array([H / 2], np.float32))
+    centre = ref_s.light(np.array([W / 2], np.float32), np.array([H / 2], np.float32))
     area = (2 * half) ** 2
     expected = np.array([50.0, 40.0, 30.0]) * area / (np.pi * h * h)
     np.testing.assert_allclose(centre[0, :3], expected, rtol=0.03)
