@@ -194,7 +194,7 @@ class SceneSampler:
         self._tracer = None
         self._buffers: dict = {}
         self._aux = self._shading = self._light_base = None  # the Albedo/Depth, shading and light base images
-        self._surfaces_for = None  # (render number, camera) whose surfaces the two images hold
+        self._surfaces_for = None  # (render number, camera) whose surfaces the three images hold
         self._surfaces_cached = 0
         self.reflection_grid = bool(reflection_grid)
         self.antialias = bool(antialias)
@@ -432,9 +432,9 @@ class SceneSampler:
     def gl_before_final(self, ctx, frame, every_pixel=True, pace=None):
         """Before a pass that runs pyramid_final. The first such pass of a render (``frame``) and camera finds
         the surface under every output pixel (rasterising the primary visibility first when
-        ``raster_primary``) and keeps what the composite needs (albedo, material and the world's reflection)
-        in two images; the
-        later ones (a viewport's previews, then the output) composite from those images. Every new render
+        ``raster_primary``) and keeps what the composite needs (albedo, material, the world's reflection and
+        the light base) in three images; the later ones (a viewport's previews, then the output) composite
+        from those images. Every new render
         (a frame of an animation, a benchmark's repeat) finds the surfaces again. A pass on only some pixels
         (``every_pixel`` False) finds its own and leaves the images as complete as they were (it writes the
         same values a whole pass would). True when the images hold the surfaces of every pixel for this
@@ -496,7 +496,7 @@ class SceneSampler:
         self._surfaces_found(frame)
 
     def _surfaces_found(self, frame):
-        """The two images now hold the surfaces of render ``frame`` (0: of no render) and this camera."""
+        """The three images now hold the surfaces of render ``frame`` (0: of no render) and this camera."""
         self._surfaces_for = (frame, self.camera) if frame != 0 else None
 
     def _primary_visibility(self, ctx, frame):

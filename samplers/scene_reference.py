@@ -370,9 +370,7 @@ class SceneReferenceSampler:
         D = np.zeros((n, 3), F32)
         S = np.zeros(n, F32)
         for i in range(self.light_entries):
-            kind = int(self.lights[i, 0, 3])
-            soft = kind >= LIGHT_AREA_RECT or self.lights[i, 2, 3] > 0
-            ns = (self.s.light_samples if soft else 1) if bounce < 0 else 1
+            ns = self._light_points(i) if bounce < 0 else 1
             rot = pattern_rotation(self.s.seed, 16 + i)
             acc = np.zeros((n, 3), F32)
             spec, spec_all = np.zeros(n, F32), np.zeros(n, F32)
@@ -380,12 +378,7 @@ class SceneReferenceSampler:
             for j in range(ns):
                 point = pattern_point(j, ns, rot) if bounce < 0 else pattern_point(bounce, self.s.indirect_samples, rot)
                 u = np.broadcast_to(point, (n, 2)).astype(F32)
-                lv, dist, e, ok = self._light_sample(i, s["p"], u)
-                cos_d, cos_s = _dot(s["n"], lv), _dot(s["ns"], lv)  # (the diffuse's normal and the lobe's)
-                ok = ok & ((cos_d > 0) | (cos_s > 0)) & (_dot(s["ng"], lv) > 0)
-                ei = e * np.maximum(cos_d, F32(0))[:, None]
-                w = np.where(ok & (cos_s > 0), luminance(e * cos_s[:, None]) * specular_brdf(s["ns"], v, lv, roughness),
-                             F32(0)).astype(F32)
+                lv, dist, ei, w, ok = self._light_point(i, s, v, roughness, u)
                 spec_all += w
                 if self.s.shadows:
                     idx = np.flatnonzero(ok)
@@ -404,6 +397,22 @@ class SceneReferenceSampler:
                 S += spec
         return D, S
 
+    def _light_points(self, i):
+        """scene_lighting.glsl light_samples: the points (shadow rays) of light i at a camera ray's surface."""
+        soft = int(self.lights[i, 0, 3]) >= LIGHT_AREA_RECT or self.lights[i, 2, 3] > 0
+        return self.s.light_samples if soft else 1
+
+    def _light_point(self, i, s, v, roughness, u):
+        """scene_lighting.glsl light_point at points ``u`` of light i: direction, distance, the diffuse's
+        irradiance (where ``ok``), the specular (0 where not ``ok``) and ``ok``, whether it reaches either."""
+        lv, dist, e, ok = self._light_sample(i, s["p"], u)
+        cos_d, cos_s = _dot(s["n"], lv), _dot(s["ns"], lv)  # (the diffuse's normal and the lobe's)
+        ok = ok & ((cos_d > 0) | (cos_s > 0)) & (_dot(s["ng"], lv) > 0)
+        ei = e * np.maximum(cos_d, F32(0))[:, None]
+        w = np.where(ok & (cos_s > 0), luminance(e * cos_s[:, None]) * specular_brdf(s["ns"], v, lv, roughness),
+                     F32(0)).astype(F32)
+        return lv, dist, ei, w, ok
+
     def _light_base(self, s, v, roughness):
         """scene_lighting.glsl light_base: the direct light of surfaces ``s`` as if no shadow ray were blocked
         (a soft light's diffuse over its points unrotated; a hard light's specular; a soft light's specular
@@ -412,18 +421,14 @@ class SceneReferenceSampler:
         D = np.zeros((n, 3), F32)
         S = np.zeros(n, F32)
         for i in range(self.light_entries):
-            kind = int(self.lights[i, 0, 3])
-            ns = self.s.light_samples if kind >= LIGHT_AREA_RECT or self.lights[i, 2, 3] > 0 else 1
+            ns = self._light_points(i)
             acc = np.zeros((n, 3), F32)
             for j in range(ns):
                 u = np.broadcast_to(pattern_point(j, ns, np.zeros(2, F32)), (n, 2)).astype(F32)
-                lv, _, e, ok = self._light_sample(i, s["p"], u)
-                cos_d, cos_s = _dot(s["n"], lv), _dot(s["ns"], lv)
-                ok = ok & ((cos_d > 0) | (cos_s > 0)) & (_dot(s["ng"], lv) > 0)
-                acc += np.where(ok[:, None], e * np.maximum(cos_d, F32(0))[:, None], F32(0))
+                _, _, ei, w, ok = self._light_point(i, s, v, roughness, u)
+                acc += np.where(ok[:, None], ei, F32(0))
                 if ns == 1:
-                    w = luminance(e * cos_s[:, None]) * specular_brdf(s["ns"], v, lv, roughness)
-                    S += np.where(ok & (cos_s > 0), w, F32(0)).astype(F32)
+                    S += w
             D += acc / (PI * F32(ns))
         return D, S
 
