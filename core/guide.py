@@ -113,13 +113,14 @@ def same_surface_cos(a: np.ndarray, b: np.ndarray, dot: np.ndarray) -> np.ndarra
     return (ida == idb) & ((ida == NONE) | close)
 
 
-def level_guide(guide: np.ndarray, spacing: float, height: int, width: int, extra: int = 0) -> np.ndarray:
-    """The guide at a nested level's pixels (level pixel (i, j) is output pixel (i·s, j·s)), with ``extra``
-    rows and columns past the level that repeat its last ones (the virtual points and the apron)."""
+def at_level_pixels(image: np.ndarray, spacing: float, height: int, width: int, extra: int = 0) -> np.ndarray:
+    """An output-size image (the guide, a sampler's light base) at a nested level's pixels (level pixel
+    (i, j) is output pixel (i·s, j·s)), with ``extra`` rows and columns past the level that repeat its last
+    ones (the virtual points and the apron)."""
     s = int(spacing)
     i = np.minimum(np.arange(height + extra), height - 1) * s
     j = np.minimum(np.arange(width + extra), width - 1) * s
-    return guide[i][:, j]
+    return image[i][:, j]
 
 
 def check_guide(guide, width: int, height: int) -> np.ndarray:

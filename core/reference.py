@@ -12,7 +12,7 @@ import numpy as np
 
 from .config import PyramidConfig
 from .denoise import denoise, filter_steps, level_filter_steps
-from .guide import check_guide, level_guide, same_surface
+from .guide import at_level_pixels, check_guide, same_surface
 from .levels import Level, build_levels, output_level_index
 from .metrics import F32, area_weight, level_metric, pad_bad, pad_level
 from .result import LevelState, PyramidResult
@@ -70,7 +70,7 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
         weight = area_weight(fine.spacing, config)
         cl = coarse.level
         guided = guide is not None and fine.spacing >= 1  # finer than 1:1 has no guide of its own
-        coarse_guide = level_guide(guide, cl.spacing, cl.height, cl.width) if guided else None
+        coarse_guide = at_level_pixels(guide, cl.spacing, cl.height, cl.width) if guided else None
         metric = level_metric(coarse.values, coarse.bad, config, cl.index, coarse_guide) * weight
         refine = (metric > F32(threshold)) | np.isinf(metric)
         if config.placement == "centre":
@@ -147,8 +147,8 @@ def _filter_level(state: LevelState, guide, base, steps: tuple, config: PyramidC
     lv = state.level
     level_steps = level_filter_steps(steps, lv.spacing, config.filter_levels)
     if level_steps:
-        g = level_guide(guide, lv.spacing, lv.height, lv.width)
-        b = None if base is None else level_guide(base, lv.spacing, lv.height, lv.width)
+        g = at_level_pixels(guide, lv.spacing, lv.height, lv.width)
+        b = None if base is None else at_level_pixels(base, lv.spacing, lv.height, lv.width)
         state.values = quantize(denoise(state.values, g, level_steps, lv.spacing, base=b), config.storage)
 
 
@@ -301,8 +301,8 @@ def _guide_nested(guide, cl: Level, fine: Level, vp, values, want):
     :func:`_fill_centres`."""
     hc, wc = cl.shape
     hf, wf = fine.shape
-    gc = level_guide(guide, cl.spacing, hc, wc, extra=1)  # (hc+1, wc+1): the virtual points repeat the edge
-    gf = level_guide(guide, fine.spacing, hf, wf, extra=max(2 * hc + 1 - hf, 2 * wc + 1 - wf))
+    gc = at_level_pixels(guide, cl.spacing, hc, wc, extra=1)  # (hc+1, wc+1): the virtual points repeat the edge
+    gf = at_level_pixels(guide, fine.spacing, hf, wf, extra=max(2 * hc + 1 - hf, 2 * wc + 1 - wf))
     gf = gf[: 2 * hc + 1, : 2 * wc + 1]  # the extended lattice; its points past the level repeat the edge
     rows_all, cols_all = np.arange(hc + 1), np.arange(wc + 1)
     for axis in (1, 0):  # horizontal edges (between columns b and b+1), then vertical ones (rows a, a+1)
