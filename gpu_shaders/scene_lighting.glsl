@@ -90,14 +90,20 @@ bool shadowed(vec3 p, vec3 ng, vec3 dir, float dist) {
 #endif
 }
 
-// Light sample j of light i seen from p: direction to the light, distance, and the irradiance it
+// Light i's record (scene/lights.py: its SCENE_LIGHT_VEC4 vec4s), read from the buffer once per light and
+// passed to every point of it: on llvmpipe each buffer read is a gather per fragment, and a light's points
+// (its shadow rays, the base's and the specular's many points) read the same record.
+struct Light { vec4 a, b, c, ax, ay; };
+
+Light scene_light_record(int i) {
+    int k = SCENE_LIGHT_VEC4 * i;
+    return Light(scene_light[k], scene_light[k + 1], scene_light[k + 2], scene_light[k + 3], scene_light[k + 4]);
+}
+
+// Point u of light `light` seen from p: direction to the light, distance, and the irradiance it
 // delivers on a surface facing it (before the cosine at the receiver). False when it delivers nothing.
-bool light_sample(int i, vec3 p, vec2 u, out vec3 l, out float dist, out vec3 e) {
-    vec4 a = scene_light[SCENE_LIGHT_VEC4 * i];
-    vec4 b = scene_light[SCENE_LIGHT_VEC4 * i + 1];
-    vec4 c = scene_light[SCENE_LIGHT_VEC4 * i + 2];
-    vec4 ax = scene_light[SCENE_LIGHT_VEC4 * i + 3];
-    vec4 ay = scene_light[SCENE_LIGHT_VEC4 * i + 4];
+bool light_sample(Light light, vec3 p, vec2 u, out vec3 l, out float dist, out vec3 e) {
+    vec4 a = light.a, b = light.b, c = light.c, ax = light.ax, ay = light.ay;
     int type = int(a.w);
     e = vec3(0.0);
 #if SCENE_HAS_SUN
@@ -195,22 +201,20 @@ bool light_sample(int i, vec3 p, vec2 u, out vec3 l, out float dist, out vec3 e)
 #endif
 }
 
-int light_samples(int i) {
-    vec4 a = scene_light[SCENE_LIGHT_VEC4 * i];
-    int type = int(a.w);
-    bool soft = type >= LIGHT_AREA_RECT || scene_light[SCENE_LIGHT_VEC4 * i + 2].w > 0.0;
+int light_samples(Light light) {
+    bool soft = int(light.a.w) >= LIGHT_AREA_RECT || light.c.w > 0.0;
     return soft ? SCENE_LIGHT_SAMPLES : 1;
 }
 
-// Point u of light i as it lights s seen from v, before any shadow ray: its direction l and distance, the
+// Point u of `light` as it lights s seen from v, before any shadow ray: its direction l and distance, the
 // irradiance ei it delivers to the diffuse (at the shading normal's cosine) and its specular w (at the
 // lobe's normal, luminance-weighted); false where it reaches neither.
-bool light_point(int i, Surface s, vec3 v, float roughness, vec2 u, out vec3 l, out float dist, out vec3 ei,
+bool light_point(Light light, Surface s, vec3 v, float roughness, vec2 u, out vec3 l, out float dist, out vec3 ei,
                  out float w) {
     vec3 e;
     ei = vec3(0.0);
     w = 0.0;
-    if (!light_sample(i, s.p, u, l, dist, e)) return false;
+    if (!light_sample(light, s.p, u, l, dist, e)) return false;
     float cos_d = dot(s.n, l), cos_s = dot(s.ns, l);  // (the diffuse's normal and the lobe's)
     if ((cos_d <= 0.0 && cos_s <= 0.0) || dot(s.ng, l) <= 0.0) return false;
     ei = e * max(cos_d, 0.0);
@@ -218,14 +222,14 @@ bool light_point(int i, Surface s, vec3 v, float roughness, vec2 u, out vec3 l, 
     return true;
 }
 
-// The specular of light i at s seen from v, unshadowed, over n points of the light (the pattern of its
+// The specular of `light` at s seen from v, unshadowed, over n points of the light (the pattern of its
 // shadow rays, with as many points): no rays, so many more points than shadow rays.
-float unshadowed_specular(int i, Surface s, vec3 v, float roughness, vec2 rot, int n) {
+float unshadowed_specular(Light light, Surface s, vec3 v, float roughness, vec2 rot, int n) {
     float spec = 0.0;
     for (int m = 0; m < n; ++m) {
         vec3 l, e;
         float dist;
-        if (!light_sample(i, s.p, pattern_point(m, n, rot), l, dist, e)) continue;
+        if (!light_sample(light, s.p, pattern_point(m, n, rot), l, dist, e)) continue;
         float cos_s = dot(s.ns, l);
         if (cos_s <= 0.0 || dot(s.ng, l) <= 0.0) continue;
         spec += luminance(e * cos_s) * specular_brdf(s.ns, v, l, roughness);
@@ -247,7 +251,8 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
     D = vec3(0.0);
     S = 0.0;
     for (int i = 0; i < light_count; ++i) {
-        int n = bounce < 0 ? light_samples(i) : 1;
+        Light light = scene_light_record(i);
+        int n = bounce < 0 ? light_samples(light) : 1;
         vec2 rot = pattern_rotation(pos, uint(16 + i));
         vec3 acc = vec3(0.0);
         float spec = 0.0, spec_all = 0.0;
@@ -256,7 +261,7 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
             vec3 l, ei;
             float dist, w;
             vec2 u = bounce < 0 ? pattern_point(j, n, rot) : pattern_point(bounce, SCENE_INDIRECT_SAMPLES, rot);
-            if (!light_point(i, s, v, roughness, u, l, dist, ei, w)) continue;
+            if (!light_point(light, s, v, roughness, u, l, dist, ei, w)) continue;
             spec_all += w;
             if (shadowed(s.p, s.ng, l, dist * 0.9999)) continue;
             acc += ei;
@@ -266,7 +271,7 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
         D += acc / (SCENE_PI * float(n));
         if (n > 1) {
             float share = spec_all > 0.0 ? spec / spec_all : float(seen) / float(n);
-            S += unshadowed_specular(i, s, v, roughness, rot, max(SPECULAR_SAMPLES, n)) * share;
+            S += unshadowed_specular(light, s, v, roughness, rot, max(SPECULAR_SAMPLES, n)) * share;
         } else {
             S += spec;
         }
@@ -287,12 +292,13 @@ void light_base(Surface s, vec3 v, float roughness, out vec3 D, out float S) {
     precise vec3 diffuse = vec3(0.0);
     precise float specular = 0.0;
     for (int i = 0; i < light_count; ++i) {
-        int n = light_samples(i);
+        Light light = scene_light_record(i);
+        int n = light_samples(light);
         precise vec3 acc = vec3(0.0);
         for (int j = 0; j < n; ++j) {
             vec3 l, ei;
             float dist, w;
-            if (!light_point(i, s, v, roughness, pattern_point(j, n, vec2(0.0)), l, dist, ei, w)) continue;
+            if (!light_point(light, s, v, roughness, pattern_point(j, n, vec2(0.0)), l, dist, ei, w)) continue;
             acc += ei;
             if (n == 1) specular += w;
         }
