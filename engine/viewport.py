@@ -540,14 +540,15 @@ class ViewportSession:
         # the coarsest level is small, that level and the guide pass after it): it shows at once. Otherwise
         # pieces until the next one, expected to take as long as the last, would end past the slice, leaving
         # room for the preview when one is due (a preview shows only at the end of a redraw, so none is made
-        # between pieces).
+        # between pieces); one whose time the last does not tell (heavy_next) starts the next redraw.
         while not st.done:
             ts = self.clock()
             more = st.step()
             now = self.clock()
             due = self._final_ms / 1000.0 if self._preview_due(st, now) or st.done else 0.0
             shows = st.level >= 0 or st.looking
-            if not more or (first and shows) or (shows and (now - t0) + (now - ts) + due >= slice_s):
+            if not more or (first and shows) or (shows and (st.heavy_next
+                                                            or (now - t0) + (now - ts) + due >= slice_s)):
                 break
         if st.done:
             if not deferred and not self._fits(t0, self._final_ms):

@@ -816,6 +816,11 @@ class PyramidStepper:
     ``chunk_ms`` (with ``sample_chunk``, its first value) adapts the chunk size so that one sampling call
     takes about that long (see :meth:`_timed`).
 
+    :attr:`heavy_next` is true while the next piece is one whose time the pieces before it do not tell: the
+    start of the geometry guide (the sampler's per-view passes before it, such as the reflection grid, then
+    its first band; about 100 to 160 ms at 960x540 on llvmpipe where the sampling chunks before it took 15).
+    A caller within a time slice starts such a piece on a slice of its own.
+
     ``first_look`` > 1 splits the coarsest level in two steps: first its pixels on a lattice of that stride
     (both coordinates multiples of it), then the others, so that a preview exists after a fraction of the
     coarsest level's samples (while :attr:`looking`, ``preview()`` shows that lattice in a smaller
@@ -862,6 +867,7 @@ class PyramidStepper:
         # stores the surfaces their final passes composite from.
         self.reuse_guide = False
         self.done = False
+        self.heavy_next = False
         self._work_done = 0
         self._work_known = self.levels[0].size
         self._result = None
@@ -938,8 +944,14 @@ class PyramidStepper:
             # it): the scene's guide pass also stores the surfaces that the level's preview would otherwise
             # find (and the output's after it). In bands of about a sample chunk's pixels when stepping in
             # chunks, sized from their own time (a guide pixel costs a small fraction of a sample); the
-            # first band in the piece that finished the level.
+            # first band, after the sampler's passes before it, in a piece of its own (heavy_next) when the
+            # chunks are timed.
             rows = max(1, self.sample_chunk // self.width) if self.sample_chunk is not None else None
+            if self.chunk_ms is not None:
+                self._work_done = levels[0].size  # (what a preview's statistics count meanwhile)
+                self.heavy_next = True
+                yield  # (the piece that finished the level ends here: see heavy_next)
+                self.heavy_next = False
             yield from p._guide(self.width, self.height, rows, self.chunk_ms)
         self.looking = False  # (the first look's preview holds until the whole level is sampled)
         if len(levels) > 1:

@@ -144,6 +144,23 @@ def test_a_clock_that_never_runs_out_finishes_on_the_second_redraw(gl):
     assert len(frames) == 2 and frames[0].stats["level"] == 0 and frames[1].stats["state"] == "done"
 
 
+def test_the_guide_starts_a_redraw_of_its_own_once_the_view_shows_something(gl):
+    """The pieces before the geometry guide (sampling chunks of about GL_SLICE_MS) say nothing of how long its
+    start takes (the reflection grid, the visibility, the first band: 100 to 160 ms at 960x540 on llvmpipe,
+    which once made a Time Budget redraw of 150 ms take 231), so once the view shows something (the first
+    look) the redraw ends before it, even with time left: with a clock that never runs out, a large view
+    takes a redraw for the first look, one for the rest of the coarsest level (still shown as the first
+    look, which holds until the level is filtered), and one for the rest (two before this rule)."""
+    s, data = session(clock=lambda: 0.0)
+    v = view(size=(192, 144))  # a first look of stride 2 (test_a_large_view_shows_a_first_look_...)
+    frames = run(s, v)
+    assert len(frames) == 3 and [f.image.shape for f in frames] == [(72, 96, 4), (72, 96, 4), (144, 192, 4)]
+    assert frames[0].stats["spp"] == pytest.approx(24 * 18 / (192 * 144))
+    assert frames[1].stats["state"] == "refining" and frames[1].stats["spp"] == pytest.approx(48 * 36 / (192 * 144))
+    assert frames[2].stats["state"] == "done" and frames[2].stats["spp"] > frames[1].stats["spp"]
+    assert np.array_equal(frames[2].image, direct_render(data, v).image)
+
+
 def test_navigation_restarts_from_the_coarse_level_and_a_still_view_renders_nothing(gl):
     s, data = session()
     v1 = view()
