@@ -90,9 +90,12 @@ bool shadowed(vec3 p, vec3 ng, vec3 dir, float dist) {
 #endif
 }
 
-// Light i's record (scene/lights.py: its SCENE_LIGHT_VEC4 vec4s), read from the buffer once per light and
-// passed to every point of it: on llvmpipe each buffer read is a gather per fragment, and a light's points
-// (its shadow rays, the base's and the specular's many points) read the same record.
+// Light i's record (scene/data.py: pack_lights, its SCENE_LIGHT_VEC4 vec4s), read from the buffer once per
+// light and passed to every point of it: on llvmpipe each buffer read is a gather per fragment, and a
+// light's points (its shadow rays, the base's and the specular's many points) read the same record.
+#if SCENE_LIGHT_VEC4 != 5
+#error "struct Light holds 5 vec4s: scene/data.py's LIGHT_VEC4 changed"
+#endif
 struct Light { vec4 a, b, c, ax, ay; };
 
 Light scene_light_record(int i) {
