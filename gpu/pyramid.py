@@ -528,7 +528,7 @@ class GPUPyramid:
         generator that yields after each band of ``rows`` rows but the last (None: all at once), so a
         viewport within a time budget can draw between them. With ``band_ms`` the bands after the first are
         sized from the first ones' time to take about that long (a guide pixel costs a small fraction of a
-        sample)."""
+        sample), and the sampler's passes before the first band (``gl_before_guide``) yield between them."""
         self._guide_view = None
         tex = self._texture("guide", (width, height), 4, "u4")
         if self.guide_source == "numpy":
@@ -542,14 +542,17 @@ class GPUPyramid:
             if deferred is not None:
                 counters = self._buffer("counters", 4 * 32)
                 counters.write(np.zeros(1, np.uint32).tobytes(), offset=4 * GUIDE_DEFERRED_COUNTER)
-                counters.bind_to_storage_buffer(0)
                 listed = self._list_texture(width * height)
-                listed.bind_to_image(5, read=False, write=True)
             y0 = 0
             while y0 < height:
                 before = getattr(sampler, "gl_before_guide", None)
                 if before is not None:  # (again after a yield: a preview may have bound other things)
-                    before(self.ctx, self.sampler.frame, pace=self.pace)
+                    for _ in before(self.ctx, self.sampler.frame, pace=self.pace):
+                        if band_ms is not None:
+                            yield  # (between the sampler's passes: see gpu/sampler.py)
+                if deferred is not None:  # (again after a yield, too)
+                    counters.bind_to_storage_buffer(0)
+                    listed.bind_to_image(5, read=False, write=True)
                 self.sampler.bind(self.ctx, self.p_guide.program)
                 n = min(rows, height - y0)
                 t0 = time.perf_counter()
@@ -562,9 +565,6 @@ class GPUPyramid:
                         rows = int(min(max(1, rows * band_ms / max(ms, 1e-3)), 4 * rows))
                         rows = _groups(rows, block) * block
                     yield
-                    if deferred is not None:  # (again: a preview may have bound other things)
-                        counters.bind_to_storage_buffer(0)
-                        listed.bind_to_image(5, read=False, write=True)
             if deferred is not None:
                 self._guide_deferred(counters, listed)
             after = getattr(sampler, "gl_after_guide", None)

@@ -464,27 +464,37 @@ class SceneSampler:
 
     def gl_before_guide(self, ctx, frame, pace=None):
         """Before the guided pyramid's guide pass, which finds the surfaces as the first final pass would:
-        the images it stores them in, the primary visibility and the reflection grid."""
+        the images it stores them in, the primary visibility and the reflection grid (whose anchors read
+        the visibility). A generator (the hook's, gpu/sampler.py) that yields once it drew the grid, a pass
+        about as long as a viewport's redraw (about 100 ms at 960x540 on llvmpipe)."""
         self._images(ctx)
         self._primary_visibility(ctx, frame)
-        self._reflection_grid(ctx, frame, pace)
+        if self._reflection_grid(ctx, frame, pace):
+            yield
+            # (bound again after the yield, where the caller may have drawn and bound other things)
+            self._images(ctx)
+            self._primary_visibility(ctx, frame)
+            self._reflection_grid(ctx, frame, pace)
 
-    def _reflection_grid(self, ctx, frame, pace, draw=True):
+    def _reflection_grid(self, ctx, frame, pace, draw=True) -> bool:
         """The reflection grid of render ``frame`` and this camera, drawn once per render and camera (unless
         not ``draw``), bound for the pass that finds the surfaces; whether that pass may read it is
-        ``_grid_ready``."""
+        ``_grid_ready``. True when this call drew it."""
         self._grid_ready = False
         if not self.uses_reflection_grid:
-            return
+            return False
         if self._grid is None:
             self._grid = ReflectionGrid(ctx, self.gl_defines)
+        drew = False
         if not self._for_this_render(self._grid.drawn_for, frame):
             if not draw:
-                return
+                return False
             self._grid.draw(self.camera, lambda program: self.gl_bind(ctx, program), pace)
             self._grid.drawn_for = (frame, self.camera)
+            drew = True
         self._grid.use()
         self._grid_ready = True
+        return drew
 
     def gl_before_filter(self, ctx):
         """Before a pass of the light filter, which reads the light base that the guide pass stored."""

@@ -200,6 +200,39 @@ def test_resizes_are_debounced(gl):
     assert np.array_equal(frames[-1].image, direct_render(data, view(size=(80, 60)), bvh=s.bvh).image)
 
 
+def test_the_reflection_grid_draws_in_a_redraw_of_its_own(gl, monkeypatch):
+    """The guide pass starts with the scene sampler's reflection grid (about 100 ms at 960x540 on llvmpipe, as
+    long as a Time Budget redraw), whose piece ends once it is drawn: on a clock that ends every redraw after
+    one piece, the grid is drawn alone in its redraw, with neither the coarsest level's samples nor the
+    guide's first band, and the view still ends in the one-go render."""
+    from pyramid.gpu import pyramid as gpu_pyramid
+    from pyramid.gpu.reflection_grid import ReflectionGrid
+
+    log = []
+
+    def logged(draw, entry):
+        return lambda self, *a, **k: (log.append(entry or self), draw(self, *a, **k))[1]
+
+    monkeypatch.setattr(ReflectionGrid, "draw", logged(ReflectionGrid.draw, "grid"))
+    monkeypatch.setattr(gpu_pyramid._Pass, "draw", logged(gpu_pyramid._Pass.draw, None))
+    s, data = session()  # (Tick(1.0): one piece per redraw)
+    v = view(size=(192, 144))
+    redraws = []
+    for _ in range(100):
+        log.clear()
+        frame = s.draw(v)
+        redraws.append(list(log))
+        if not frame.redraw:
+            break
+    p = s._pyramid
+    assert s._sampler.uses_reflection_grid
+    with_grid = [k for k, r in enumerate(redraws) if "grid" in r]
+    assert len(with_grid) == 1 and not any(e is p.p_guide or e is p.p_grid for e in redraws[with_grid[0]])
+    assert any(e is p.p_grid for e in redraws[with_grid[0] - 1])  # (the coarsest level's last samples)
+    assert any(e is p.p_guide for e in redraws[with_grid[0] + 1])
+    assert not frame.redraw and np.array_equal(frame.image, direct_render(data, v).image)
+
+
 def test_pixel_size_renders_fewer_pixels_over_the_same_view(gl):
     s, _ = session()
     v = view(size=(W, H), pixel_size=2)
