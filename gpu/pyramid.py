@@ -817,9 +817,10 @@ class PyramidStepper:
     takes about that long (see :meth:`_timed`).
 
     :attr:`heavy_next` is true while the next piece is one whose time the pieces before it do not tell: the
-    start of the geometry guide (the sampler's per-view passes before it, such as the reflection grid, then
-    its first band; about 100 to 160 ms at 960x540 on llvmpipe where the sampling chunks before it took 15).
-    A caller within a time slice starts such a piece on a slice of its own.
+    sampler's per-view passes before the geometry guide's first band (the scene's primary visibility and
+    reflection grid, 100 to 240 ms at 960x540 on llvmpipe, where the sampling chunks before them took 15;
+    ``gl_before_guide`` ends the piece after them). A caller within a time slice starts such a piece on a
+    slice of its own.
 
     ``first_look`` > 1 splits the coarsest level in two steps: first its pixels on a lattice of that stride
     (both coordinates multiples of it), then the others, so that a preview exists after a fraction of the
@@ -943,9 +944,9 @@ class PyramidStepper:
             # Before the coarsest level shows (the guided metric and the light filter of the levels read
             # it): the scene's guide pass also stores the surfaces that the level's preview would otherwise
             # find (and the output's after it). In bands of about a sample chunk's pixels when stepping in
-            # chunks, sized from their own time (a guide pixel costs a small fraction of a sample); the
-            # first band, after the sampler's passes before it, in a piece of its own (heavy_next) when the
-            # chunks are timed.
+            # chunks, sized from their own time (a guide pixel costs a small fraction of a sample). When the
+            # chunks are timed, the sampler's passes before the first band make a piece of their own
+            # (heavy_next).
             rows = max(1, self.sample_chunk // self.width) if self.sample_chunk is not None else None
             if self.chunk_ms is not None:
                 self._work_done = levels[0].size  # (what a preview's statistics count meanwhile)
