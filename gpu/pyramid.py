@@ -528,7 +528,7 @@ class GPUPyramid:
         generator that yields after each band of ``rows`` rows but the last (None: all at once), so a
         viewport within a time budget can draw between them. With ``band_ms`` the bands after the first are
         sized from the first ones' time to take about that long (a guide pixel costs a small fraction of a
-        sample), and the sampler's passes before the first band (``gl_before_guide``) yield between them."""
+        sample), and a yield follows the sampler's ``gl_before_guide`` where that drew a long pass."""
         self._guide_view = None
         tex = self._texture("guide", (width, height), 4, "u4")
         if self.guide_source == "numpy":
@@ -544,12 +544,14 @@ class GPUPyramid:
                 counters.write(np.zeros(1, np.uint32).tobytes(), offset=4 * GUIDE_DEFERRED_COUNTER)
                 listed = self._list_texture(width * height)
             y0 = 0
+            paused = band_ms is None  # (a paced pass yields once, after a long pass of gl_before_guide)
             while y0 < height:
                 before = getattr(sampler, "gl_before_guide", None)
-                if before is not None:  # (again after a yield: a preview may have bound other things)
-                    for _ in before(self.ctx, self.sampler.frame, pace=self.pace):
-                        if band_ms is not None:
-                            yield  # (between the sampler's passes: see gpu/sampler.py)
+                # (again after a yield: a preview may have bound other things)
+                if before is not None and before(self.ctx, self.sampler.frame, pace=self.pace) and not paused:
+                    paused = True
+                    yield  # (it drew a pass about a redraw long: see gpu/sampler.py)
+                    continue  # (its next call binds what it drew)
                 if deferred is not None:  # (again after a yield, too)
                     counters.bind_to_storage_buffer(0)
                     listed.bind_to_image(5, read=False, write=True)
@@ -819,7 +821,7 @@ class PyramidStepper:
     :attr:`heavy_next` is true while the next piece is one whose time the pieces before it do not tell: the
     sampler's per-view passes before the geometry guide's first band (the scene's primary visibility and
     reflection grid, 100 to 240 ms at 960x540 on llvmpipe, where the sampling chunks before them took 15;
-    ``gl_before_guide`` ends the piece after them). A caller within a time slice starts such a piece on a
+    the guide pass yields after them). A caller within a time slice starts such a piece on a
     slice of its own.
 
     ``first_look`` > 1 splits the coarsest level in two steps: first its pixels on a lattice of that stride
@@ -933,8 +935,8 @@ class PyramidStepper:
             p.sampler.bind(ctx, g.program)  # again after a yield: a preview may have bound other things
             self._timed(rect[2] * rect[3], lambda rect=rect: g.draw(p._fbo(*keys[0]), rect, p.pace))
             y0 += rows
+            self._work_done = max(self._work_done, min(y0, top.height) * top.width)
             if y0 < top.height:
-                self._work_done = max(self._work_done, y0 * top.width)
                 yield
         p._apron(keys[0], levels[0])
         reuse = self.reuse_guide and p._guide_drawn_for(self.width, self.height)
@@ -949,7 +951,6 @@ class PyramidStepper:
             # (heavy_next).
             rows = max(1, self.sample_chunk // self.width) if self.sample_chunk is not None else None
             if self.chunk_ms is not None:
-                self._work_done = levels[0].size  # (what a preview's statistics count meanwhile)
                 self.heavy_next = True
                 yield  # (the piece that finished the level ends here: see heavy_next)
                 self.heavy_next = False
@@ -958,7 +959,6 @@ class PyramidStepper:
         if len(levels) > 1:
             p._filter_level(keys[0], levels[0])
         self.level = 0
-        self._work_done = levels[0].size
         yield
         for k in range(1, len(levels)):
             coarse, fine = levels[k - 1], levels[k]

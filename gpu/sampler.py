@@ -20,8 +20,9 @@ A sampler that runs on the GPU also has
   may take part in reuse across frames (False for a naive render and the target-spp solver's counting);
   and ``gl_resume_frame(frame)``: that render goes on after another one began;
 - optionally, for the geometry-guided pyramid (``core/guide.py``): ``uvec4 pyramid_guide(ivec2 pixel)`` in its
-  GLSL with the define ``PYRAMID_HAS_GUIDE``, and the hooks ``gl_before_guide(ctx, frame, pace=None)`` (a
-  generator: a viewport may draw between the passes it yields between) and ``gl_after_guide(ctx, frame)``
+  GLSL with the define ``PYRAMID_HAS_GUIDE``, and the hooks ``gl_before_guide(ctx, frame, pace=None)`` (True
+  where it drew a pass about as long as a viewport's redraw: a paced guide pass yields after it, then calls
+  it again to bind what it drew) and ``gl_after_guide(ctx, frame)``
   around the pass that draws it; or a numpy ``guide(width, height)``, which
   the pyramid uploads. With the define ``PYRAMID_GUIDE_UNTRACED`` 1 also
   ``bool pyramid_guide_untraced(ivec2 pixel, out uvec4 guide)``: ``pyramid_guide`` where it is cheap (no ray

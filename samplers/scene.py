@@ -465,16 +465,11 @@ class SceneSampler:
     def gl_before_guide(self, ctx, frame, pace=None):
         """Before the guided pyramid's guide pass, which finds the surfaces as the first final pass would:
         the images it stores them in, the primary visibility and the reflection grid (whose anchors read
-        the visibility). A generator (the hook's, gpu/sampler.py) that yields once it drew the grid, a pass
-        about as long as a viewport's redraw (about 100 ms at 960x540 on llvmpipe)."""
+        the visibility). True when it drew the grid, a pass about as long as a viewport's redraw (about
+        100 ms at 960x540 on llvmpipe; the hook's return, gpu/sampler.py)."""
         self._images(ctx)
         self._primary_visibility(ctx, frame)
-        if self._reflection_grid(ctx, frame, pace):
-            yield
-            # (bound again after the yield, where the caller may have drawn and bound other things)
-            self._images(ctx)
-            self._primary_visibility(ctx, frame)
-            self._reflection_grid(ctx, frame, pace)
+        return self._reflection_grid(ctx, frame, pace)
 
     def _reflection_grid(self, ctx, frame, pace, draw=True) -> bool:
         """The reflection grid of render ``frame`` and this camera, drawn once per render and camera (unless
