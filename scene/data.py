@@ -192,6 +192,8 @@ class World:
     environment: np.ndarray | None = None  # (h, w, 4) float32 scene-linear, rows bottom to top
     projection: str = "EQUIRECTANGULAR"  # or "MIRROR_BALL" (scene/environment.py PROJECTIONS)
     direction_matrix: np.ndarray = field(default_factory=lambda: np.eye(3))  # world -> image directions
+    sun: Light | None = None  # a sky's sun disc, as a sun light (scene/sky.py)
+    seen: np.ndarray | None = None  # the environment as the camera sees it (with the sun disc), or None
     _maps: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -204,7 +206,8 @@ class World:
         """Take ``previous``'s environment maps when it had the same image (the very pixels an export's image
         cache kept), projection and mapping: re-export makes them only for what changed."""
         if (previous is not None and previous._maps is not None and self.environment is not None
-                and previous.environment is self.environment and previous.projection == self.projection
+                and previous.environment is self.environment and previous.seen is self.seen
+                and previous.projection == self.projection
                 and np.array_equal(previous.direction_matrix, self.direction_matrix)):
             self._maps = previous._maps
 
@@ -216,7 +219,8 @@ class World:
         if self._maps is None:
             from .environment import PROJECTIONS, environment_maps
 
-            self._maps = environment_maps(self.environment, PROJECTIONS[self.projection], self.direction_matrix)
+            self._maps = environment_maps(self.environment, PROJECTIONS[self.projection], self.direction_matrix,
+                                          seen=self.seen)
         return self._maps
 
 

@@ -206,15 +206,22 @@ class EnvironmentMaps:
         return bilinear(self.irradiance, uv, True)[:, :3]
 
 
-def environment_maps(pixels: np.ndarray, projection: int, direction_matrix: np.ndarray) -> EnvironmentMaps:
+def environment_maps(pixels: np.ndarray, projection: int, direction_matrix: np.ndarray, *,
+                     seen: np.ndarray | None = None) -> EnvironmentMaps:
     """The levels and irradiance map of ``pixels`` ((h, w, 4) float32 linear, rows bottom to top), an image
-    in ``projection`` looked up along ``direction_matrix @ world direction`` (3x3, the Mapping node's)."""
+    in ``projection`` looked up along ``direction_matrix @ world direction`` (3x3, the Mapping node's).
+    ``seen``: level 0 instead, an image of the same size with what only the camera and mirror-like
+    reflections see (a sky's sun disc, whose light a sun light brings: scene/sky.py)."""
     px = np.ascontiguousarray(pixels, F32)
     while px.shape[1] > MAX_ENVIRONMENT_WIDTH:
         px = _halve(px)
     levels = [px]
     while levels[-1].shape[1] > 4 and levels[-1].shape[0] > 2:
         levels.append(_halve(levels[-1]))
+    if seen is not None:
+        if seen.shape != px.shape:
+            raise ValueError(f"the image the camera sees is {seen.shape}, the environment {px.shape}")
+        levels[0] = np.ascontiguousarray(seen, F32)
     maps = EnvironmentMaps(levels, np.zeros((IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 4), F32), projection)
     src, d_omega = _texel_directions(_SOURCE_SIZE)
     matrix = np.asarray(direction_matrix, np.float64)

@@ -484,6 +484,8 @@ def export_scene(depsgraph, *, cache: ExportCache | None = None, test_break=None
         matrices.append(np.array(inst.matrix_world, dtype=np.float64))
 
     world = export_world(scene.world, notes, textures)
+    if world.sun is not None:
+        lights.append(world.sun)
     if cache is not None:
         world.keep_maps_of(cache.world)
         cache.world = world

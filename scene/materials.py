@@ -822,6 +822,10 @@ def export_world(world, notes: list | None = None, textures: TextureTable | None
                 env = _environment(src.node, src.stack, strength, textures, say)
                 if env is not None:
                     return env
+            elif src is not None and src.node is not None and src.node.bl_idname == "ShaderNodeTexSky":
+                env = _sky(src.node, src.stack, strength, say)
+                if env is not None:
+                    return env
             else:
                 say.linked_input(bg, colour, "the world's viewport colour (one uniform colour)", stack)
             return World(tuple(c * strength for c in _rgb(world.color)), "viewport")
@@ -847,6 +851,60 @@ def _environment(node, stack: tuple, strength: float, textures: TextureTable | N
     projection = node.projection if node.projection in ("EQUIRECTANGULAR", "MIRROR_BALL") else "EQUIRECTANGULAR"
     return World((strength, strength, strength), "environment", environment=pixels, projection=projection,
                  direction_matrix=_direction_matrix(node, stack, say))
+
+
+SINGLE_SCATTERING_SKIES = ("NISHITA", "SINGLE_SCATTERING")  # Blender 4.x's name and 5.x's
+_SKY_CACHE: dict = {}  # Sky -> scene/sky.py sky_world's images and sun: the skies of the last exports
+SKY_CACHE_SIZE = 4
+
+
+def sky_of(node):
+    """The :class:`~pyramid.scene.sky.Sky` of a Sky Texture node (Blender 5 calls the dust Aerosol)."""
+    from .sky import Sky
+
+    dust = getattr(node, "aerosol_density", None)
+    return Sky(sun_elevation=float(node.sun_elevation), sun_rotation=float(node.sun_rotation),
+               sun_size=float(node.sun_size), sun_intensity=float(node.sun_intensity),
+               sun_disc=bool(node.sun_disc), altitude=float(node.altitude), air_density=float(node.air_density),
+               dust_density=float(node.dust_density if dust is None else dust),
+               ozone_density=float(node.ozone_density))
+
+
+def _sky(node, stack: tuple, strength: float, say: _Notes):
+    """A Sky Texture node as the world: its sky as an environment image and its sun disc as a sun light
+    (scene/sky.py); None, with a note, for the sky types it does not compute."""
+    from .data import LIGHT_SUN, Light, World
+    from .sky import sky_world
+
+    kind = node.sky_type
+    if kind not in SINGLE_SCATTERING_SKIES and kind != "MULTIPLE_SCATTERING":
+        say.add(f"{_node_name(node)}'s {kind.replace('_', ' ').title()} sky is not evaluated; the world's viewport "
+                "colour is used")
+        return None
+    if kind == "MULTIPLE_SCATTERING":
+        say.add(f"{_node_name(node)}'s Multiple Scattering sky is rendered as the Single Scattering one (light "
+                "scattered once in the atmosphere: a darker horizon and twilight than Cycles shows)")
+    try:
+        sky = sky_of(node)
+    except ValueError as exc:
+        say.add(f"{_node_name(node)}: {exc}; the world's viewport colour is used")
+        return None
+    if sky not in _SKY_CACHE:
+        while len(_SKY_CACHE) >= SKY_CACHE_SIZE:
+            _SKY_CACHE.pop(next(iter(_SKY_CACHE)))
+        _SKY_CACHE[sky] = sky_world(sky)
+    pixels, seen, irradiance = _SKY_CACHE[sky]
+    matrix = _direction_matrix(node, stack, say)
+    sun = None
+    if strength != 0.0 and np.any(irradiance > 0):
+        # the world direction that the mapping takes to the sun's texture direction
+        toward = np.linalg.lstsq(np.asarray(matrix, np.float64), sky.sun_direction, rcond=None)[0]
+        length = float(np.linalg.norm(toward))
+        if length > 0 and np.isfinite(length):
+            sun = Light(LIGHT_SUN, np.zeros(3), -toward / length, irradiance * strength,
+                        radius=0.5 * sky.sun_size, name=f"{node.name} sun")
+    return World((strength, strength, strength), "sky", environment=pixels, projection="EQUIRECTANGULAR",
+                 direction_matrix=matrix, sun=sun, seen=seen)
 
 
 def euler_xyz_matrix(rotation) -> np.ndarray:

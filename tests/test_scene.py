@@ -171,6 +171,39 @@ def test_world_export_reads_the_mapping_and_names_what_it_replaces(home):
     assert any("has no image" in m for m in r["no_image"]["warnings"]), r["no_image"]["warnings"]
 
 
+def test_a_sky_texture_lights_and_shows_as_in_cycles(home):
+    """A single-scattering Sky Texture (Nishita in 4.x) becomes an environment image and a sun light
+    (scene/sky.py), computed once for the same settings. Against Cycles' render of the same view (16 samples,
+    rays through pixel centres): the sky's pixels (the brightest 1%, around the sun disc, left out) within 3%
+    in the median and 90% of them within 8% (measured 0.4% and 1.3%); the white diffuse ground lit by the
+    sun and the sky within 5% in the mean per channel (measured 0.7 to 1.8%: the sun within 0.1% where
+    measured alone, the sky's irradiance map a few percent bright, blurred over the horizon). Blender 5's
+    Multiple Scattering sky is rendered as this one and named in the warnings."""
+    from pyramid.scene.sky import Sky
+
+    r = probe("sky", home)
+    assert r["source"] == "sky" and not r["warnings"], r["warnings"]
+    assert r["cached"]
+    (sun,) = r["lights"]
+    expected = Sky(sun_elevation=math.radians(12.0), sun_rotation=math.radians(25.0)).sun_direction
+    np.testing.assert_allclose(sun["direction"], -expected, atol=1e-6)
+    assert sun["radius"] == pytest.approx(0.5 * math.radians(0.545), rel=1e-3)
+    cyc, pyr = np.array(r["cycles"]), np.array(r["pyramid"])
+    up = np.zeros(cyc.shape[:2], bool)
+    up[cyc.shape[0] // 2 + 4:] = True  # rows well above the horizon (rows bottom to top)
+    lum = cyc.sum(-1)
+    sky = up & (lum < np.quantile(lum[up], 0.99))
+    ratio = pyr[sky] / np.maximum(cyc[sky], 1e-6)
+    assert np.all(np.abs(np.median(ratio, 0) - 1) < 0.03), np.median(ratio, 0)
+    assert np.quantile(np.abs(ratio - 1).max(1), 0.9) < 0.08
+    low = np.zeros_like(up)
+    low[: cyc.shape[0] // 3] = True  # the ground
+    np.testing.assert_allclose(pyr[low].mean(0), cyc[low].mean(0), rtol=0.05)
+    if "multiple" in r:
+        assert r["multiple"]["source"] == "sky"
+        assert any("Multiple Scattering" in m for m in r["multiple"]["warnings"]), r["multiple"]["warnings"]
+
+
 def test_node_groups_reroutes_muted_nodes_and_constant_nodes_are_followed(home):
     """A Principled BSDF two groups deep, its inputs reached through group inputs, a reroute and a muted
     Invert (which passes its colour through), reads the values built outside: Base Color = Combine Color

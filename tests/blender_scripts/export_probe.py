@@ -873,6 +873,7 @@ elif kind == "world_notes":
                      "matrix": np.asarray(data.world.direction_matrix).tolist(), "color": list(data.world.color),
                      "warnings": list(data.warnings)}
     sky = nt.nodes.new("ShaderNodeTexSky")
+    sky.sky_type = "PREETHAM"  # (a sky type the export does not compute, in every release)
     nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out["sky"] = {"source": data.world.source, "warnings": list(data.warnings)}
@@ -880,4 +881,39 @@ elif kind == "world_notes":
     nt.links.new(env.outputs["Color"], bg.inputs["Color"])
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out["no_image"] = {"source": data.world.source, "warnings": list(data.warnings)}
+elif kind == "sky":
+    # A single-scattering Sky Texture (4.x: Nishita) over a white diffuse ground, seen with the sun off to
+    # the side: the export (an environment image and a sun light), and Pyramid's naive render beside Cycles'.
+    w, h = 120, 80
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = w, h, 100
+    _scenes.camera(location=(0.0, 0.0, 1.5), rotation=(math.radians(84), 0.0, math.radians(-40)), lens=16)
+    bpy.ops.mesh.primitive_plane_add(size=400.0)
+    ground = bpy.data.materials.new("Ground")
+    mt = _common.compat().enable_nodes(ground)
+    mt.nodes.clear()
+    diffuse = mt.nodes.new("ShaderNodeBsdfDiffuse")
+    diffuse.inputs["Color"].default_value = (0.8, 0.8, 0.8, 1.0)
+    mt.links.new(diffuse.outputs[0], mt.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
+    bpy.context.object.data.materials.append(ground)
+    world = bpy.data.worlds.new("Sky")
+    nt = _common.compat().enable_nodes(world)
+    bg = nt.nodes["Background"]
+    sky = nt.nodes.new("ShaderNodeTexSky")
+    types = [e.identifier for e in sky.bl_rna.properties["sky_type"].enum_items]
+    sky.sky_type = "NISHITA" if "NISHITA" in types else "SINGLE_SCATTERING"
+    sky.sun_elevation, sky.sun_rotation = math.radians(12.0), math.radians(25.0)
+    nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
+    bg.inputs["Strength"].default_value = 0.05
+    scene.world = world
+    dg = bpy.context.evaluated_depsgraph_get()
+    data = export_scene(dg)
+    out = dump(data)
+    out["source"] = data.world.source
+    out["cached"] = export_scene(dg).world.environment is data.world.environment
+    out["pyramid"] = naive_render(data, w, h)[..., :3].tolist()
+    out["cycles"] = cycles_render(16)[..., :3].tolist()
+    if "MULTIPLE_SCATTERING" in types:
+        sky.sky_type = "MULTIPLE_SCATTERING"
+        again = export_scene(bpy.context.evaluated_depsgraph_get())
+        out["multiple"] = {"source": again.world.source, "warnings": list(again.warnings)}
 _common.report(out)
