@@ -518,8 +518,35 @@ def glass():
     _camera((0, -6, 2.2), (0, 0, 0.6))
 
 
+def sky():
+    """Blender's Sky Texture as the world (single scattering: Nishita in 4.x, Single Scattering in 5.x) with
+    its sun disc low in the afternoon: the sky's light and the sun's sharp shadows on a floor, a white cube, a
+    red sphere and a glossy metal cylinder."""
+    bpy = _bpy()
+    _start()
+    world = bpy.data.worlds.new("Sky")
+    world.use_nodes = True
+    nt = world.node_tree
+    bg = nt.nodes["Background"]
+    bg.inputs["Strength"].default_value = 0.04
+    tex = nt.nodes.new("ShaderNodeTexSky")
+    types = [e.identifier for e in tex.bl_rna.properties["sky_type"].enum_items]
+    tex.sky_type = "NISHITA" if "NISHITA" in types else "SINGLE_SCATTERING"
+    tex.sun_elevation, tex.sun_rotation = math.radians(24.0), math.radians(-130.0)
+    nt.links.new(tex.outputs["Color"], bg.inputs["Color"])
+    bpy.context.scene.world = world
+    _floor((0.6, 0.6, 0.6), Roughness=0.7)
+    _object(bpy.ops.mesh.primitive_cube_add, _material("White", (0.85, 0.85, 0.85), Roughness=0.5),
+            size=1.2, location=(-1.3, 0.5, 0.6), rotation=(0, 0, 0.4))
+    _object(bpy.ops.mesh.primitive_uv_sphere_add, _material("Red", (0.7, 0.1, 0.08), Roughness=0.35),
+            smooth=True, radius=0.6, location=(0.6, -0.2, 0.6))
+    _object(bpy.ops.mesh.primitive_cylinder_add, _material("Steel", (0.8, 0.8, 0.85), Metallic=1.0, Roughness=0.25),
+            smooth=True, radius=0.35, depth=1.6, location=(1.9, 1.0, 0.8))
+    _camera((0.5, -7.0, 2.6), (0.2, 0.3, 0.6))
+
+
 SCENES = {f.__name__: f for f in (hdri_metal, hdri_sun, lamps, node_groups, textures, emission, gltf,
-                                  vertex_colours, shader_mixes, pbr_maps, glass)}
+                                  vertex_colours, shader_mixes, pbr_maps, glass, sky)}
 
 
 def build_corpus(folder, names=None) -> list[Path]:
