@@ -877,6 +877,8 @@ def _sky(node, stack: tuple, strength: float, say: _Notes):
     from .sky import sky_world
 
     kind = node.sky_type
+    if kind == "PREETHAM":
+        return _preetham(node, stack, strength, say)
     if kind not in SINGLE_SCATTERING_SKIES and kind != "MULTIPLE_SCATTERING":
         say.add(f"{_node_name(node)}'s {kind.replace('_', ' ').title()} sky is not evaluated; the world's viewport "
                 "colour is used")
@@ -905,6 +907,24 @@ def _sky(node, stack: tuple, strength: float, say: _Notes):
                         radius=0.5 * sky.sun_size, name=f"{node.name} sun")
     return World((strength, strength, strength), "sky", environment=pixels, projection="EQUIRECTANGULAR",
                  direction_matrix=matrix, sun=sun, seen=seen)
+
+
+def _preetham(node, stack: tuple, strength: float, say: _Notes):
+    """A Preetham Sky Texture as the world: its sky as an environment image (scene/sky.py; no sun disc)."""
+    from .data import World
+    from .sky import preetham_world
+
+    key = ("PREETHAM", tuple(float(v) for v in node.sun_direction), float(node.turbidity))
+    if not all(np.isfinite(key[1])) or not np.isfinite(key[2]):
+        say.add(f"{_node_name(node)}'s sun direction or turbidity is not a number; the world's viewport colour "
+                "is used")
+        return None
+    if key not in _SKY_CACHE:
+        while len(_SKY_CACHE) >= SKY_CACHE_SIZE:
+            _SKY_CACHE.pop(next(iter(_SKY_CACHE)))
+        _SKY_CACHE[key] = preetham_world(key[1], key[2])
+    return World((strength, strength, strength), "sky", environment=_SKY_CACHE[key], projection="EQUIRECTANGULAR",
+                 direction_matrix=_direction_matrix(node, stack, say))
 
 
 def euler_xyz_matrix(rotation) -> np.ndarray:

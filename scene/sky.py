@@ -359,3 +359,57 @@ def sky_world(sky: Sky, width: int = SKY_WIDTH) -> tuple[np.ndarray, np.ndarray,
     image = np.ones((h, width, 4), F32)
     image[..., :3] = sky_radiance(dirs, sky, table, disc=False).reshape(h, width, 3)
     return image, _with_disc(image, sky), sun_irradiance(sky)
+
+
+# Preetham et al. 1999, "A Practical Analytic Model for Daylight" (Blender's legacy Preetham sky): the
+# Perez distribution's coefficients A..E of luminance Y and chromaticities x, y, linear in the turbidity T.
+PREETHAM_PEREZ = np.array([
+    [[0.1787, -1.4630], [-0.3554, 0.4275], [-0.0227, 5.3251], [0.1206, -2.5771], [-0.0670, 0.3703]],
+    [[-0.0193, -0.2592], [-0.0665, 0.0008], [-0.0004, 0.2125], [-0.0641, -0.8989], [-0.0033, 0.0452]],
+    [[-0.0167, -0.2608], [-0.0950, 0.0092], [-0.0079, 0.2102], [-0.0441, -1.6537], [-0.0109, 0.0529]]])
+# The zenith chromaticities x and y: rows T^2, T, 1; columns theta^3, theta^2, theta, 1 of the sun's angle.
+PREETHAM_ZENITH_X = np.array([[0.00166, -0.00375, 0.00209, 0.0], [-0.02903, 0.06377, -0.03202, 0.00394],
+                              [0.11693, -0.21196, 0.06052, 0.25886]])
+PREETHAM_ZENITH_Y = np.array([[0.00275, -0.00610, 0.00317, 0.0], [-0.04214, 0.08970, -0.04153, 0.00516],
+                              [0.15346, -0.26756, 0.06670, 0.26688]])
+PREETHAM_LUMINANCE_SCALE = 0.06  # Cycles' scale of the zenith luminance (kcd/m^2) to its radiance
+
+
+def _perez(coeffs: np.ndarray, theta, gamma) -> np.ndarray:
+    a, b, c, d, e = coeffs
+    return (1.0 + a * np.exp(b / np.cos(theta))) * (1.0 + c * np.exp(d * gamma) + e * np.cos(gamma) ** 2)
+
+
+def preetham_radiance(dirs: np.ndarray, sun_direction, turbidity: float) -> np.ndarray:
+    """(n, 3) linear Rec. 709 radiance of Blender's Preetham sky along unit texture-space ``dirs`` (n, 3), as
+    Cycles evaluates it: the Perez distribution of Y, x and y normalised to the zenith's values, in xyY
+    (the view's zenith angle held just above the horizon below it, so the ground shows the horizon)."""
+    d = np.asarray(dirs, np.float64)
+    s = np.asarray(sun_direction, np.float64)
+    s = s / np.linalg.norm(s) if np.linalg.norm(s) > 0 else np.array([0.0, 0.0, 1.0])
+    t = float(turbidity)
+    theta_s = math.acos(float(np.clip(s[2], -1.0, 1.0)))
+    coeffs = PREETHAM_PEREZ @ np.array([t, 1.0])  # (3, 5)
+    chi = (4.0 / 9.0 - t / 120.0) * (math.pi - 2.0 * theta_s)
+    powers = np.array([theta_s**3, theta_s**2, theta_s, 1.0])
+    t_powers = np.array([t * t, t, 1.0])
+    zenith = np.array([PREETHAM_LUMINANCE_SCALE * ((4.0453 * t - 4.9710) * math.tan(chi) - 0.2155 * t + 2.4192),
+                       t_powers @ PREETHAM_ZENITH_X @ powers, t_powers @ PREETHAM_ZENITH_Y @ powers])
+    zenith = zenith / np.array([_perez(coeffs[k], 0.0, theta_s) for k in range(3)])
+    gamma = np.arccos(np.clip(d @ s, -1.0, 1.0))
+    theta = np.minimum(np.arccos(np.clip(d[:, 2], -1.0, 1.0)), math.pi / 2 - 0.001)
+    big_y, x, y = (zenith[k] * _perez(coeffs[k], theta, gamma) for k in range(3))
+    safe = np.where(y != 0.0, y, 1.0)
+    xyz = np.stack([np.where(y != 0.0, x / safe * big_y, 0.0), np.where(y != 0.0, big_y, 0.0),
+                    np.where(y != 0.0, (1.0 - x - y) / safe * big_y, 0.0)], -1)
+    return _to_rgb(xyz)
+
+
+def preetham_world(sun_direction, turbidity: float, width: int = SKY_WIDTH) -> np.ndarray:
+    """The Preetham sky as an equirectangular environment image (width / 2, width, 4), rows bottom to top."""
+    h = width // 2
+    v, u = np.meshgrid((np.arange(h) + 0.5) / h, (np.arange(width) + 0.5) / width, indexing="ij")
+    image = np.ones((h, width, 4), F32)
+    image[..., :3] = preetham_radiance(uv_to_direction_equirect(u.ravel(), v.ravel()), sun_direction,
+                                       turbidity).reshape(h, width, 3)
+    return image

@@ -178,7 +178,8 @@ def test_a_sky_texture_lights_and_shows_as_in_cycles(home):
     in the median and 90% of them within 8% (measured 0.4% and 1.3%); the white diffuse ground lit by the
     sun and the sky within 5% in the mean per channel (measured 0.7 to 1.8%: the sun within 0.1% where
     measured alone, the sky's irradiance map a few percent bright, blurred over the horizon). Blender 5's
-    Multiple Scattering sky is rendered as this one and named in the warnings."""
+    Multiple Scattering sky is rendered as this one and named in the warnings. A Preetham sky (no disc, no
+    sun light) within 1% in the median and 90% of its pixels within 3% (measured 0.2% and 1.5%)."""
     from pyramid.scene.sky import Sky
 
     r = probe("sky", home)
@@ -202,6 +203,12 @@ def test_a_sky_texture_lights_and_shows_as_in_cycles(home):
     if "multiple" in r:
         assert r["multiple"]["source"] == "sky"
         assert any("Multiple Scattering" in m for m in r["multiple"]["warnings"]), r["multiple"]["warnings"]
+    p = r["preetham"]
+    assert p["source"] == "sky" and not p["warnings"] and p["lights"] == 0, p["warnings"]
+    cyc, pyr = np.array(p["cycles"]), np.array(p["pyramid"])
+    ratio = pyr[up] / np.maximum(cyc[up], 1e-6)
+    assert np.all(np.abs(np.median(ratio, 0) - 1) < 0.01), np.median(ratio, 0)
+    assert np.quantile(np.abs(ratio - 1).max(1), 0.9) < 0.03
 
 
 def test_node_groups_reroutes_muted_nodes_and_constant_nodes_are_followed(home):

@@ -104,6 +104,27 @@ def test_the_image_the_camera_sees_holds_the_discs_light():
     np.testing.assert_allclose((extra * d_omega[..., None]).sum((0, 1)), irradiance, rtol=0.01)
 
 
+@pytest.mark.parametrize("turbidity", [2.2, 6.0])
+def test_the_preetham_sky_has_the_zenith_colour_of_its_formulas(turbidity):
+    """At the zenith the Perez distribution is normalised away: xyY there is the paper's zenith luminance
+    (times Cycles' 0.06) and chromaticities for the sun's zenith angle and the turbidity; toward the sun it
+    brightens, and below the horizon it holds the horizon's colour."""
+    sun = np.array([0.3, 0.5, 0.6])
+    t, theta = turbidity, math.acos(0.6 / np.linalg.norm(sun))
+    rgb = sk.preetham_radiance(np.array([[0.0, 0.0, 1.0]]), sun, t)[0]
+    xyz = np.linalg.solve(sk.XYZ_TO_REC709, rgb)
+    chi = (4 / 9 - t / 120) * (math.pi - 2 * theta)
+    big_y = 0.06 * ((4.0453 * t - 4.9710) * math.tan(chi) - 0.2155 * t + 2.4192)
+    powers = np.array([theta**3, theta**2, theta, 1.0])
+    x = np.array([t * t, t, 1.0]) @ sk.PREETHAM_ZENITH_X @ powers
+    y = np.array([t * t, t, 1.0]) @ sk.PREETHAM_ZENITH_Y @ powers
+    np.testing.assert_allclose([xyz[1], xyz[0] / xyz.sum(), xyz[1] / xyz.sum()], [big_y, x, y], rtol=1e-6)
+    s = sun / np.linalg.norm(sun)
+    assert sk.preetham_radiance(s[None], sun, t).sum() > 2 * rgb.sum()
+    horizon = sk.preetham_radiance(np.array([[1.0, 0.0, 0.0], [0.999, 0.0, -0.04]]), sun, t)
+    np.testing.assert_allclose(horizon[1], horizon[0], rtol=0.05)
+
+
 def test_settings_that_are_not_numbers_are_refused():
     with pytest.raises(ValueError, match="sun elevation is nan"):
         sk.Sky(sun_elevation=float("nan"))

@@ -873,7 +873,7 @@ elif kind == "world_notes":
                      "matrix": np.asarray(data.world.direction_matrix).tolist(), "color": list(data.world.color),
                      "warnings": list(data.warnings)}
     sky = nt.nodes.new("ShaderNodeTexSky")
-    sky.sky_type = "PREETHAM"  # (a sky type the export does not compute, in every release)
+    sky.sky_type = "HOSEK_WILKIE"  # (a sky type the export does not compute, in every release)
     nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
     data = export_scene(bpy.context.evaluated_depsgraph_get())
     out["sky"] = {"source": data.world.source, "warnings": list(data.warnings)}
@@ -916,4 +916,11 @@ elif kind == "sky":
         sky.sky_type = "MULTIPLE_SCATTERING"
         again = export_scene(bpy.context.evaluated_depsgraph_get())
         out["multiple"] = {"source": again.world.source, "warnings": list(again.warnings)}
+    sky.sky_type = "PREETHAM"
+    sky.sun_direction = (0.5, 0.7, 0.4)
+    sky.turbidity = 3.0
+    preetham = export_scene(bpy.context.evaluated_depsgraph_get())
+    out["preetham"] = {"source": preetham.world.source, "warnings": list(preetham.warnings),
+                       "lights": len(preetham.lights), "pyramid": naive_render(preetham, w, h)[..., :3].tolist(),
+                       "cycles": cycles_render(4)[..., :3].tolist()}
 _common.report(out)
