@@ -20,9 +20,10 @@ import numpy as np
 from .. import compat
 from ..core.colour import srgb_to_linear
 from .data import CHANNEL_ALPHA, CHANNEL_LUMINANCE, CHANNEL_NONE, NO_TEXTURE, Material, Texture
-from .nodes import as_colour, as_float, constant, socket_value, source
+from .nodes import LUMINANCE, Texels, as_colour, as_float, constant, image_behind, socket_value, source, texel_values
 
 MAX_TEXTURE_SIZE = 4096  # larger images are decimated to this (texture memory on the GPU is one buffer)
+TEXEL_CHUNK = 1 << 20  # texels evaluated at once through nodes (TextureTable.add_texels)
 UDIM_PIXELS = np.zeros((1, 1, 4), np.float32)  # a UDIM texture's own (unused) pixels, one array for all
 
 
@@ -63,6 +64,47 @@ class TextureTable:
         self.textures.append(Texture(image.name, pixels, node.extension, interp, srgb=srgb))
         self._index[key] = len(self.textures) - 1
         return self._index[key]
+
+    def add_texels(self, socket, stack: tuple, want: str):
+        """A texture of the value of input ``socket`` per texel of the one Image Texture it follows from
+        through nodes that act on each texel alone (scene/nodes.py: image_behind), computed once per
+        export: as a colour (``want`` "c") or a float in every colour channel ("f"). (texture index, the image
+        node, its group stack), or None. The nodes then act before the lookup interpolates, where Cycles
+        acts after: the same within a texel, a steep Color Ramp step smoothed over one texel."""
+        behind = image_behind(socket, stack)
+        if behind is None:
+            return None
+        node, node_stack = behind
+        image = node.image
+        if image is None or image.source == "TILED":
+            return None
+        def ref(x):  # (the socket and group nodes themselves: names repeat across node trees)
+            return x.as_pointer() if hasattr(x, "as_pointer") else id(x)
+
+        key = ("texels", ref(socket), tuple(ref(n) for n in stack), image.name, node.extension, node.interpolation,
+               want)
+        if key not in self._index:
+            pixels = self.pixels(image)
+            out = None if pixels is None else np.ones(pixels.shape, np.float32)
+            rows = max(1, TEXEL_CHUNK // max(pixels.shape[1], 1)) if pixels is not None else 0
+            for y0 in range(0, len(out) if out is not None else 0, rows):  # (float64 temporaries, in strips)
+                values = texel_values(socket, stack, Texels(node, node_stack, pixels[y0:y0 + rows].astype(np.float64)))
+                if values is None:
+                    out = None
+                    break
+                kind, a = values
+                if kind == "c" and want == "c":
+                    out[y0:y0 + rows] = a
+                else:
+                    out[y0:y0 + rows, :, :3] = (a if kind == "f" else a[..., :3] @ np.array(LUMINANCE))[..., None]
+            if out is None:
+                self._index[key] = NO_TEXTURE
+            else:
+                interp = "Closest" if node.interpolation == "Closest" else "Linear"
+                self.textures.append(Texture(f"{image.name} through {socket.node.name}", out, node.extension, interp))
+                self._index[key] = len(self.textures) - 1
+        index = self._index[key]
+        return None if index == NO_TEXTURE else (index, node, node_stack)
 
     def _add_tiles(self, image, extension: str, interp: str) -> int:
         """A UDIM image: a texture per tile it can read, then the one that maps uv onto them (Texture.tiles)."""
@@ -531,8 +573,11 @@ def _colour_input(node, socket, stack: tuple, textures: TextureTable, say: _Note
         if tex != NO_TEXTURE:
             return (1.0, 1.0, 1.0), tex, uv_transform(found, src.stack, say), None
     elif found is not None and depth < 8 and _multiply(found) is not None:
-        return _multiplied(found, src.stack, textures, say, depth)
+        return _multiplied(found, src.stack, textures, say, depth, socket, stack)
     else:
+        baked = textures.add_texels(socket, stack, "c")
+        if baked is not None:
+            return (1.0, 1.0, 1.0), baked[0], uv_transform(baked[1], baked[2], say), None
         say.linked_input(node, socket, "its value", stack)
     return _rgb(socket.default_value), NO_TEXTURE, IDENTITY_UV, None
 
@@ -548,22 +593,34 @@ def _multiply(node):
     return None
 
 
-def _multiplied(node, stack: tuple, textures: TextureTable, say: _Notes, depth: int):
+def _multiplied(node, stack: tuple, textures: TextureTable, say: _Notes, depth: int, socket, socket_stack: tuple):
     """A Multiply (mix(A, A x B, factor)) as one base colour, image and attribute: at factor 1 the product
-    of both sides, at another constant factor A times ((1 - f) + f B) where B is a constant colour.
-    Anything else (a linked factor, a clamped result, two images) is named, and A alone is used."""
+    of both sides, at another constant factor A times ((1 - f) + f B) where B is a constant colour; else,
+    where it reads one image alone, that image through it (TextureTable.add_texels; ``socket`` the input it
+    feeds). Anything else (two images, an attribute with a linked factor) is named, and A alone is used."""
     fac_socket, a_socket, b_socket, clamps = _multiply(node)
     fac = constant(fac_socket, stack)
     f = None if fac is None else float(as_float(fac))
     if f is not None and getattr(node, "clamp_factor", True):
         f = min(max(f, 0.0), 1.0)
-    a = _colour_input(node, a_socket, stack, textures, say, depth + 1)
     b_value = constant(b_socket, stack)
+
+    def per_texel():
+        baked = textures.add_texels(socket, socket_stack, "c")
+        return None if baked is None else ((1.0, 1.0, 1.0), baked[0], uv_transform(baked[1], baked[2], say), None)
+
+    simple = f is not None and not clamps and (b_value is not None or f == 1.0)
+    if not simple and (found := per_texel()) is not None:  # (before A: its own texture would go unused)
+        return found
+    a = _colour_input(node, a_socket, stack, textures, say, depth + 1)
     if f is not None and not clamps and b_value is not None:
         scale = (1.0 - f) + f * np.asarray(as_colour(b_value)[:3], np.float64)
         return _rgb(np.asarray(a[0], np.float64) * scale), *a[1:]
     b = _colour_input(node, b_socket, stack, textures, say, depth + 1) if f == 1.0 and not clamps else None
     if b is None or NO_TEXTURE not in (a[1], b[1]) or None not in (a[3], b[3]):
+        found = per_texel() if simple else None
+        if found is not None:
+            return found
         say.add(f"{_node_name(node)} (Multiply) is not evaluated as it is set (a linked factor, a clamped result "
                 "or two images or attributes); its input A is used")
         return a
@@ -613,25 +670,30 @@ def _metal_rough(node, stack: tuple, textures: TextureTable, say: _Notes, names:
         socket = node.inputs[name]
         v = constant(socket, stack)
         found = _image_channel(socket, stack) if v is None else None
+        if found is not None:
+            found = (textures.add(found[0]), *found)
+        elif v is None:
+            baked = textures.add_texels(socket, stack, "f")  # an image through texel-wise nodes, in red
+            found = (baked[0], baked[1], baked[2], 0, 1.0) if baked is not None else None
         if v is None and found is None:
             say.linked_input(node, socket, "its value", stack)
         values.append(float(as_float(v)) if v is not None else float(socket.default_value))
         reads.append(found)
     fields = {}
     first = next((r for r in reads if r is not None), None)
-    tex = textures.add(first[0]) if first is not None else NO_TEXTURE
+    tex = first[0] if first is not None else NO_TEXTURE
     if tex != NO_TEXTURE:
         channels, scales = [CHANNEL_NONE, CHANNEL_NONE], [1.0, 1.0]
         for i, r in enumerate(reads):
             if r is None:
                 continue
-            if textures.add(r[0]) != tex:
-                say.add(f"{_node_name(node)} input {names[i]!r} reads a second image ({_node_name(r[0])}); its "
+            if r[0] != tex:
+                say.add(f"{_node_name(node)} input {names[i]!r} reads a second image ({_node_name(r[1])}); its "
                         "value is used")
                 continue
-            channels[i], scales[i] = r[2], r[3]
+            channels[i], scales[i] = r[3], r[4]
         fields = {"mr_texture": tex, "mr_channels": tuple(channels), "mr_scale": tuple(scales),
-                  "mr_uv_transform": uv_transform(first[0], first[1], say)}
+                  "mr_uv_transform": uv_transform(first[1], first[2], say)}
     return values, fields
 
 

@@ -285,7 +285,7 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     for name, base in (("Tinted", (0.5, 0.25, 1.0)), ("Faded", (0.75, 0.625, 1.0)), ("Legacy", (0.2, 0.4, 0.6))):
         assert mats[name]["texture"] == 0 and mats[name]["base_color"] == pytest.approx(base, abs=1e-6), name
     assert mats["Painted"]["texture"] == 0 and mats["Painted"]["vertex_color"] == "Col"
-    assert mats["Screened"]["texture"] == -1 and "material 'Screened'" in said
+    assert mats["Screened"]["texture"] == 1 and "material 'Screened'" not in said  # (per texel: test below)
     for quiet in ("MixConst", "Cutout", "Glow", "Fresnel", "Half", "Tinted", "Faded", "Legacy", "Painted"):
         assert f"material '{quiet}'" not in said, said
 
@@ -304,6 +304,22 @@ def test_an_image_behind_a_mapping_node_is_looked_up_where_cycles_looks_it_up(ho
     assert agree.mean() >= 0.99, agree.mean()
     assert (np.abs(cycles - unmapped).max(axis=-1) < 1e-3).mean() < 0.25  # (cells near the origin may coincide)
     assert r["warnings"] == [], r["warnings"]
+
+
+def test_an_image_through_nodes_that_act_per_texel_is_evaluated_as_cycles_does(home):
+    """An 8x8 image of random colours (Closest) into Base Color through a Hue/Saturation/Value of it times a
+    Color Ramp (three stops) of its green, with a factor of one minus its blue (a Mix node whose factor is
+    linked): a texture of the result per texel (scene/nodes.py texel_values), whose albedo seen straight
+    down equals Cycles' Diffuse Color pass at 99% of the pixels to 1e-3 (measured: every pixel within 2e-7;
+    the Color Ramp is taken from a table of Blender's own evaluation); nothing is named, and the image alone
+    looks unlike it."""
+    r = probe("texels", home)
+    cycles, graded, plain = (np.array(r[k]) for k in ("cycles", "pyramid", "plain"))
+    assert cycles.shape == graded.shape == (64, 64, 3)
+    assert r["warnings"] == [] and len(r["textures"]) == 1, (r["warnings"], r["textures"])
+    agree = np.abs(cycles - graded).max(axis=-1) < 1e-3
+    assert agree.mean() >= 0.99, agree.mean()
+    assert (np.abs(cycles - plain).max(axis=-1) < 1e-2).mean() < 0.05
 
 
 def test_metallic_and_roughness_read_per_pixel_from_an_image_render_as_the_same_values_would(home):

@@ -83,6 +83,47 @@ def cycles_render(samples: int = 1):
     return oiio.ImageBuf(scene.render.filepath).get_pixels(oiio.FLOAT)[::-1]
 
 
+def cycles_diffuse_colour():
+    """Cycles' Diffuse Color pass of the scene through pixel centres (1 sample): (h, w, 3), rows top to
+    bottom (the base colour where metallic is 0)."""
+    import tempfile
+
+    import OpenImageIO as oiio
+
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 1
+    scene.cycles.filter_width = 0.01  # rays through the pixel centres, as the sampler's
+    scene.view_layers[0].use_pass_diffuse_color = True
+    _common.compat().set_multilayer_exr(scene.render.image_settings)
+    scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
+    bpy.ops.render.render(write_still=True)
+    for part in range(oiio.ImageBuf(scene.render.filepath).nsubimages):  # 5.x writes one part per pass
+        buf = oiio.ImageBuf(scene.render.filepath, part, 0)
+        names = list(buf.spec().channelnames)
+        picked = [i for i, n in enumerate(names) if ".DiffCol." in n or ".Diffuse Color." in n]  # 4.x, 5.x
+        if picked:
+            pixels = buf.get_pixels(oiio.FLOAT)  # rows top to bottom
+            return np.stack([pixels[..., i] for i in picked[:3]], axis=-1)
+    raise RuntimeError("Cycles wrote no Diffuse Color pass")
+
+
+def albedo(w, h):
+    """The Pyramid's albedo of the scene as exported now (a naive render's Albedo pass): ((h, w, 3) rows top
+    to bottom, the export)."""
+    from pyramid.core.config import DEFAULT
+    from pyramid.gpu.pyramid import GPUPyramid
+    from pyramid.samplers.scene import SceneSampler
+
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    sampler = SceneSampler(data)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    pyr.render_naive(w, h)
+    a, _ = sampler.read_aux()
+    pyr.release()
+    sampler.release()
+    return a[::-1], data
+
+
 if kind == "kinds":
     _scenes.camera()
     bpy.ops.mesh.primitive_cube_add(location=(0, 0, 0))
@@ -533,14 +574,6 @@ elif kind == "uv_mapping":
     # An 8x8 checker of random colours on a plane through a Mapping node (Point: location, a rotation about
     # z and a non-uniform scale), seen straight down by an orthographic camera: the Pyramid's albedo beside
     # Cycles' Diffuse Color pass (the base colour where metallic is 0), and the same without the Mapping.
-    import tempfile
-
-    import OpenImageIO as oiio
-
-    from pyramid.core.config import DEFAULT
-    from pyramid.gpu.pyramid import GPUPyramid
-    from pyramid.samplers.scene import SceneSampler
-
     w, h = 96, 96
     top_view(w, h, 2.0)
     bpy.ops.mesh.primitive_plane_add(size=2.0)
@@ -567,38 +600,56 @@ elif kind == "uv_mapping":
     nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
     bpy.context.object.data.materials.append(mat)
     scene.world = _scenes.world((1.0, 1.0, 1.0))
-    scene.render.engine = "CYCLES"
-    scene.cycles.samples = 1
-    scene.cycles.filter_width = 0.01  # rays through the pixel centres, as the sampler's
-    scene.view_layers[0].use_pass_diffuse_color = True
-    _common.compat().set_multilayer_exr(scene.render.image_settings)
-    tmp = Path(tempfile.mkdtemp())
-    scene.render.filepath = str(tmp / "cycles.exr")
-    bpy.ops.render.render(write_still=True)
-    diffcol = None
-    for part in range(oiio.ImageBuf(scene.render.filepath).nsubimages):  # 5.x writes one part per pass
-        buf = oiio.ImageBuf(scene.render.filepath, part, 0)
-        names = list(buf.spec().channelnames)
-        picked = [i for i, n in enumerate(names) if ".DiffCol." in n or ".Diffuse Color." in n]  # 4.x, 5.x
-        if picked:
-            pixels = buf.get_pixels(oiio.FLOAT)  # rows top to bottom
-            diffcol = np.stack([pixels[..., i] for i in picked[:3]], axis=-1)
-
-    def albedo():
-        data = export_scene(bpy.context.evaluated_depsgraph_get())
-        sampler = SceneSampler(data)
-        pyr = GPUPyramid(sampler, DEFAULT)
-        pyr.render_naive(w, h)
-        a, _ = sampler.read_aux()
-        pyr.release()
-        sampler.release()
-        return a[::-1], data  # rows top to bottom, as the file's
-
-    mapped, data = albedo()
-    out = {"cycles": diffcol.tolist(), "pyramid": mapped.tolist(), "warnings": list(data.warnings),
+    mapped, data = albedo(w, h)
+    out = {"cycles": cycles_diffuse_colour().tolist(), "pyramid": mapped.tolist(), "warnings": list(data.warnings),
            "uv_transform": list(data.materials[0].uv_transform)}
     nt.links.new(uvmap.outputs["UV"], tex.inputs["Vector"])
-    out["unmapped"] = albedo()[0].tolist()
+    out["unmapped"] = albedo(w, h)[0].tolist()
+elif kind == "texels":
+    # An 8x8 image of random colours (Closest) whose colour reaches Base Color through nodes that act on each
+    # texel: a Hue/Saturation/Value of it, multiplied by a Color Ramp of its green, with a factor of one
+    # minus its blue; seen straight down, beside Cycles' Diffuse Color pass.
+    w, h = 64, 64
+    top_view(w, h, 2.0)
+    bpy.ops.mesh.primitive_plane_add(size=2.0)
+    rng = np.random.default_rng(11)
+    px = np.ones((8, 8, 4), np.float32)
+    px[..., :3] = rng.uniform(0.05, 0.95, (8, 8, 3))
+    image = bpy.data.images.new("Cells", 8, 8, float_buffer=True)
+    image.pixels.foreach_set(px.ravel())
+    mat = _scenes.principled("Graded", (1.0, 1.0, 1.0), **{"Specular IOR Level": 0.0})
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    tex.interpolation = "Closest"
+    hsv = nt.nodes.new("ShaderNodeHueSaturation")
+    hsv.inputs["Hue"].default_value, hsv.inputs["Saturation"].default_value = 0.6, 0.8
+    nt.links.new(tex.outputs["Color"], hsv.inputs["Color"])
+    sep = nt.nodes.new("ShaderNodeSeparateColor")
+    nt.links.new(tex.outputs["Color"], sep.inputs["Color"])
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    ramp.color_ramp.elements[0].color = (0.9, 0.2, 0.1, 1.0)
+    ramp.color_ramp.elements[1].color = (0.1, 0.3, 0.9, 1.0)
+    ramp.color_ramp.elements.new(0.5).color = (0.2, 0.9, 0.3, 1.0)
+    nt.links.new(sep.outputs["Green"], ramp.inputs["Fac"])
+    one_minus = nt.nodes.new("ShaderNodeMath")
+    one_minus.operation = "SUBTRACT"
+    one_minus.inputs[0].default_value = 1.0
+    nt.links.new(sep.outputs["Blue"], one_minus.inputs[1])
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type, mix.blend_type = "RGBA", "MULTIPLY"
+    ids = {x.identifier: x for x in mix.inputs}
+    nt.links.new(one_minus.outputs[0], ids["Factor_Float"])
+    nt.links.new(hsv.outputs["Color"], ids["A_Color"])
+    nt.links.new(ramp.outputs["Color"], ids["B_Color"])
+    nt.links.new(mix.outputs[2], nt.nodes["Principled BSDF"].inputs["Base Color"])
+    bpy.context.object.data.materials.append(mat)
+    scene.world = _scenes.world((1.0, 1.0, 1.0))
+    graded, data = albedo(w, h)
+    out = {"cycles": cycles_diffuse_colour().tolist(), "pyramid": graded.tolist(), "warnings": list(data.warnings),
+           "textures": [t.name for t in data.textures]}
+    nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
+    out["plain"] = albedo(w, h)[0].tolist()
 elif kind == "orm":
     # Metallic and roughness read per pixel from an image (an occlusion-roughness-metallic map through a
     # Separate Color node, roughness scaled by a Math node): a plane of two faces whose left texel is
