@@ -67,36 +67,25 @@ class TextureTable:
 
     def add_texels(self, socket, stack: tuple, want: str):
         """A texture of the value of input ``socket`` per texel of the one Image Texture it follows from
-        through nodes that act on each texel alone (scene/nodes.py: image_behind), computed once per
-        export: as a colour (``want`` "c") or a float in every colour channel ("f"). (texture index, the image
-        node, its group stack), or None. The nodes then act before the lookup interpolates, where Cycles
-        acts after: the same within a texel, a steep Color Ramp step smoothed over one texel."""
+        through nodes that act on each texel alone (scene/nodes.py: image_behind), as a colour (``want``
+        "c") or a float in every colour channel ("f"): (texture index, the image node, its group stack), or
+        None. The nodes then act before the lookup interpolates, where Cycles acts after: the same within a
+        texel, a steep Color Ramp step smoothed over one texel. The pixel cache keeps the result across
+        exports while the image and the nodes' settings are the same."""
         behind = image_behind(socket, stack)
         if behind is None:
             return None
-        node, node_stack = behind
+        node, node_stack, signature = behind
         image = node.image
         if image is None or image.source == "TILED":
             return None
-        def ref(x):  # (the socket and group nodes themselves: names repeat across node trees)
-            return x.as_pointer() if hasattr(x, "as_pointer") else id(x)
-
-        key = ("texels", ref(socket), tuple(ref(n) for n in stack), image.name, node.extension, node.interpolation,
-               want)
+        key = ("texels", image.name, node.extension, node.interpolation, signature, want)
         if key not in self._index:
-            pixels = self.pixels(image)
-            out = None if pixels is None else np.ones(pixels.shape, np.float32)
-            rows = max(1, TEXEL_CHUNK // max(pixels.shape[1], 1)) if pixels is not None else 0
-            for y0 in range(0, len(out) if out is not None else 0, rows):  # (float64 temporaries, in strips)
-                values = texel_values(socket, stack, Texels(node, node_stack, pixels[y0:y0 + rows].astype(np.float64)))
-                if values is None:
-                    out = None
-                    break
-                kind, a = values
-                if kind == "c" and want == "c":
-                    out[y0:y0 + rows] = a
-                else:
-                    out[y0:y0 + rows, :, :3] = (a if kind == "f" else a[..., :3] @ np.array(LUMINANCE))[..., None]
+            # (through the pixel cache: an export that changes nothing on the way computes nothing again)
+            state = (image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
+                     bool(image.is_float), image.colorspace_settings.name)
+            out = self._cached(key, state, not image.is_dirty and image.source == "FILE",
+                               lambda: self._through(socket, stack, node, node_stack, want))
             if out is None:
                 self._index[key] = NO_TEXTURE
             else:
@@ -105,6 +94,24 @@ class TextureTable:
                 self._index[key] = len(self.textures) - 1
         index = self._index[key]
         return None if index == NO_TEXTURE else (index, node, node_stack)
+
+    def _through(self, socket, stack, node, node_stack, want: str):
+        """The texels of image node ``node`` through the nodes up to ``socket`` (add_texels), or None."""
+        pixels = self.pixels(node.image)
+        if pixels is None:
+            return None
+        out = np.ones(pixels.shape, np.float32)
+        rows = max(1, TEXEL_CHUNK // max(pixels.shape[1], 1))
+        for y0 in range(0, len(out), rows):  # (float64 temporaries, in strips)
+            values = texel_values(socket, stack, Texels(node, node_stack, pixels[y0:y0 + rows].astype(np.float64)))
+            if values is None:
+                return None
+            kind, a = values
+            if kind == "c" and want == "c":
+                out[y0:y0 + rows] = a
+            else:
+                out[y0:y0 + rows, :, :3] = (a if kind == "f" else a[..., :3] @ np.array(LUMINANCE))[..., None]
+        return out
 
     def _add_tiles(self, image, extension: str, interp: str) -> int:
         """A UDIM image: a texture per tile it can read, then the one that maps uv onto them (Texture.tiles)."""

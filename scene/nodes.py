@@ -134,17 +134,26 @@ class Texels:
     color: object
 
 
+# What the evaluation of a node depends on besides its inputs (the settings of the folded kinds).
+_SETTINGS = ("operation", "use_clamp", "data_type", "blend_type", "clamp_factor", "clamp_result", "clamp",
+             "clamp_type", "interpolation_type", "mode")
+
+
 def image_behind(socket, stack: tuple = ()):
-    """The one Image Texture (its node and group stack) whose Color or Alpha the value of ``socket`` follows
-    from through nodes that act on each texel alone (the folded kinds, ``constant``) with every other input
-    constant; None where there is none, more than one, or another kind of node on the way."""
+    """The one Image Texture whose Color or Alpha the value of ``socket`` follows from through nodes that
+    act on each texel alone (the folded kinds, ``constant``) with every other input constant: (its node, its
+    group stack, a signature of everything else the value depends on: the nodes' settings and constant
+    inputs, hashable, equal while they are the same); None where there is none, more than one, or another
+    kind of node on the way."""
     found: list = []
+    signature: list = []
 
     def walk(sock, stk, depth):
         src = source(sock, stk, depth)
         if src is None or depth > MAX_DEPTH:
             return False
         if src.is_constant:
+            signature.append(socket_value(src.socket) if hasattr(src.socket, "default_value") else None)
             return True
         node = src.node
         if node.bl_idname == "ShaderNodeTexImage":
@@ -152,14 +161,23 @@ def image_behind(socket, stack: tuple = ()):
                 return False
             if not any(n == node and st == src.stack for n, st in found):  # (bpy wrappers: compare, not is)
                 found.append((node, src.stack))
+            signature.append(src.socket.name)
             return True
         if node.bl_idname not in _TEXEL_WISE:
             return False
+        signature.append((node.bl_idname, src.socket.identifier,
+                          *(getattr(node, name, None) for name in _SETTINGS)))
+        if node.bl_idname == "ShaderNodeValToRGB":
+            ramp = node.color_ramp
+            signature.append((ramp.interpolation, ramp.color_mode, ramp.hue_interpolation,
+                              *((float(e.position), tuple(e.color)) for e in ramp.elements)))
+        if node.bl_idname in ("ShaderNodeValue", "ShaderNodeRGB"):
+            signature.append(socket_value(src.socket))
         return all(walk(i, src.stack, depth + 1) for i in node.inputs if i.enabled)
 
     if not walk(socket, stack, 0) or len(found) != 1:
         return None
-    return found[0]
+    return (*found[0], tuple(signature))
 
 
 def texel_values(socket, stack: tuple, texels: Texels):

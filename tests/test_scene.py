@@ -312,7 +312,8 @@ def test_an_image_through_nodes_that_act_per_texel_is_evaluated_as_cycles_does(h
     linked): a texture of the result per texel (scene/nodes.py texel_values), whose albedo seen straight
     down equals Cycles' Diffuse Color pass at 99% of the pixels to 1e-3 (measured: every pixel within 2e-7;
     the Color Ramp is taken from a table of Blender's own evaluation); nothing is named, and the image alone
-    looks unlike it."""
+    looks unlike it. A second export through the same cache takes the texture as it was; a changed Color
+    Ramp stop makes a new one."""
     r = probe("texels", home)
     cycles, graded, plain = (np.array(r[k]) for k in ("cycles", "pyramid", "plain"))
     assert cycles.shape == graded.shape == (64, 64, 3)
@@ -320,6 +321,7 @@ def test_an_image_through_nodes_that_act_per_texel_is_evaluated_as_cycles_does(h
     agree = np.abs(cycles - graded).max(axis=-1) < 1e-3
     assert agree.mean() >= 0.99, agree.mean()
     assert (np.abs(cycles - plain).max(axis=-1) < 1e-2).mean() < 0.05
+    assert r["kept"] and r["renewed"]
 
 
 def test_metallic_and_roughness_read_per_pixel_from_an_image_render_as_the_same_values_would(home):

@@ -4,6 +4,7 @@ argv[1]: which scene ("kinds", "instances", "materials", "texture_cache", "light
 
 import math
 import sys
+import tempfile
 from pathlib import Path
 
 import _common
@@ -615,8 +616,12 @@ elif kind == "texels":
     rng = np.random.default_rng(11)
     px = np.ones((8, 8, 4), np.float32)
     px[..., :3] = rng.uniform(0.05, 0.95, (8, 8, 3))
-    image = bpy.data.images.new("Cells", 8, 8, float_buffer=True)
-    image.pixels.foreach_set(px.ravel())
+    made = bpy.data.images.new("Cells", 8, 8, float_buffer=True)
+    made.pixels.foreach_set(px.ravel())
+    made.filepath_raw = str(Path(tempfile.mkdtemp()) / "cells.exr")  # a file image, which the cache keeps
+    made.file_format = "OPEN_EXR"
+    made.save()
+    image = bpy.data.images.load(made.filepath_raw)
     mat = _scenes.principled("Graded", (1.0, 1.0, 1.0), **{"Specular IOR Level": 0.0})
     nt = mat.node_tree
     tex = nt.nodes.new("ShaderNodeTexImage")
@@ -648,6 +653,13 @@ elif kind == "texels":
     graded, data = albedo(w, h)
     out = {"cycles": cycles_diffuse_colour().tolist(), "pyramid": graded.tolist(), "warnings": list(data.warnings),
            "textures": [t.name for t in data.textures]}
+    # Across exports (a viewport's): the same result while nothing on the way changes, a new one when it does.
+    cache = ExportCache()
+    first = export_scene(bpy.context.evaluated_depsgraph_get(), cache=cache).textures[0].pixels
+    again = export_scene(bpy.context.evaluated_depsgraph_get(), cache=cache).textures[0].pixels
+    ramp.color_ramp.elements[0].color = (0.0, 0.0, 0.0, 1.0)
+    changed = export_scene(bpy.context.evaluated_depsgraph_get(), cache=cache).textures[0].pixels
+    out["kept"], out["renewed"] = again is first, not np.array_equal(changed, first)
     nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
     out["plain"] = albedo(w, h)[0].tolist()
 elif kind == "orm":
