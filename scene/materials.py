@@ -82,9 +82,7 @@ class TextureTable:
         key = ("texels", image.name, node.extension, node.interpolation, signature, want)
         if key not in self._index:
             # (through the pixel cache: an export that changes nothing on the way computes nothing again)
-            state = (image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
-                     bool(image.is_float), image.colorspace_settings.name)
-            out = self._cached(key, state, not image.is_dirty and image.source == "FILE",
+            out = self._cached(key, _image_state(image), _cacheable(image),
                                lambda: self._through(socket, stack, node, node_stack, want))
             if out is None:
                 self._index[key] = NO_TEXTURE
@@ -140,11 +138,8 @@ class TextureTable:
     def pixels(self, image, decode: bool = True):
         """The image's pixels ((h, w, 4) float32 scene-linear; not ``decode``: as stored) through the cache,
         or None without data."""
-        state = (image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
-                 bool(image.is_float), image.colorspace_settings.name)
-        # generated, painted, sequences and movies: read every time
-        cacheable = not image.is_dirty and image.source == "FILE"
-        return self._cached((image.name, decode), state, cacheable, lambda: image_pixels(image, decode))
+        return self._cached((image.name, decode), _image_state(image), _cacheable(image),
+                            lambda: image_pixels(image, decode))
 
     def _cached(self, key, state, cacheable: bool, load):
         """``load()`` through the pixel cache under ``key`` while ``state`` is the same (None: no data)."""
@@ -158,6 +153,18 @@ class TextureTable:
             hit = (state, got)
         self.kept[key] = hit
         return hit[1]
+
+
+def _image_state(image) -> tuple:
+    """What an image's pixels depend on: the pixel cache's state for them."""
+    return (image.filepath_raw, bool(image.packed_file), tuple(image.size), int(image.channels),
+            bool(image.is_float), image.colorspace_settings.name)
+
+
+def _cacheable(image) -> bool:
+    """Whether the pixel cache may keep what is made from an image (generated, painted, sequences and movies
+    are read every time)."""
+    return not image.is_dirty and image.source == "FILE"
 
 
 def udim_path(filepath: str, number: int) -> str:
@@ -954,17 +961,14 @@ def _sky(node, stack: tuple, strength: float, say: _Notes):
         return None
     if kind == "MULTIPLE_SCATTERING":
         say.add(f"{_node_name(node)}'s Multiple Scattering sky is rendered as the Single Scattering one (light "
-                "scattered once in the atmosphere: a darker horizon and twilight than Cycles shows)")
+                "scattered once in the atmosphere: a yellower, darker sky than Cycles shows, most toward blue "
+                "and with a low sun)")
     try:
         sky = sky_of(node)
     except ValueError as exc:
         say.add(f"{_node_name(node)}: {exc}; the world's viewport colour is used")
         return None
-    if sky not in _SKY_CACHE:
-        while len(_SKY_CACHE) >= SKY_CACHE_SIZE:
-            _SKY_CACHE.pop(next(iter(_SKY_CACHE)))
-        _SKY_CACHE[sky] = sky_world(sky)
-    pixels, seen, irradiance = _SKY_CACHE[sky]
+    pixels, seen, irradiance = _sky_cached(sky, lambda: sky_world(sky))
     matrix = _direction_matrix(node, stack, say)
     sun = None
     if strength != 0.0 and np.any(irradiance > 0):
@@ -988,12 +992,18 @@ def _preetham(node, stack: tuple, strength: float, say: _Notes):
         say.add(f"{_node_name(node)}'s sun direction or turbidity is not a number; the world's viewport colour "
                 "is used")
         return None
+    return World((strength, strength, strength), "sky", environment=_sky_cached(key, lambda: preetham_world(*key[1:])),
+                 projection="EQUIRECTANGULAR", direction_matrix=_direction_matrix(node, stack, say))
+
+
+def _sky_cached(key, make):
+    """``make()`` once per ``key`` among the last SKY_CACHE_SIZE skies (the same arrays while a sky's
+    settings stay: World.keep_maps_of keeps its maps)."""
     if key not in _SKY_CACHE:
         while len(_SKY_CACHE) >= SKY_CACHE_SIZE:
             _SKY_CACHE.pop(next(iter(_SKY_CACHE)))
-        _SKY_CACHE[key] = preetham_world(key[1], key[2])
-    return World((strength, strength, strength), "sky", environment=_SKY_CACHE[key], projection="EQUIRECTANGULAR",
-                 direction_matrix=_direction_matrix(node, stack, say))
+        _SKY_CACHE[key] = make()
+    return _SKY_CACHE[key]
 
 
 def euler_xyz_matrix(rotation) -> np.ndarray:
