@@ -93,6 +93,38 @@ class TextureTable:
         index = self._index[key]
         return None if index == NO_TEXTURE else (index, node, node_stack)
 
+    def add_texels_rgba(self, colour_socket, alpha_socket, stack: tuple):
+        """A texture of a colour and an alpha input (of one node, inside the groups ``stack``) that both
+        follow per texel from the same Image Texture (add_texels): the colour in rgb, the alpha in a.
+        (texture index, the image node, its group stack), or None."""
+        colour, alpha = image_behind(colour_socket, stack), image_behind(alpha_socket, stack)
+        if colour is None or alpha is None or colour[:2] != alpha[:2]:
+            return None
+        node, node_stack = colour[:2]
+        image = node.image
+        if image is None or image.source == "TILED":
+            return None
+        key = ("texels rgba", image.name, node.extension, node.interpolation, colour[2], alpha[2])
+        if key not in self._index:
+            def load():
+                rgb = self._through(colour_socket, stack, node, node_stack, "c")
+                a = self._through(alpha_socket, stack, node, node_stack, "f")
+                if rgb is None or a is None:
+                    return None
+                rgb[..., 3] = a[..., 0]
+                return rgb
+
+            out = self._cached(key, _image_state(image), _cacheable(image), load)
+            if out is None:
+                self._index[key] = NO_TEXTURE
+            else:
+                interp = "Closest" if node.interpolation == "Closest" else "Linear"
+                self.textures.append(Texture(f"{image.name} through {colour_socket.node.name}", out, node.extension,
+                                             interp))
+                self._index[key] = len(self.textures) - 1
+        index = self._index[key]
+        return None if index == NO_TEXTURE else (index, node, node_stack)
+
     def _through(self, socket, stack, node, node_stack, want: str):
         """The texels of image node ``node`` through the nodes up to ``socket`` (add_texels), or None."""
         pixels = self.pixels(node.image)
@@ -779,12 +811,22 @@ _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Co
 
 
 def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -> Material:
-    base, tex, uv, vertex_color = _colour_input(node, node.inputs["Base Color"], stack, textures, say)
     alpha_socket = node.inputs["Alpha"]
     alpha_value = constant(alpha_socket, stack)
     alpha_node = _feeder(alpha_socket, stack) if alpha_value is None else None
-    alpha_from_texture = False
-    if alpha_node is not None and alpha_node.bl_idname == "ShaderNodeTexImage" and tex != NO_TEXTURE:
+    # An alpha that follows per texel from the image the base colour follows from (a cut-out mask made by
+    # nodes), with that colour: one texture of both.
+    both = None
+    if alpha_node is not None and alpha_node.bl_idname != "ShaderNodeTexImage":
+        both = textures.add_texels_rgba(node.inputs["Base Color"], alpha_socket, stack)
+    if both is not None:
+        base, tex, uv, vertex_color = (1.0, 1.0, 1.0), both[0], uv_transform(both[1], both[2], say), None
+        alpha_from_texture, alpha_value = True, 1.0
+    else:
+        base, tex, uv, vertex_color = _colour_input(node, node.inputs["Base Color"], stack, textures, say)
+        alpha_from_texture = False
+    if not alpha_from_texture and alpha_node is not None and alpha_node.bl_idname == "ShaderNodeTexImage" \
+            and tex != NO_TEXTURE:
         alpha_from_texture = textures.add(alpha_node) == tex
     if alpha_node is not None and not alpha_from_texture:
         say.linked_input(node, alpha_socket, "its value", stack)

@@ -324,6 +324,22 @@ def test_an_image_through_nodes_that_act_per_texel_is_evaluated_as_cycles_does(h
     assert r["kept"] and r["renewed"]
 
 
+def test_a_cut_out_mask_made_by_nodes_cuts_where_cycles_does(home):
+    """An image's red channel above 0.5 (Separate Color, Math Greater Than) into Alpha, its colour into Base
+    Color: one texture of both (TextureTable.add_texels_rgba), its alpha the mask of every texel, and the
+    plane's coverage seen straight down on a transparent film equal to Cycles' at 99% of the pixels (texel
+    edges through pixel centres may round either way; measured: every pixel, 52% of them cut); nothing is
+    named."""
+    r = probe("texel_alpha", home)
+    assert r["warnings"] == [], r["warnings"]
+    (m,) = r["materials"]
+    assert m["alpha_from_texture"] and m["alpha"] == 1.0 and m["texture"] == 0
+    np.testing.assert_array_equal(np.array(r["texture_alpha"]), (np.array(r["red"]) > 0.5).astype(float))
+    pyr, cyc = np.array(r["pyramid_alpha"]), np.array(r["cycles_alpha"])
+    assert 0.2 < (cyc < 0.5).mean() < 0.8  # the mask cuts a good part of the plane
+    assert ((pyr >= 0.5) == (cyc >= 0.5)).mean() >= 0.99
+
+
 def test_metallic_and_roughness_read_per_pixel_from_an_image_render_as_the_same_values_would(home):
     """An occlusion-roughness-metallic image through a Separate Color node (Green x 0.8 by a Math node into
     Roughness, Blue into Metallic) on a plane of two faces, its left texel metallic at roughness 0.4 and its

@@ -662,6 +662,41 @@ elif kind == "texels":
     out["kept"], out["renewed"] = again is first, not np.array_equal(changed, first)
     nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
     out["plain"] = albedo(w, h)[0].tolist()
+elif kind == "texel_alpha":
+    # A cut-out mask made by nodes: an 8x8 image of random colours (Closest) into Base Color, and its red
+    # channel above 0.5 (Separate Color, Math Greater Than) into Alpha, on a plane seen straight down on a
+    # transparent film: the Pyramid's coverage beside Cycles'.
+    w, h = 64, 64
+    top_view(w, h, 2.0)
+    bpy.ops.mesh.primitive_plane_add(size=2.0)
+    rng = np.random.default_rng(5)
+    px = np.ones((8, 8, 4), np.float32)
+    px[..., :3] = rng.uniform(0.05, 0.95, (8, 8, 3))
+    image = bpy.data.images.new("Cells", 8, 8, float_buffer=True)
+    image.pixels.foreach_set(px.ravel())
+    mat = _scenes.principled("Masked", (1.0, 1.0, 1.0))
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    tex.interpolation = "Closest"
+    sep = nt.nodes.new("ShaderNodeSeparateColor")
+    nt.links.new(tex.outputs["Color"], sep.inputs["Color"])
+    above = nt.nodes.new("ShaderNodeMath")
+    above.operation = "GREATER_THAN"
+    above.inputs[1].default_value = 0.5
+    nt.links.new(sep.outputs["Red"], above.inputs[0])
+    bsdf = nt.nodes["Principled BSDF"]
+    nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    nt.links.new(above.outputs[0], bsdf.inputs["Alpha"])
+    bpy.context.object.data.materials.append(mat)
+    scene.world = _scenes.world((0.5, 0.5, 0.5))
+    scene.render.film_transparent = True
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = dump(data)
+    out["pyramid_alpha"] = naive_render(data, w, h)[..., 3].tolist()
+    out["cycles_alpha"] = cycles_render()[..., 3].tolist()
+    out["texture_alpha"] = data.textures[0].pixels[..., 3].tolist() if data.textures else None
+    out["red"] = px[..., 0].tolist()
 elif kind == "orm":
     # Metallic and roughness read per pixel from an image (an occlusion-roughness-metallic map through a
     # Separate Color node, roughness scaled by a Math node): a plane of two faces whose left texel is
