@@ -108,6 +108,44 @@ def cycles_diffuse_colour():
     raise RuntimeError("Cycles wrote no Diffuse Color pass")
 
 
+def cells_plane(w, h, seed):
+    """A w x h frame looking straight down at a plane 2 wide, and an 8x8 float image of random colours
+    (``seed``): (its pixels (8, 8, 4), rows bottom to top, the image)."""
+    top_view(w, h, 2.0)
+    bpy.ops.mesh.primitive_plane_add(size=2.0)
+    px = np.ones((8, 8, 4), np.float32)
+    px[..., :3] = np.random.default_rng(seed).uniform(0.05, 0.95, (8, 8, 3))
+    image = bpy.data.images.new("Cells", 8, 8, float_buffer=True)
+    image.pixels.foreach_set(px.ravel())
+    return px, image
+
+
+def coverage(w, h):
+    """The scene as it is, on a transparent film under a grey world: (the export, its dump with the
+    Pyramid's and Cycles' alpha at w x h, rows bottom to top)."""
+    scene.world = _scenes.world((0.5, 0.5, 0.5))
+    scene.render.film_transparent = True
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = dump(data)
+    out["pyramid_alpha"] = naive_render(data, w, h)[..., 3].tolist()
+    out["cycles_alpha"] = cycles_render()[..., 3].tolist()
+    return data, out
+
+
+def channel_math(nt, image, channel, operation, value):
+    """In tree ``nt``: an Image Texture of ``image`` (Closest), a Separate Color of it, and a Math node
+    ``operation`` of its ``channel`` output by ``value``: (the three nodes)."""
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.interpolation = image, "Closest"
+    sep = nt.nodes.new("ShaderNodeSeparateColor")
+    nt.links.new(tex.outputs["Color"], sep.inputs["Color"])
+    math_node = nt.nodes.new("ShaderNodeMath")
+    math_node.operation = operation
+    math_node.inputs[1].default_value = value
+    nt.links.new(sep.outputs[channel], math_node.inputs[0])
+    return tex, sep, math_node
+
+
 def albedo(w, h):
     """The Pyramid's albedo of the scene as exported now (a naive render's Albedo pass): ((h, w, 3) rows top
     to bottom, the export)."""
@@ -611,13 +649,7 @@ elif kind == "texels":
     # texel: a Hue/Saturation/Value of it, multiplied by a Color Ramp of its green, with a factor of one
     # minus its blue; seen straight down, beside Cycles' Diffuse Color pass.
     w, h = 64, 64
-    top_view(w, h, 2.0)
-    bpy.ops.mesh.primitive_plane_add(size=2.0)
-    rng = np.random.default_rng(11)
-    px = np.ones((8, 8, 4), np.float32)
-    px[..., :3] = rng.uniform(0.05, 0.95, (8, 8, 3))
-    made = bpy.data.images.new("Cells", 8, 8, float_buffer=True)
-    made.pixels.foreach_set(px.ravel())
+    px, made = cells_plane(w, h, 11)
     made.filepath_raw = str(Path(tempfile.mkdtemp()) / "cells.exr")  # a file image, which the cache keeps
     made.file_format = "OPEN_EXR"
     made.save()
@@ -667,34 +699,15 @@ elif kind == "texel_alpha":
     # channel above 0.5 (Separate Color, Math Greater Than) into Alpha, on a plane seen straight down on a
     # transparent film: the Pyramid's coverage beside Cycles'.
     w, h = 64, 64
-    top_view(w, h, 2.0)
-    bpy.ops.mesh.primitive_plane_add(size=2.0)
-    rng = np.random.default_rng(5)
-    px = np.ones((8, 8, 4), np.float32)
-    px[..., :3] = rng.uniform(0.05, 0.95, (8, 8, 3))
-    image = bpy.data.images.new("Cells", 8, 8, float_buffer=True)
-    image.pixels.foreach_set(px.ravel())
+    px, image = cells_plane(w, h, 5)
     mat = _scenes.principled("Masked", (1.0, 1.0, 1.0))
     nt = mat.node_tree
-    tex = nt.nodes.new("ShaderNodeTexImage")
-    tex.image = image
-    tex.interpolation = "Closest"
-    sep = nt.nodes.new("ShaderNodeSeparateColor")
-    nt.links.new(tex.outputs["Color"], sep.inputs["Color"])
-    above = nt.nodes.new("ShaderNodeMath")
-    above.operation = "GREATER_THAN"
-    above.inputs[1].default_value = 0.5
-    nt.links.new(sep.outputs["Red"], above.inputs[0])
+    tex, _sep, above = channel_math(nt, image, "Red", "GREATER_THAN", 0.5)
     bsdf = nt.nodes["Principled BSDF"]
     nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
     nt.links.new(above.outputs[0], bsdf.inputs["Alpha"])
     bpy.context.object.data.materials.append(mat)
-    scene.world = _scenes.world((0.5, 0.5, 0.5))
-    scene.render.film_transparent = True
-    data = export_scene(bpy.context.evaluated_depsgraph_get())
-    out = dump(data)
-    out["pyramid_alpha"] = naive_render(data, w, h)[..., 3].tolist()
-    out["cycles_alpha"] = cycles_render()[..., 3].tolist()
+    data, out = coverage(w, h)
     out["texture_alpha"] = data.textures[0].pixels[..., 3].tolist() if data.textures else None
     out["red"] = px[..., 0].tolist()
 elif kind == "orm":
@@ -723,14 +736,7 @@ elif kind == "orm":
     image.pixels.foreach_set(px.ravel())
     mat = _scenes.principled("Textured", (0.8, 0.5, 0.3))
     nt = mat.node_tree
-    tex = nt.nodes.new("ShaderNodeTexImage")
-    tex.image, tex.interpolation = image, "Closest"
-    sep = nt.nodes.new("ShaderNodeSeparateColor")
-    nt.links.new(tex.outputs["Color"], sep.inputs["Color"])
-    scale = nt.nodes.new("ShaderNodeMath")
-    scale.operation = "MULTIPLY"
-    scale.inputs[1].default_value = 0.8
-    nt.links.new(sep.outputs["Green"], scale.inputs[0])
+    tex, sep, scale = channel_math(nt, image, "Green", "MULTIPLY", 0.8)
     bsdf = nt.nodes["Principled BSDF"]
     nt.links.new(scale.outputs[0], bsdf.inputs["Roughness"])
     nt.links.new(sep.outputs["Blue"], bsdf.inputs["Metallic"])
@@ -939,12 +945,7 @@ elif kind == "hair":
     hair = bpy.data.objects.new("Hair", curves)
     scene.collection.objects.link(hair)
     curves.materials.append(_scenes.principled("Strands", (0.3, 0.2, 0.1)))
-    scene.world = _scenes.world((0.5, 0.5, 0.5))
-    scene.render.film_transparent = True
-    data = export_scene(bpy.context.evaluated_depsgraph_get())
-    out = dump(data)
-    out["pyramid_alpha"] = naive_render(data, w, h)[..., 3].tolist()
-    out["cycles_alpha"] = cycles_render()[..., 3].tolist()
+    data, out = coverage(w, h)
 elif kind == "world_notes":
     # What the world export reads of an Environment Texture's vector, and what it names instead.
     _scenes.camera()
