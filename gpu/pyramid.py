@@ -545,8 +545,8 @@ class GPUPyramid:
                 listed = self._list_texture(width * height)
             y0 = 0
             paused = band_ms is None  # (a paced pass yields once, after a long pass of gl_before_guide)
+            before = getattr(sampler, "gl_before_guide", None)
             while y0 < height:
-                before = getattr(sampler, "gl_before_guide", None)
                 # (again after a yield: a preview may have bound other things)
                 if before is not None and before(self.ctx, self.sampler.frame, pace=self.pace) and not paused:
                     paused = True

@@ -223,7 +223,7 @@ def environment_maps(pixels: np.ndarray, projection: int, direction_matrix: np.n
             raise ValueError(f"the image the camera sees is {seen.shape}, the environment {px.shape}")
         levels[0] = np.ascontiguousarray(seen, F32)
     maps = EnvironmentMaps(levels, np.zeros((IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 4), F32), projection)
-    src, d_omega = _texel_directions(_SOURCE_SIZE)
+    src, d_omega = texel_directions(_SOURCE_SIZE)
     matrix = np.asarray(direction_matrix, np.float64)
     radiance = maps.radiance((src @ matrix.T).astype(F32), maps.diffuse_lod)
     _split_peak(maps, radiance, d_omega)
@@ -272,7 +272,7 @@ def _split_peak(maps: EnvironmentMaps, radiance: np.ndarray, d_omega: np.ndarray
     maps.peak_rows[0, :, 0] = rows
 
 
-def _texel_directions(size) -> tuple[np.ndarray, np.ndarray]:
+def texel_directions(size) -> tuple[np.ndarray, np.ndarray]:
     """World-space unit directions of an equirectangular grid's texel centres (rows bottom to top) and
     each texel's solid angle."""
     w, h = size
@@ -286,7 +286,7 @@ def _irradiance(src: np.ndarray, d_omega: np.ndarray, radiance: np.ndarray) -> n
     """E(n) / pi at the irradiance map's texel normals: the cosine-weighted mean of ``radiance`` (along the
     source directions ``src``, texels of solid angle ``d_omega``) over the hemisphere of n (normalised so
     a uniform world of radiance L gives L exactly)."""
-    normals, _ = _texel_directions(IRRADIANCE_SIZE)
+    normals, _ = texel_directions(IRRADIANCE_SIZE)
     kernel = np.maximum(normals @ src.T, 0.0) * d_omega[None, :]
     irr = (kernel @ radiance.astype(np.float64)) / kernel.sum(1, keepdims=True)
     out = np.ones((IRRADIANCE_SIZE[1], IRRADIANCE_SIZE[0], 4), F32)

@@ -50,7 +50,7 @@ class TextureTable:
         key = (image.name, node.extension, node.interpolation)
         if key in self._index:
             return self._index[key]
-        interp = "Closest" if node.interpolation == "Closest" else "Linear"
+        interp = _interpolation(node)
         if image.source == "TILED":
             self._index[key] = self._add_tiles(image, node.extension, interp)
             return self._index[key]
@@ -80,18 +80,8 @@ class TextureTable:
         if image is None or image.source == "TILED":
             return None
         key = ("texels", image.name, node.extension, node.interpolation, signature, want)
-        if key not in self._index:
-            # (through the pixel cache: an export that changes nothing on the way computes nothing again)
-            out = self._cached(key, _image_state(image), _cacheable(image),
-                               lambda: self._through(socket, stack, node, node_stack, want))
-            if out is None:
-                self._index[key] = NO_TEXTURE
-            else:
-                interp = "Closest" if node.interpolation == "Closest" else "Linear"
-                self.textures.append(Texture(f"{image.name} through {socket.node.name}", out, node.extension, interp))
-                self._index[key] = len(self.textures) - 1
-        index = self._index[key]
-        return None if index == NO_TEXTURE else (index, node, node_stack)
+        return self._add_made(key, node, node_stack, socket.node.name,
+                              lambda: self._through(socket, stack, node, node_stack, want))
 
     def add_texels_rgba(self, colour_socket, alpha_socket, stack: tuple):
         """A texture of a colour and an alpha input (of one node, inside the groups ``stack``) that both
@@ -105,22 +95,28 @@ class TextureTable:
         if image is None or image.source == "TILED":
             return None
         key = ("texels rgba", image.name, node.extension, node.interpolation, colour[2], alpha[2])
-        if key not in self._index:
-            def load():
-                rgb = self._through(colour_socket, stack, node, node_stack, "c")
-                a = self._through(alpha_socket, stack, node, node_stack, "f")
-                if rgb is None or a is None:
-                    return None
-                rgb[..., 3] = a[..., 0]
-                return rgb
 
-            out = self._cached(key, _image_state(image), _cacheable(image), load)
+        def load():
+            rgb = self._through(colour_socket, stack, node, node_stack, "c")
+            a = self._through(alpha_socket, stack, node, node_stack, "f")
+            if rgb is None or a is None:
+                return None
+            rgb[..., 3] = a[..., 0]
+            return rgb
+
+        return self._add_made(key, node, node_stack, colour_socket.node.name, load)
+
+    def _add_made(self, key, node, node_stack, through: str, load):
+        """The texture ``load()`` makes from image node ``node``'s texels (None: it cannot), once per export
+        under ``key`` and through the pixel cache (an export that changes nothing on the way computes nothing
+        again): (texture index, ``node``, ``node_stack``), or None."""
+        if key not in self._index:
+            out = self._cached(key, _image_state(node.image), _cacheable(node.image), load)
             if out is None:
                 self._index[key] = NO_TEXTURE
             else:
-                interp = "Closest" if node.interpolation == "Closest" else "Linear"
-                self.textures.append(Texture(f"{image.name} through {colour_socket.node.name}", out, node.extension,
-                                             interp))
+                self.textures.append(Texture(f"{node.image.name} through {through}", out, node.extension,
+                                             _interpolation(node)))
                 self._index[key] = len(self.textures) - 1
         index = self._index[key]
         return None if index == NO_TEXTURE else (index, node, node_stack)
@@ -185,6 +181,11 @@ class TextureTable:
             hit = (state, got)
         self.kept[key] = hit
         return hit[1]
+
+
+def _interpolation(node) -> str:
+    """An Image Texture node's interpolation as a Texture holds it (Closest, or Linear for the others)."""
+    return "Closest" if node.interpolation == "Closest" else "Linear"
 
 
 def _image_state(image) -> tuple:
@@ -941,7 +942,7 @@ def export_world(world, notes: list | None = None, textures: TextureTable | None
                 if env is not None:
                     return env
             elif src is not None and src.node is not None and src.node.bl_idname == "ShaderNodeTexSky":
-                env = _sky(src.node, src.stack, strength, say)
+                env = _sky(src.node, src.stack, strength, textures, say)
                 if env is not None:
                     return env
             else:
@@ -972,8 +973,6 @@ def _environment(node, stack: tuple, strength: float, textures: TextureTable | N
 
 
 SINGLE_SCATTERING_SKIES = ("NISHITA", "SINGLE_SCATTERING")  # Blender 4.x's name and 5.x's
-_SKY_CACHE: dict = {}  # Sky -> scene/sky.py sky_world's images and sun: the skies of the last exports
-SKY_CACHE_SIZE = 4
 
 
 def sky_of(node):
@@ -988,7 +987,7 @@ def sky_of(node):
                ozone_density=float(node.ozone_density))
 
 
-def _sky(node, stack: tuple, strength: float, say: _Notes):
+def _sky(node, stack: tuple, strength: float, textures: TextureTable | None, say: _Notes):
     """A Sky Texture node as the world: its sky as an environment image and its sun disc as a sun light
     (scene/sky.py); None, with a note, for the sky types it does not compute."""
     from .data import LIGHT_SUN, Light, World
@@ -996,7 +995,7 @@ def _sky(node, stack: tuple, strength: float, say: _Notes):
 
     kind = node.sky_type
     if kind == "PREETHAM":
-        return _preetham(node, stack, strength, say)
+        return _preetham(node, stack, strength, textures, say)
     if kind not in SINGLE_SCATTERING_SKIES and kind != "MULTIPLE_SCATTERING":
         say.add(f"{_node_name(node)}'s {kind.replace('_', ' ').title()} sky is not evaluated; the world's viewport "
                 "colour is used")
@@ -1010,7 +1009,7 @@ def _sky(node, stack: tuple, strength: float, say: _Notes):
     except ValueError as exc:
         say.add(f"{_node_name(node)}: {exc}; the world's viewport colour is used")
         return None
-    pixels, seen, irradiance = _sky_cached(sky, lambda: sky_world(sky))
+    pixels, seen, irradiance = _sky_cached(textures, sky, lambda: sky_world(sky))
     matrix = _direction_matrix(node, stack, say)
     sun = None
     if strength != 0.0 and np.any(irradiance > 0):
@@ -1024,7 +1023,7 @@ def _sky(node, stack: tuple, strength: float, say: _Notes):
                  direction_matrix=matrix, sun=sun, seen=seen)
 
 
-def _preetham(node, stack: tuple, strength: float, say: _Notes):
+def _preetham(node, stack: tuple, strength: float, textures: TextureTable | None, say: _Notes):
     """A Preetham Sky Texture as the world: its sky as an environment image (scene/sky.py; no sun disc)."""
     from .data import World
     from .sky import preetham_world
@@ -1034,18 +1033,15 @@ def _preetham(node, stack: tuple, strength: float, say: _Notes):
         say.add(f"{_node_name(node)}'s sun direction or turbidity is not a number; the world's viewport colour "
                 "is used")
         return None
-    return World((strength, strength, strength), "sky", environment=_sky_cached(key, lambda: preetham_world(*key[1:])),
-                 projection="EQUIRECTANGULAR", direction_matrix=_direction_matrix(node, stack, say))
+    pixels = _sky_cached(textures, key, lambda: preetham_world(*key[1:]))
+    return World((strength, strength, strength), "sky", environment=pixels, projection="EQUIRECTANGULAR",
+                 direction_matrix=_direction_matrix(node, stack, say))
 
 
-def _sky_cached(key, make):
-    """``make()`` once per ``key`` among the last SKY_CACHE_SIZE skies (the same arrays while a sky's
-    settings stay: World.keep_maps_of keeps its maps)."""
-    if key not in _SKY_CACHE:
-        while len(_SKY_CACHE) >= SKY_CACHE_SIZE:
-            _SKY_CACHE.pop(next(iter(_SKY_CACHE)))
-        _SKY_CACHE[key] = make()
-    return _SKY_CACHE[key]
+def _sky_cached(textures: TextureTable | None, key, make):
+    """``make()`` through the export's pixel cache (``textures``'), which keeps what the last export used:
+    the same arrays while a sky's settings stay (World.keep_maps_of then keeps its maps)."""
+    return make() if textures is None else textures._cached(("sky", key), None, True, make)
 
 
 def euler_xyz_matrix(rotation) -> np.ndarray:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .environment import TWO_PI, uv_to_direction_equirect
+from .environment import TWO_PI, texel_directions, uv_to_direction_equirect
 
 F32 = np.float32
 
@@ -323,26 +323,24 @@ def sun_irradiance(sky: Sky, samples: int = 96) -> np.ndarray:
     return without.sum(0) * cell
 
 
-def _with_disc(image: np.ndarray, sky: Sky, sub: int = 16) -> np.ndarray:
-    """``image`` (an equirectangular sky without the disc) with the sun disc added: each texel near it gets the
-    disc's radiance averaged over ``sub`` x ``sub`` points of the texel, so the disc's light is kept however
-    few texels it covers."""
+def _with_disc(image: np.ndarray, dirs: np.ndarray, sky: Sky, sub: int = 16) -> np.ndarray:
+    """``image`` (an equirectangular sky without the disc; ``dirs`` its texels' directions, row by row) with
+    the sun disc added: each texel near it gets the disc's radiance averaged over ``sub`` x ``sub`` points of
+    the texel, so the disc's light is kept however few texels it covers."""
     out = image.copy()
     if not (sky.sun_disc and sky.sun_size > 0.0):
         return out
     h, w = image.shape[:2]
-    v, u = np.meshgrid((np.arange(h) + 0.5) / h, (np.arange(w) + 0.5) / w, indexing="ij")
-    dirs = uv_to_direction_equirect(u.ravel(), v.ravel())
     reach = math.cos(min(sky.sun_size / 2.0 + 2.0 * math.pi / h, math.pi))
     near = np.flatnonzero(dirs @ sky.sun_direction > reach)
     if not len(near):
         return out
+    rows, cols = np.divmod(near, w)
     k = (np.arange(sub) + 0.5) / sub - 0.5
     du, dv = np.meshgrid(k / w, k / h)
-    points = uv_to_direction_equirect((u.ravel()[near, None] + du.ravel()).ravel(),
-                                      (v.ravel()[near, None] + dv.ravel()).ravel())
+    points = uv_to_direction_equirect((((cols + 0.5) / w)[:, None] + du.ravel()).ravel(),
+                                      (((rows + 0.5) / h)[:, None] + dv.ravel()).ravel())
     disc = sky_radiance(points, sky, np.zeros((2, 2, 3)), disc=True).reshape(len(near), sub * sub, 3).mean(1)
-    rows, cols = np.divmod(near, w)
     out[rows, cols, :3] += disc.astype(F32)
     return out
 
@@ -352,13 +350,11 @@ def sky_world(sky: Sky, width: int = SKY_WIDTH) -> tuple[np.ndarray, np.ndarray,
     rows bottom to top, of the sky without the sun disc (what lights the scene besides the sun, and what
     rough surfaces reflect); the same with the disc (what the camera and mirror-like reflections see);
     the sun disc's irradiance (3,), which a sun light along :attr:`Sky.sun_direction` brings."""
-    table = radiance_table(sky)
     h = width // 2
-    v, u = np.meshgrid((np.arange(h) + 0.5) / h, (np.arange(width) + 0.5) / width, indexing="ij")
-    dirs = uv_to_direction_equirect(u.ravel(), v.ravel())
+    dirs, _ = texel_directions((width, h))
     image = np.ones((h, width, 4), F32)
-    image[..., :3] = sky_radiance(dirs, sky, table, disc=False).reshape(h, width, 3)
-    return image, _with_disc(image, sky), sun_irradiance(sky)
+    image[..., :3] = sky_radiance(dirs, sky, radiance_table(sky), disc=False).reshape(h, width, 3)
+    return image, _with_disc(image, dirs, sky), sun_irradiance(sky)
 
 
 # Preetham et al. 1999, "A Practical Analytic Model for Daylight" (Blender's legacy Preetham sky): the
@@ -408,8 +404,6 @@ def preetham_radiance(dirs: np.ndarray, sun_direction, turbidity: float) -> np.n
 def preetham_world(sun_direction, turbidity: float, width: int = SKY_WIDTH) -> np.ndarray:
     """The Preetham sky as an equirectangular environment image (width / 2, width, 4), rows bottom to top."""
     h = width // 2
-    v, u = np.meshgrid((np.arange(h) + 0.5) / h, (np.arange(width) + 0.5) / width, indexing="ij")
     image = np.ones((h, width, 4), F32)
-    image[..., :3] = preetham_radiance(uv_to_direction_equirect(u.ravel(), v.ravel()), sun_direction,
-                                       turbidity).reshape(h, width, 3)
+    image[..., :3] = preetham_radiance(texel_directions((width, h))[0], sun_direction, turbidity).reshape(h, width, 3)
     return image

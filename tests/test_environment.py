@@ -120,8 +120,8 @@ def test_peak_is_sampled_by_its_power_and_estimates_its_irradiance():
     assert (d @ sun_dir > np.cos(0.25)).mean() > 0.95  # in the sun, blurred by the diffuse level
     n = np.array([0.0, 0.0, 1.0])
     estimate = (radiance[:, 0] * np.maximum(d @ n, 0) / pdf).mean()
-    from pyramid.scene.environment import _SOURCE_SIZE, _texel_directions
-    src, d_omega = _texel_directions(_SOURCE_SIZE)
+    from pyramid.scene.environment import _SOURCE_SIZE, texel_directions
+    src, d_omega = texel_directions(_SOURCE_SIZE)
     direct = (maps.peak[..., 0].ravel() * np.maximum(src @ n, 0) * d_omega).sum()
     assert estimate == pytest.approx(direct, rel=0.02)
     # The rest's irradiance: the sky's 1 and what the clamp left of the sun, far below the sun's share.

@@ -172,14 +172,14 @@ def test_world_export_reads_the_mapping_and_names_what_it_replaces(home):
 
 
 def test_a_sky_texture_lights_and_shows_as_in_cycles(home):
-    """A single-scattering Sky Texture (Nishita in 4.x) becomes an environment image and a sun light
-    (scene/sky.py), computed once for the same settings. Against Cycles' render of the same view (16 samples,
-    rays through pixel centres): the sky's pixels (the brightest 1%, around the sun disc, left out) within 3%
-    in the median and 90% of them within 8% (measured 0.4% and 1.3%); the white diffuse ground lit by the
-    sun and the sky within 5% in the mean per channel (measured 0.7 to 1.8%: the sun within 0.1% where
-    measured alone, the sky's irradiance map a few percent bright, blurred over the horizon). Blender 5's
-    Multiple Scattering sky is rendered as this one and named in the warnings. A Preetham sky (no disc, no
-    sun light) within 1% in the median and 90% of its pixels within 3% (measured 0.2% and 1.5%)."""
+    """A single-scattering Sky Texture (Nishita in 4.x) becomes an environment image and a sun light (scene/sky.py),
+    computed once for the same settings (through the export cache). Against Cycles' render of the same view (16
+    samples, rays through pixel centres): the sky's pixels (the brightest 1%, around the sun disc, left out) within
+    3% in the median and 90% of them within 8% (measured 0.4% and 1.3%); the white diffuse ground lit by the sun and
+    the sky within 5% in the mean per channel (measured 0.7 to 1.8%: the sun within 0.1% where measured alone, the
+    sky's irradiance map a few percent bright, blurred over the horizon). Blender 5's Multiple Scattering sky is
+    rendered as this one and named in the warnings. A Preetham sky (no disc, no sun light) within 1% in the median
+    and 90% of its pixels within 3% (measured 0.2% and 1.5%)."""
     from pyramid.scene.sky import Sky
 
     r = probe("sky", home)

@@ -1005,10 +1005,11 @@ elif kind == "sky":
     bg.inputs["Strength"].default_value = 0.05
     scene.world = world
     dg = bpy.context.evaluated_depsgraph_get()
-    data = export_scene(dg)
+    cache = ExportCache()  # (as the engine's exports: the sky computed once for the same settings)
+    data = export_scene(dg, cache=cache)
     out = dump(data)
     out["source"] = data.world.source
-    out["cached"] = export_scene(dg).world.environment is data.world.environment
+    out["cached"] = export_scene(dg, cache=cache).world.environment is data.world.environment
     out["pyramid"] = naive_render(data, w, h)[..., :3].tolist()
     out["cycles"] = cycles_render(16)[..., :3].tolist()
     if "MULTIPLE_SCATTERING" in types:
