@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import shutil
 import time
 from pathlib import Path
 
@@ -76,10 +77,18 @@ def _scene_files(args) -> list[Path]:
     unknown = [n for n in only if n not in SCENES]
     if unknown:
         raise SystemExit(f"bench fidelity: unknown corpus scene(s) {unknown}: use {', '.join(SCENES)}")
-    folder = Path(args.cache) / "corpus"
+    # The corpus as the builder's code makes it now: kept under that code's digest, so a changed builder
+    # builds its scenes anew (and the references follow their files' digests).
+    code = Path(__file__).with_name("fidelity_corpus.py").read_bytes()
+    folder = Path(args.cache) / "corpus" / hashlib.sha256(code).hexdigest()[:12]
     names = only or list(SCENES)
     missing = [n for n in names if not (folder / f"{n}.blend").is_file()]
     if missing:
+        for stale in folder.parent.glob("*"):  # what earlier builders made
+            if stale.is_dir() and stale != folder:
+                shutil.rmtree(stale)
+            elif stale.is_file():
+                stale.unlink()
         build_corpus(folder, missing)
     return [folder / f"{n}.blend" for n in names]
 

@@ -315,8 +315,8 @@ def emission():
 
 
 def gltf():
-    """A textured cube and a metallic sphere written as glTF and read back through Blender's glTF importer
-    (its node trees, its units), under a sun."""
+    """A textured cube, a metallic sphere and a screen that emits an image written as glTF and read back
+    through Blender's glTF importer (its node trees, its units), under a sun."""
     bpy = _bpy()
     import tempfile
 
@@ -331,6 +331,12 @@ def gltf():
                                                            Roughness=0.25),
             smooth=True, radius=0.7, location=(1.0, 0, 0.7))
     _object(bpy.ops.mesh.primitive_plane_add, _material("GltfFloor", (0.5, 0.55, 0.5), Roughness=0.9), size=10)
+    screen = _material("GltfScreen", (0.0, 0.0, 0.0), **{"Emission Strength": 1.0})
+    glow = screen.node_tree.nodes.new("ShaderNodeTexImage")
+    glow.image = image
+    bsdf = screen.node_tree.nodes["Principled BSDF"]
+    screen.node_tree.links.new(glow.outputs["Color"], bsdf.inputs["Emission Color"])
+    _object(bpy.ops.mesh.primitive_plane_add, screen, size=1.2, location=(0.1, 1.6, 1.0), rotation=(math.pi / 2, 0, 0))
     with tempfile.TemporaryDirectory() as tmp:
         path = str(Path(tmp) / "corpus.glb")
         bpy.ops.export_scene.gltf(filepath=path, export_format="GLB")

@@ -82,9 +82,12 @@ float specular_brdf(vec3 n, vec3 v, vec3 l, float roughness) {
     return D * 0.5 / (gv + gl);
 }
 
+// Whether the shadow ray from surface point p (geometric normal ng) along dir is blocked before distance
+// dist from p: it starts off the surface (offset_ray_origin) and stops as far along dir as dist from p.
 bool shadowed(vec3 p, vec3 ng, vec3 dir, float dist) {
 #if SCENE_SHADOWS
-    return scene_occluded(offset_ray_origin(p, ng), dir, 0.0, dist);
+    vec3 o = offset_ray_origin(p, ng);
+    return scene_occluded(o, dir, 0.0, dist - dot(o - p, dir));
 #else
     return false;
 #endif
@@ -156,23 +159,40 @@ bool light_sample(Light light, vec3 p, vec2 u, out vec3 l, out float dist, out v
         int lo = 0, hi = int(a.y) - 1;
         while (lo < hi) {
             int mid = (lo + hi) / 2;
-            if (scene_light[start + 4 * mid].w > u.x) hi = mid; else lo = mid + 1;
+            if (scene_light[start + SCENE_EMITTER_VEC4 * mid].w > u.x) hi = mid; else lo = mid + 1;
         }
-        vec4 t0 = scene_light[start + 4 * lo];
-        vec4 t1 = scene_light[start + 4 * lo + 1];
-        vec4 t2 = scene_light[start + 4 * lo + 2];
-        vec3 radiance = scene_light[start + 4 * lo + 3].rgb;
-        float c0 = lo > 0 ? scene_light[start + 4 * (lo - 1)].w : 0.0;
+        int row = start + SCENE_EMITTER_VEC4 * lo;
+        vec4 t0 = scene_light[row];
+        vec4 t1 = scene_light[row + 1];
+        vec4 t2 = scene_light[row + 2];
+        vec3 radiance = scene_light[row + 3].rgb;
+        float c0 = lo > 0 ? scene_light[row - SCENE_EMITTER_VEC4].w : 0.0;
         float pt = t0.w - c0;
         if (!(pt > 0.0)) return false;
         float su = sqrt(clamp((u.x - c0) / pt, 0.0, 1.0));
-        vec3 x = t0.xyz + t1.xyz * (su * (1.0 - u.y)) + t2.xyz * (su * u.y);
+        float b1 = su * (1.0 - u.y), b2 = su * u.y;
+        vec3 x = t0.xyz + t1.xyz * b1 + t2.xyz * b2;
+#if SCENE_HAS_TEXTURES
+        // A triangle whose material's emission reads an image: its radiance there (its row 3 holds it times
+        // the triangle's mean of the image, by which it was picked)
+        vec4 corners = scene_light[row + 4], last = scene_light[row + 5];
+        int emitting = floatBitsToInt(last.z);
+        if (emitting >= 0)
+            radiance = material_emission(emitting, corners.xy * (1.0 - b1 - b2) + corners.zw * b1 + last.xy * b2);
+#endif
+        vec3 nt = cross(t1.xyz, t2.xyz);
+        float area2 = max(length(nt), 1e-30);
+        // The point lifted off the triangle toward p, as a ray's origin off its surface: the shadow ray
+        // then ends short of the emitter, which blocked it where the lift of the ray's own origin (which
+        // grows with p's distance from the BVH's origin) was more than the shadow ray's margin, seen from
+        // where the triangle is at a slant (a floor beside a panel lit nothing).
+        vec3 side = dot(nt, p - x) >= 0.0 ? nt / area2 : -nt / area2;
+        x = offset_ray_origin(x, side);
         vec3 d = x - p;
         float d2 = dot(d, d);
         dist = sqrt(d2);
         l = d / dist;
-        vec3 nt = cross(t1.xyz, t2.xyz);
-        float cos_l = abs(dot(l, nt)) / max(length(nt), 1e-30);
+        float cos_l = abs(dot(l, nt)) / area2;
         e = radiance * (cos_l * t1.w / (d2 * pt));
         return cos_l > 0.0;
     }
@@ -391,7 +411,7 @@ vec3 indirect_light(Surface s, vec2 pos) {
 #if SCENE_HAS_EMITTERS
         vec3 emission = vec3(0.0);
 #else
-        vec3 emission = material_emission(b.material);
+        vec3 emission = surface_emission(b);
 #endif
         bounced += scene_composite(b, dir, surface_base(b), mr, emission, vec4(Db, Sb), vec3(0.0)).rgb;
     }
@@ -490,7 +510,7 @@ vec3 hit_light(Surface b, vec3 dir, vec2 pos, vec3 world) {
     vec2 mr = surface_metal_rough(b);
     direct_light(b, -dir, mr.y, pos, 0, Db, Sb);
     Db += world;
-    return scene_composite(b, dir, surface_base(b), mr, material_emission(b.material), vec4(Db, Sb), vec3(0.0)).rgb;
+    return scene_composite(b, dir, surface_base(b), mr, surface_emission(b), vec4(Db, Sb), vec3(0.0)).rgb;
 }
 
 // The radiance that the mirror ray of m from s (seen along d, of `roughness`) brings back from the surface

@@ -215,7 +215,7 @@ vec4 scene_sample(vec2 pos) {
                       + surface_transmission(s, d, base.rgb, roughness, pos);
     float specular = material_specular(s.material);
     vec3 shares = surface_shares(surface_diffuse_share(s, d, roughness, specular), mr.x, specular);  // (mr once)
-    return scene_compose(base.rgb, shares.x, shares.y, shares.z, material_emission(s.material), vec4(D, S),
+    return scene_compose(base.rgb, shares.x, shares.y, shares.z, surface_emission(s), vec4(D, S),
                          reflection);
 #endif
 }
@@ -423,7 +423,7 @@ vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, vec2 m
         light = vec4(base_d, base_s);
 #endif
         float specular = material_specular(s.material);
-        shading = vec4(reflection + material_emission(s.material),
+        shading = vec4(reflection + surface_emission(s),
                        encode_surface(surface_diffuse_share(s, d, mr.y, specular), mr.x, specular));
         aux = vec4(base.rgb, camera_depth(s.p));
     } else {

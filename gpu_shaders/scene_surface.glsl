@@ -12,7 +12,7 @@
 //   SCENE_HAS_TRANSMISSION materials that let light through, refracted (scene_lighting.glsl: transmitted_light)
 //   SCENE_EMPTY          no triangle at all: every ray misses, nothing is traced
 // the SSBO bindings SCENE_*_BINDING (samplers/scene.py BINDINGS) and the vec4 per entry of each packed
-// array: SCENE_TRIANGLE_VEC4, SCENE_MATERIAL_VEC4, SCENE_LIGHT_VEC4 (scene/data.py) and
+// array: SCENE_TRIANGLE_VEC4, SCENE_MATERIAL_VEC4, SCENE_LIGHT_VEC4, SCENE_EMITTER_VEC4 (scene/data.py) and
 // SCENE_NORMAL_MATRIX_VEC4 (samplers/scene.py).
 
 layout(std430, binding = SCENE_ATTRIBUTES_BINDING) readonly restrict buffer SceneTriangleAttributes { vec4 scene_tri[]; };
@@ -185,13 +185,22 @@ float material_transmission(int m) {
 }
 float material_ior(int m) { return material_vec(m, 12).y; }
 
-vec3 material_emission(int m) {
+// The emission of material m at uv: its colour times strength, times its image's colour where it reads one
+// (scene/data.py: Material.emission_texture).
+vec3 material_emission(int m, vec2 uv) {
 #if SCENE_HAS_EMISSION
-    return material_vec(m, 1).rgb;
+    vec3 e = material_vec(m, 1).rgb;
+#if SCENE_HAS_TEXTURES
+    int tex = floatBitsToInt(material_vec(m, 14).z);
+    if (tex >= 0) e *= texture_lookup(tex, material_uv(m, 13, uv)).rgb;
+#endif
+    return e;
 #else
     return vec3(0.0);
 #endif
 }
+
+vec3 surface_emission(Surface s) { return material_emission(s.material, s.uv); }
 
 // Metallic (x) and roughness (y) of material m at uv: its values, or where it reads them from an image
 // (scene/data.py: Material.mr_texture), that image's channels (0-3 r, g, b, a; 4 the colour's luminance;

@@ -20,6 +20,7 @@ from ..gpu.reflection_grid import SPACING as GRID_SPACING
 from ..gpu.reflection_grid import VALUE_UNIT as GRID_VALUE_UNIT
 from ..gpu.reflection_grid import ReflectionGrid, grid_range
 from ..scene.data import (
+    EMITTER_VEC4,
     LIGHT_VEC4,
     LIGHT_WORLD_PEAK,
     MATERIAL_VEC4,
@@ -182,7 +183,8 @@ class SceneSampler:
         if primary == "raster" and alpha:
             raise ValueError("primary='raster' cannot show alpha-clipped materials (rays pass through them)")
         # Emissive triangles light the scene as one light sampled by power (scene_lighting.glsl).
-        triangles = emissive_triangles(scene, self.origin) if not bvh.empty else np.zeros((0, 4, 3))
+        triangles, self.emitter_lookups = (emissive_triangles(scene, self.origin) if not bvh.empty
+                                           else (np.zeros((0, 4, 3)), np.zeros((0, 2, 4), np.float32)))
         self.emitters = triangles if len(triangles) else None
         self.raster_primary = primary == "raster" or (
             primary == "auto" and not bvh.empty and not alpha and not self.count_steps
@@ -247,6 +249,7 @@ class SceneSampler:
             "SCENE_TRIANGLE_VEC4": TRIANGLE_ATTR_VEC4,
             "SCENE_MATERIAL_VEC4": MATERIAL_VEC4,
             "SCENE_LIGHT_VEC4": LIGHT_VEC4,
+            "SCENE_EMITTER_VEC4": EMITTER_VEC4,
             "SCENE_NORMAL_MATRIX_VEC4": NORMAL_MATRIX_VEC4,
             "SCENE_HAS_POINT": int(f["point"]),
             "SCENE_HAS_SUN": int(f["sun"]),
@@ -350,7 +353,7 @@ class SceneSampler:
             entries.append(light_entry(LIGHT_WORLD_PEAK)[None])
         rows = []
         if self.emitters is not None:
-            entry, table = pack_emitters(self.emitters, LIGHT_VEC4 * self.light_entries)
+            entry, table = pack_emitters(self.emitters, self.emitter_lookups, LIGHT_VEC4 * self.light_entries)
             entries.append(entry[None])
             rows.append(table.reshape(-1, 4))
         head = np.concatenate(entries).reshape(-1, 4)

@@ -354,12 +354,16 @@ class SceneReferenceSampler:
         su = np.sqrt(np.clip((u[:, 0] - c0) / np.maximum(pt, F32(1e-30)), 0, 1)).astype(F32)
         t0, t1, t2, radiance = rows[k, 0, :3], rows[k, 1, :3], rows[k, 2, :3], rows[k, 3, :3]
         x = t0 + t1 * (su * (1 - u[:, 1]))[:, None] + t2 * (su * u[:, 1])[:, None]
+        nt = np.cross(t1, t2).astype(F32)
+        area2 = np.maximum(np.sqrt(_dot(nt, nt)), F32(1e-30))
+        side = (nt / area2[:, None]).astype(F32)
+        side = np.where((_dot(nt, (p - x).astype(F32)) >= 0)[:, None], side, -side)
+        x = offset_ray_origin(x.astype(F32), side)  # (lifted toward p: the shadow ray ends short of it)
         dv = (x - p).astype(F32)
         d2 = _dot(dv, dv)
         dist = np.sqrt(d2)
         lv = (dv / dist[:, None]).astype(F32)
-        nt = np.cross(t1, t2).astype(F32)
-        cos_l = np.abs(_dot(lv, nt)) / np.maximum(np.sqrt(_dot(nt, nt)), F32(1e-30))
+        cos_l = np.abs(_dot(lv, nt)) / area2
         e = radiance * (cos_l * rows[k, 1, 3] / (d2 * np.maximum(pt, F32(1e-30))))[:, None]
         return lv, dist, e.astype(F32), (pt > 0) & (cos_l > 0) & np.ones(n, bool)
 
@@ -383,7 +387,8 @@ class SceneReferenceSampler:
                 if self.s.shadows:
                     idx = np.flatnonzero(ok)
                     o = offset_ray_origin(s["p"][idx], s["ng"][idx])
-                    occ = self._occluded(o, lv[idx], (dist[idx] * F32(0.9999)).astype(F32))
+                    reach = dist[idx] * F32(0.9999) - _dot((o - s["p"][idx]).astype(F32), lv[idx])
+                    occ = self._occluded(o, lv[idx], reach.astype(F32))
                     ok[idx[occ]] = False
                 acc += np.where(ok[:, None], ei, 0)
                 spec += np.where(ok, w, 0)

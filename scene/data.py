@@ -18,8 +18,8 @@ LIGHT_POINT, LIGHT_SUN, LIGHT_SPOT, LIGHT_AREA_RECT, LIGHT_AREA_DISK = 0, 1, 2, 
 LIGHT_EMITTERS = 5  # the emissive triangles of the scene, one light sampled by power (pack_emitters)
 LIGHT_WORLD_PEAK = 6  # the environment's peak, sampled from its power table (scene/environment.py)
 LIGHT_VEC4 = 5  # (scene_lighting.glsl reads them into its struct Light)
-EMITTER_VEC4 = 4
-MATERIAL_VEC4 = 13
+EMITTER_VEC4 = 6
+MATERIAL_VEC4 = 15
 TRIANGLE_ATTR_VEC4 = 4
 NO_TEXTURE = -1
 # Material.mr_channels: which channel of its image a value reads (0-2 r, g, b; scene_surface.glsl:
@@ -83,6 +83,9 @@ class Material:
     transmission: float = 0.0  # the share of the surface that lets light through, refracted (a Glass BSDF: 1;
     # a Principled BSDF: Transmission Weight under its metallic layer), tinted by the base colour
     ior: float = 1.5  # the index of refraction of what transmits
+    emission_texture: int = NO_TEXTURE  # an image whose colour multiplies ``emission`` (Emission Color from an
+    # image), or none
+    emission_uv_transform: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # that image's lookup (as uv_transform)
     source: str = "default"  # "principled", "emission", "viewport" (fallback) or "default"
 
 
@@ -268,7 +271,7 @@ class SceneData:
             "spot": LIGHT_SPOT in types,
             "area": bool(types & {LIGHT_AREA_RECT, LIGHT_AREA_DISK}),
             "textures": any(t != NO_TEXTURE for m in mats
-                            for t in (m.texture, m.mr_texture, m.normal_texture, m.bump_texture))
+                            for t in (m.texture, m.mr_texture, m.normal_texture, m.bump_texture, m.emission_texture))
             and bool(self.textures),
             "normal_map": any(t != NO_TEXTURE for m in mats for t in (m.normal_texture, m.bump_texture)),
             "alpha": any(m.alpha < 1.0 or m.alpha_from_texture for m in mats),
@@ -312,13 +315,14 @@ def pack_triangle_attributes(meshes: list) -> np.ndarray:
 
 
 def pack_materials(materials: list) -> np.ndarray:
-    """(N, 13, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
+    """(N, 15, 4) float32: (base rgb, alpha), (emission rgb, texture index bits), (metallic, roughness,
     alpha from texture, base times the vertex colour), the texture's UV transform (a, b, d, e) and (c, f, 0,
     0) (``Material.uv_transform``); the metallic/roughness image (``c, f, mr_texture`` index bits, channels
     ``roughness + 8 metallic``), its UV transform (a, b, d, e) and (c, f, roughness scale, metallic
     scale); the Normal Map's UV transform (a, b, d, e) and (c, f, image index bits, strength); the Bump's
     UV transform (a, b, d, e), (c, f, distance, strength) and (image index bits, channel, specular, 0)
-    (``specular`` on the steps a pixel stores it in: :func:`stored_specular`); (transmission, IOR, 0, 0)."""
+    (``specular`` on the steps a pixel stores it in: :func:`stored_specular`); (transmission, IOR, 0, 0); the
+    emission image's UV transform (a, b, d, e) and (c, f, image index bits, 0)."""
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
 
@@ -346,6 +350,8 @@ def pack_materials(materials: list) -> np.ndarray:
         out[i, 10, 2:] = (m.bump_distance, m.bump_strength)
         out[i, 11, :3] = (bits(m.bump_texture), m.bump_channel, stored_specular(m.specular))
         out[i, 12, :2] = (min(max(m.transmission, 0.0), 1.0), max(m.ior, 1.0))
+        uv(13, m.emission_uv_transform)
+        out[i, 14, 2] = bits(m.emission_texture)
     return out
 
 
@@ -384,12 +390,15 @@ def pack_lights(lights: list, origin) -> np.ndarray:
     return out
 
 
-def emissive_triangles(scene: SceneData, origin) -> np.ndarray:
-    """(E, 4, 3) float64: every triangle of an emissive material in world space, relative to ``origin``:
-    its first vertex, its two edges, and its emission (radiance, both sides, as Blender's emission shader)."""
+def emissive_triangles(scene: SceneData, origin) -> tuple[np.ndarray, np.ndarray]:
+    """Every triangle of an emissive material: ((E, 4, 3) float64: in world space, relative to ``origin``,
+    its first vertex, its two edges, and its emission (radiance, both sides, as Blender's emission shader;
+    times its mean of the material's emission image, :func:`triangle_texture_means`, where it reads one);
+    (E, 2, 4) float32: where it reads an image, its corners' UVs (u0, v0, u1, v1), (u2, v2) and its material
+    (int bits), which the shading reads the image with at a point it picks; material -1 elsewhere)."""
     emissive = np.array([max(m.emission) > 0.0 for m in scene.materials] or [False])
     if not emissive.any():
-        return np.zeros((0, 4, 3))
+        return np.zeros((0, 4, 3)), np.zeros((0, 2, 4), F32)
     o = np.asarray(origin, np.float64)
     # Each mesh's emissive triangles once (instances share meshes: thousands of them in a scattered scene).
     chosen = []
@@ -397,17 +406,107 @@ def emissive_triangles(scene: SceneData, origin) -> np.ndarray:
         mats = np.asarray(mesh.material, np.int64)
         sel = np.flatnonzero(emissive[np.clip(mats, 0, len(emissive) - 1)])
         le = np.array([scene.materials[int(j)].emission for j in mats[sel]], np.float64).reshape(-1, 3)
-        chosen.append((sel, le))
-    out = []
+        lookup = np.zeros((len(sel), 2, 4), F32)
+        lookup[:, 1, 2] = np.array([NO_TEXTURE], np.int32).view(F32)[0]
+        if mesh.uv is not None:
+            for j in np.unique(mats[sel]):
+                m = scene.materials[int(j)]
+                if m.emission_texture != NO_TEXTURE and m.emission_texture < len(scene.textures):
+                    rows = np.flatnonzero(mats[sel] == j)
+                    uv = mesh.uv[sel[rows]]
+                    le[rows] *= triangle_texture_means(scene.textures, m.emission_texture, uv,
+                                                       m.emission_uv_transform)
+                    lookup[rows, 0] = uv[:, :2].reshape(-1, 4)
+                    lookup[rows, 1, :2] = uv[:, 2]
+                    lookup[rows, 1, 2] = np.array([j], np.int32).view(F32)[0]
+        chosen.append((sel, le, lookup))
+    out, lookups = [], []
     for k, mi in enumerate(np.asarray(scene.instance_mesh)):
-        sel, le = chosen[mi]
+        sel, le, lookup = chosen[mi]
         if not len(sel):
             continue
         mesh = scene.meshes[mi]
         m = np.asarray(scene.instance_matrix[k], np.float64)
         v = np.asarray(mesh.vertices, np.float64)[mesh.triangles[sel]] @ m[:3, :3].T + (m[:3, 3] - o)
         out.append(np.stack([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0], le], 1))
-    return np.concatenate(out) if out else np.zeros((0, 4, 3))
+        lookups.append(lookup)
+    if not out:
+        return np.zeros((0, 4, 3)), np.zeros((0, 2, 4), F32)
+    return np.concatenate(out), np.concatenate(lookups)
+
+
+# The points of a triangle at which triangle_texture_means reads its image: barycentric (i, j) / LATTICE with
+# i + j <= LATTICE (28 of them), in a level of the image's box-filtered mipmap whose texels are about as wide
+# as the points lie apart, so that they stand for every texel under the triangle.
+LATTICE = 6
+
+
+def triangle_texture_means(textures: list, index: int, uv: np.ndarray, transform) -> np.ndarray:
+    """(M, 3) float64: the mean colour (scene-linear) of texture ``index`` of ``textures`` over each of M
+    triangles of corner UVs ``uv`` (M, 3, 2), looked up through UV transform ``transform`` (as
+    ``Material.uv_transform``): what an emissive triangle's image makes of its power, for the emitters'
+    light table (the shading reads the image itself at every point)."""
+    a, b, c, d, e, f = (float(x) for x in transform)
+    corners = np.asarray(uv, np.float64)
+    corners = np.stack([a * corners[..., 0] + b * corners[..., 1] + c,
+                        d * corners[..., 0] + e * corners[..., 1] + f], -1)
+    i, j = np.meshgrid(np.arange(LATTICE + 1), np.arange(LATTICE + 1), indexing="ij")
+    keep = (i + j) <= LATTICE
+    w = np.stack([LATTICE - i[keep] - j[keep], i[keep], j[keep]], -1) / LATTICE  # (P, 3)
+    points = np.einsum("pk,mkc->mpc", w, corners)  # (M, P, 2)
+    spacing = np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=-1), axis=1) / LATTICE
+    values = _texels_at(textures, index, points.reshape(-1, 2), np.repeat(spacing, len(w)), {})
+    return values.reshape(len(corners), len(w), 3).mean(axis=1)
+
+
+def _texels_at(textures: list, index: int, uv: np.ndarray, spacing: np.ndarray, mips: dict) -> np.ndarray:
+    """(N, 3): texture ``index``'s scene-linear colour at points ``uv`` (N, 2), each from the level of its
+    mipmap whose texels are about ``spacing`` (N,) wide in UV (nearest texel, the image's extension; a UDIM
+    image's tile under the point, as scene_surface.glsl texture_lookup reads it; transparent black off its
+    tiles)."""
+    t = textures[index]
+    out = np.zeros((len(uv), 3))
+    if t.tiles:
+        tile = np.floor(uv).astype(np.int64)
+        number = 1001 + tile[:, 0] + 10 * tile[:, 1]
+        inside = (tile[:, 0] >= 0) & (tile[:, 0] < 10) & (tile[:, 1] >= 0)
+        for tile_number, tile_index in t.tiles:
+            at = np.flatnonzero(inside & (number == tile_number))
+            if len(at):
+                out[at] = _texels_at(textures, tile_index, uv[at] - tile[at], spacing[at], mips)
+        return out
+    if id(t) not in mips:
+        from ..core.colour import srgb_to_linear
+
+        level = np.asarray(t.pixels[..., :3], np.float64)
+        if t.srgb:
+            level = srgb_to_linear(np.maximum(level, 0.0))
+        chain = [level]
+        while max(level.shape[:2]) > 1:  # 2 x 2 box means (an odd last row or column repeated)
+            h, w = level.shape[:2]
+            level = np.pad(level, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+            level = 0.25 * (level[0::2, 0::2] + level[1::2, 0::2] + level[0::2, 1::2] + level[1::2, 1::2])
+            chain.append(level)
+        mips[id(t)] = chain
+    chain = mips[id(t)]
+    h, w = chain[0].shape[:2]
+    wanted = np.log2(np.maximum(spacing * max(w, h), 1e-30))
+    levels = np.clip(np.floor(wanted), 0, len(chain) - 1).astype(np.int64)
+    for k in np.unique(levels):
+        at = np.flatnonzero(levels == k)
+        img = chain[k]
+        lh, lw = img.shape[:2]
+        s = uv[at] * (lw, lh)
+        x, y = np.floor(s[:, 0]).astype(np.int64), np.floor(s[:, 1]).astype(np.int64)
+        ok = np.ones(len(at), bool)
+        if t.extension == "CLIP":
+            ok = (x >= 0) & (x < lw) & (y >= 0) & (y < lh)
+        if t.extension in ("EXTEND", "CLIP"):
+            x, y = np.clip(x, 0, lw - 1), np.clip(y, 0, lh - 1)
+        else:  # REPEAT (and MIRROR, read as repeat as pack_textures reads it)
+            x, y = np.mod(x, lw), np.mod(y, lh)
+        out[at] = np.where(ok[:, None], img[y, x], 0.0)
+    return out
 
 
 def light_entry(kind: int) -> np.ndarray:
@@ -417,11 +516,12 @@ def light_entry(kind: int) -> np.ndarray:
     return entry
 
 
-def pack_emitters(triangles: np.ndarray, first_row: int) -> tuple[np.ndarray, np.ndarray]:
+def pack_emitters(triangles: np.ndarray, lookups: np.ndarray, first_row: int) -> tuple[np.ndarray, np.ndarray]:
     """The emitters' light entry ((LIGHT_VEC4, 4) float32: (first_row, count, 0, LIGHT_EMITTERS), rest 0)
     and their rows ((E, EMITTER_VEC4, 4) float32: (vertex, cumulative power), (edge 1, area), (edge 2, 0),
-    (emission, 0)): a triangle is picked with probability in proportion to its luminance times its area.
-    ``first_row``: the vec4 index where the rows will start in the light buffer."""
+    (emission, 0), and the two rows of ``lookups`` (:func:`emissive_triangles`)): a triangle is picked with
+    probability in proportion to its luminance times its area. ``first_row``: the vec4 index where the
+    rows will start in the light buffer."""
     t = np.asarray(triangles, np.float64)
     area = 0.5 * np.linalg.norm(np.cross(t[:, 1], t[:, 2]), axis=1)
     power = (t[:, 3] @ np.array([0.2126, 0.7152, 0.0722])) * area
@@ -431,6 +531,7 @@ def pack_emitters(triangles: np.ndarray, first_row: int) -> tuple[np.ndarray, np
     rows[:, 0, 3] = np.cumsum(power) / total if total > 0 else 0.0
     rows[-1:, 0, 3] = 1.0 if total > 0 else 0.0
     rows[:, 1, 3] = area
+    rows[:, 4:6] = lookups
     entry = light_entry(LIGHT_EMITTERS)
     entry[0, :3] = (first_row, len(t), 0.0)
     return entry, rows

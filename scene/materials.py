@@ -339,10 +339,6 @@ def _float_input(node, name: str, stack: tuple, say: _Notes) -> float:
     return float(as_float(_folded(node, name, stack, say)))
 
 
-def _colour_value(node, name: str, stack: tuple, say: _Notes) -> tuple:
-    return tuple(as_colour(_folded(node, name, stack, say))[:3])
-
-
 def export_material(mat, textures: TextureTable, notes: list | None = None) -> Material:
     """One Blender material (or None) as a :class:`Material`; what is not evaluated is named in ``notes``.
     The active Material Output's Surface is followed through reroutes, muted nodes and node groups, and
@@ -393,9 +389,8 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
     if kind == "ShaderNodeBsdfPrincipled":
         return _principled("", node, stack, textures, say)
     if kind == "ShaderNodeEmission":
-        strength = _float_input(node, "Strength", stack, say)
-        rgb = _colour_value(node, "Color", stack, say)
-        return Material(base_color=(0.0, 0.0, 0.0), emission=tuple(c * strength for c in rgb), source="emission")
+        return Material(base_color=(0.0, 0.0, 0.0), **_emission_input(node, "Color", "Strength", stack, textures, say),
+                        source="emission")
     if kind == "ShaderNodeBsdfDiffuse" or kind in _AS_DIFFUSE:
         if kind in _AS_DIFFUSE:
             say.add(f"{_node_name(node)} is read as a diffuse surface of its colour; {_AS_DIFFUSE[kind]} is "
@@ -429,11 +424,13 @@ def _shader(src, textures: TextureTable, say: _Notes, depth: int = 0) -> Materia
         a, b = parts
         if a.source == "emission" or b.source == "emission":
             surface, light = (b, a) if a.source == "emission" else (a, b)
-            return dataclasses.replace(surface, emission=_add(surface.emission, light.emission))
+            emitted = _emissions_added(_emission_of(surface), _emission_of(light), say, node)
+            return dataclasses.replace(surface, **emitted)
         say.add(f"{_node_name(node)} adds two surfaces; their colours are added into one surface")
         out = _blend_materials(a, b, 0.5)
         base = np.minimum(1.0, np.add(a.base_color, b.base_color))
-        return dataclasses.replace(out, base_color=_rgb(base), emission=_add(a.emission, b.emission))
+        emitted = _emissions_added(_emission_of(a), _emission_of(b), say, node)
+        return dataclasses.replace(out, base_color=_rgb(base), **emitted)
     return None
 
 
@@ -450,6 +447,45 @@ def _shader_input(node, socket, stack, textures, say, depth) -> Material | None:
 
 def _add(a, b) -> tuple:
     return _rgb(np.add(a, b, dtype=np.float64))
+
+
+def _emission_input(node, colour: str, strength: str, stack: tuple, textures: TextureTable, say: _Notes) -> dict:
+    """The Material fields of a shader's emission, input ``colour`` times input ``strength``: ``emission``,
+    and where the colour comes from an image (what :func:`_colour_input` reads: an Image Texture, a Multiply
+    of it by a colour, an image through per-texel nodes), ``emission_texture`` and its UV transform."""
+    scale = _float_input(node, strength, stack, say)
+    if scale == 0.0:
+        return {"emission": (0.0, 0.0, 0.0)}
+    rgb, tex, uv, attribute = _colour_input(node, node.inputs[colour], stack, textures, say)
+    if attribute is not None:
+        say.add(f"{_node_name(node)} input {colour!r} reads a colour attribute, which the emission does not "
+                "follow; it is left out of it")
+    fields = {"emission": tuple(float(c) * scale for c in rgb)}
+    if tex != NO_TEXTURE:
+        fields.update(emission_texture=tex, emission_uv_transform=uv)
+    return fields
+
+
+def _emission_of(m: Material, weight: float = 1.0) -> tuple:
+    """Material ``m``'s emission times ``weight``, its image and that image's UV transform."""
+    return tuple(weight * float(c) for c in m.emission), m.emission_texture, m.emission_uv_transform
+
+
+def _emissions_added(a: tuple, b: tuple, say: _Notes | None, node) -> dict:
+    """The Material fields of emissions ``a`` plus ``b`` (each as :func:`_emission_of` gives it): one image
+    can be kept. Where both emit and read different images (or one reads an image and the other not), the
+    first that reads one is kept alone (named)."""
+    (ea, ta, ua), (eb, tb, ub) = a, b
+    if max(eb) <= 0.0 or (ta, ua) == (tb, ub):
+        keep = (_add(ea, eb) if max(eb) > 0.0 else ea, ta, ua)
+    elif max(ea) <= 0.0:
+        keep = b
+    else:
+        keep = a if ta != NO_TEXTURE else b
+        if say is not None:
+            say.add(f"{_node_name(node)} adds emissions that do not read the same image; the one from an image "
+                    "is kept alone")
+    return {"emission": _rgb(keep[0]), "emission_texture": keep[1], "emission_uv_transform": keep[2]}
 
 
 def _mix_shader(node, stack, textures, say, depth) -> Material | None:
@@ -513,7 +549,7 @@ def _blend_materials(a: Material, b: Material, f: float, say: _Notes | None = No
         specular=ka * a.specular + kb * b.specular,
         transmission=ka * a.transmission + kb * b.transmission,
         ior=a.ior if ka * a.transmission >= kb * b.transmission else b.ior,  # the side that transmits more
-        emission=_rgb((1.0 - f) * np.asarray(a.emission, np.float64) + f * np.asarray(b.emission, np.float64)),
+        **_emissions_added(_emission_of(a, 1.0 - f), _emission_of(b, f), say, node),
         texture=texture,
         uv_transform=a.uv_transform if texture == a.texture else b.uv_transform,
         **_image_fields(a if mr_texture == a.mr_texture else b, "mr_"),
@@ -835,8 +871,7 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
     for socket in node.inputs:
         if socket.name not in _PRINCIPLED_READ and socket.name != "Weight" and _feeder(socket, stack) is not None:
             say.add(f"{_node_name(node)} input {socket.name!r} is linked and not evaluated; it is left out")
-    strength = _float_input(node, "Emission Strength", stack, say)
-    emission = tuple(c * strength for c in _colour_value(node, "Emission Color", stack, say))
+    emitted = _emission_input(node, "Emission Color", "Emission Strength", stack, textures, say)
     (roughness, metallic), read = _metal_rough(node, stack, textures, say, ("Roughness", "Metallic"))
     read.update(_normal_map(node, stack, textures, say))
     transmission = _transmitted(node, stack, say, metallic if "mr_texture" not in read else 0.0, roughness)
@@ -851,7 +886,7 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
         transmission=transmission,
         ior=max(ior, 1.0),
         **read,
-        emission=emission,
+        **emitted,
         texture=tex,
         uv_transform=uv,
         alpha_from_texture=alpha_from_texture,

@@ -340,6 +340,34 @@ def test_a_cut_out_mask_made_by_nodes_cuts_where_cycles_does(home):
     assert ((pyr >= 0.5) == (cyc >= 0.5)).mean() >= 0.99
 
 
+def test_an_emission_colour_from_an_image_shows_and_lights_as_in_cycles(home):
+    """An 8x8 image of random colours (Closest) times a colour (a Multiply node) into a black Principled
+    BSDF's Emission Color at strength 3 (Material.emission_texture): seen straight down, the naive render
+    equals Cycles' (not denoised) at 99% of the pixels to 1e-3 (texel edges through pixel centres may round
+    either way; measured: every pixel equal), and nothing is named. Raised above a white floor, the panel
+    lights it as in Cycles (direct light, 256 samples; ours 64 light samples per pixel): the floor's mean
+    within 2% per channel (measured: within 0.16%; the emitters' table picks triangles by their mean of the
+    image and reads the image at the point picked), where the emission's colour without the image (what
+    the export read before) lights it 1.8 to 2x as brightly."""
+    r = probe("emission_texture", home)
+    assert r["warnings"] == [], r["warnings"]
+    (m,) = r["materials"]
+    assert m["emission_texture"] == 0 and m["emission"] == pytest.approx((1.5, 3.0, 6.0))
+    pyr, cyc = np.array(r["pyramid"]), np.array(r["cycles"])
+    assert pyr.shape == cyc.shape == (64, 64, 3)
+    agree = np.abs(pyr - cyc).max(axis=-1) < 1e-3
+    assert agree.mean() >= 0.99, agree.mean()
+    assert cyc.max() > 3.0  # (the image's texels times up to 6)
+    fp, fc, flat = (np.array(r[k]) for k in ("floor_pyramid", "floor_cycles", "floor_flat"))
+    # the floor's pixels outside the panel's footprint (2 wide of a view 6 wide, 64 pixels)
+    x = (np.arange(64) + 0.5) / 64 * 6.0 - 3.0
+    seen = np.maximum(np.abs(x)[None, :], np.abs(x)[:, None]) > 1.1
+    ours, theirs, before = (a[seen].mean(axis=0) for a in (fp, fc, flat))
+    assert np.all(theirs > 0.01), theirs
+    np.testing.assert_allclose(ours, theirs, rtol=0.02)
+    assert np.all(before > 1.5 * theirs), (before, theirs)
+
+
 def test_metallic_and_roughness_read_per_pixel_from_an_image_render_as_the_same_values_would(home):
     """An occlusion-roughness-metallic image through a Separate Color node (Green x 0.8 by a Math node into
     Roughness, Blue into Metallic) on a plane of two faces, its left texel metallic at roughness 0.4 and its

@@ -537,6 +537,39 @@ def test_emissive_triangles_light_the_scene(gl):
     assert centre["diffuse"] == pytest.approx(centre["ao"], rel=0.1), centre
 
 
+def test_an_emitter_lights_what_sees_it_at_a_slant_far_from_the_origin(gl):
+    """A small panel facing away from a floor point 2 to its side and 2 below it, the camera (the BVH's
+    origin) 40 away: the point's D is L A cos cos / (pi d^2) (within 3%), GLSL against numpy. The shadow
+    ray's origin is lifted off the floor by an amount that grows with its distance from the origin, and it
+    used to reach the panel's plane before the shadow ray's margin (every ray blocked, D = 0): now the
+    emitter's point is lifted toward the floor and the ray's reach counts from its own origin."""
+    h, half, side = 2.0, 0.1, 2.0
+    floor = MeshData(np.array([[-8, -8, 0], [8, -8, 0], [8, 8, 0], [-8, 8, 0]], np.float32),
+                     np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.zeros(2, np.int32), name="floor")
+    panel = MeshData(np.array([[-half, -half, h], [half, -half, h], [half, half, h], [-half, half, h]], np.float32),
+                     np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.ones(2, np.int32), name="panel")  # (faces up)
+    mats = [Material("floor", (0.8, 0.8, 0.8)), Material("glow", (0, 0, 0), emission=(50.0, 40.0, 30.0))]
+    W, H = 9, 9
+    target = np.array([side, 0.0, 0.0])
+    cam = Camera(look_at(target + (0.0, -20.0, 34.6), target), perspective(math.radians(2), 1.0, 1.0, 100.0),
+                 False, 1.0, 100.0, (W, H), (0, 0, W, H))
+    sc = SceneData([floor, panel], np.array([0, 1], np.int32), np.stack([np.eye(4), np.eye(4)]), mats, [], [],
+                   World((0.0, 0.0, 0.0)), cam)
+    sampler = SceneSampler(sc, indirect="ao", indirect_samples=4, light_samples=64)
+    d2 = side * side + h * h
+    cos = h / math.sqrt(d2)
+    expected = np.array([50.0, 40.0, 30.0]) * (2 * half) ** 2 * cos * cos / (np.pi * d2)
+    ref = SceneReferenceSampler(sampler).light(np.array([W / 2], np.float32), np.array([H / 2], np.float32))
+    np.testing.assert_allclose(ref[0, :3], expected, rtol=0.03)
+    pyr = GPUPyramid(sampler, DEFAULT)
+    try:
+        image, _ = pyr.render_naive(W, H)
+    finally:
+        pyr.release()
+        sampler.release()
+    np.testing.assert_allclose(image[H // 2, W // 2, :3], 0.8 * expected, rtol=0.03)
+
+
 def test_vertex_colours_multiply_the_base_colour(gl):
     """A material that reads a colour attribute has its base colour multiplied by the corner colours,
     interpolated across each triangle (the box's corners: a colour per vertex): GLSL against numpy as

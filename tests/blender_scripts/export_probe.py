@@ -69,14 +69,16 @@ def naive_render(data, w, h):
     return img
 
 
-def cycles_render(samples: int = 1):
-    """The scene rendered by Cycles through pixel centres: (h, w, 4) float, rows bottom to top."""
+def cycles_render(samples: int = 1, denoise: bool = True):
+    """The scene rendered by Cycles through pixel centres (``denoise``: with Cycles' default denoiser):
+    (h, w, 4) float, rows bottom to top."""
     import tempfile
 
     import OpenImageIO as oiio
 
     scene.render.engine = "CYCLES"
     scene.cycles.samples = samples
+    scene.cycles.use_denoising = denoise
     scene.cycles.filter_width = 0.01  # rays through the pixel centres, as the sampler's
     scene.render.image_settings.file_format = "OPEN_EXR"
     scene.render.filepath = str(Path(tempfile.mkdtemp()) / "cycles.exr")
@@ -710,6 +712,60 @@ elif kind == "texel_alpha":
     data, out = coverage(w, h)
     out["texture_alpha"] = data.textures[0].pixels[..., 3].tolist() if data.textures else None
     out["red"] = px[..., 0].tolist()
+elif kind == "emission_texture":
+    # An 8x8 image of random colours (Closest) times a colour (a Multiply node, as Blender's glTF importer
+    # writes an emissive factor) into a black Principled BSDF's Emission Color at strength 3, on a plane seen
+    # straight down under a black world: the Pyramid's naive render beside Cycles'. Then the plane raised
+    # to 1 above a white diffuse floor, seen from farther up: the floor's light from it in both.
+    from pyramid.core.config import DEFAULT
+    from pyramid.gpu.pyramid import GPUPyramid
+    from pyramid.samplers.scene import SceneSampler
+
+    w, h = 64, 64
+    px, image = cells_plane(w, h, 13)
+    panel = bpy.context.object
+    mat = _scenes.principled("Glowing", (0.0, 0.0, 0.0), **{"Specular IOR Level": 0.0, "Emission Strength": 3.0})
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.interpolation = image, "Closest"
+    tint = nt.nodes.new("ShaderNodeMix")
+    tint.data_type, tint.blend_type = "RGBA", "MULTIPLY"
+    ids = {x.identifier: x for x in tint.inputs}
+    ids["Factor_Float"].default_value = 1.0
+    ids["B_Color"].default_value = (0.5, 1.0, 2.0, 1.0)
+    nt.links.new(tex.outputs["Color"], ids["A_Color"])
+    nt.links.new(tint.outputs[2], nt.nodes["Principled BSDF"].inputs["Emission Color"])
+    panel.data.materials.append(mat)
+    scene.world = _scenes.world((0.0, 0.0, 0.0))
+    data = export_scene(bpy.context.evaluated_depsgraph_get())
+    out = dump(data)
+    out["pyramid"] = naive_render(data, w, h)[..., :3].tolist()
+    out["cycles"] = cycles_render(denoise=False)[..., :3].tolist()
+    out["texels"] = px[..., :3].tolist()
+
+    def floor_light():
+        # the floor's pixels the panel leaves in view (rows bottom to top): Pyramid's naive render with 64
+        # light samples, per pixel, and Cycles' direct light at 256 samples
+        exported = export_scene(bpy.context.evaluated_depsgraph_get())
+        sampler = SceneSampler(exported, light_samples=64, pattern="per_pixel")
+        pyr = GPUPyramid(sampler, DEFAULT)
+        ours, _ = pyr.render_naive(w, h)
+        pyr.release()
+        sampler.release()
+        return ours[..., :3]
+
+    panel.location = (0.0, 0.0, 1.0)
+    bpy.ops.mesh.primitive_plane_add(size=20.0)
+    bpy.context.object.data.materials.append(_scenes.principled("Floor", (0.8, 0.8, 0.8),
+                                                                **{"Specular IOR Level": 0.0, "Roughness": 1.0}))
+    scene.camera.data.ortho_scale = 6.0
+    bpy.context.view_layer.update()
+    out["floor_pyramid"] = floor_light().tolist()
+    scene.cycles.max_bounces = 0  # direct light only
+    out["floor_cycles"] = cycles_render(256, denoise=False)[..., :3].tolist()
+    nt.links.remove(nt.nodes["Principled BSDF"].inputs["Emission Color"].links[0])
+    nt.nodes["Principled BSDF"].inputs["Emission Color"].default_value = (0.5, 1.0, 2.0, 1.0)
+    out["floor_flat"] = floor_light().tolist()
 elif kind == "orm":
     # Metallic and roughness read per pixel from an image (an occlusion-roughness-metallic map through a
     # Separate Color node, roughness scaled by a Math node): a plane of two faces whose left texel is
