@@ -845,6 +845,12 @@ def _bump(node, stack: tuple, textures: TextureTable, say: _Notes) -> dict:
 # Principled BSDF inputs the engine reads (the others are named when they are linked).
 _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Color", "Emission Strength",
                     "Normal", "Transmission Weight", "IOR", "Specular IOR Level")
+# Principled BSDF inputs whose layer the engine does not model: named where their constant value turns it on
+# (above 0; where they are linked, the loop over linked inputs names them).
+_PRINCIPLED_LEFT_OUT = {"Coat Weight": "the coat layer", "Sheen Weight": "the sheen",
+                        "Subsurface Weight": "the subsurface scattering (read as diffuse)",
+                        "Anisotropic": "the anisotropy of the highlight", "Thin Film Thickness": "the thin film",
+                        "Diffuse Roughness": "the diffuse roughness (read as Lambertian)"}
 
 
 def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -> Material:
@@ -871,6 +877,11 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
     for socket in node.inputs:
         if socket.name not in _PRINCIPLED_READ and socket.name != "Weight" and _feeder(socket, stack) is not None:
             say.add(f"{_node_name(node)} input {socket.name!r} is linked and not evaluated; it is left out")
+        elif socket.name in _PRINCIPLED_LEFT_OUT:
+            value = constant(socket, stack)
+            if value is not None and float(as_float(value)) > 0.0:
+                say.add(f"{_node_name(node)} input {socket.name!r} is {float(as_float(value)):.3g}; "
+                        f"{_PRINCIPLED_LEFT_OUT[socket.name]} is left out")
     emitted = _emission_input(node, "Emission Color", "Emission Strength", stack, textures, say)
     (roughness, metallic), read = _metal_rough(node, stack, textures, say, ("Roughness", "Metallic"))
     read.update(_normal_map(node, stack, textures, say))

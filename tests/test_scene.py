@@ -243,7 +243,8 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     of smooth ones. The dielectric's F0 follows Cycles: ((IOR - 1) / (IOR + 1))^2 times 2 x
     Specular IOR Level (0.04 at the defaults, 0.0201 for IOR 1.33, 0 and 0.08 at levels 0 and 1); a Diffuse
     BSDF has none, a Fresnel mix takes its node's IOR (1.33 here), a mix blends it; a Specular Tint
-    is named. What is approximated or left out is named, per material and node."""
+    is named, and so are a coat and a sheen that a Principled BSDF turns on. What is approximated or left
+    out is named, per material and node."""
     r = probe("shaders", home)
     mats = {m["name"]: m for m in r["materials"]}
     mc = mats["MixConst"]
@@ -278,6 +279,9 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     assert f0 == pytest.approx({"Clear": 0.04, "Water": (0.33 / 2.33) ** 2, "Matte": 0.0, "Shiny": 0.08,
                                 "Velvet": 0.0, "Fresnel": (0.33 / 2.33) ** 2, "MixConst": 0.25 * 0.04}, abs=1e-6)
     assert "material 'Rosy'" in said and "Specular Tint" in said
+    coated = [line for line in r["warnings"] if line.startswith("material 'Coated'")]
+    assert any("'Coat Weight' is 0.8; the coat layer is left out" in line for line in coated), coated
+    assert any("'Sheen Weight' is 0.5; the sheen is left out" in line for line in coated), coated
     assert all(f"material '{name}'" not in said for name in ("Water", "Matte", "Shiny"))
     # An image times a colour (Mix Multiply, or the legacy MixRGB) is the base colour times the image: at
     # factor 1 the colour, at 0.5 (1 - 0.5) + 0.5 x colour; times a colour attribute, both; a Screen is
