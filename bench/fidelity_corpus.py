@@ -524,6 +524,26 @@ def glass():
     _camera((0, -6, 2.2), (0, 0, 0.6))
 
 
+def coated():
+    """Principled BSDFs with a coat under a studio HDRI (city): a red paint (a sharp coat over a rough base), a
+    coated metal and a half coat on a blue plastic."""
+    bpy = _bpy()
+    _start()
+    _hdri_world("city.exr")
+    _floor(Roughness=0.8)
+    _object(bpy.ops.mesh.primitive_uv_sphere_add,
+            _material("Paint", (0.6, 0.05, 0.04), Roughness=0.5, **{"Coat Weight": 1.0, "Coat Roughness": 0.03}),
+            smooth=True, radius=0.8, location=(-1.6, 0, 0.8), segments=48, ring_count=24)
+    _object(bpy.ops.mesh.primitive_uv_sphere_add,
+            _material("CoatedMetal", (0.9, 0.7, 0.3), Metallic=1.0, Roughness=0.4,
+                      **{"Coat Weight": 1.0, "Coat Roughness": 0.05}),
+            smooth=True, radius=0.8, location=(0.1, 0.3, 0.8), segments=48, ring_count=24)
+    _object(bpy.ops.mesh.primitive_monkey_add,
+            _material("HalfCoat", (0.1, 0.25, 0.7), Roughness=0.35, **{"Coat Weight": 0.5, "Coat Roughness": 0.1}),
+            smooth=True, location=(1.7, 0, 0.8))
+    _camera((0, -6.5, 2.4), (0, 0, 0.7))
+
+
 def sky():
     """Blender's Sky Texture as the world (single scattering: Nishita in 4.x, Single Scattering in 5.x) with
     its sun disc low in the afternoon: the sky's light and the sun's sharp shadows on a floor, a white cube, a
@@ -552,7 +572,7 @@ def sky():
 
 
 SCENES = {f.__name__: f for f in (hdri_metal, hdri_sun, lamps, node_groups, textures, emission, gltf,
-                                  vertex_colours, shader_mixes, pbr_maps, glass, sky)}
+                                  vertex_colours, shader_mixes, pbr_maps, glass, sky, coated)}
 
 
 def build_corpus(folder, names=None) -> list[Path]:

@@ -847,7 +847,7 @@ _PRINCIPLED_READ = ("Base Color", "Alpha", "Metallic", "Roughness", "Emission Co
                     "Normal", "Transmission Weight", "IOR", "Specular IOR Level")
 # Principled BSDF inputs whose layer the engine does not model: named where their constant value turns it on
 # (above 0; where they are linked, the loop over linked inputs names them).
-_PRINCIPLED_LEFT_OUT = {"Coat Weight": "the coat layer", "Sheen Weight": "the sheen",
+_PRINCIPLED_LEFT_OUT = {"Sheen Weight": "the sheen",
                         "Subsurface Weight": "the subsurface scattering (read as diffuse)",
                         "Anisotropic": "the anisotropy of the highlight", "Thin Film Thickness": "the thin film",
                         "Diffuse Roughness": "the diffuse roughness (read as Lambertian)"}
@@ -887,13 +887,15 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
     read.update(_normal_map(node, stack, textures, say))
     transmission = _transmitted(node, stack, say, metallic if "mr_texture" not in read else 0.0, roughness)
     ior = _ior(node, stack, say)
+    specular, roughness = _coat(node, stack, say, _dielectric_f0(node, stack, say, ior), roughness, metallic, base,
+                                read)
     return Material(
         name,
         base_color=base,
         alpha=alpha,
         metallic=metallic,
         roughness=roughness,
-        specular=_dielectric_f0(node, stack, say, ior),
+        specular=specular,
         transmission=transmission,
         ior=max(ior, 1.0),
         **read,
@@ -904,6 +906,40 @@ def _principled(name, node, stack: tuple, textures: TextureTable, say: _Notes) -
         vertex_color=vertex_color,
         source="principled",
     )
+
+
+def _coat(node, stack: tuple, say: _Notes, specular: float, roughness: float, metallic: float, base, read: dict):
+    """A Principled BSDF's (specular, roughness) with its coat: a dielectric layer of weight w, F0 c (from
+    the Coat IOR) and its own roughness over the rest, whose reflectance Cycles adds to the base's
+    ((1 - w c) of it). The engine has one specular lobe, so the coat becomes that lobe where it reflects
+    at least half as much as the base's layer does (a clear coat over a dielectric paint: the sharp
+    reflection that Cycles shows, at F0 w c + (1 - w c) F0), its roughness replacing the base's (and a
+    roughness image's: ``read`` loses that channel); the base's own broader highlight is left out, and
+    named. Over a metal, whose reflectance is far more, the coat is left out (named). A linked coat input
+    is named by the loop over linked inputs and the coat left out."""
+    weight_socket = node.inputs.get("Coat Weight")
+    if weight_socket is None:
+        return specular, roughness
+    weight = constant(weight_socket, stack)
+    if weight is None or float(as_float(weight)) <= 0.0:
+        return specular, roughness
+    w = min(float(as_float(weight)), 1.0)
+    coat_ior = constant(node.inputs["Coat IOR"], stack)
+    coat_rough = constant(node.inputs["Coat Roughness"], stack)
+    if coat_ior is None or coat_rough is None:
+        return specular, roughness
+    c = w * dielectric_f0(float(as_float(coat_ior)), 0.5)
+    f0_base = (1.0 - metallic) * specular + metallic * float(np.dot(LUMINANCE, np.asarray(base[:3], np.float64)))
+    if c < 0.5 * (1.0 - c) * f0_base:
+        say.add(f"{_node_name(node)} input 'Coat Weight' is {w:.3g}; the coat layer is left out (the base "
+                "reflects far more)")
+        return specular, roughness
+    rough = min(max(float(as_float(coat_rough)), 0.0), 1.0)
+    say.add(f"{_node_name(node)} input 'Coat Weight' is {w:.3g}: the coat is read as the specular layer "
+            f"(roughness {rough:.3g}); the base's own highlight under it is left out")
+    if "mr_channels" in read:
+        read["mr_channels"] = (CHANNEL_NONE, read["mr_channels"][1])
+    return c + (1.0 - c) * specular, rough
 
 
 def dielectric_f0(ior: float, level: float) -> float:
