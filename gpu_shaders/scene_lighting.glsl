@@ -439,8 +439,10 @@ const float REFLECTION_ROUGH = 1.5;
 // to it along HIT_WORLD_RAYS rays; with ambient occlusion or none, the world's irradiance unoccluded (as
 // cheap as the pixel's own estimate). Unoccluded, it lit the walls of a room as if they stood outside,
 // several times what reaches them: reflected in a glossy floor, that was the floor's largest error against
-// Cycles.
-const int HIT_WORLD_RAYS = 4;
+// Cycles. 16 rays: with 4, a lit floor reflected in a sharp coat or a chrome sphere showed as speckle (each
+// pixel traces its own mirror ray, and no filter sees what it brings back); the rays are traced only by the
+// sharp surfaces' pixels and the reflection grid's anchors (the interior at 640x400 took no measurably longer).
+const int HIT_WORLD_RAYS = 16;
 vec3 hit_world_light(Surface b, vec2 pos) {
 #if !SCENE_WORLD_LIT
     return vec3(0.0);
