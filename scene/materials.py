@@ -937,6 +937,9 @@ def _coat(node, stack: tuple, say: _Notes, specular: float, roughness: float, me
     rough = min(max(float(as_float(coat_rough)), 0.0), 1.0)
     say.add(f"{_node_name(node)} input 'Coat Weight' is {w:.3g}: the coat is read as the specular layer "
             f"(roughness {rough:.3g}); the base's own highlight under it is left out")
+    tint = constant(node.inputs["Coat Tint"], stack) if "Coat Tint" in node.inputs else None
+    if tint is not None and any(abs(t - 1.0) > 1e-6 for t in as_colour(tint)[:3]):
+        say.add(f"{_node_name(node)} input 'Coat Tint' is not evaluated; the coat is left untinted")
     if "mr_channels" in read:
         read["mr_channels"] = (CHANNEL_NONE, read["mr_channels"][1])
     return c + (1.0 - c) * specular, rough

@@ -288,6 +288,7 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     assert mats["Coated"]["roughness"] == pytest.approx(0.03, abs=1e-6)  # (Coat Roughness' default)
     assert any("'Coat Weight' is 0.8: the coat is read as the specular layer" in line for line in coated), coated
     assert any("'Sheen Weight' is 0.5; the sheen is left out" in line for line in coated), coated
+    assert any("'Coat Tint' is not evaluated" in line for line in coated), coated
     assert mats["CoatedMetal"]["specular"] == pytest.approx(0.04) and mats["CoatedMetal"]["roughness"] == 0.5
     metal = [line for line in r["warnings"] if line.startswith("material 'CoatedMetal'")]
     assert any("'Coat Weight' is 1; the coat layer is left out (the base reflects far more)" in line

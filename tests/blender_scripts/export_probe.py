@@ -603,7 +603,7 @@ elif kind == "shaders":
               "Clear": transmitting(1.0), "Frosted": transmitting(0.3), "Plated": transmitting(1.0, 1.0),
               "Water": specular(IOR=1.33), "Matte": specular(Specular_IOR_Level=0.0),
               "Shiny": specular(Specular_IOR_Level=1.0), "Rosy": specular(Specular_Tint=(1.0, 0.5, 0.5, 1.0)),
-              "Coated": specular(Coat_Weight=0.8, Sheen_Weight=0.5),
+              "Coated": specular(Coat_Weight=0.8, Sheen_Weight=0.5, Coat_Tint=(1.0, 0.9, 0.8, 1.0)),
               "CoatedMetal": specular(Metallic=1.0, Coat_Weight=1.0)}
     for name, build in builds.items():
         bpy.context.object.data.materials.append(shader_material(name, build))
