@@ -435,9 +435,9 @@ def emissive_triangles(scene: SceneData, origin) -> tuple[np.ndarray, np.ndarray
     return np.concatenate(out), np.concatenate(lookups)
 
 
-# The points of a triangle at which triangle_texture_means reads its image: barycentric (i, j) / LATTICE with
-# i + j <= LATTICE (28 of them), in a level of the image's box-filtered mipmap whose texels are about as wide
-# as the points lie apart, so that they stand for every texel under the triangle.
+# triangle_texture_means reads an image at the centroids of the LATTICE^2 equal triangles that cut each
+# triangle's edges into LATTICE parts (36 points), in the level of the image's box-filtered mipmap whose
+# texels are at least as wide as the points lie apart, so that they stand for every texel under it.
 LATTICE = 6
 
 
@@ -450,9 +450,11 @@ def triangle_texture_means(textures: list, index: int, uv: np.ndarray, transform
     corners = np.asarray(uv, np.float64)
     corners = np.stack([a * corners[..., 0] + b * corners[..., 1] + c,
                         d * corners[..., 0] + e * corners[..., 1] + f], -1)
-    i, j = np.meshgrid(np.arange(LATTICE + 1), np.arange(LATTICE + 1), indexing="ij")
-    keep = (i + j) <= LATTICE
-    w = np.stack([LATTICE - i[keep] - j[keep], i[keep], j[keep]], -1) / LATTICE  # (P, 3)
+    i, j = (k.ravel() for k in np.meshgrid(np.arange(LATTICE), np.arange(LATTICE), indexing="ij"))
+    up, down = i + j <= LATTICE - 1, i + j <= LATTICE - 2  # the small triangles pointing up and down
+    b = np.concatenate([np.stack([i[up] + 1 / 3, j[up] + 1 / 3], -1),
+                        np.stack([i[down] + 2 / 3, j[down] + 2 / 3], -1)]) / LATTICE
+    w = np.stack([1.0 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]], -1)  # (P, 3) barycentric
     points = np.einsum("pk,mkc->mpc", w, corners)  # (M, P, 2)
     spacing = np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=-1), axis=1) / LATTICE
     values = _texels_at(textures, index, points.reshape(-1, 2), np.repeat(spacing, len(w)), {})
@@ -491,7 +493,7 @@ def _texels_at(textures: list, index: int, uv: np.ndarray, spacing: np.ndarray, 
     chain = mips[id(t)]
     h, w = chain[0].shape[:2]
     wanted = np.log2(np.maximum(spacing * max(w, h), 1e-30))
-    levels = np.clip(np.floor(wanted), 0, len(chain) - 1).astype(np.int64)
+    levels = np.clip(np.ceil(wanted), 0, len(chain) - 1).astype(np.int64)
     for k in np.unique(levels):
         at = np.flatnonzero(levels == k)
         img = chain[k]

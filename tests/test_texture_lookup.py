@@ -90,3 +90,47 @@ def test_udim_tiles_are_read_where_uv_falls(gl):
     dist = np.abs(albedo[lit][:, None, :] - want[None]).max(-1)  # (pixels, colours)
     assert dist.min(1).max() < 1e-3  # every lit ground pixel is one of them
     assert np.all((dist < 1e-3).sum(0) > 20), (dist < 1e-3).sum(0)  # and each quarter shows
+
+
+def test_a_triangles_mean_of_an_image_is_the_mean_of_the_texels_under_it():
+    """What an emissive triangle's image makes of its power (scene/data.py triangle_texture_means; the
+    emitters' table picks triangles by it, while the shading reads the image at the point picked, so it
+    weighs the picks and biases nothing): over an 8x8 random image's lower-left half, and over a quarter of
+    it in two triangles, the mean of the image under them (a dense grid's) within 10% per channel (the
+    36 points read a mipmap level at least as coarse as they lie apart, whose texels along the edges reach
+    past them: measured within 4.2%, 7.4% for the sRGB image's dark channel); an sRGB image decoded first;
+    through a UV transform that scales the square down to one texel, that texel; a UDIM image each tile's
+    texels, and nothing off its tiles; a clipped image nothing outside it."""
+    from pyramid.scene.data import triangle_texture_means
+
+    rng = np.random.default_rng(3)
+    px = np.ones((8, 8, 4), np.float32)
+    px[..., :3] = rng.uniform(0.0, 1.0, (8, 8, 3))
+    plain = Texture("cells", px)
+    identity = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+
+    def dense_mean(image, inside):  # the image's mean over the UV points (of a 400 x 400 grid) ``inside``
+        u, v = np.meshgrid((np.arange(400) + 0.5) / 400, (np.arange(400) + 0.5) / 400)
+        keep = inside(u, v)
+        return image[(v[keep] * 8).astype(int), (u[keep] * 8).astype(int), :3].mean(axis=0)
+
+    lower_left = np.array([[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]])
+    got = triangle_texture_means([plain], 0, lower_left, identity)[0]
+    np.testing.assert_allclose(got, dense_mean(px, lambda u, v: u + v < 1.0), rtol=0.1)
+    quarter = np.array([[[0.0, 0.0], [0.5, 0.0], [0.5, 0.5]], [[0.0, 0.0], [0.5, 0.5], [0.0, 0.5]]])
+    both = triangle_texture_means([plain], 0, quarter, identity).mean(axis=0)
+    in_quarter = lambda u, v: (u < 0.5) & (v < 0.5)  # noqa: E731
+    np.testing.assert_allclose(both, dense_mean(px, in_quarter), rtol=0.1)
+    encoded = Texture("cells", px, srgb=True)
+    np.testing.assert_allclose(triangle_texture_means([encoded], 0, quarter, identity).mean(axis=0),
+                               dense_mean(srgb_to_linear(px), in_quarter), rtol=0.1)
+    one_texel = (1.0 / 8.0, 0.0, 5.0 / 8.0, 0.0, 1.0 / 8.0, 2.0 / 8.0)  # (a, b, c, d, e, f): texel (5, 2)
+    np.testing.assert_allclose(triangle_texture_means([plain], 0, lower_left, one_texel)[0], px[2, 5, :3],
+                               rtol=1e-6)
+    udim = [Texture("tiles", np.zeros((1, 1, 4), np.float32), tiles=((1001, 1), (1002, 2))), plain,
+            Texture("white", np.ones((2, 2, 4), np.float32))]
+    np.testing.assert_allclose(triangle_texture_means(udim, 0, lower_left + (1.0, 0.0), identity)[0], 1.0)
+    np.testing.assert_allclose(triangle_texture_means(udim, 0, lower_left, identity)[0], got, rtol=1e-12)
+    np.testing.assert_array_equal(triangle_texture_means(udim, 0, lower_left + (0.0, 1.0), identity)[0], 0.0)
+    clipped = Texture("cells", px, extension="CLIP")
+    np.testing.assert_array_equal(triangle_texture_means([clipped], 0, lower_left + (1.0, 0.0), identity)[0], 0.0)
