@@ -955,15 +955,19 @@ def dielectric_f0(ior: float, level: float) -> float:
 
 def _dielectric_f0(node, stack: tuple, say: _Notes, ior: float) -> float:
     """A Principled BSDF's F0 (:func:`dielectric_f0`) from its IOR ``ior`` (read once by the caller, which
-    keeps it for the refraction) and its Specular IOR Level; a Specular Tint is named."""
+    keeps it for the refraction) and its Specular IOR Level, times a Specular Tint's luminance (Cycles tints
+    the F0 by it; the engine's F0 has no colour: named)."""
     if "IOR" not in node.inputs or "Specular IOR Level" not in node.inputs:
         return Material.specular
+    f0 = dielectric_f0(ior, _float_input(node, "Specular IOR Level", stack, say))
     tint = node.inputs.get("Specular Tint")
     value = constant(tint, stack) if tint is not None else None
     # (a linked tint is named with the other linked inputs the engine does not read)
     if value is not None and any(abs(c - 1.0) > 1e-6 for c in as_colour(value)[:3]):
-        say.add(f"{_node_name(node)} input 'Specular Tint' is not evaluated; the specular is left untinted")
-    return dielectric_f0(ior, _float_input(node, "Specular IOR Level", stack, say))
+        say.add(f"{_node_name(node)} input 'Specular Tint' is read by its luminance; the specular is left "
+                "uncoloured")
+        f0 *= max(float(np.dot(LUMINANCE, np.asarray(as_colour(value)[:3], np.float64))), 0.0)
+    return f0
 
 
 def _transmitted(node, stack: tuple, say: _Notes, metallic: float, roughness: float) -> float:

@@ -243,9 +243,10 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
     of smooth ones. The dielectric's F0 follows Cycles: ((IOR - 1) / (IOR + 1))^2 times 2 x
     Specular IOR Level (0.04 at the defaults, 0.0201 for IOR 1.33, 0 and 0.08 at levels 0 and 1); a Diffuse
     BSDF has none, a Fresnel mix takes its node's IOR (1.33 here), a mix blends it; a Specular Tint
-    is named, and so is a sheen that a Principled BSDF turns on. A coat over a dielectric is read as its
-    specular lobe (F0 w c + (1 - w c) F0 and the coat's roughness, as Cycles adds the coat's reflectance),
-    over a metal left out. What is approximated or left out is named, per material and node."""
+    scales it by its luminance (named), and a sheen that a Principled BSDF turns on is named. A coat over
+    a dielectric is read as its specular lobe (F0 w c + (1 - w c) F0 and the coat's roughness, as Cycles
+    adds the coat's reflectance), over a metal left out. What is approximated or left out is named, per
+    material and node."""
     r = probe("shaders", home)
     mats = {m["name"]: m for m in r["materials"]}
     mc = mats["MixConst"]
@@ -279,7 +280,8 @@ def test_mix_add_and_other_shaders_become_one_surface_and_what_is_left_out_is_na
                                                     "MixConst")}
     assert f0 == pytest.approx({"Clear": 0.04, "Water": (0.33 / 2.33) ** 2, "Matte": 0.0, "Shiny": 0.08,
                                 "Velvet": 0.0, "Fresnel": (0.33 / 2.33) ** 2, "MixConst": 0.25 * 0.04}, abs=1e-6)
-    assert "material 'Rosy'" in said and "Specular Tint" in said
+    assert "material 'Rosy'" in said and "'Specular Tint' is read by its luminance" in said
+    assert mats["Rosy"]["specular"] == pytest.approx(0.04 * (0.2126 + 0.5 * (0.7152 + 0.0722)), abs=1e-6)
     # A coat over a dielectric becomes the specular lobe (Cycles adds its reflectance w c to (1 - w c) of the
     # base's); over a metal it is left out. Both named, and the sheen.
     coated = [line for line in r["warnings"] if line.startswith("material 'Coated'")]
