@@ -439,15 +439,17 @@ const float REFLECTION_ROUGH = 1.5;
 // to it along HIT_WORLD_RAYS rays; with ambient occlusion or none, the world's irradiance unoccluded (as
 // cheap as the pixel's own estimate). Unoccluded, it lit the walls of a room as if they stood outside,
 // several times what reaches them: reflected in a glossy floor, that was the floor's largest error against
-// Cycles. 16 rays: with 4, a lit floor reflected in a sharp coat or a chrome sphere showed as speckle (each
-// pixel traces its own mirror ray, and no filter sees what it brings back); the rays are traced only by the
-// sharp surfaces' pixels and the reflection grid's anchors (the interior at 640x400 took no measurably longer).
+// Cycles. 16 rays at a sharp surface's pixel: with 4, a lit floor reflected in a sharp coat or a chrome
+// sphere showed as speckle (each pixel traces its own mirror ray, and no filter sees what it brings back; the
+// interior at 640x400 took no measurably longer). Four times as many at a reflection grid anchor (one pixel
+// in 16), whose noise the grid's interpolation spreads into blotches 4 pixels wide (the floor in a rough
+// chrome sphere's lower half).
 const int HIT_WORLD_RAYS = 16;
-vec3 hit_world_light(Surface b, vec2 pos) {
+vec3 hit_world_light(Surface b, vec2 pos, int rays) {
 #if !SCENE_WORLD_LIT
     return vec3(0.0);
 #elif SCENE_INDIRECT == 2
-    return world_light_seen(b, pattern_rotation(pos, 2u), HIT_WORLD_RAYS, SCENE_INF);
+    return world_light_seen(b, pattern_rotation(pos, 2u), rays, SCENE_INF);
 #else
     return world_irradiance(b.n);
 #endif
@@ -520,7 +522,7 @@ vec3 hit_light(Surface b, vec3 dir, vec2 pos, vec3 world) {
 // that is (t) and the share of the lobe that it stands for (1 below REFLECTION_SHARP, else
 // lobe_blocked_share); false where it escapes to the world (or the world replaces the hit entirely), with
 // share 0.
-bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3 hit, out float t,
+bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, int world_rays, out vec3 hit, out float t,
                 out float share) {
     Surface b;
     hit = vec3(0.0);
@@ -529,7 +531,7 @@ bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3
     if (m.rough >= 1.0 || !scene_trace(offset_ray_origin(s.p, s.ng), m.r, 0.0, SCENE_INF, b)) return false;
     t = b.t;
     share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
-    hit = hit_light(b, m.r, pos, hit_world_light(b, pos));
+    hit = hit_light(b, m.r, pos, hit_world_light(b, pos, world_rays));
     return true;
 }
 
@@ -605,7 +607,7 @@ vec3 surface_reflection(Surface s, vec3 d, vec3 base, float metallic, float roug
     Mirror m = surface_mirror(s, d, base, metallic, roughness);
     vec3 hit;
     float t, share;
-    if (!mirror_hit(s, d, m, roughness, pos, hit, t, share)) {
+    if (!mirror_hit(s, d, m, roughness, pos, HIT_WORLD_RAYS, hit, t, share)) {
         precise vec3 reflected = m.weight * m.sky;
         return reflected;
     }

@@ -341,7 +341,8 @@ vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
     guide = surface_guide(s);
     vec3 hit;
     float t, share;
-    mirror_hit(s, d, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), mr.y, vec2(pixel) + 0.5, hit, t, share);
+    mirror_hit(s, d, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), mr.y, vec2(pixel) + 0.5,
+               4 * HIT_WORLD_RAYS, hit, t, share);  // (anchors: 4x the pixels' world rays)
     vec3 o1, d1;
     float tmax1;
     camera_ray(vec2(pixel) + vec2(1.5, 0.5), o1, d1, tmax1);
