@@ -408,17 +408,16 @@ def emissive_triangles(scene: SceneData, origin) -> tuple[np.ndarray, np.ndarray
         le = np.array([scene.materials[int(j)].emission for j in mats[sel]], np.float64).reshape(-1, 3)
         lookup = np.zeros((len(sel), 2, 4), F32)
         lookup[:, 1, 2] = np.array([NO_TEXTURE], np.int32).view(F32)[0]
-        if mesh.uv is not None:
-            for j in np.unique(mats[sel]):
-                m = scene.materials[int(j)]
-                if m.emission_texture != NO_TEXTURE and m.emission_texture < len(scene.textures):
-                    rows = np.flatnonzero(mats[sel] == j)
-                    uv = mesh.uv[sel[rows]]
-                    le[rows] *= triangle_texture_means(scene.textures, m.emission_texture, uv,
-                                                       m.emission_uv_transform)
-                    lookup[rows, 0] = uv[:, :2].reshape(-1, 4)
-                    lookup[rows, 1, :2] = uv[:, 2]
-                    lookup[rows, 1, 2] = np.array([j], np.int32).view(F32)[0]
+        for j in np.unique(mats[sel]):
+            m = scene.materials[int(j)]
+            if m.emission_texture != NO_TEXTURE and m.emission_texture < len(scene.textures):
+                rows = np.flatnonzero(mats[sel] == j)
+                # (a mesh without UVs reads the image at (0, 0), as the shading and Cycles do)
+                uv = mesh.uv[sel[rows]] if mesh.uv is not None else np.zeros((len(rows), 3, 2))
+                le[rows] *= triangle_texture_means(scene.textures, m.emission_texture, uv, m.emission_uv_transform)
+                lookup[rows, 0] = uv[:, :2].reshape(-1, 4)
+                lookup[rows, 1, :2] = uv[:, 2]
+                lookup[rows, 1, 2] = np.array([j], np.int32).view(F32)[0]
         chosen.append((sel, le, lookup))
     out, lookups = [], []
     for k, mi in enumerate(np.asarray(scene.instance_mesh)):

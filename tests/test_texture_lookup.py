@@ -134,3 +134,31 @@ def test_a_triangles_mean_of_an_image_is_the_mean_of_the_texels_under_it():
     np.testing.assert_array_equal(triangle_texture_means(udim, 0, lower_left + (0.0, 1.0), identity)[0], 0.0)
     clipped = Texture("cells", px, extension="CLIP")
     np.testing.assert_array_equal(triangle_texture_means([clipped], 0, lower_left + (1.0, 0.0), identity)[0], 0.0)
+
+
+def test_an_emissive_triangle_of_an_image_carries_its_mean_and_its_corners_for_the_shading():
+    """scene/data.py emissive_triangles: a triangle whose material's emission reads an image has its
+    emission times its mean of the image (here one texel under a UV transform that scales its square down
+    to that texel), and its corners' UVs and material in its two lookup rows; a mesh without UVs reads the
+    image at (0, 0), as its shading does; a triangle of a plain emissive material keeps its colour and
+    material -1 (the shading uses the colour)."""
+    from pyramid.scene.data import Material, MeshData, SceneData, World, emissive_triangles
+
+    px = np.zeros((2, 2, 4), np.float32)
+    px[..., :3] = [[[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]], [[0.7, 0.8, 0.9], [1.0, 0.5, 0.25]]]
+    tri = np.array([[0, 1, 2]], np.int32)
+    verts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    uv = np.array([[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]], np.float32)
+    texel_11 = (0.5, 0.0, 0.5, 0.0, 0.5, 0.5)  # the unit square onto texel (1, 1)'s
+    mats = [Material("lit", emission=(2.0, 2.0, 2.0), emission_texture=0, emission_uv_transform=texel_11),
+            Material("plain", emission=(1.0, 0.5, 0.0)),
+            Material("no uv", emission=(2.0, 2.0, 2.0), emission_texture=0)]
+    meshes = [MeshData(verts, tri, np.array([0], np.int32), uv=uv), MeshData(verts, tri, np.array([1], np.int32)),
+              MeshData(verts, tri, np.array([2], np.int32))]
+    sc = SceneData(meshes, np.arange(3, dtype=np.int32), np.stack([np.eye(4)] * 3), mats, [Texture("px", px)], [],
+                   World((0.0, 0.0, 0.0)), None)
+    triangles, lookups = emissive_triangles(sc, (0.0, 0.0, 0.0))
+    np.testing.assert_allclose(triangles[:, 3], [2.0 * px[1, 1, :3], (1.0, 0.5, 0.0), 2.0 * px[0, 0, :3]], rtol=1e-6)
+    np.testing.assert_array_equal(lookups[:, 1, 2].view(np.int32), [0, -1, 2])
+    np.testing.assert_array_equal(lookups[0, 0], (0.0, 0.0, 1.0, 0.0))
+    np.testing.assert_array_equal(lookups[0, 1, :2], (0.0, 1.0))
