@@ -289,6 +289,11 @@ class SceneData:
 # ------------------------------------------------------------------------------------------------------
 
 
+def int_bits(index) -> np.float32:
+    """An int32 index as the float32 with its bits (floatBitsToInt reads it back in GLSL)."""
+    return np.array([index], np.int32).view(F32)[0]
+
+
 def pack_triangle_attributes(meshes: list) -> np.ndarray:
     """(T, 4, 4) float32 per triangle of every mesh in mesh order (index = mesh_triangle_base + primitive).
 
@@ -326,8 +331,7 @@ def pack_materials(materials: list) -> np.ndarray:
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
 
-    def bits(index) -> np.float32:  # an int32 index as the float with its bits (floatBitsToInt in GLSL)
-        return np.array([index], np.int32).view(F32)[0]
+    bits = int_bits
 
     def uv(k, transform):  # a UV transform (a, b, c, d, e, f) as (a, b, d, e) in vec4 k and (c, f) in k + 1
         a, b, c, d, e, f = transform
@@ -402,22 +406,24 @@ def emissive_triangles(scene: SceneData, origin) -> tuple[np.ndarray, np.ndarray
     o = np.asarray(origin, np.float64)
     # Each mesh's emissive triangles once (instances share meshes: thousands of them in a scattered scene).
     chosen = []
+    mips: dict = {}  # (an image's mipmap, made once for every mesh that emits it)
     for mesh in scene.meshes:
         mats = np.asarray(mesh.material, np.int64)
         sel = np.flatnonzero(emissive[np.clip(mats, 0, len(emissive) - 1)])
         le = np.array([scene.materials[int(j)].emission for j in mats[sel]], np.float64).reshape(-1, 3)
         lookup = np.zeros((len(sel), 2, 4), F32)
-        lookup[:, 1, 2] = np.array([NO_TEXTURE], np.int32).view(F32)[0]
+        lookup[:, 1, 2] = int_bits(NO_TEXTURE)
         for j in np.unique(mats[sel]):
             m = scene.materials[int(j)]
             if m.emission_texture != NO_TEXTURE and m.emission_texture < len(scene.textures):
                 rows = np.flatnonzero(mats[sel] == j)
                 # (a mesh without UVs reads the image at (0, 0), as the shading and Cycles do)
                 uv = mesh.uv[sel[rows]] if mesh.uv is not None else np.zeros((len(rows), 3, 2))
-                le[rows] *= triangle_texture_means(scene.textures, m.emission_texture, uv, m.emission_uv_transform)
+                le[rows] *= triangle_texture_means(scene.textures, m.emission_texture, uv, m.emission_uv_transform,
+                                                   mips)
                 lookup[rows, 0] = uv[:, :2].reshape(-1, 4)
                 lookup[rows, 1, :2] = uv[:, 2]
-                lookup[rows, 1, 2] = np.array([j], np.int32).view(F32)[0]
+                lookup[rows, 1, 2] = int_bits(j)
         chosen.append((sel, le, lookup))
     out, lookups = [], []
     for k, mi in enumerate(np.asarray(scene.instance_mesh)):
@@ -440,11 +446,13 @@ def emissive_triangles(scene: SceneData, origin) -> tuple[np.ndarray, np.ndarray
 LATTICE = 6
 
 
-def triangle_texture_means(textures: list, index: int, uv: np.ndarray, transform) -> np.ndarray:
+def triangle_texture_means(textures: list, index: int, uv: np.ndarray, transform,
+                           mips: dict | None = None) -> np.ndarray:
     """(M, 3) float64: the mean colour (scene-linear) of texture ``index`` of ``textures`` over each of M
     triangles of corner UVs ``uv`` (M, 3, 2), looked up through UV transform ``transform`` (as
     ``Material.uv_transform``): what an emissive triangle's image makes of its power, for the emitters'
-    light table (the shading reads the image itself at every point)."""
+    light table (the shading reads the image itself at every point). ``mips``: the images' mipmaps made so
+    far (kept across calls by the caller)."""
     a, b, c, d, e, f = (float(x) for x in transform)
     corners = np.asarray(uv, np.float64)
     corners = np.stack([a * corners[..., 0] + b * corners[..., 1] + c,
@@ -456,7 +464,8 @@ def triangle_texture_means(textures: list, index: int, uv: np.ndarray, transform
     w = np.stack([1.0 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]], -1)  # (P, 3) barycentric
     points = np.einsum("pk,mkc->mpc", w, corners)  # (M, P, 2)
     spacing = np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=-1), axis=1) / LATTICE
-    values = _texels_at(textures, index, points.reshape(-1, 2), np.repeat(spacing, len(w)), {})
+    values = _texels_at(textures, index, points.reshape(-1, 2), np.repeat(spacing, len(w)),
+                        {} if mips is None else mips)
     return values.reshape(len(corners), len(w), 3).mean(axis=1)
 
 
@@ -478,16 +487,14 @@ def _texels_at(textures: list, index: int, uv: np.ndarray, spacing: np.ndarray, 
         return out
     if id(t) not in mips:
         from ..core.colour import srgb_to_linear
+        from .environment import halve
 
-        level = np.asarray(t.pixels[..., :3], np.float64)
+        level = np.asarray(t.pixels[..., :3], F32)
         if t.srgb:
             level = srgb_to_linear(np.maximum(level, 0.0))
         chain = [level]
-        while max(level.shape[:2]) > 1:  # 2 x 2 box means (an odd last row or column repeated)
-            h, w = level.shape[:2]
-            level = np.pad(level, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
-            level = 0.25 * (level[0::2, 0::2] + level[1::2, 0::2] + level[0::2, 1::2] + level[1::2, 1::2])
-            chain.append(level)
+        while max(chain[-1].shape[:2]) > 1:
+            chain.append(halve(chain[-1]))
         mips[id(t)] = chain
     chain = mips[id(t)]
     h, w = chain[0].shape[:2]

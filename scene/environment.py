@@ -85,7 +85,7 @@ def bilinear(pixels: np.ndarray, uv: np.ndarray, wrap_u: bool) -> np.ndarray:
     return (top * (1 - fy) + bottom * fy).astype(F32)
 
 
-def _halve(px: np.ndarray) -> np.ndarray:
+def halve(px: np.ndarray) -> np.ndarray:
     """A 2x2 box average (an odd row or column is repeated first)."""
     h, w = px.shape[:2]
     if h % 2:
@@ -214,10 +214,10 @@ def environment_maps(pixels: np.ndarray, projection: int, direction_matrix: np.n
     reflections see (a sky's sun disc, whose light a sun light brings: scene/sky.py)."""
     px = np.ascontiguousarray(pixels, F32)
     while px.shape[1] > MAX_ENVIRONMENT_WIDTH:
-        px = _halve(px)
+        px = halve(px)
     levels = [px]
     while levels[-1].shape[1] > 4 and levels[-1].shape[0] > 2:
-        levels.append(_halve(levels[-1]))
+        levels.append(halve(levels[-1]))
     if seen is not None:
         if seen.shape != px.shape:
             raise ValueError(f"the image the camera sees is {seen.shape}, the environment {px.shape}")

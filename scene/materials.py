@@ -938,11 +938,16 @@ def _coat(node, stack: tuple, say: _Notes, specular: float, roughness: float, me
     say.add(f"{_node_name(node)} input 'Coat Weight' is {w:.3g}: the coat is read as the specular layer "
             f"(roughness {rough:.3g}); the base's own highlight under it is left out")
     tint = constant(node.inputs["Coat Tint"], stack) if "Coat Tint" in node.inputs else None
-    if tint is not None and any(abs(t - 1.0) > 1e-6 for t in as_colour(tint)[:3]):
+    if tint is not None and not _white(tint):
         say.add(f"{_node_name(node)} input 'Coat Tint' is not evaluated; the coat is left untinted")
     if "mr_channels" in read:
         read["mr_channels"] = (CHANNEL_NONE, read["mr_channels"][1])
     return c + (1.0 - c) * specular, rough
+
+
+def _white(value) -> bool:
+    """Whether a tint input's constant colour is white (a tint that changes nothing)."""
+    return all(abs(c - 1.0) <= 1e-6 for c in as_colour(value)[:3])
 
 
 def dielectric_f0(ior: float, level: float) -> float:
@@ -963,7 +968,7 @@ def _dielectric_f0(node, stack: tuple, say: _Notes, ior: float) -> float:
     tint = node.inputs.get("Specular Tint")
     value = constant(tint, stack) if tint is not None else None
     # (a linked tint is named with the other linked inputs the engine does not read)
-    if value is not None and any(abs(c - 1.0) > 1e-6 for c in as_colour(value)[:3]):
+    if value is not None and not _white(value):
         say.add(f"{_node_name(node)} input 'Specular Tint' is read by its luminance; the specular is left "
                 "uncoloured")
         f0 *= max(float(np.dot(LUMINANCE, np.asarray(as_colour(value)[:3], np.float64))), 0.0)
