@@ -161,7 +161,8 @@ def _check_threshold(threshold) -> float:
 
 def _sample_all(sampler, level: Level, config: PyramidConfig) -> LevelState:
     x, y = level.grid_positions()
-    raw = call_sampler(sampler, x.ravel(), y.ravel()).reshape(level.height, level.width, -1)
+    nested = level if config.placement == "nested" else None
+    raw = call_sampler(sampler, x.ravel(), y.ravel(), nested, first=True).reshape(level.height, level.width, -1)
     bad = ~np.isfinite(raw).all(axis=-1)
     values = _store(raw, bad, config.storage)
     sampled = np.ones(level.shape, dtype=bool)
@@ -222,12 +223,13 @@ def _fill(sampler, fine: Level, interp, sample, origin, config) -> LevelState:
     return LevelState(level=fine, values=values, bad=bad, sampled=sample, own=sample.copy(), origin=origin)
 
 
-def _take_samples(sampler, fine: Level, sample, values, bad, origin, storage):
-    """Ask the sampler for the pixels in ``sample`` and store them in place (value, bad, origin)."""
+def _take_samples(sampler, fine: Level, sample, values, bad, origin, storage, nested: bool = False):
+    """Ask the sampler for the pixels in ``sample`` and store them in place (value, bad, origin); ``nested``:
+    a level of a nested pyramid (core/sampler.py: sample_level)."""
     ii, jj = np.nonzero(sample)
     if ii.size:
         x, y = fine.positions(ii, jj)
-        raw = call_sampler(sampler, x, y)
+        raw = call_sampler(sampler, x, y, fine if nested else None)
         sbad = ~np.isfinite(raw).all(axis=-1)
         values[ii, jj] = _store(raw, sbad, storage)
         bad[ii, jj] = sbad
@@ -284,7 +286,7 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
     sample[hf:, :] = False
     sample[:, wf:] = False
     values = quantize(values, config.storage)
-    _take_samples(sampler, fine, sample, values, bad, origin, config.storage)
+    _take_samples(sampler, fine, sample, values, bad, origin, config.storage, nested=True)
     own |= sample
     _fill_centres(values, bad, origin, sample, config.storage, used)
     return LevelState(level=fine, values=values[:hf, :wf].copy(), bad=bad[:hf, :wf].copy(),

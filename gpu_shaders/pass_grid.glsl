@@ -17,6 +17,7 @@ uniform int grid_part;
 VALUES_INPUT(UNIT_COARSE_VALUES, coarse_values);
 PYRAMID_INPUT(UNIT_COARSE_FLAGS, r8ui, uimage2D, usampler2D, coarse_flags);
 
+#define PYRAMID_COARSEST_LEVEL 1  // (for the sampler: gpu/sampler.py)
 #include "sampler.glsl"
 
 void main() {

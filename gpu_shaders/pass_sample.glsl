@@ -15,6 +15,7 @@ uniform int level_index;
 uniform uint list_offset;
 uniform uint list_end;
 
+#define PYRAMID_FINER_LEVEL 1  // (for the sampler: gpu/sampler.py)
 #include "sampler.glsl"
 
 void main() {

@@ -54,6 +54,16 @@ uint surface_id(Surface s) {
     return (uint(s.instance) << 12) | (uint(s.material) & 0xFFFu);
 }
 
+// One output pixel's footprint across the camera ray (o, d) through pos at the depth of point p: the
+// neighbouring pixel's ray at the same distance.
+float pixel_footprint(vec2 pos, vec3 o, vec3 d, vec3 p) {
+    vec3 o1, d1;
+    float t1;
+    camera_ray(pos + vec2(1.0, 0.0), o1, d1, t1);
+    float t = dot(p - o, d);
+    return length((o1 + d1 * t) - (o + d * t));
+}
+
 #if SCENE_REUSE
 // Reuse across frames (samplers/reuse.py): the indirect light, most of a sample's cost, taken from the
 // previous frame's samples where they saw the same surface point. Each sample at an output pixel records
@@ -110,12 +120,7 @@ bool reuse_lookup(Surface s, vec2 pos, vec3 o, vec3 d, out vec4 value, out uvec4
     ivec2 size = textureSize(reuse_value_in, 0);
     if (!(q.x > -float(REUSE_WINDOW) && q.y > -float(REUSE_WINDOW) && q.x < float(size.x + REUSE_WINDOW)
           && q.y < float(size.y + REUSE_WINDOW))) return false;
-    // One output pixel's footprint across the ray: the neighbouring pixel's ray at the same distance.
-    vec3 o1, d1;
-    float t1;
-    camera_ray(pos + vec2(1.0, 0.0), o1, d1, t1);
-    float t = dot(s.p - o, d);
-    float foot = length((o1 + d1 * t) - (o + d * t));
+    float foot = pixel_footprint(pos, o, d, s.p);
     float best = REUSE_RADIUS_PX * REUSE_RADIUS_PX;  // squared distance in this frame's pixels
     uint id = surface_id(s);
     ivec2 q0 = ivec2(floor(q));
@@ -151,6 +156,80 @@ bool reuse_lookup(Surface s, vec2 pos, vec3 o, vec3 d, out vec4 value, out uvec4
     float spacing = sqrt(float((2 * REUSE_WINDOW + 1) * (2 * REUSE_WINDOW + 1)) / float(max(held, 1)));
     return found && best <= spacing * spacing;
 }
+#endif
+
+#if SCENE_COARSE_INDIRECT && (defined(PYRAMID_COARSEST_LEVEL) || defined(PYRAMID_FINER_LEVEL))
+#define COARSE_RECORDS 1
+// The coarsest level's indirect light, offered to the finer levels' samples (samplers/scene.py). The
+// pass that samples the coarsest level (pass_grid.glsl: PYRAMID_COARSEST_LEVEL) records at each of its
+// pixels the sample's indirect light, the point that traced it and its surface (id and shape normal), as
+// reuse across frames records them (none where the ray missed). A finer level's sample at an output pixel
+// centre (pass_sample.glsl: PYRAMID_FINER_LEVEL) takes, instead of tracing, the mean of the records within
+// COARSE_RADIUS coarse pixels of it, tent-weighted by distance, over those on its own surface (same id,
+// within COARSE_PLANE pixel footprints of its tangent plane, normals within acos(COARSE_NORMAL_COS)) -
+// where the four records around it are all on its surface (or outside the level); it traces where one is
+// not (an outline, a crease, a depth step). The finer levels sample where the light changes: mostly shadow
+// edges, whose direct light each sample still traces, while the indirect light, smooth along a surface,
+// costs most of a sample (16 rays or more). The mean over many records also removes their noise, which a
+// plain bilinear blend of four would carry into the finer samples as blotches 4 pixels wide. Declared in
+// those two passes only (their image units are free there).
+#include "guide_rule.glsl"
+layout(rgba32f, binding = SCENE_COARSE_VALUE_UNIT) restrict uniform image2D coarse_value;
+layout(rgba32ui, binding = SCENE_COARSE_POINT_UNIT) restrict uniform uimage2D coarse_point;
+layout(rgba16f, binding = SCENE_COARSE_NORMAL_UNIT) restrict uniform image2D coarse_normal;
+uniform float coarse_spacing;  // the coarsest level's spacing in output pixels; 0: no records for this render
+
+// The record of the coarsest level's sample at output position pos (its pixel centre): the indirect light
+// `light` at the surface s (hit: true) or none (the ray missed).
+void coarse_record(vec2 pos, bool hit, Surface s, vec3 light) {
+#ifdef PYRAMID_COARSEST_LEVEL
+    if (coarse_spacing <= 0.0) return;
+    ivec2 q = ivec2(round((pos - 0.5) / coarse_spacing));
+    imageStore(coarse_value, q, vec4(light, 0.0));
+    imageStore(coarse_point, q, hit ? uvec4(floatBitsToUint(s.p), surface_id(s)) : uvec4(0u, 0u, 0u, GUIDE_NONE));
+    imageStore(coarse_normal, q, vec4(hit ? s.nb : vec3(0.0), 0.0));
+#endif
+}
+
+// The indirect light at surface s seen through output position pos along (o, d) from the coarsest level's
+// records (light), or false where the sample traces its own.
+bool coarse_indirect(Surface s, vec2 pos, vec3 o, vec3 d, out vec3 light) {
+    light = vec3(0.0);
+#ifdef PYRAMID_FINER_LEVEL
+    if (coarse_spacing <= 0.0 || fract(pos) != vec2(0.5)) return false;
+    vec2 u = (pos - 0.5) / coarse_spacing;
+    ivec2 c = ivec2(floor(u));
+    vec2 f = u - vec2(c);
+    ivec2 size = imageSize(coarse_value);
+    float foot = pixel_footprint(pos, o, d, s.p);
+    uint id = surface_id(s);
+    float total = 0.0;
+    for (int dy = 1 - COARSE_RADIUS; dy <= COARSE_RADIUS; ++dy) {
+        for (int dx = 1 - COARSE_RADIUS; dx <= COARSE_RADIUS; ++dx) {
+            ivec2 q = c + ivec2(dx, dy);
+            if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
+            uvec4 r = imageLoad(coarse_point, q);
+            bool on = r.w == id && abs(dot(uintBitsToFloat(r.xyz) - s.p, s.nb)) <= COARSE_PLANE * foot
+                      && dot(imageLoad(coarse_normal, q).xyz, s.nb) >= COARSE_NORMAL_COS;
+            if (!on) {
+                if (dx >= 0 && dx <= 1 && dy >= 0 && dy <= 1) return false;  // one of the four around pos
+                continue;
+            }
+            float w = (1.0 - abs(float(dx) - f.x) / float(COARSE_RADIUS))
+                      * (1.0 - abs(float(dy) - f.y) / float(COARSE_RADIUS));
+            light += w * imageLoad(coarse_value, q).rgb;
+            total += w;
+        }
+    }
+    if (total <= 0.0) return false;
+    light /= total;
+    return true;
+#else
+    return false;
+#endif
+}
+#else
+#define COARSE_RECORDS 0
 #endif
 
 // indirect_light(s, pos), or (reusing) the previous frame's record of the same surface point; recorded at
@@ -193,17 +272,28 @@ vec4 scene_sample(vec2 pos) {
     float tmax;
     camera_ray(pos, o, d, tmax);
     Surface s;
+    bool hit = scene_trace(o, d, 0.0, tmax, s);
+#if COARSE_RECORDS
+    if (!hit) coarse_record(pos, false, s, vec3(0.0));
+#endif
 #if SCENE_DEMULTIPLEX
-    if (!scene_trace(o, d, 0.0, tmax, s)) return vec4(0.0);
+    if (!hit) return vec4(0.0);
 #else
-    if (!scene_trace(o, d, 0.0, tmax, s)) return scene_background(d);
+    if (!hit) return scene_background(d);
 #endif
     vec2 mr = surface_metal_rough(s);
     float roughness = mr.y;
     vec3 D;
     float S;
     direct_light(s, -d, roughness, pos, -1, D, S);
+#if COARSE_RECORDS
+    vec3 indirect;
+    if (!coarse_indirect(s, pos, o, d, indirect)) indirect = reused_indirect_light(s, pos, o, d);
+    coarse_record(pos, true, s, indirect);
+    D += indirect;
+#else
     D += reused_indirect_light(s, pos, o, d);
+#endif
 #if SCENE_DEMULTIPLEX
     vec3 base_d;
     float base_s;

@@ -54,6 +54,21 @@ DEFINES = {
 MODE_OFF, MODE_RECORD, MODE_REUSE = 0, 1, 2
 
 
+def record_images(ctx, size) -> tuple:
+    """Images of records of samples (scene_sampler.glsl) at ``size`` (w, h): rgba32f values (rgb the
+    indirect light), rgba32ui points (xyz the float bits of the point that traced it, w its surface id) and
+    rgba16f normals (xyz the shape normal there)."""
+    size = (int(size[0]), int(size[1]))
+    return ctx.texture(size, 4, dtype="f4"), ctx.texture(size, 4, dtype="u4"), ctx.texture(size, 4, dtype="f2")
+
+
+def read_records(images) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The records of :func:`record_images`: (h, w, 4) float32 values, uint32 points and float16 normals."""
+    w, h = images[0].size
+    return tuple(np.frombuffer(tex.read(), dtype).reshape(h, w, 4).copy()
+                 for tex, dtype in zip(images, (np.float32, np.uint32, np.float16), strict=True))
+
+
 class FrameReuse:
     """The records of two frames on one GL context, for the scene samplers that render a sequence of views.
 
@@ -142,8 +157,7 @@ class FrameReuse:
 
     def _records(self, size):
         """One frame's record images: values, points, normals."""
-        return (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 4, dtype="u4"),
-                self.ctx.texture(size, 4, dtype="f2"))
+        return record_images(self.ctx, size)
 
     def uniforms(self, origin) -> dict:
         """The samples' uniforms for a render whose points are relative to ``origin``. What depends on the
@@ -195,10 +209,7 @@ class FrameReuse:
         points and (h, w, 4) float16 normals (tests)."""
         if self._size is None:
             raise RuntimeError("no render has begun with this reuse yet")
-        w, h = self._size
-        pair = self._prev if previous else self._cur
-        return tuple(np.frombuffer(tex.read(), dtype).reshape(h, w, 4).copy()
-                     for tex, dtype in zip(pair, (np.float32, np.uint32, np.float16), strict=True))
+        return read_records(self._prev if previous else self._cur)
 
     def release(self):
         for pair in (self._cur, self._prev):

@@ -36,6 +36,7 @@ from ..scene.data import (
     pack_triangle_attributes,
     pack_triangle_colors,
 )
+from .reuse import read_records, record_images
 
 INDIRECT_MODES = {"none": 0, "ao": 1, "diffuse": 2}
 PATTERNS = ("shared", "per_pixel")
@@ -60,6 +61,18 @@ SHADING_IMAGE_UNIT = 10  # the material and the world's reflection under each ou
 # (above the pyramid's units: the light filter is a pyramid pass that reads it too).
 LIGHT_BASE_IMAGE_UNIT = 14
 LIGHT_BASE_UNIT = 16
+# The coarsest level's records of indirect light (scene_sampler.glsl: coarse_indirect): image units free in
+# the two passes that declare them (pass_grid.glsl, pass_sample.glsl), and how a finer sample takes them.
+COARSE_VALUE_IMAGE_UNIT, COARSE_POINT_IMAGE_UNIT, COARSE_NORMAL_IMAGE_UNIT = 6, 7, 15
+COARSE_DEFINES = {
+    # Coarse pixels (each way) whose records a finer sample's mean reaches, tent-weighted: with the coarse
+    # grid's spacing of 4, a mean over about 36 records' worth of weight. The interior at 640x400 against
+    # Cycles (a /tmp script, threshold 1): FLIP 0.0640 with 1 (the four around it, bilinear: their noise
+    # shows as blotches), 0.0613 with 3, 0.0606 with 4, 0.0599 with 6; tracing every sample 0.0602.
+    "COARSE_RADIUS": 4,
+    "COARSE_PLANE": "1.0",  # a record's point off the sample's tangent plane, in pixel footprints
+    "COARSE_NORMAL_COS": "0.95",  # and its normal from the sample's (18 degrees)
+}
 BINDINGS = {"attributes": 10, "materials": 11, "lights": 12, "texels": 13, "texture_headers": 14,
             "normal_matrices": 15, "colors": 16}
 NORMAL_MATRIX_VEC4 = 3  # vec4 per instance in the normal-matrix buffer (normal_matrices)
@@ -135,6 +148,11 @@ class SceneSampler:
         Rough surfaces' mirror rays traced at the reflection grid's anchors (one pixel in 16) and what
         they bring back interpolated on each surface (``gpu/reflection_grid.py``); False: traced at every
         pixel.
+    coarse_indirect : bool
+        The finer levels' samples take the indirect light from the coarsest level's records on their own
+        surface instead of tracing it, where the four records around them are on that surface
+        (``scene_sampler.glsl``: coarse_indirect; a pyramid render with nested placement); False: every
+        sample traces its own.
     antialias : bool
         Outline antialiasing in the output (demultiplexed renders): at the output pixels that do not lie on
         the same surface as a neighbour (the geometry guide's rule; the background counts as one), 4 more
@@ -150,7 +168,7 @@ class SceneSampler:
                  light_samples: int = 8, ao_distance: float = 1.0, pattern: str = "shared",
                  shadows: bool = True, demultiplex: bool = True, seed: int = 0, bvh=None, ctx=None,
                  count_steps: bool = False, primary: str = "auto", reuse=None, reflection_grid: bool = True,
-                 antialias: bool = False):
+                 antialias: bool = False, coarse_indirect: bool = True):
         _check_options(indirect, indirect_samples, light_samples, ao_distance, pattern)
         if scene.camera is None:
             raise ValueError("the scene has no camera to render from")
@@ -166,6 +184,10 @@ class SceneSampler:
         self.seed = int(seed) & 0xFFFFFFFF
         self.count_steps = bool(count_steps)
         self.reuse = reuse
+        self.coarse_indirect = bool(coarse_indirect) and indirect != "none"
+        self._coarse = None  # the coarsest level's record images (gl_before_coarsest)
+        self._coarse_for = None  # (render number, spacing) of what they hold
+        self._frame = None  # the render under way (gl_begin_frame, gl_resume_frame)
         self._reuse_modes: dict = {}  # render number -> the reuse mode its samples run in (the last few)
         if primary not in PRIMARY_MODES:
             raise ValueError(f"primary must be one of {PRIMARY_MODES}, not {primary!r}")
@@ -279,8 +301,9 @@ class SceneSampler:
             "OUTLINE_SAMPLES": len(OUTLINE_OFFSETS),
             "OUTLINE_OFFSET_LIST": ", ".join(f"vec2({x!r}, {y!r})" for x, y in OUTLINE_OFFSETS),
             "REFLECTION_GRID_SPACING": GRID_SPACING,
-            **(guide_rule.GLSL_DEFINES if self.uses_reflection_grid else {}),
+            **(guide_rule.GLSL_DEFINES if self.uses_reflection_grid or self.takes_coarse_indirect else {}),
             **self._reuse_defines(empty),
+            **self._coarse_defines(),
         }
 
     @property
@@ -297,9 +320,46 @@ class SceneSampler:
         return {"SCENE_REUSE": 1, "SCENE_REUSE_VALUE_UNIT": VALUE_IMAGE_UNIT,
                 "SCENE_REUSE_POINT_UNIT": POINT_IMAGE_UNIT, "SCENE_REUSE_NORMAL_UNIT": NORMAL_IMAGE_UNIT, **DEFINES}
 
+    @property
+    def takes_coarse_indirect(self) -> bool:
+        """Whether the finer levels' samples may take the coarsest level's indirect light (scene_sampler.glsl:
+        coarse_indirect): asked for, and there is indirect light to take."""
+        return self.coarse_indirect and not self.bvh.empty
+
+    def _coarse_defines(self) -> dict:
+        if not self.takes_coarse_indirect:
+            return {"SCENE_COARSE_INDIRECT": 0}
+        return {"SCENE_COARSE_INDIRECT": 1, "SCENE_COARSE_VALUE_UNIT": COARSE_VALUE_IMAGE_UNIT,
+                "SCENE_COARSE_POINT_UNIT": COARSE_POINT_IMAGE_UNIT,
+                "SCENE_COARSE_NORMAL_UNIT": COARSE_NORMAL_IMAGE_UNIT, **COARSE_DEFINES}
+
+    def gl_before_coarsest(self, ctx, frame, level):
+        """Render ``frame`` samples its coarsest ``level`` (nested placement): its samples record their
+        indirect light for the finer levels' (scene_sampler.glsl: coarse_indirect)."""
+        if not self.takes_coarse_indirect:
+            return
+        size = (int(level.width), int(level.height))
+        if self._coarse is None or self._coarse[0].size != size:
+            self._release_coarse()
+            self._coarse = record_images(ctx, size)
+        self._coarse_for = (frame, float(level.spacing))
+
+    def read_coarse_records(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The coarsest level's records of the last render that made any (``samplers/reuse.py``:
+        read_records; tests) and the spacing they were taken at."""
+        if self._coarse is None:
+            raise RuntimeError("no render has sampled a coarsest level with records yet")
+        return (*read_records(self._coarse), self._coarse_for[1])
+
+    def _release_coarse(self):
+        for tex in self._coarse or ():
+            tex.release()
+        self._coarse = self._coarse_for = None
+
     def gl_begin_frame(self, frame, reuse: bool):
         """A render begins (``frame``): with ``reuse`` (a pyramid render, not a naive one or the solver's
         counting), the last render's reuse records become the previous frame's."""
+        self._frame = frame
         if self.reuses:
             self._reuse_modes[frame] = self.reuse.begin(self.camera, self.origin, (self.width, self.height), reuse)
             while len(self._reuse_modes) > 8:
@@ -308,6 +368,7 @@ class SceneSampler:
     def gl_resume_frame(self, frame):
         """Render ``frame`` goes on after another began (a naive one, which neither reads nor writes records):
         its samples run in its own reuse mode again."""
+        self._frame = frame
         if self.reuses:
             self.reuse.resume(self._reuse_modes.get(frame, 0))
 
@@ -427,6 +488,12 @@ class SceneSampler:
         if self.reuses:
             values.update(self.reuse.uniforms(self.origin))
             self.reuse.bind((self.width, self.height))
+        if self._coarse is not None:
+            for tex, unit in zip(self._coarse, (COARSE_VALUE_IMAGE_UNIT, COARSE_POINT_IMAGE_UNIT,
+                                                COARSE_NORMAL_IMAGE_UNIT), strict=True):
+                tex.bind_to_image(unit, read=True, write=True)
+        held = self._coarse_for
+        values["coarse_spacing"] = held[1] if held is not None and held[0] == self._frame else 0.0
         for name, value in values.items():
             u = program.get(name, None)
             if u is not None:
@@ -575,6 +642,7 @@ class SceneSampler:
             b.release()
         self._buffers.clear()
         self._release_images()
+        self._release_coarse()
         if self._tracer is not None:
             self._tracer.release()
             self._tracer = None

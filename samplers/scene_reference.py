@@ -36,7 +36,7 @@ from ..scene.data import (
     pack_triangle_colors,
 )
 from ..scene.environment import reflection_lookup
-from .scene import INDIRECT_MODES, OUTLINE_OFFSETS, SPECULAR_SAMPLES, normal_matrices
+from .scene import COARSE_DEFINES, INDIRECT_MODES, OUTLINE_OFFSETS, SPECULAR_SAMPLES, normal_matrices
 
 F32 = np.float32
 PI = F32(3.14159265358979)
@@ -243,6 +243,7 @@ class SceneReferenceSampler:
         self.world_matrix = np.asarray(self.scene.world.direction_matrix, F32)
         self.reflections = sampler.reflects
         self.mode = INDIRECT_MODES[sampler.indirect]
+        self._coarse = None  # the coarsest level's records of a nested pyramid render (sample_level)
 
     # -- rays -------------------------------------------------------------------------------------
     def _trace(self, o, d, tmin, tmax):
@@ -696,7 +697,74 @@ class SceneReferenceSampler:
         sample stands for once the final pass has added the base back."""
         return self._sample(x, y, less_base=False)
 
-    def _sample(self, x, y, less_base):
+    def sample_level(self, x, y, level, first):
+        """:meth:`sample` for the samples of a nested pyramid's ``level`` (core/sampler.py): the coarsest
+        level's (``first``) record their indirect light, the finer levels' take it where
+        scene_sampler.glsl's coarse_indirect does."""
+        if not self.s.takes_coarse_indirect:
+            return self.sample(x, y)
+        if first:
+            shape = (level.height, level.width)
+            self._coarse = {"spacing": F32(level.spacing), "value": np.zeros((*shape, 3), F32),
+                            "point": np.zeros((*shape, 3), F32), "id": np.full(shape, NONE, np.uint32),
+                            "normal": np.zeros((*shape, 3), F32)}
+            return self._sample(x, y, less_base=True, record=True)
+        return self._sample(x, y, less_base=True, coarse=self._coarse)
+
+    def coarse_indirect(self, x, y, records):
+        """Which samples at output positions (x, y) of a finer level take the coarsest level's indirect light
+        (scene_sampler.glsl: coarse_indirect, in float32) from ``records`` (the dict :meth:`sample_level`
+        keeps), and what they take: (taken, light (N, 3)); samples without a surface take nothing."""
+        x, y = np.asarray(x, F32), np.asarray(y, F32)
+        o, d, hit = self._primary(x, y)
+        h = np.flatnonzero(hit["instance"] >= 0)
+        taken, light = np.zeros(len(x), bool), np.zeros((len(x), 3), F32)
+        if len(h):
+            s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
+            taken[h], light[h] = self._coarse_indirect(x[h], y[h], o[h], d[h], s, records)
+        return taken, light
+
+    def _coarse_indirect(self, x, y, o, d, s, records):
+        radius = int(COARSE_DEFINES["COARSE_RADIUS"])
+        plane, cos_n = F32(COARSE_DEFINES["COARSE_PLANE"]), F32(COARSE_DEFINES["COARSE_NORMAL_COS"])
+        pos = np.stack([x, y], -1)
+        ok = np.all(pos - np.floor(pos) == F32(0.5), -1)
+        u = ((pos - F32(0.5)) / records["spacing"]).astype(F32)
+        c = np.floor(u).astype(np.int64)
+        f = (u - c).astype(F32)
+        hgt, wid = records["id"].shape
+        foot = self._footprint(pos, o, d, s["p"])
+        ids = surface_ids(s["instance"], s["material"])
+        light = np.zeros((len(x), 3), F32)
+        total = np.zeros(len(x), F32)
+        for dy in range(1 - radius, radius + 1):
+            for dx in range(1 - radius, radius + 1):
+                kx, ky = c[:, 0] + dx, c[:, 1] + dy
+                inside = (kx >= 0) & (ky >= 0) & (kx < wid) & (ky < hgt)
+                kx, ky = np.clip(kx, 0, wid - 1), np.clip(ky, 0, hgt - 1)
+                on = (inside & (records["id"][ky, kx] == ids)
+                      & (np.abs(_dot(records["point"][ky, kx] - s["p"], s["n"])) <= plane * foot)
+                      & (_dot(records["normal"][ky, kx], s["n"]) >= cos_n))
+                if 0 <= dx <= 1 and 0 <= dy <= 1:  # one of the four around the position
+                    ok &= on | ~inside
+                w = ((F32(1) - np.abs(F32(dx) - f[:, 0]) / F32(radius))
+                     * (F32(1) - np.abs(F32(dy) - f[:, 1]) / F32(radius))).astype(F32)
+                w = np.where(on, w, F32(0))
+                light = (light + w[:, None] * records["value"][ky, kx]).astype(F32)
+                total = (total + w).astype(F32)
+        ok &= total > 0
+        return ok, (light / np.where(total > 0, total, F32(1))[:, None]).astype(F32)
+
+    def _footprint(self, pos, o, d, p):
+        """One output pixel's footprint across the camera rays (o, d) through ``pos`` at the depth of points
+        ``p`` (scene_sampler.glsl: pixel_footprint)."""
+        o1, d1, _t = self.scene.camera.rays(pos[:, 0] + F32(1), pos[:, 1], self.origin)
+        t = _dot(p - o, d)
+        return np.sqrt(_dot(*(2 * [(o1 + d1 * t[:, None]) - (o + d * t[:, None])])))
+
+    def _sample(self, x, y, less_base, record=False, coarse=None):
+        """The samples at (x, y); ``record``: the coarsest level's, which record their indirect light in
+        ``self._coarse``; ``coarse``: a finer level's, which take it from those records."""
         o, d, hit = self._primary(x, y)
         out = np.zeros((len(o), 4), F32)
         hitm = hit["instance"] >= 0
@@ -708,7 +776,18 @@ class SceneReferenceSampler:
         s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
         roughness = self.mats[s["material"], 2, 1]
         D, S = self._direct(s, -d[h], roughness)
-        D = D + self._indirect(s)
+        indirect = self._indirect(s)
+        if coarse is not None:
+            taken, light = self._coarse_indirect(x[h], y[h], o[h], d[h], s, coarse)
+            indirect = np.where(taken[:, None], light, indirect)
+        if record:
+            c = self._coarse
+            q = np.rint((np.stack([x[h], y[h]], -1) - F32(0.5)) / c["spacing"]).astype(np.int64)
+            c["value"][q[:, 1], q[:, 0]] = indirect
+            c["point"][q[:, 1], q[:, 0]] = s["p"]
+            c["id"][q[:, 1], q[:, 0]] = surface_ids(s["instance"], s["material"])
+            c["normal"][q[:, 1], q[:, 0]] = s["n"].astype(np.float16).astype(F32)  # (an rgba16f image)
+        D = D + indirect
         if self.s.demultiplex:
             if less_base:
                 BD, BS = self._light_base(s, -d[h], roughness)
@@ -765,9 +844,7 @@ class SceneReferenceSampler:
         hgt, wid = value_in.shape[:2]
         ok &= front & (q[:, 0] > -window) & (q[:, 1] > -window) & (q[:, 0] < wid + window) & (q[:, 1] < hgt + window)
         cam = self.scene.camera
-        o1, d1, _t = cam.rays(pos[:, 0] + F32(1), pos[:, 1], self.origin)
-        t = _dot(s["p"] - o[h], d[h])
-        foot = np.sqrt(_dot(*(2 * [(o1 + d1 * t[:, None]) - (o[h] + d[h] * t[:, None])])))
+        foot = self._footprint(pos, o[h], d[h], s["p"])
         best = np.full(len(h), radius * radius, F32)
         held = np.zeros(len(h), np.int64)
         q0 = np.floor(q).astype(np.int64)
