@@ -99,13 +99,17 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
     progress.step(f"{name}: naive {naive_ms:.0f} ms")
     ablation = []
     if args.ablation:
-        for label, cfg in _variants(options.config):
-            if cfg == options.config:
+        for label, cfg, coarse in _variants(options.config):
+            if cfg == options.config and coarse:
                 v_rows = rows  # the main sweep
             else:
-                variant = GPUPyramid(sampler, cfg)
+                own = None if coarse else SceneSampler(data, bvh=bvh, **{**options.sampler_options(),
+                                                                          "coarse_indirect": False})
+                variant = GPUPyramid(own or sampler, cfg)
                 v_rows, _ = _sweep(name, variant, w, h, thresholds, args.repeats, progress, label)
                 variant.release()
+                if own is not None:
+                    own.release()
             ablation.append(_best_at_e1(name, label, cfg, v_rows))
     pyramid.release()
     rays = _ray_rates(data, bvh, sampler, args, progress, name)
@@ -139,13 +143,16 @@ def measure_scene(name, args, progress) -> tuple[list[dict], dict]:
 
 
 def _variants(config):
-    """The ablation (issue "geometry-guided pyramid"): the default configuration without the geometry
-    guide (the method before it), without the light filter of the levels before the finest (the metric
-    then sees their noise), the default, and the default from a coarser first level (1/8), which the guide
-    makes safe (a thin object the coarse level misses is sampled anyway)."""
-    return [("no guide", config.replace(guide=False)),
-            ("no level filter", config.replace(filter_levels=False)), ("default", config),
-            ("start 8", config.replace(start=8))]
+    """The ablation (issue "geometry-guided pyramid"), as (label, configuration, whether the finer samples
+    take the coarsest level's indirect light): the default configuration without the geometry guide (the
+    method before it), without the light filter of the levels before the finest (the metric then sees their
+    noise), with every sample tracing its own indirect light (samplers/scene.py: coarse_indirect), the
+    default, and the default from a coarser first level (1/8), which the guide makes safe (a thin object
+    the coarse level misses is sampled anyway)."""
+    return [("no guide", config.replace(guide=False), True),
+            ("no level filter", config.replace(filter_levels=False), True),
+            ("no coarse indirect", config, False), ("default", config, True),
+            ("start 8", config.replace(start=8), True)]
 
 
 def _cycles(scene, name, samples, cache, progress):
