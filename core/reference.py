@@ -60,7 +60,7 @@ def render_reference(sampler, width: int, height: int, config: PyramidConfig, th
     filter_base = sampler_light_base(sampler, width, height) if steps else None
     states = []
     counts = []
-    state = _sample_all(sampler, levels[0], config)
+    state = _sample_all(sampler, levels[0], config, threshold)
     if len(levels) > 1:
         _filter_level(state, filter_guide, filter_base, steps, config)
     counts.append(levels[0].size)
@@ -159,10 +159,11 @@ def _check_threshold(threshold) -> float:
     return t
 
 
-def _sample_all(sampler, level: Level, config: PyramidConfig) -> LevelState:
+def _sample_all(sampler, level: Level, config: PyramidConfig, threshold: float = 0.0) -> LevelState:
     x, y = level.grid_positions()
     nested = level if config.placement == "nested" else None
-    raw = call_sampler(sampler, x.ravel(), y.ravel(), nested, first=True).reshape(level.height, level.width, -1)
+    raw = call_sampler(sampler, x.ravel(), y.ravel(), nested, True, threshold)
+    raw = raw.reshape(level.height, level.width, -1)
     bad = ~np.isfinite(raw).all(axis=-1)
     values = _store(raw, bad, config.storage)
     sampled = np.ones(level.shape, dtype=bool)
@@ -223,13 +224,13 @@ def _fill(sampler, fine: Level, interp, sample, origin, config) -> LevelState:
     return LevelState(level=fine, values=values, bad=bad, sampled=sample, own=sample.copy(), origin=origin)
 
 
-def _take_samples(sampler, fine: Level, sample, values, bad, origin, storage, nested: bool = False):
+def _take_samples(sampler, fine: Level, sample, values, bad, origin, storage, nested: float | None = None):
     """Ask the sampler for the pixels in ``sample`` and store them in place (value, bad, origin); ``nested``:
-    a level of a nested pyramid (core/sampler.py: sample_level)."""
+    the threshold of a nested pyramid whose level this is (core/sampler.py: sample_level)."""
     ii, jj = np.nonzero(sample)
     if ii.size:
         x, y = fine.positions(ii, jj)
-        raw = call_sampler(sampler, x, y, fine if nested else None)
+        raw = call_sampler(sampler, x, y, None if nested is None else fine, threshold=nested or 0.0)
         sbad = ~np.isfinite(raw).all(axis=-1)
         values[ii, jj] = _store(raw, sbad, storage)
         bad[ii, jj] = sbad
@@ -286,7 +287,7 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
     sample[hf:, :] = False
     sample[:, wf:] = False
     values = quantize(values, config.storage)
-    _take_samples(sampler, fine, sample, values, bad, origin, config.storage, nested=True)
+    _take_samples(sampler, fine, sample, values, bad, origin, config.storage, nested=float(threshold))
     own |= sample
     _fill_centres(values, bad, origin, sample, config.storage, used)
     return LevelState(level=fine, values=values[:hf, :wf].copy(), bad=bad[:hf, :wf].copy(),

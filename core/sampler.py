@@ -7,9 +7,10 @@ A sampler is any object with
 - ``sample(x, y) -> ndarray (N, channels)``: values at output-pixel positions (float32 arrays of length N,
   any sub-pixel position, possibly up to a few pixels outside the image at its border).
 
-Optionally, ``sample_level(x, y, level, first) -> ndarray (N, channels)``: the same for the samples of
-``level`` (:class:`~pyramid.core.levels.Level`) of a pyramid render with nested placement, whose pixels are
-output pixels the finer levels keep; ``first``: the coarsest level, which begins a render. The pyramid calls
+Optionally, ``sample_level(x, y, level, first, threshold) -> ndarray (N, channels)``: the same for the
+samples of ``level`` (:class:`~pyramid.core.levels.Level`) of a pyramid render at ``threshold`` with nested
+placement, whose pixels are output pixels the finer levels keep; ``first``: the coarsest level, which begins
+a render. The pyramid calls
 it instead of ``sample`` there (the scene sampler's finer samples take the coarsest level's indirect light).
 
 Optionally, ``final(image) -> image`` maps the finished (H, W, channels) pyramid output to what is shown,
@@ -25,16 +26,17 @@ from __future__ import annotations
 import numpy as np
 
 
-def call_sampler(sampler, x: np.ndarray, y: np.ndarray, level=None, first: bool = False) -> np.ndarray:
-    """Call ``sampler.sample`` (or, for a ``level`` of a nested pyramid, ``sample_level`` where it has one)
-    and check what comes back: (N, channels) float32."""
+def call_sampler(sampler, x: np.ndarray, y: np.ndarray, level=None, first: bool = False,
+                 threshold: float = 0.0) -> np.ndarray:
+    """Call ``sampler.sample`` (or, for a ``level`` of a nested pyramid at ``threshold``, ``sample_level``
+    where it has one) and check what comes back: (N, channels) float32."""
     n = int(np.size(x))
     channels = int(sampler.channels)
     if n == 0:
         return np.zeros((0, channels), dtype=np.float32)
     x, y = np.asarray(x, np.float32), np.asarray(y, np.float32)
     by_level = getattr(sampler, "sample_level", None) if level is not None else None
-    out = np.asarray(sampler.sample(x, y) if by_level is None else by_level(x, y, level, first))
+    out = np.asarray(sampler.sample(x, y) if by_level is None else by_level(x, y, level, first, threshold))
     if out.ndim == 1 and channels == 1:
         out = out[:, None]
     if out.shape != (n, channels):

@@ -903,7 +903,7 @@ class PyramidStepper:
         list_tex = p._tex("sample_list")
         g = p.p_grid  # the coarsest level: every pixel
         if cfg.placement == "nested":  # (its pixels are output pixels that the finer levels keep)
-            p.sampler.before_coarsest(ctx, levels[0])
+            p.sampler.before_coarsest(ctx, levels[0], self.threshold)
         _set(g, "spacing", float(levels[0].spacing))
         _set(g, "level_index", 0)
         k = self.first_look

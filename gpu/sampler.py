@@ -19,10 +19,10 @@ A sampler that runs on the GPU also has
 - optionally ``gl_begin_frame(frame, reuse)``: a render begins; ``reuse`` is True for a pyramid render that
   may take part in reuse across frames (False for a naive render and the target-spp solver's counting);
   and ``gl_resume_frame(frame)``: that render goes on after another one began;
-- optionally ``gl_before_coarsest(ctx, frame, level)``: a pyramid render with nested placement samples its
-  coarsest ``level`` (core/levels.py) next; the passes that sample the coarsest and the finer levels compile
-  the sampler's GLSL with ``PYRAMID_COARSEST_LEVEL`` and ``PYRAMID_FINER_LEVEL`` defined (the scene sampler
-  records the coarsest level's indirect light for the finer levels' samples);
+- optionally ``gl_before_coarsest(ctx, frame, level, threshold)``: a pyramid render with nested placement at
+  ``threshold`` samples its coarsest ``level`` (core/levels.py) next; the passes that sample the coarsest and
+  the finer levels compile the sampler's GLSL with ``PYRAMID_COARSEST_LEVEL`` and ``PYRAMID_FINER_LEVEL``
+  defined (the scene sampler records the coarsest level's indirect light for the finer levels' samples);
 - optionally, for the geometry-guided pyramid (``core/guide.py``): ``uvec4 pyramid_guide(ivec2 pixel)`` in its
   GLSL with the define ``PYRAMID_HAS_GUIDE``, and the hooks ``gl_before_guide(ctx, frame, pace=None)`` (True
   where it drew a pass about as long as a viewport's redraw: a paced guide pass yields after it, then calls
@@ -86,11 +86,11 @@ class GLSampler:
         if resume is not None:
             resume(frame)
 
-    def before_coarsest(self, ctx, level):
-        """The current render samples its coarsest ``level`` next (``gl_before_coarsest``)."""
+    def before_coarsest(self, ctx, level, threshold):
+        """The current render (at ``threshold``) samples its coarsest ``level`` next (``gl_before_coarsest``)."""
         before = getattr(self.sampler, "gl_before_coarsest", None)
         if before is not None:
-            before(ctx, self.frame, level)
+            before(ctx, self.frame, level, threshold)
 
     def bind(self, ctx, program):
         bind = getattr(self.sampler, "gl_bind", None)

@@ -180,21 +180,22 @@ layout(rgba16f, binding = SCENE_COARSE_NORMAL_UNIT) restrict uniform image2D coa
 uniform float coarse_spacing;  // the coarsest level's spacing in output pixels; 0: no records for this render
 
 // The record of the coarsest level's sample at output position pos (its pixel centre): the indirect light
-// `light` at the surface s (hit: true) or none (the ray missed).
-void coarse_record(vec2 pos, bool hit, Surface s, vec3 light) {
+// `light` at the surface s (hit: true) or none (the ray missed), and its age across frames (0: traced).
+void coarse_record(vec2 pos, bool hit, Surface s, vec3 light, float age) {
 #ifdef PYRAMID_COARSEST_LEVEL
     if (coarse_spacing <= 0.0) return;
     ivec2 q = ivec2(round((pos - 0.5) / coarse_spacing));
-    imageStore(coarse_value, q, vec4(light, 0.0));
+    imageStore(coarse_value, q, vec4(light, age));
     imageStore(coarse_point, q, hit ? uvec4(floatBitsToUint(s.p), surface_id(s)) : uvec4(0u, 0u, 0u, GUIDE_NONE));
     imageStore(coarse_normal, q, vec4(hit ? s.nb : vec3(0.0), 0.0));
 #endif
 }
 
 // The indirect light at surface s seen through output position pos along (o, d) from the coarsest level's
-// records (light), or false where the sample traces its own.
-bool coarse_indirect(Surface s, vec2 pos, vec3 o, vec3 d, out vec3 light) {
+// records (light, and the age of the oldest of them), or false where the sample traces its own.
+bool coarse_indirect(Surface s, vec2 pos, vec3 o, vec3 d, out vec3 light, out float age) {
     light = vec3(0.0);
+    age = 0.0;
 #ifdef PYRAMID_FINER_LEVEL
     if (coarse_spacing <= 0.0 || fract(pos) != vec2(0.5)) return false;
     vec2 u = (pos - 0.5) / coarse_spacing;
@@ -217,7 +218,9 @@ bool coarse_indirect(Surface s, vec2 pos, vec3 o, vec3 d, out vec3 light) {
             }
             float w = (1.0 - abs(float(dx) - f.x) / float(COARSE_RADIUS))
                       * (1.0 - abs(float(dy) - f.y) / float(COARSE_RADIUS));
-            light += w * imageLoad(coarse_value, q).rgb;
+            vec4 v = imageLoad(coarse_value, q);
+            light += w * v.rgb;
+            age = max(age, v.a);
             total += w;
         }
     }
@@ -232,9 +235,21 @@ bool coarse_indirect(Surface s, vec2 pos, vec3 o, vec3 d, out vec3 light) {
 #define COARSE_RECORDS 0
 #endif
 
+#if SCENE_REUSE
+// The record of the sample at output position pos for the next frame, where pos is a pixel centre.
+void reuse_record(vec2 pos, vec4 value, uvec4 point, vec3 normal) {
+    if (reuse_mode != 0 && fract(pos) == vec2(0.5)) {
+        ivec2 pixel = ivec2(pos);
+        imageStore(reuse_value_out, pixel, value);
+        imageStore(reuse_point_out, pixel, point);
+        imageStore(reuse_normal_out, pixel, vec4(normal, 0.0));
+    }
+}
+#endif
+
 // indirect_light(s, pos), or (reusing) the previous frame's record of the same surface point; recorded at
 // the sample's output pixel when pos is one (a pixel centre: levels finer than 1:1 record nothing).
-vec3 reused_indirect_light(Surface s, vec2 pos, vec3 o, vec3 d) {
+vec3 reused_indirect_light(Surface s, vec2 pos, vec3 o, vec3 d, out float age) {
 #if SCENE_REUSE
     vec4 value;
     uvec4 point;
@@ -246,14 +261,11 @@ vec3 reused_indirect_light(Surface s, vec2 pos, vec3 o, vec3 d) {
         point = uvec4(floatBitsToUint(s.p), surface_id(s));
         normal = s.nb;
     }
-    if (reuse_mode != 0 && fract(pos) == vec2(0.5)) {
-        ivec2 pixel = ivec2(pos);
-        imageStore(reuse_value_out, pixel, value);
-        imageStore(reuse_point_out, pixel, point);
-        imageStore(reuse_normal_out, pixel, vec4(normal, 0.0));
-    }
+    reuse_record(pos, value, point, normal);
+    age = value.a;
     return value.rgb;
 #else
+    age = 0.0;
     return indirect_light(s, pos);
 #endif
 }
@@ -274,7 +286,7 @@ vec4 scene_sample(vec2 pos) {
     Surface s;
     bool hit = scene_trace(o, d, 0.0, tmax, s);
 #if COARSE_RECORDS
-    if (!hit) coarse_record(pos, false, s, vec3(0.0));
+    if (!hit) coarse_record(pos, false, s, vec3(0.0), 0.0);
 #endif
 #if SCENE_DEMULTIPLEX
     if (!hit) return vec4(0.0);
@@ -288,11 +300,19 @@ vec4 scene_sample(vec2 pos) {
     direct_light(s, -d, roughness, pos, -1, D, S);
 #if COARSE_RECORDS
     vec3 indirect;
-    if (!coarse_indirect(s, pos, o, d, indirect)) indirect = reused_indirect_light(s, pos, o, d);
-    coarse_record(pos, true, s, indirect);
+    float age;  // (reuse across frames: of the oldest record it comes from)
+    if (coarse_indirect(s, pos, o, d, indirect, age)) {
+#if SCENE_REUSE
+        reuse_record(pos, vec4(indirect, age), uvec4(floatBitsToUint(s.p), surface_id(s)), s.nb);
+#endif
+    } else {
+        indirect = reused_indirect_light(s, pos, o, d, age);
+    }
+    coarse_record(pos, true, s, indirect, age);
     D += indirect;
 #else
-    D += reused_indirect_light(s, pos, o, d);
+    float age;
+    D += reused_indirect_light(s, pos, o, d, age);
 #endif
 #if SCENE_DEMULTIPLEX
     vec3 base_d;

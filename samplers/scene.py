@@ -326,6 +326,10 @@ class SceneSampler:
         coarse_indirect): asked for, and there is indirect light to take."""
         return self.coarse_indirect and not self.bvh.empty
 
+    def takes_coarse(self, threshold) -> bool:
+        """Whether they take it in a pyramid render at ``threshold`` (not at 0: the naive image)."""
+        return self.takes_coarse_indirect and float(threshold) > 0
+
     def _coarse_defines(self) -> dict:
         if not self.takes_coarse_indirect:
             return {"SCENE_COARSE_INDIRECT": 0}
@@ -333,10 +337,12 @@ class SceneSampler:
                 "SCENE_COARSE_POINT_UNIT": COARSE_POINT_IMAGE_UNIT,
                 "SCENE_COARSE_NORMAL_UNIT": COARSE_NORMAL_IMAGE_UNIT, **COARSE_DEFINES}
 
-    def gl_before_coarsest(self, ctx, frame, level):
+    def gl_before_coarsest(self, ctx, frame, level, threshold):
         """Render ``frame`` samples its coarsest ``level`` (nested placement): its samples record their
-        indirect light for the finer levels' (scene_sampler.glsl: coarse_indirect)."""
-        if not self.takes_coarse_indirect:
+        indirect light for the finer levels' (scene_sampler.glsl: coarse_indirect), but at threshold 0,
+        where the pyramid takes every sample there is and so renders the naive image."""
+        self._coarse_for = None
+        if not self.takes_coarse(threshold):
             return
         size = (int(level.width), int(level.height))
         if self._coarse is None or self._coarse[0].size != size:
@@ -344,12 +350,17 @@ class SceneSampler:
             self._coarse = record_images(ctx, size)
         self._coarse_for = (frame, float(level.spacing))
 
-    def read_coarse_records(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The coarsest level's records of the last render that made any (``samplers/reuse.py``:
-        read_records; tests) and the spacing they were taken at."""
-        if self._coarse is None:
+    def read_coarse_records(self) -> dict:
+        """The coarsest level's records of the last render that made any, as the numpy twin keeps them
+        (samplers/scene_reference.py: sample_level; tests): the spacing, and per coarse pixel the indirect
+        light (h, w, 3) float32, the point (h, w, 3), the surface id (h, w) uint32, the normal (h, w, 3)
+        and the age across frames (h, w)."""
+        if self._coarse is None or self._coarse_for is None:
             raise RuntimeError("no render has sampled a coarsest level with records yet")
-        return (*read_records(self._coarse), self._coarse_for[1])
+        value, point, normal = read_records(self._coarse)
+        return {"spacing": np.float32(self._coarse_for[1]), "value": value[..., :3], "age": value[..., 3],
+                "point": point[..., :3].copy().view(np.float32), "id": point[..., 3].copy(),
+                "normal": normal[..., :3].astype(np.float32)}
 
     def _release_coarse(self):
         for tex in self._coarse or ():

@@ -697,11 +697,13 @@ class SceneReferenceSampler:
         sample stands for once the final pass has added the base back."""
         return self._sample(x, y, less_base=False)
 
-    def sample_level(self, x, y, level, first):
+    def sample_level(self, x, y, level, first, threshold):
         """:meth:`sample` for the samples of a nested pyramid's ``level`` (core/sampler.py): the coarsest
         level's (``first``) record their indirect light, the finer levels' take it where
-        scene_sampler.glsl's coarse_indirect does."""
-        if not self.s.takes_coarse_indirect:
+        scene_sampler.glsl's coarse_indirect does (at a threshold above 0)."""
+        if first:
+            self._coarse = None
+        if not self.s.takes_coarse(threshold):
             return self.sample(x, y)
         if first:
             shape = (level.height, level.width)

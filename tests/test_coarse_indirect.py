@@ -30,20 +30,13 @@ def sampler_of(coarse_indirect=True):
                         coarse_indirect=coarse_indirect)
 
 
-def gl_records(sampler) -> dict:
-    """The coarsest level's records the GLSL wrote, in the twin's form (sample_level)."""
-    value, point, normal, spacing = sampler.read_coarse_records()
-    return {"spacing": F32(spacing), "value": value[..., :3], "point": point[..., :3].copy().view(F32),
-            "id": point[..., 3].copy(), "normal": normal[..., :3].astype(F32)}
-
-
 @pytest.fixture(scope="module")
 def rendered(gl_context):
     """One guided render at threshold 0.02 (most of the frame refines), its levels kept."""
     sampler = sampler_of()
     pyr = GPUPyramid(sampler, GUIDED)
     result = pyr.render(W, H, 0.02, keep_levels=True)
-    records = gl_records(sampler)
+    records = sampler.read_coarse_records()
     yield sampler, result, records
     pyr.release()
     sampler.release()
@@ -58,7 +51,7 @@ def test_the_coarsest_levels_records_are_its_samples_surfaces(rendered):
     top = result.levels[0].level
     twin = SceneReferenceSampler(sampler)
     x, y = top.grid_positions()
-    twin.sample_level(x.ravel(), y.ravel(), top, True)
+    twin.sample_level(x.ravel(), y.ravel(), top, True, 0.02)
     mine = twin._coarse
     assert records["id"].shape == (top.height, top.width)
     assert (records["id"] == NONE).any() and (records["id"] != NONE).mean() > 0.5  # sky above, scene below

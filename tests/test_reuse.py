@@ -18,6 +18,7 @@ from pyramid.engine.options import RenderOptions
 from pyramid.gpu.pyramid import GPUPyramid
 from pyramid.samplers.reuse import MODE_OFF, MODE_RECORD, MODE_REUSE, FrameReuse, changed_boxes
 from pyramid.samplers.scene import SceneSampler
+from pyramid.samplers.scene_reference import SceneReferenceSampler
 
 W, H = 96, 72
 CONFIG = dataclasses.replace(DEFAULT, guide=True)
@@ -231,7 +232,15 @@ def test_what_moved_is_traced_afresh(gl, pair):
             inside &= value[..., 3] >= 0
             assert inside.any()
             if told:
-                assert (value[..., 3][inside] == 0).all()
+                # traced afresh, or the coarsest level's mean at a finer sample (of records valid this frame:
+                # traced inside the boxes, reused outside them, where nothing changed)
+                ys, xs = np.nonzero(inside)
+                coarse = s.read_coarse_records()
+                spacing = int(coarse["spacing"])
+                mean_taken, _ = SceneReferenceSampler(s).coarse_indirect(xs + np.float32(0.5),
+                                                                         ys + np.float32(0.5), coarse)
+                mean_taken &= (xs % spacing != 0) | (ys % spacing != 0)
+                assert (value[ys, xs, 3][~mean_taken] == 0).all() and (~mean_taken).mean() > 0.5
             else:
                 assert (value[..., 3][inside] > 0).any()
         finally:
@@ -314,7 +323,6 @@ def test_the_glsl_takes_the_records_the_numpy_twin_takes(pair):
     choice (traced or reused, and which point) at 99.5% of the pixels at least (float32 ties between
     records equally near, and the last bits of the projections, may differ)."""
     from pyramid.samplers.reuse import DEFINES
-    from pyramid.samplers.scene_reference import SceneReferenceSampler
 
     p = pair(period=4)
     p.p_reuse.render(W, H, 1.0)
@@ -327,6 +335,15 @@ def test_the_glsl_takes_the_records_the_numpy_twin_takes(pair):
     twin = SceneReferenceSampler(p.with_reuse)
     taken, v_ref, pt_ref = twin.reuse_lookup(xs + np.float32(0.5), ys + np.float32(0.5), prev, uniforms, DEFINES)
     gl_taken = value[ys, xs, 3] > 0
+    # Not the finer levels' samples that took the coarsest level's mean (they record it, of the age of the
+    # oldest record in it: samplers/scene_reference.py coarse_indirect tells which they are).
+    coarse = p.with_reuse.read_coarse_records()
+    spacing = int(coarse["spacing"])
+    fine = (xs % spacing != 0) | (ys % spacing != 0)
+    mean_taken, _ = twin.coarse_indirect(xs + np.float32(0.5), ys + np.float32(0.5), coarse)
+    own = ~(fine & mean_taken)
+    assert own.mean() > 0.5
+    xs, ys, taken, v_ref, pt_ref, gl_taken = (a[own] for a in (xs, ys, taken, v_ref, pt_ref, gl_taken))
     assert gl_taken.mean() > 0.5 and (~gl_taken).any()  # reused, and traced (the refreshed blocks, what was hidden)
     same = (taken == gl_taken) & np.where(taken, np.all(pt_ref == point[ys, xs], -1), True)
     assert same.mean() >= 0.995, same.mean()
