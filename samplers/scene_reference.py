@@ -701,17 +701,15 @@ class SceneReferenceSampler:
         """:meth:`sample` for the samples of a nested pyramid's ``level`` (core/sampler.py): the coarsest
         level's (``first``) record their indirect light, the finer levels' take it where
         scene_sampler.glsl's coarse_indirect does (at a threshold above 0)."""
-        if first:
-            self._coarse = None
-        if not self.s.takes_coarse(threshold):
-            return self.sample(x, y)
+        takes = self.s.takes_coarse(threshold)
         if first:
             shape = (level.height, level.width)
-            self._coarse = {"spacing": F32(level.spacing), "value": np.zeros((*shape, 3), F32),
-                            "point": np.zeros((*shape, 3), F32), "id": np.full(shape, NONE, np.uint32),
-                            "normal": np.zeros((*shape, 3), F32)}
-            return self._sample(x, y, less_base=True, record=True)
-        return self._sample(x, y, less_base=True, coarse=self._coarse)
+            self._coarse = None if not takes else {
+                "spacing": F32(level.spacing), "value": np.zeros((*shape, 3), F32),
+                "point": np.zeros((*shape, 3), F32), "id": np.full(shape, NONE, np.uint32),
+                "normal": np.zeros((*shape, 3), F32)}
+            return self._sample(x, y, less_base=True, record=takes)
+        return self._sample(x, y, less_base=True, coarse=self._coarse if takes else None)
 
     def coarse_indirect(self, x, y, records):
         """Which samples at output positions (x, y) of a finer level take the coarsest level's indirect light
@@ -778,10 +776,13 @@ class SceneReferenceSampler:
         s = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
         roughness = self.mats[s["material"], 2, 1]
         D, S = self._direct(s, -d[h], roughness)
-        indirect = self._indirect(s)
-        if coarse is not None:
-            taken, light = self._coarse_indirect(x[h], y[h], o[h], d[h], s, coarse)
-            indirect = np.where(taken[:, None], light, indirect)
+        if coarse is None:
+            indirect = self._indirect(s)
+        else:  # (traced only where the records' mean is not taken)
+            taken, indirect = self._coarse_indirect(x[h], y[h], o[h], d[h], s, coarse)
+            traced = np.flatnonzero(~taken)
+            if len(traced):
+                indirect[traced] = self._indirect({k: v[traced] for k, v in s.items()})
         if record:
             c = self._coarse
             q = np.rint((np.stack([x[h], y[h]], -1) - F32(0.5)) / c["spacing"]).astype(np.int64)

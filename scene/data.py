@@ -331,7 +331,6 @@ def pack_materials(materials: list) -> np.ndarray:
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
 
-    bits = int_bits
 
     def uv(k, transform):  # a UV transform (a, b, c, d, e, f) as (a, b, d, e) in vec4 k and (c, f) in k + 1
         a, b, c, d, e, f = transform
@@ -341,21 +340,21 @@ def pack_materials(materials: list) -> np.ndarray:
     for i, m in enumerate(mats):
         out[i, 0] = (*m.base_color[:3], m.alpha)
         out[i, 1, :3] = m.emission[:3]
-        out[i, 1, 3] = bits(m.texture)
+        out[i, 1, 3] = int_bits(m.texture)
         out[i, 2] = (m.metallic, m.roughness, 1.0 if m.alpha_from_texture else 0.0,
                      1.0 if m.vertex_color is not None else 0.0)
         uv(3, m.uv_transform)
-        out[i, 4, 2:] = (bits(m.mr_texture), m.mr_channels[0] + 8 * m.mr_channels[1])
+        out[i, 4, 2:] = (int_bits(m.mr_texture), m.mr_channels[0] + 8 * m.mr_channels[1])
         uv(5, m.mr_uv_transform)
         out[i, 6, 2:] = m.mr_scale
         uv(7, m.normal_uv_transform)
-        out[i, 8, 2:] = (bits(m.normal_texture), m.normal_strength)
+        out[i, 8, 2:] = (int_bits(m.normal_texture), m.normal_strength)
         uv(9, m.bump_uv_transform)
         out[i, 10, 2:] = (m.bump_distance, m.bump_strength)
-        out[i, 11, :3] = (bits(m.bump_texture), m.bump_channel, stored_specular(m.specular))
+        out[i, 11, :3] = (int_bits(m.bump_texture), m.bump_channel, stored_specular(m.specular))
         out[i, 12, :2] = (min(max(m.transmission, 0.0), 1.0), max(m.ior, 1.0))
         uv(13, m.emission_uv_transform)
-        out[i, 14, 2] = bits(m.emission_texture)
+        out[i, 14, 2] = int_bits(m.emission_texture)
     return out
 
 
