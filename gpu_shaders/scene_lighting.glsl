@@ -467,8 +467,8 @@ struct Mirror {
 Mirror surface_mirror(Surface s, vec3 d, vec3 base, float metallic, float roughness) {
     Mirror m;
     float nv = max(dot(s.ns, -d), 1e-4);
-    vec2 ab = env_brdf(roughness, nv);
-    m.weight = layer_reflectance(ab, base, metallic, material_specular(s.material));
+    m.weight = layer_reflectance(env_brdf(roughness, nv), roughness, base, metallic,
+                                 material_specular(s.material));
     m.r = reflect(d, s.ns);
     if (dot(m.r, s.ng) <= 0.0) m.r = reflect(d, s.ng);  // (a view from behind ng: no normal reflects it off)
     m.sky = world_reflection(s.ns, m.r, roughness);

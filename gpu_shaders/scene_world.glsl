@@ -9,6 +9,8 @@
 // the irradiance map) and SCENE_ENV_PEAK_W, SCENE_ENV_PEAK_H (its grid), SCENE_ENV_CLAMP (the luminance
 // where the rest ends).
 
+#include "specular.glsl"
+
 uniform mat3 world_direction_matrix;  // world direction -> the image's (the Mapping node's rotation and scale)
 
 #if SCENE_HAS_ENVIRONMENT
@@ -142,34 +144,4 @@ vec3 world_reflection(vec3 n, vec3 r, float roughness) {
 #else
     return world_color;
 #endif
-}
-
-// The split-sum environment BRDF of GGX as a fit (Karis 2014, "Physically Based Shading on Mobile"): the
-// fraction of the prefiltered radiance reflected is f0 * A + B.
-vec2 env_brdf(float roughness, float nv) {
-    const vec4 c0 = vec4(-1.0, -0.0275, -0.572, 0.022);
-    const vec4 c1 = vec4(1.0, 0.0425, 1.04, -0.04);
-    vec4 r = roughness * c0 + c1;
-    float a004 = min(r.x * r.x, exp2(-9.28 * nv)) * r.x + r.y;
-    return vec2(-1.04, 1.04) * a004 + r.zw;
-}
-
-// How much of the split-sum fit's grazing term B a dielectric of F0 `specular` keeps: all of it from F0
-// 0.04 (IOR 1.5) up, less below, down to nothing at F0 0 (Specular IOR Level 0, or IOR 1: Cycles then
-// reflects nothing, where the fit would still give B towards grazing angles).
-float specular_grazing(float specular) { return min(specular * 25.0, 1.0); }
-
-// The specular layer's reflectance from env_brdf's (A, B): f0 A + B for a metal (f0 its base colour), and
-// for a dielectric of F0 `specular` specular A + B specular_grazing(specular); mixed by metallic.
-vec3 layer_reflectance(vec2 ab, vec3 base, float metallic, float specular) {
-    return layer_f0(base, metallic, specular) * ab.x + ab.y * mix(specular_grazing(specular), 1.0, metallic);
-}
-
-// The share of the light that a dielectric's diffuse base gets under its specular layer (F0 `specular`),
-// seen at cosine nv: 1 - the layer's directional albedo (the split-sum fit), as Cycles' Principled BSDF
-// layers the two. It darkens the diffuse towards grazing angles: a glossy floor seen far off by about a
-// quarter, which the composite without it showed that much brighter than Cycles.
-float diffuse_layer(float roughness, float nv, float specular) {
-    vec2 ab = env_brdf(roughness, max(nv, 1e-4));
-    return 1.0 - (specular * ab.x + ab.y * specular_grazing(specular));
 }

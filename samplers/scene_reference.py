@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core import specular as specular_table
 from ..core.bvh import offset_ray_origin, trace_reference
 from ..core.guide import NONE, decode_normal, encode_guide, same_surface, same_surface_cos, surface_ids
 from ..core.metrics import hash_u32
@@ -162,17 +163,40 @@ def specular_brdf(n, v, lv, roughness):
     return (D * F32(0.5) / (gv + gl)).astype(F32)
 
 
+_SPECULAR_TABLE, _SPECULAR_E_AVG, _SPECULAR_BLEND_MEAN = specular_table.read_table()
+
+
 def env_brdf(roughness, nv):
-    """(n, 2): scene_world.glsl env_brdf (Karis 2014), the split-sum fit: reflected = f0 * A + B."""
-    c0 = np.array([-1.0, -0.0275, -0.572, 0.022], F32)
-    c1 = np.array([1.0, 0.0425, 1.04, -0.04], F32)
-    r = np.asarray(roughness, F32)[:, None] * c0 + c1
-    a004 = np.minimum(r[:, 0] * r[:, 0], np.exp2(F32(-9.28) * nv)) * r[:, 0] + r[:, 1]
-    return (np.array([-1.04, 1.04], F32) * a004[:, None] + r[:, 2:]).astype(F32)
+    """(n, 4): scene_world.glsl env_brdf, core/specular.py's split sums (a dielectric's A, B, a metal's A,
+    B) at each roughness and view cosine, bilinear between the table's points."""
+    n = len(_SPECULAR_E_AVG)
+    x = np.clip(np.asarray(roughness, F32), 0, 1) * F32(n - 1)
+    y = np.clip(np.asarray(nv, F32), 0, 1) * F32(n - 1)
+    i, j = np.minimum(x.astype(np.int32), n - 2), np.minimum(y.astype(np.int32), n - 2)
+    fx, fy = (x - i.astype(F32))[:, None], (y - j.astype(F32))[:, None]
+    t = _SPECULAR_TABLE
+    lo = t[i, j] * (1 - fy) + t[i, j + 1] * fy
+    hi = t[i + 1, j] * (1 - fy) + t[i + 1, j + 1] * fy
+    return (lo * (1 - fx) + hi * fx).astype(F32)
+
+
+def specular_e_avg(roughness):
+    """(n,): scene_world.glsl specular_e_avg, the lobe's mean albedo without Fresnel."""
+    n = len(_SPECULAR_E_AVG)
+    x = np.clip(np.asarray(roughness, F32), 0, 1) * F32(n - 1)
+    i = np.minimum(x.astype(np.int32), n - 2)
+    f = x - i.astype(F32)
+    return (_SPECULAR_E_AVG[i] * (1 - f) + _SPECULAR_E_AVG[i + 1] * f).astype(F32)
+
+
+def multiscatter_gain(e, e_avg, f_avg):
+    """scene_world.glsl multiscatter_gain (core/specular.py's, in float32 with its guard)."""
+    f_ms = f_avg * e_avg / (1 - f_avg * (1 - e_avg))
+    return (1 + f_ms * ((1 - e) / np.maximum(e, F32(1e-4)))).astype(F32)
 
 
 def specular_grazing(specular):
-    """scene_world.glsl specular_grazing: the share of the fit's grazing term B a dielectric of F0
+    """scene_world.glsl specular_grazing: the share of the split sums' grazing term B a dielectric of F0
     ``specular`` keeps (all from 0.04 up)."""
     return np.minimum(np.asarray(specular, F32) * F32(25), F32(1)).astype(F32)
 
@@ -184,19 +208,31 @@ def layer_f0(base, metallic, specular):
     return (np.asarray(specular, F32)[:, None] * (1 - m) + base * m).astype(F32)
 
 
-def layer_reflectance(ab, base, metallic, specular):
-    """(n, 3): scene_world.glsl layer_reflectance, the specular layer's reflectance from env_brdf's (A, B)."""
+def dielectric_reflectance(ab, roughness, specular):
+    """(n,): scene_world.glsl dielectric_reflectance, a dielectric layer's reflectance of F0 ``specular``."""
+    sp = np.asarray(specular, F32)
+    f90 = specular_grazing(sp)
+    f_avg = sp * (1 - F32(_SPECULAR_BLEND_MEAN)) + f90 * F32(_SPECULAR_BLEND_MEAN)
+    gain = multiscatter_gain(ab[:, 2] + ab[:, 3], specular_e_avg(roughness), f_avg)
+    return ((sp * ab[:, 0] + f90 * ab[:, 1]) * gain).astype(F32)
+
+
+def layer_reflectance(ab, roughness, base, metallic, specular):
+    """(n, 3): scene_world.glsl layer_reflectance, the specular layer's reflectance from env_brdf's split
+    sums: the dielectric's mixed by metallic with the metal's."""
     m = np.asarray(metallic, F32)[:, None]
-    grazing = specular_grazing(np.asarray(specular, F32)[:, None])
-    return (layer_f0(base, metallic, specular) * ab[:, :1] + ab[:, 1:] * (grazing * (1 - m) + m)).astype(F32)
+    e = (ab[:, 2] + ab[:, 3])[:, None]
+    metal = (base * ab[:, 2:3] + ab[:, 3:]) * multiscatter_gain(e, specular_e_avg(roughness)[:, None],
+                                                                 base + (1 - base) / F32(21))
+    return (dielectric_reflectance(ab, roughness, specular)[:, None] * (1 - m) + metal * m).astype(F32)
 
 
 def diffuse_layer(roughness, nv, specular):
     """(n,): scene_world.glsl diffuse_layer, the share of light the diffuse base gets under the specular
-    layer of F0 ``specular``: 1 - (specular A + B specular_grazing(specular))."""
+    layer of F0 ``specular``: 1 - dielectric_reflectance."""
+    roughness = np.asarray(roughness, F32)
     ab = env_brdf(roughness, np.maximum(nv, F32(1e-4)))
-    sp = np.asarray(specular, F32)
-    return (F32(1) - (sp * ab[:, 0] + ab[:, 1] * specular_grazing(sp))).astype(F32)
+    return (F32(1) - dielectric_reflectance(ab, roughness, specular)).astype(F32)
 
 
 def surface_shares(layer, metallic, specular):
@@ -484,8 +520,8 @@ class SceneReferenceSampler:
     def _mirror(self, s, d, base, metallic, roughness):
         """scene_lighting.glsl surface_mirror: (weight, mirror direction, ray origin, blurred world, rough)."""
         nv = np.maximum(_dot(s["ns"], -d), F32(1e-4))
-        ab = env_brdf(roughness, nv)
-        weight = layer_reflectance(ab, base, metallic, self.mats[s["material"]][:, 11, 2])
+        specular = self.mats[s["material"]][:, 11, 2]
+        weight = layer_reflectance(env_brdf(roughness, nv), roughness, base, metallic, specular)
         r = _reflect(d, s["ns"])
         into = _dot(r, s["ng"]) <= 0
         r[into] = _reflect(d[into], s["ng"][into])
