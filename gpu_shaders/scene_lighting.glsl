@@ -367,6 +367,67 @@ float bounce_roughness(float roughness, float cos_in) {
     return max(roughness, sqrt(alpha));
 }
 
+#if SCENE_INDIRECT == 2
+// The diffuse bounce at surface s from n rays (cosine-distributed about its normal, the pattern rotated by
+// rot): the world's share, its irradiance map at the normal times the fraction of the world's light along
+// the rays that the scene lets through, plus what the rays that hit a surface bring back. That is what a
+// path tracer's light sample there finds: the lights' direct light (diffuse and specular, its lobe blurred
+// as Cycles' Filter Glossy does after a diffuse bounce: bounce_roughness) and the world's through one more
+// ray (rotated by rot_w; the world lighting a wall that lights the floor), and its emission unless the
+// emitters are a light (then direct_light counted them already).
+// With `glossy`, the bounce point also reflects what is around it (a glossy bounce after the diffuse one,
+// as Cycles' one of each allows): its specular layer's reflectance (bounce_roughness' lobe) times the mean
+// radiance of what the n rays saw around s, the world where they escaped and the bounce points' diffuse
+// light and emission where they hit (not their specular of the lights: that is what the bounce points
+// reflect themselves, no surroundings): the bounce points' surroundings taken as those of s, with no ray of
+// their own. Without it a room's ceiling, lit by the floor and walls alone, was 6 to 8% darker than
+// Cycles' with one glossy bounce (a rough floor seen from the ceiling at grazing angles reflects 10 to 20% of
+// what reaches it), and the interior's FLIP against Cycles 0.061 instead of 0.047.
+vec3 bounce_light(Surface s, vec2 pos, int n, vec2 rot, vec2 rot_w, bool glossy) {
+    vec3 seen = vec3(0.0), all = vec3(0.0), bounced = vec3(0.0), around = vec3(0.0), reflectance = vec3(0.0);
+    vec3 o = offset_ray_origin(s.p, s.ng);
+    int above = 0;
+    for (int k = 0; k < n; ++k) {
+        vec3 dir = cosine_direction(s.n, pattern_point(k, n, rot));
+        vec3 sky = world_diffuse_radiance(dir);
+        all += sky;
+        if (dot(dir, s.ng) <= 0.0) continue;  // below the true surface: blocked by it
+        ++above;
+        Surface b;
+        if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) {
+            seen += sky;
+            continue;
+        }
+        vec2 mr = surface_metal_rough(b);
+        float roughness = bounce_roughness(mr.y, dot(s.n, dir));
+        vec3 Db;
+        float Sb;
+        direct_light(b, -dir, roughness, pos, k, Db, Sb);
+#if SCENE_WORLD_LIT
+        vec3 wd = cosine_direction(b.n, pattern_point(k, n, rot_w));
+        if (dot(wd, b.ng) > 0.0 && !scene_occluded(offset_ray_origin(b.p, b.ng), wd, 0.0, SCENE_INF))
+            Db += world_diffuse_radiance(wd);
+#endif
+#if SCENE_HAS_EMITTERS
+        vec3 emission = vec3(0.0);
+#else
+        vec3 emission = surface_emission(b);
+#endif
+        vec4 base = surface_base(b);
+        float specular = material_specular(b.material);
+        vec3 lit = scene_composite(b, dir, base, mr, emission, vec4(Db, 0.0), vec3(0.0)).rgb;
+        bounced += lit + layer_f0(base.rgb, mr.x, specular) * max(Sb, 0.0);
+        if (glossy) {
+            around += lit;
+            reflectance += layer_reflectance(env_brdf(roughness, max(dot(b.ns, -dir), 1e-4)), roughness, base.rgb,
+                                             mr.x, specular);
+        }
+    }
+    if (glossy && above > 0) bounced += reflectance * ((seen + around) / float(above));
+    return world_irradiance(s.n) * light_ratio(seen, all) + bounced / float(n);
+}
+#endif
+
 // The expensive channel's contribution to D at a surface. The world's share is its irradiance map at the
 // normal (exact for a surface that sees the whole sky) times the fraction of the world's light along the
 // rays that the scene lets through (a ratio estimate: a few rays cannot find a small bright sun in an
@@ -381,87 +442,52 @@ vec3 indirect_light(Surface s, vec2 pos) {
 #elif SCENE_INDIRECT == 1
     return world_light_seen(s, pattern_rotation(pos, 1u), SCENE_INDIRECT_SAMPLES, ao_distance);
 #else
-    vec2 rot = pattern_rotation(pos, 1u);
-    vec3 seen = vec3(0.0), all = vec3(0.0), bounced = vec3(0.0);
-    vec2 rot_w = pattern_rotation(pos, 3u);
-    vec3 o = offset_ray_origin(s.p, s.ng);
-    for (int k = 0; k < SCENE_INDIRECT_SAMPLES; ++k) {
-        vec3 dir = cosine_direction(s.n, pattern_point(k, SCENE_INDIRECT_SAMPLES, rot));
-        vec3 sky = world_diffuse_radiance(dir);
-        all += sky;
-        if (dot(dir, s.ng) <= 0.0) continue;  // below the true surface: blocked by it
-        Surface b;
-        if (!scene_trace(o, dir, 0.0, SCENE_INF, b)) {
-            seen += sky;
-            continue;
-        }
-        // What the bounce point sends back: its diffuse colour and its specular of the lights (as a path
-        // tracer's light sample at a bounce weighs the whole surface), its lobe blurred as Cycles' Filter
-        // Glossy does after a diffuse bounce (bounce_roughness), and its emission unless the emitters are
-        // a light (then direct_light counted them already). No mirror ray from a bounce (one bounce).
-        vec2 mr = surface_metal_rough(b);
-        vec3 Db;
-        float Sb;
-        direct_light(b, -dir, bounce_roughness(mr.y, dot(s.n, dir)), pos, k, Db, Sb);
-#if SCENE_WORLD_LIT
-        vec3 wd = cosine_direction(b.n, pattern_point(k, SCENE_INDIRECT_SAMPLES, rot_w));
-        if (dot(wd, b.ng) > 0.0 && !scene_occluded(offset_ray_origin(b.p, b.ng), wd, 0.0, SCENE_INF))
-            Db += world_diffuse_radiance(wd);
-#endif
-#if SCENE_HAS_EMITTERS
-        vec3 emission = vec3(0.0);
-#else
-        vec3 emission = surface_emission(b);
-#endif
-        bounced += scene_composite(b, dir, surface_base(b), mr, emission, vec4(Db, Sb), vec3(0.0)).rgb;
-    }
-    return world_irradiance(s.n) * light_ratio(seen, all) + bounced / float(SCENE_INDIRECT_SAMPLES);
+    vec2 rot = pattern_rotation(pos, 1u), rot_w = pattern_rotation(pos, 3u);
+    return bounce_light(s, pos, SCENE_INDIRECT_SAMPLES, rot, rot_w, true);
 #endif
 }
 
-// What surface s, seen along d, reflects in its mirror direction, times the split-sum reflectance of its
-// lobe (one glossy bounce; the lobe is sampled for occlusion only): the world, from the level the roughness
-// blurs it to, or the surface the ray hits, whose diffuse light stands for its radiance there (its direct
-// light, one shadow ray per light, and the world's irradiance unoccluded), plus its emission. One ray shows a sharp
-// image of what it hits, right for a smooth surface only: from roughness REFLECTION_SHARP on, the hit gives
-// way to the blurred world, which a rough lobe averages over, but never entirely (REFLECTION_ROUGH lies past
-// the largest roughness, 1, where the hit keeps 0.29): for a rough lobe the mirror ray stands for what
-// occludes the world in it (the floor in the lower half of a metal sphere, an object beside a metal
-// floor), which the blurred world alone shows as sky. (Ending the blend at 0.4, the fidelity corpus gave
-// FLIP 0.284 on its metals scene and 0.254 under a sunny HDRI; with it 0.257 and 0.213; the interior's
-// rough walls 0.147 -> 0.115.) From REFLECTION_SHARP on, the hit stands only for the share of the lobe
-// that the scene blocks (lobe_blocked_share), the blurred world for the rest.
+// What surface s, seen along d, reflects in its mirror direction, times the reflectance of its lobe (one
+// glossy bounce; the lobe is sampled for occlusion only): the world, from the level the roughness blurs
+// it to, or the surface the ray hits, whose diffuse light stands for its radiance there (hit_light: its
+// direct light, one shadow ray per light, and hit_indirect_light), plus its emission. One ray shows a sharp
+// image of what it hits, right for a smooth surface only: from roughness REFLECTION_SHARP on, the hit
+// stands only for the share of the lobe that the scene blocks (lobe_blocked_share), the blurred world for
+// the rest. (A blend from the hit towards the blurred world by roughness, at 0.71 for roughness 1, made up
+// for hits that lacked their bounce light; with it, a room's walls and floor reflected the sky where they
+// see walls: 2 to 6% too blue against Cycles, FLIP 0.062 on the interior, 0.047 without.)
 // Defines: SCENE_REFLECTIONS (the world or an emitter has light to reflect), SCENE_WORLD_LIT (the world
 // is not black).
 const float REFLECTION_SHARP = 0.1;
-const float REFLECTION_ROUGH = 1.5;
-// The world's light at the surface a mirror ray hits: with the diffuse bounce, what the scene lets through
-// to it along HIT_WORLD_RAYS rays; with ambient occlusion or none, the world's irradiance unoccluded (as
+// The light at the surface b a mirror ray hits besides the lights' direct light: with the diffuse bounce,
+// bounce_light's from HIT_RAYS rays, the world's light that the scene lets through to b and what the
+// surfaces around b bring back (the path of a glossy bounce then a diffuse one, as Cycles' one of each
+// allows; none more after it); with ambient occlusion or none, the world's irradiance unoccluded (as
 // cheap as the pixel's own estimate). Unoccluded, it lit the walls of a room as if they stood outside,
 // several times what reaches them: reflected in a glossy floor, that was the floor's largest error against
-// Cycles. 16 rays at a sharp surface's pixel: with 4, a lit floor reflected in a sharp coat or a chrome
-// sphere showed as speckle (each pixel traces its own mirror ray, and no filter sees what it brings back; the
-// interior at 640x400 took no measurably longer). Four times as many at a reflection grid anchor (one pixel
-// in 16), whose noise the grid's interpolation spreads into blotches 4 pixels wide (the floor in a rough
-// chrome sphere's lower half).
-const int HIT_WORLD_RAYS = 16;
-vec3 hit_world_light(Surface b, vec2 pos, int rays) {
-#if !SCENE_WORLD_LIT
-    return vec3(0.0);
-#elif SCENE_INDIRECT == 2
-    return world_light_seen(b, pattern_rotation(pos, 2u), rays, SCENE_INF);
-#else
+// Cycles. Without the bounce, a room's reflections lacked their walls' bounce light (with the blend towards
+// the blurred world gone, the interior's walls and floor were 3 to 8% darker than Cycles). 16 rays: with 4,
+// a lit floor reflected in a sharp coat or a chrome sphere showed as speckle (each pixel traces its own
+// mirror ray, and no filter sees what it brings back). As many at a reflection grid anchor (one pixel in
+// 16): four times as many, which the world's rays alone had needed against blotches in a rough chrome
+// sphere's reflected floor, changed the corpus's FLIP by 0.001 with the bounce, and took the interior at
+// 640x400 from about 1.0 to 1.3 s.
+const int HIT_RAYS = 16;
+vec3 hit_indirect_light(Surface b, vec2 pos) {
+#if SCENE_INDIRECT == 2
+    return bounce_light(b, pos, HIT_RAYS, pattern_rotation(pos, 2u), pattern_rotation(pos, 5u), false);
+#elif SCENE_WORLD_LIT
     return world_irradiance(b.n);
+#else
+    return vec3(0.0);
 #endif
 }
 // The parts of the mirror reflection that belong to the surface point and not to what the ray hits: the
-// lobe's reflectance (weight), the mirror direction, the blurred world there and how far the roughness
-// lets the world replace the hit.
+// lobe's reflectance (weight), the mirror direction and the blurred world there.
 struct Mirror {
     vec3 weight;
     vec3 r;
     vec3 sky;
-    float rough;
 };
 
 Mirror surface_mirror(Surface s, vec3 d, vec3 base, float metallic, float roughness) {
@@ -472,7 +498,6 @@ Mirror surface_mirror(Surface s, vec3 d, vec3 base, float metallic, float roughn
     m.r = reflect(d, s.ns);
     if (dot(m.r, s.ng) <= 0.0) m.r = reflect(d, s.ng);  // (a view from behind ng: no normal reflects it off)
     m.sky = world_reflection(s.ns, m.r, roughness);
-    m.rough = smoothstep(REFLECTION_SHARP, REFLECTION_ROUGH, roughness);
     return m;
 }
 
@@ -506,32 +531,30 @@ float lobe_blocked_share(Surface s, vec3 d, float roughness, vec2 pos) {
 }
 
 // What surface b, hit by a ray along dir from a reflecting or transmitting surface, sends back along it:
-// its diffuse and specular light of the lights (one shadow ray each) and its world light (`world`),
-// composited.
-vec3 hit_light(Surface b, vec3 dir, vec2 pos, vec3 world) {
+// its diffuse and specular light of the lights (one shadow ray each) and the rest of the light that
+// reaches it (`indirect`: hit_indirect_light, or the world's irradiance), composited.
+vec3 hit_light(Surface b, vec3 dir, vec2 pos, vec3 indirect) {
     vec3 Db;
     float Sb;
     vec2 mr = surface_metal_rough(b);
     direct_light(b, -dir, mr.y, pos, 0, Db, Sb);
-    Db += world;
+    Db += indirect;
     return scene_composite(b, dir, surface_base(b), mr, surface_emission(b), vec4(Db, Sb), vec3(0.0)).rgb;
 }
 
 // The radiance that the mirror ray of m from s (seen along d, of `roughness`) brings back from the surface
-// it hits (its diffuse and specular light of the lights, one shadow ray each, and its world light), how far
+// it hits (its diffuse and specular light of the lights, one shadow ray each, and its indirect light), how far
 // that is (t) and the share of the lobe that it stands for (1 below REFLECTION_SHARP, else
-// lobe_blocked_share); false where it escapes to the world (or the world replaces the hit entirely), with
-// share 0.
-bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, int world_rays, out vec3 hit, out float t,
-                out float share) {
+// lobe_blocked_share); false where it escapes to the world, with share 0.
+bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3 hit, out float t, out float share) {
     Surface b;
     hit = vec3(0.0);
     t = 0.0;
     share = 0.0;
-    if (m.rough >= 1.0 || !scene_trace(offset_ray_origin(s.p, s.ng), m.r, 0.0, SCENE_INF, b)) return false;
+    if (!scene_trace(offset_ray_origin(s.p, s.ng), m.r, 0.0, SCENE_INF, b)) return false;
     t = b.t;
     share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
-    hit = hit_light(b, m.r, pos, hit_world_light(b, pos, world_rays));
+    hit = hit_light(b, m.r, pos, hit_indirect_light(b, pos));
     return true;
 }
 
@@ -598,7 +621,7 @@ float surface_diffuse_share(Surface s, vec3 d, float roughness, float specular) 
 vec3 mirror_reflection(Mirror m, vec3 hit) {
     // precise: rounded as written, so that a composite from the kept value (scene_sampler.glsl) is the
     // composite that computed it, bit for bit (no multiply-add fused across the two)
-    precise vec3 reflected = m.weight * mix(hit, m.sky, m.rough);
+    precise vec3 reflected = m.weight * hit;
     return reflected;
 }
 
@@ -607,7 +630,7 @@ vec3 surface_reflection(Surface s, vec3 d, vec3 base, float metallic, float roug
     Mirror m = surface_mirror(s, d, base, metallic, roughness);
     vec3 hit;
     float t, share;
-    if (!mirror_hit(s, d, m, roughness, pos, HIT_WORLD_RAYS, hit, t, share)) {
+    if (!mirror_hit(s, d, m, roughness, pos, hit, t, share)) {
         precise vec3 reflected = m.weight * m.sky;
         return reflected;
     }

@@ -451,8 +451,7 @@ vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
     guide = surface_guide(s);
     vec3 hit;
     float t, share;
-    mirror_hit(s, d, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), mr.y, vec2(pixel) + 0.5,
-               4 * HIT_WORLD_RAYS, hit, t, share);  // (anchors: 4x the pixels' world rays)
+    mirror_hit(s, d, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), mr.y, vec2(pixel) + 0.5, hit, t, share);
     vec3 o1, d1;
     float tmax1;
     camera_ray(vec2(pixel) + vec2(1.5, 0.5), o1, d1, tmax1);
@@ -570,17 +569,11 @@ vec4 store_pixel_surface(ivec2 pixel, out Surface s, out vec4 base, out vec4 lig
 }
 
 #if SCENE_RASTER_PRIMARY
-// pixel_reflection where it needs no ray (r): from the grid, or the world alone where the lobe's blend
-// towards it is whole (mirror_hit traces nothing there); false where the pixel traces its mirror ray.
+// pixel_reflection where it needs no ray (r): from the grid, or none where nothing reflects; false where the
+// pixel traces its mirror ray.
 bool untraced_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic, float roughness, out vec3 r) {
     if (grid_reflection(pixel, s, d, base, metallic, roughness, r)) return true;
-#if SCENE_REFLECTIONS
-    Mirror m = surface_mirror(s, d, base, metallic, roughness);
-    if (m.rough < 1.0) return false;
-    precise vec3 reflected = m.weight * m.sky;  // (surface_reflection's, where mirror_hit returns false)
-    r = reflected;
-#endif
-    return true;
+    return SCENE_REFLECTIONS == 0;  // (grid_reflection left r 0)
 }
 
 // store_pixel_surface where the pixel needs no traced ray: 1 it stored a surface (s), 0 the background; -1 it

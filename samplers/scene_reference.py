@@ -41,7 +41,7 @@ from .scene import COARSE_DEFINES, INDIRECT_MODES, OUTLINE_OFFSETS, SPECULAR_SAM
 
 F32 = np.float32
 PI = F32(3.14159265358979)
-REFLECTION_SHARP, REFLECTION_ROUGH = 0.1, 1.5  # scene_lighting.glsl: surface_reflection
+REFLECTION_SHARP = 0.1  # scene_lighting.glsl: surface_reflection
 LOBE_RAYS = 8  # scene_lighting.glsl: lobe_blocked_share
 NO_DEPTH = F32(1e10)
 
@@ -518,7 +518,7 @@ class SceneReferenceSampler:
         return (self.world * self.maps.irradiance_at(n)).astype(F32)
 
     def _mirror(self, s, d, base, metallic, roughness):
-        """scene_lighting.glsl surface_mirror: (weight, mirror direction, ray origin, blurred world, rough)."""
+        """scene_lighting.glsl surface_mirror: (weight, mirror direction, ray origin, blurred world)."""
         nv = np.maximum(_dot(s["ns"], -d), F32(1e-4))
         specular = self.mats[s["material"]][:, 11, 2]
         weight = layer_reflectance(env_brdf(roughness, nv), roughness, base, metallic, specular)
@@ -531,11 +531,9 @@ class SceneReferenceSampler:
             sky = self._world_radiance(look, lod)
         else:
             sky = self._world_radiance(r, np.zeros(len(d), F32))
-        x = np.clip((roughness - F32(REFLECTION_SHARP)) / F32(REFLECTION_ROUGH - REFLECTION_SHARP), 0, 1)
-        rough = (x * x * (3 - 2 * x)).astype(F32)
-        return weight, r, o, sky, rough
+        return weight, r, o, sky
 
-    def _mirror_hit(self, s, d, o, r, rough, roughness):
+    def _mirror_hit(self, s, d, o, r, roughness):
         """scene_lighting.glsl mirror_hit: the radiance the mirror rays of surfaces ``s`` seen along ``d``
         bring back, where they hit, the share of the lobe the hit stands for (1 below REFLECTION_SHARP, else
         :meth:`_lobe_blocked_share`; 0 where they escape) and how far away (0 where they escape)."""
@@ -543,9 +541,8 @@ class SceneReferenceSampler:
         found = np.zeros(len(o), bool)
         share = np.zeros(len(o), F32)
         dist = np.zeros(len(o), F32)
-        traced = np.flatnonzero(rough < 1)
-        hit = self._trace(o[traced], r[traced], 0.0, np.inf)
-        h = traced[hit["instance"] >= 0]
+        hit = self._trace(o, r, 0.0, np.inf)
+        h = np.flatnonzero(hit["instance"] >= 0)
         hit = {k: v[hit["instance"] >= 0] for k, v in hit.items()}
         if len(h):
             colour[h] = self._hit_light(self._surface(o[h], r[h], hit), r[h])
@@ -664,13 +661,12 @@ class SceneReferenceSampler:
         """scene_lighting.glsl surface_reflection."""
         if not self.reflections:
             return np.zeros((len(d), 3), F32)
-        weight, r, o, sky, rough = self._mirror(s, d, base, metallic, roughness)
+        weight, r, o, sky = self._mirror(s, d, base, metallic, roughness)
         out = (weight * sky).astype(F32)
-        colour, found, share, _ = self._mirror_hit(s, d, o, r, rough, roughness)
+        colour, found, share, _ = self._mirror_hit(s, d, o, r, roughness)
         part = share < 1
         colour[part] = colour[part] * share[part, None] + sky[part] * (1 - share[part])[:, None]
-        f = rough[found, None]
-        out[found] = weight[found] * (colour[found] * (1 - f) + sky[found] * f)
+        out[found] = weight[found] * colour[found]
         return out
 
     def _indirect(self, s):
@@ -956,8 +952,8 @@ class SceneReferenceSampler:
             r = h[rough]
             s = {k: v[rough] for k, v in s.items()}
             m = m[rough]
-            _, ray, ro, _, blend = self._mirror(s, d[r], self._base(s, m), m[:, 2, 0], m[:, 2, 1])
-            colour, _, share, dist = self._mirror_hit(s, d[r], ro, ray, blend, m[:, 2, 1])
+            _, ray, ro, _ = self._mirror(s, d[r], self._base(s, m), m[:, 2, 0], m[:, 2, 1])
+            colour, _, share, dist = self._mirror_hit(s, d[r], ro, ray, m[:, 2, 1])
             value[r, :3] = colour * share[:, None]
             value[r, 3] = share
             guide[r] = self._surface_guide(s)
@@ -1008,11 +1004,10 @@ class SceneReferenceSampler:
         traced = ~use  # the pixels that trace their own mirror ray
         out = np.zeros((len(d), 3), F32)
         if use.any():
-            weight, _, _, sky, rough = self._mirror({k: v[use] for k, v in s.items()}, d[use], base[use],
-                                                    metallic[use], roughness[use])
+            weight, _, _, sky = self._mirror({k: v[use] for k, v in s.items()}, d[use], base[use],
+                                             metallic[use], roughness[use])
             hit = (acc[use] + (total[use] - hits[use])[:, None] * sky) / total[use, None]
-            f = rough[:, None]
-            out[use] = weight * (hit * (1 - f) + sky * f)
+            out[use] = weight * hit
         if traced.any():
             out[traced] = self._reflection({k: v[traced] for k, v in s.items()}, d[traced], base[traced],
                                            metallic[traced], roughness[traced])

@@ -63,9 +63,10 @@ def test_a_closed_room_under_a_bright_world_is_black(gl):
                    [], [], World((2.0, 2.0, 2.0)), _camera((0.0, -3.0, 2.5), (0.3, 1.0, 0.8), w, h))
     image = _render(sc, w, h, indirect_samples=16)
     assert np.isfinite(image).all()
-    # The rough walls' blend towards the blurred world keeps (smoothstep(0.1, 1.5, 0.12) = 6e-4) x their
-    # reflectance x W of it; everything else is 0. Unoccluded hits gave 0.8 x W x ~0.05 there.
-    assert image[..., :3].max() < 2e-3, image[..., :3].max()
+    # Every mirror ray and every ray of its lobe hits a wall, so no reflection shows the world (a blend of
+    # the rough walls' reflections towards the blurred world kept 6e-4 x their reflectance x W of it).
+    # Unoccluded hits gave 0.8 x W x ~0.05 there.
+    assert image[..., :3].max() < 1e-6, image[..., :3].max()
 
 
 def test_the_world_lights_the_ground_through_a_wall_it_lights(gl):
