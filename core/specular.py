@@ -1,6 +1,6 @@
 """The specular layer's directional albedo: how much of the light from all around a GGX lobe reflects
 towards the viewer, the table that gpu_shaders/specular_table.glsl holds and both render paths read
-(scene_world.glsl: specular_albedo; samplers/scene_reference.py mirrors it).
+(gpu_shaders/specular.glsl: env_brdf; samplers/scene_reference.py mirrors it).
 
 The split sum (Karis 2013) writes the albedo of a lobe with Schlick's Fresnel, F = f0 + (f90 - f0)
 (1 - v.h)^5, as f0 A + f90 B: A and B depend on the roughness and the view's cosine mu alone. They are
@@ -9,7 +9,7 @@ shades its specular lobes, at TABLE_SIZE x TABLE_SIZE points (roughness and mu f
 own tables). A + B is the lobe's albedo without Fresnel (E), and E_avg its cosine-weighted mean over mu:
 one scattering event loses 1 - E of the light, which Cycles' multiple-scattering GGX (the Principled
 BSDF's default) gives back in part, scaling the lobe by 1 + F_ms (1 - E) / E with F_ms = F_avg E_avg / (1 -
-F_avg (1 - E_avg)) and F_avg the lobe's mean Fresnel (multiscatter_gain).
+F_avg (1 - E_avg)) and F_avg the lobe's mean Fresnel (specular.glsl: multiscatter_gain).
 
 The fit the engine used before (Karis 2014, "Physically Based Shading on Mobile") is flat in mu at high
 roughness: a dielectric of roughness 0.9 reflected 2.3% of a uniform sky at every angle, where Cycles
@@ -97,7 +97,7 @@ def compute_table(size: int = TABLE_SIZE, n: int = QUADRATURE) -> tuple[np.ndarr
 
 def fresnel_blend_mean(n: int = 4096) -> float:
     """The cosine-weighted mean of _fresnel_blend, 2 * integral of s(mu) mu dmu: a dielectric layer's mean
-    Fresnel is f0 + (f90 - f0) times this (multiscatter_gain's F_avg)."""
+    Fresnel is f0 + (f90 - f0) times this (specular.glsl: multiscatter_gain's F_avg)."""
     mu = (np.arange(n) + 0.5) / n
     return float(np.mean(2.0 * _fresnel_blend(mu) * mu))
 
@@ -132,13 +132,6 @@ def read_table(path: Path = TABLE_PATH) -> tuple[np.ndarray, np.ndarray, float]:
     table = np.array([v.split(",") for v in vecs], np.float64).astype(np.float32).reshape(size, size, 4)
     e_avg = np.array(tail[tail.index("(") + 1:tail.index(")")].split(","), np.float64).astype(np.float32)
     return table, e_avg, blend
-
-
-def multiscatter_gain(e, e_avg, f_avg):
-    """The factor Cycles' multiple-scattering GGX scales a lobe by: 1 + F_ms (1 - E) / E, with F_ms =
-    F_avg E_avg / (1 - F_avg (1 - E_avg)) (microfacet_ggx_preserve_energy's)."""
-    f_ms = f_avg * e_avg / (1.0 - f_avg * (1.0 - e_avg))
-    return 1.0 + f_ms * (1.0 - e) / e
 
 
 if __name__ == "__main__":

@@ -155,7 +155,7 @@ vec3 layer_f0(vec3 base, float metallic, float specular) { return mix(vec3(specu
 
 // colour = albedo * D + F0 * S + reflection + emission of a surface with base colour base, metallic and
 // emission, lit by light (D rgb, S a); the albedo is the base colour times layer, the share of the light its
-// diffuse gets under the specular layer (scene_world.glsl: diffuse_layer), F0 the dielectric's specular
+// diffuse gets under the specular layer (specular.glsl: diffuse_layer), F0 the dielectric's specular
 // and the metal's base colour; reflection: the radiance it reflects in its mirror direction
 // (scene_lighting.glsl: surface_reflection).
 // Light is never negative; the pyramid's linear extrapolation past the frame's last row and column can

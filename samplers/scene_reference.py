@@ -167,7 +167,7 @@ _SPECULAR_TABLE, _SPECULAR_E_AVG, _SPECULAR_BLEND_MEAN = specular_table.read_tab
 
 
 def env_brdf(roughness, nv):
-    """(n, 4): scene_world.glsl env_brdf, core/specular.py's split sums (a dielectric's A, B, a metal's A,
+    """(n, 4): specular.glsl env_brdf, core/specular.py's split sums (a dielectric's A, B, a metal's A,
     B) at each roughness and view cosine, bilinear between the table's points."""
     n = len(_SPECULAR_E_AVG)
     x = np.clip(np.asarray(roughness, F32), 0, 1) * F32(n - 1)
@@ -181,7 +181,7 @@ def env_brdf(roughness, nv):
 
 
 def specular_e_avg(roughness):
-    """(n,): scene_world.glsl specular_e_avg, the lobe's mean albedo without Fresnel."""
+    """(n,): specular.glsl specular_e_avg, the lobe's mean albedo without Fresnel."""
     n = len(_SPECULAR_E_AVG)
     x = np.clip(np.asarray(roughness, F32), 0, 1) * F32(n - 1)
     i = np.minimum(x.astype(np.int32), n - 2)
@@ -190,26 +190,26 @@ def specular_e_avg(roughness):
 
 
 def multiscatter_gain(e, e_avg, f_avg):
-    """scene_world.glsl multiscatter_gain (core/specular.py's, in float32 with its guard)."""
+    """specular.glsl multiscatter_gain, in float32 with its guard."""
     f_ms = f_avg * e_avg / (1 - f_avg * (1 - e_avg))
     return (1 + f_ms * ((1 - e) / np.maximum(e, F32(1e-4)))).astype(F32)
 
 
 def specular_grazing(specular):
-    """scene_world.glsl specular_grazing: the share of the split sums' grazing term B a dielectric of F0
+    """specular.glsl specular_grazing: the share of the split sums' grazing term B a dielectric of F0
     ``specular`` keeps (all from 0.04 up)."""
     return np.minimum(np.asarray(specular, F32) * F32(25), F32(1)).astype(F32)
 
 
 def layer_f0(base, metallic, specular):
     """(n, 3): the specular layer's F0, the dielectric's ``specular`` mixed towards the base colour by
-    metallic (scene_surface.glsl scene_compose, scene_world.glsl layer_reflectance)."""
+    metallic (scene_surface.glsl scene_compose)."""
     m = np.asarray(metallic, F32)[:, None]
     return (np.asarray(specular, F32)[:, None] * (1 - m) + base * m).astype(F32)
 
 
 def dielectric_reflectance(ab, roughness, specular):
-    """(n,): scene_world.glsl dielectric_reflectance, a dielectric layer's reflectance of F0 ``specular``."""
+    """(n,): specular.glsl dielectric_reflectance, a dielectric layer's reflectance of F0 ``specular``."""
     sp = np.asarray(specular, F32)
     f90 = specular_grazing(sp)
     f_avg = sp * (1 - F32(_SPECULAR_BLEND_MEAN)) + f90 * F32(_SPECULAR_BLEND_MEAN)
@@ -218,7 +218,7 @@ def dielectric_reflectance(ab, roughness, specular):
 
 
 def layer_reflectance(ab, roughness, base, metallic, specular):
-    """(n, 3): scene_world.glsl layer_reflectance, the specular layer's reflectance from env_brdf's split
+    """(n, 3): specular.glsl layer_reflectance, the specular layer's reflectance from env_brdf's split
     sums: the dielectric's mixed by metallic with the metal's."""
     m = np.asarray(metallic, F32)[:, None]
     e = (ab[:, 2] + ab[:, 3])[:, None]
@@ -228,7 +228,7 @@ def layer_reflectance(ab, roughness, base, metallic, specular):
 
 
 def diffuse_layer(roughness, nv, specular):
-    """(n,): scene_world.glsl diffuse_layer, the share of light the diffuse base gets under the specular
+    """(n,): specular.glsl diffuse_layer, the share of light the diffuse base gets under the specular
     layer of F0 ``specular``: 1 - dielectric_reflectance."""
     roughness = np.asarray(roughness, F32)
     ab = env_brdf(roughness, np.maximum(nv, F32(1e-4)))
