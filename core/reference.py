@@ -224,13 +224,14 @@ def _fill(sampler, fine: Level, interp, sample, origin, config) -> LevelState:
     return LevelState(level=fine, values=values, bad=bad, sampled=sample, own=sample.copy(), origin=origin)
 
 
-def _take_samples(sampler, fine: Level, sample, values, bad, origin, storage, nested: float | None = None):
+def _take_samples(sampler, fine: Level, sample, values, bad, origin, storage, *, nested: bool = False,
+                  threshold: float = 0.0):
     """Ask the sampler for the pixels in ``sample`` and store them in place (value, bad, origin); ``nested``:
-    the threshold of a nested pyramid whose level this is (core/sampler.py: sample_level)."""
+    a level of a nested pyramid at ``threshold`` (core/sampler.py: sample_level)."""
     ii, jj = np.nonzero(sample)
     if ii.size:
         x, y = fine.positions(ii, jj)
-        raw = call_sampler(sampler, x, y, None if nested is None else fine, threshold=nested or 0.0)
+        raw = call_sampler(sampler, x, y, fine if nested else None, threshold=threshold)
         sbad = ~np.isfinite(raw).all(axis=-1)
         values[ii, jj] = _store(raw, sbad, storage)
         bad[ii, jj] = sbad
@@ -287,7 +288,8 @@ def _refine_nested(sampler, coarse: LevelState, fine: Level, metric, threshold, 
     sample[hf:, :] = False
     sample[:, wf:] = False
     values = quantize(values, config.storage)
-    _take_samples(sampler, fine, sample, values, bad, origin, config.storage, nested=float(threshold))
+    _take_samples(sampler, fine, sample, values, bad, origin, config.storage, nested=True,
+                  threshold=float(threshold))
     own |= sample
     _fill_centres(values, bad, origin, sample, config.storage, used)
     return LevelState(level=fine, values=values[:hf, :wf].copy(), bad=bad[:hf, :wf].copy(),

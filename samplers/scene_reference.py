@@ -166,14 +166,20 @@ def specular_brdf(n, v, lv, roughness):
 _SPECULAR_TABLE, _SPECULAR_E_AVG, _SPECULAR_BLEND_MEAN = specular_table.read_table()
 
 
+def _table_position(v):
+    """Where values ``v`` in 0..1 fall on the specular table's axis: the point below and the fraction past
+    it (specular.glsl's clamp, scale and floor, in float32)."""
+    n = len(_SPECULAR_E_AVG)
+    x = np.clip(np.asarray(v, F32), 0, 1) * F32(n - 1)
+    i = np.minimum(x.astype(np.int32), n - 2)
+    return i, x - i.astype(F32)
+
+
 def env_brdf(roughness, nv):
     """(n, 4): specular.glsl env_brdf, core/specular.py's split sums (a dielectric's A, B, a metal's A,
     B) at each roughness and view cosine, bilinear between the table's points."""
-    n = len(_SPECULAR_E_AVG)
-    x = np.clip(np.asarray(roughness, F32), 0, 1) * F32(n - 1)
-    y = np.clip(np.asarray(nv, F32), 0, 1) * F32(n - 1)
-    i, j = np.minimum(x.astype(np.int32), n - 2), np.minimum(y.astype(np.int32), n - 2)
-    fx, fy = (x - i.astype(F32))[:, None], (y - j.astype(F32))[:, None]
+    (i, fx), (j, fy) = _table_position(roughness), _table_position(nv)
+    fx, fy = fx[:, None], fy[:, None]
     t = _SPECULAR_TABLE
     lo = t[i, j] * (1 - fy) + t[i, j + 1] * fy
     hi = t[i + 1, j] * (1 - fy) + t[i + 1, j + 1] * fy
@@ -182,10 +188,7 @@ def env_brdf(roughness, nv):
 
 def specular_e_avg(roughness):
     """(n,): specular.glsl specular_e_avg, the lobe's mean albedo without Fresnel."""
-    n = len(_SPECULAR_E_AVG)
-    x = np.clip(np.asarray(roughness, F32), 0, 1) * F32(n - 1)
-    i = np.minimum(x.astype(np.int32), n - 2)
-    f = x - i.astype(F32)
+    i, f = _table_position(roughness)
     return (_SPECULAR_E_AVG[i] * (1 - f) + _SPECULAR_E_AVG[i + 1] * f).astype(F32)
 
 

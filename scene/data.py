@@ -331,7 +331,6 @@ def pack_materials(materials: list) -> np.ndarray:
     mats = materials or [Material()]
     out = np.zeros((len(mats), MATERIAL_VEC4, 4), F32)
 
-
     def uv(k, transform):  # a UV transform (a, b, c, d, e, f) as (a, b, d, e) in vec4 k and (c, f) in k + 1
         a, b, c, d, e, f = transform
         out[i, k] = (a, b, d, e)
