@@ -261,8 +261,9 @@ float unshadowed_specular(Light light, Surface s, vec3 v, float roughness, vec2 
 }
 
 // Direct light at a surface: diffuse D (rgb) and specular S (scalar) for view direction v. At a bounce or a
-// mirror ray's hit (bounce >= 0, the index of the indirect ray) each light gets one shadow ray, point
-// `bounce` of the indirect pattern, so the N bounces of a sample still spread over the light's area.
+// mirror ray's hit (bounce >= 0, the index of the ray among the `bounces` that bring back light) each light
+// gets one shadow ray, point `bounce` of a pattern of `bounces`, so the bounces of a sample still spread
+// over the light's area (points 0 to 7 of a pattern of 16 cover half of it: its first coordinate is k / n).
 // A soft light's specular is a ratio estimate (Heitz et al. 2018, "Combining analytic direct illumination
 // and stochastic shadows"): its unshadowed specular over SPECULAR_SAMPLES points (or as many as the shadow
 // rays, where they are more), times the share of the
@@ -270,7 +271,7 @@ float unshadowed_specular(Light light, Surface s, vec3 v, float roughness, vec2 
 // lobe). A glossy highlight of an area light is the lobe's view of the light's area, which a few shadow
 // rays per pixel sampled as sparkles (decorrelated) or as a few copies of the highlight (shared); their
 // visibility alone still draws the shadow.
-void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out vec3 D, out float S) {
+void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, int bounces, out vec3 D, out float S) {
     D = vec3(0.0);
     S = 0.0;
     for (int i = 0; i < light_count; ++i) {
@@ -283,7 +284,7 @@ void direct_light(Surface s, vec3 v, float roughness, vec2 pos, int bounce, out 
         for (int j = 0; j < n; ++j) {
             vec3 l, ei;
             float dist, w;
-            vec2 u = bounce < 0 ? pattern_point(j, n, rot) : pattern_point(bounce, SCENE_INDIRECT_SAMPLES, rot);
+            vec2 u = bounce < 0 ? pattern_point(j, n, rot) : pattern_point(bounce, bounces, rot);
             if (!light_point(light, s, v, roughness, u, l, dist, ei, w)) continue;
             spec_all += w;
             if (shadowed(s.p, s.ng, l, dist * 0.9999)) continue;
@@ -402,7 +403,7 @@ vec3 bounce_light(Surface s, vec2 pos, int n, vec2 rot, vec2 rot_w, bool glossy)
         float roughness = bounce_roughness(mr.y, dot(s.n, dir));
         vec3 Db;
         float Sb;
-        direct_light(b, -dir, roughness, pos, k, Db, Sb);
+        direct_light(b, -dir, roughness, pos, k, n, Db, Sb);
 #if SCENE_WORLD_LIT
         vec3 wd = cosine_direction(b.n, pattern_point(k, n, rot_w));
         if (dot(wd, b.ng) > 0.0 && !scene_occluded(offset_ray_origin(b.p, b.ng), wd, 0.0, SCENE_INF))
@@ -460,7 +461,7 @@ vec3 indirect_light(Surface s, vec2 pos) {
 // is not black).
 const float REFLECTION_SHARP = 0.1;
 // The light at the surface b a mirror ray hits besides the lights' direct light: with the diffuse bounce,
-// bounce_light's from HIT_RAYS rays, the world's light that the scene lets through to b and what the
+// bounce_light's from `rays` rays (HIT_RAYS at a pixel), the world's light that the scene lets through to b and what the
 // surfaces around b bring back (the path of a glossy bounce then a diffuse one, as Cycles' one of each
 // allows; none more after it); with ambient occlusion or none, the world's irradiance unoccluded (as
 // cheap as the pixel's own estimate). Unoccluded, it lit the walls of a room as if they stood outside,
@@ -468,14 +469,12 @@ const float REFLECTION_SHARP = 0.1;
 // Cycles. Without the bounce, a room's reflections lacked their walls' bounce light (with the blend towards
 // the blurred world gone, the interior's walls and floor were 3 to 8% darker than Cycles). 16 rays: with 4,
 // a lit floor reflected in a sharp coat or a chrome sphere showed as speckle (each pixel traces its own
-// mirror ray, and no filter sees what it brings back). As many at a reflection grid anchor (one pixel in
-// 16): four times as many, which the world's rays alone had needed against blotches in a rough chrome
-// sphere's reflected floor, changed the corpus's FLIP by 0.001 with the bounce, and took the interior at
-// 640x400 from about 1.0 to 1.3 s.
+// mirror ray, and no filter sees what it brings back). A reflection grid anchor takes fewer
+// (scene_sampler.glsl: ANCHOR_HIT_RAYS), as every pixel reads several of them.
 const int HIT_RAYS = 16;
-vec3 hit_indirect_light(Surface b, vec2 pos) {
+vec3 hit_indirect_light(Surface b, vec2 pos, int rays) {
 #if SCENE_INDIRECT == 2
-    return bounce_light(b, pos, HIT_RAYS, pattern_rotation(pos, 2u), pattern_rotation(pos, 5u), false);
+    return bounce_light(b, pos, rays, pattern_rotation(pos, 2u), pattern_rotation(pos, 5u), false);
 #elif SCENE_WORLD_LIT
     return world_irradiance(b.n);
 #else
@@ -537,16 +536,17 @@ vec3 hit_light(Surface b, vec3 dir, vec2 pos, vec3 indirect) {
     vec3 Db;
     float Sb;
     vec2 mr = surface_metal_rough(b);
-    direct_light(b, -dir, mr.y, pos, 0, Db, Sb);
+    direct_light(b, -dir, mr.y, pos, 0, 1, Db, Sb);
     Db += indirect;
     return scene_composite(b, dir, surface_base(b), mr, surface_emission(b), vec4(Db, Sb), vec3(0.0)).rgb;
 }
 
 // The radiance that the mirror ray of m from s (seen along d, of `roughness`) brings back from the surface
-// it hits (its diffuse and specular light of the lights, one shadow ray each, and its indirect light), how far
-// that is (t) and the share of the lobe that it stands for (1 below REFLECTION_SHARP, else
-// lobe_blocked_share); false where it escapes to the world, with share 0.
-bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3 hit, out float t, out float share) {
+// it hits (its diffuse and specular light of the lights, one shadow ray each, and its indirect light from
+// `rays` rays: hit_indirect_light), how far that is (t) and the share of the lobe that it stands for (1
+// below REFLECTION_SHARP, else lobe_blocked_share); false where it escapes to the world, with share 0.
+bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, int rays, out vec3 hit, out float t,
+                out float share) {
     Surface b;
     hit = vec3(0.0);
     t = 0.0;
@@ -554,7 +554,7 @@ bool mirror_hit(Surface s, vec3 d, Mirror m, float roughness, vec2 pos, out vec3
     if (!scene_trace(offset_ray_origin(s.p, s.ng), m.r, 0.0, SCENE_INF, b)) return false;
     t = b.t;
     share = roughness >= REFLECTION_SHARP ? lobe_blocked_share(s, d, roughness, pos) : 1.0;
-    hit = hit_light(b, m.r, pos, hit_indirect_light(b, pos));
+    hit = hit_light(b, m.r, pos, hit_indirect_light(b, pos, rays));
     return true;
 }
 
@@ -630,7 +630,7 @@ vec3 surface_reflection(Surface s, vec3 d, vec3 base, float metallic, float roug
     Mirror m = surface_mirror(s, d, base, metallic, roughness);
     vec3 hit;
     float t, share;
-    if (!mirror_hit(s, d, m, roughness, pos, hit, t, share)) {
+    if (!mirror_hit(s, d, m, roughness, pos, HIT_RAYS, hit, t, share)) {
         precise vec3 reflected = m.weight * m.sky;
         return reflected;
     }

@@ -297,7 +297,7 @@ vec4 scene_sample(vec2 pos) {
     float roughness = mr.y;
     vec3 D;
     float S;
-    direct_light(s, -d, roughness, pos, -1, D, S);
+    direct_light(s, -d, roughness, pos, -1, 0, D, S);
 #if COARSE_RECORDS
     vec3 indirect;
     float age;  // (reuse across frames: of the oldest record it comes from)
@@ -432,6 +432,10 @@ ivec2 reflection_anchor_pixel(ivec2 g) {
 // the lobe's GGX alpha (roughness squared), how far the ray went (0: it escaped), and the world size of a
 // pixel at distance z from the camera, fo + fd z (|delta origin| and |delta direction| of the camera rays of
 // neighbouring pixels: exact for a perspective and an orthographic camera).
+// An anchor's mirror hit takes half a pixel's rays for its indirect light (HIT_RAYS): a pixel reads the
+// bilinear mean of up to four anchors after the grid's blur, so it still sees at least twice a pixel's
+// rays. On the interior at 640x400 the grid took 121 ms with 16 rays, 78 with 8, FLIP unchanged (0.0558).
+const int ANCHOR_HIT_RAYS = HIT_RAYS / 2;
 vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
     ivec2 pixel = reflection_anchor_pixel(g);
     vec3 o, d;
@@ -451,7 +455,8 @@ vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
     guide = surface_guide(s);
     vec3 hit;
     float t, share;
-    mirror_hit(s, d, surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y), mr.y, vec2(pixel) + 0.5, hit, t, share);
+    Mirror m = surface_mirror(s, d, surface_base(s).rgb, mr.x, mr.y);
+    mirror_hit(s, d, m, mr.y, vec2(pixel) + 0.5, ANCHOR_HIT_RAYS, hit, t, share);
     vec3 o1, d1;
     float tmax1;
     camera_ray(vec2(pixel) + vec2(1.5, 0.5), o1, d1, tmax1);

@@ -407,9 +407,9 @@ class SceneReferenceSampler:
         e = radiance * (cos_l * rows[k, 1, 3] / (d2 * np.maximum(pt, F32(1e-30))))[:, None]
         return lv, dist, e.astype(F32), (pt > 0) & (cos_l > 0) & np.ones(n, bool)
 
-    def _direct(self, s, v, roughness, bounce=-1):
+    def _direct(self, s, v, roughness, bounce=-1, bounces=0):
         """direct_light: at a bounce or a mirror ray's hit (``bounce`` >= 0) one shadow ray per light, point
-        ``bounce`` of the indirect pattern."""
+        ``bounce`` of a pattern of ``bounces``."""
         n = len(s["p"])
         D = np.zeros((n, 3), F32)
         S = np.zeros(n, F32)
@@ -420,7 +420,7 @@ class SceneReferenceSampler:
             spec, spec_all = np.zeros(n, F32), np.zeros(n, F32)
             seen = np.zeros(n, np.int32)
             for j in range(ns):
-                point = pattern_point(j, ns, rot) if bounce < 0 else pattern_point(bounce, self.s.indirect_samples, rot)
+                point = pattern_point(j, ns, rot) if bounce < 0 else pattern_point(bounce, bounces, rot)
                 u = np.broadcast_to(point, (n, 2)).astype(F32)
                 lv, dist, ei, w, ok = self._light_point(i, s, v, roughness, u)
                 spec_all += w
@@ -562,7 +562,7 @@ class SceneReferenceSampler:
         (their diffuse and specular light of the lights and their world light, composited)."""
         m = self.mats[b["material"]]
         bm, br = m[:, 2, 0], m[:, 2, 1]
-        D, S = self._direct(b, -r, br, bounce=0)
+        D, S = self._direct(b, -r, br, bounce=0, bounces=1)
         D = D + self._world_irradiance(b["n"])
         layer = diffuse_layer(br, _dot(b["ns"], -r), m[:, 11, 2])
         base = self._base(b, m)
