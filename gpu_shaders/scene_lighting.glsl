@@ -461,10 +461,10 @@ vec3 indirect_light(Surface s, vec2 pos) {
 // is not black).
 const float REFLECTION_SHARP = 0.1;
 // The light at the surface b a mirror ray hits besides the lights' direct light: with the diffuse bounce,
-// bounce_light's from `rays` rays (HIT_RAYS at a pixel), the world's light that the scene lets through to b and what the
-// surfaces around b bring back (the path of a glossy bounce then a diffuse one, as Cycles' one of each
-// allows; none more after it); with ambient occlusion or none, the world's irradiance unoccluded (as
-// cheap as the pixel's own estimate). Unoccluded, it lit the walls of a room as if they stood outside,
+// bounce_light's from `rays` rays (HIT_RAYS at a pixel), the world's light that the scene lets through to b
+// and what the surfaces around b bring back (the path of a glossy bounce then a diffuse one, as Cycles' one
+// of each allows; none more after it); with ambient occlusion or none, the world's irradiance unoccluded
+// (as cheap as the pixel's own estimate). Unoccluded, it lit the walls of a room as if they stood outside,
 // several times what reaches them: reflected in a glossy floor, that was the floor's largest error against
 // Cycles. Without the bounce, a room's reflections lacked their walls' bounce light (with the blend towards
 // the blurred world gone, the interior's walls and floor were 3 to 8% darker than Cycles). 16 rays: with 4,

@@ -434,7 +434,8 @@ ivec2 reflection_anchor_pixel(ivec2 g) {
 // neighbouring pixels: exact for a perspective and an orthographic camera).
 // An anchor's mirror hit takes half a pixel's rays for its indirect light (HIT_RAYS): a pixel reads the
 // bilinear mean of up to four anchors after the grid's blur, so it still sees at least twice a pixel's
-// rays. On the interior at 640x400 the grid took 121 ms with 16 rays, 78 with 8, FLIP unchanged (0.0558).
+// rays. On the interior at 640x400 the grid's pass took 128 ms with 16, 73 with 8 (FLIP against Cycles
+// 0.0533 and 0.0531).
 const int ANCHOR_HIT_RAYS = HIT_RAYS / 2;
 vec4 reflection_anchor(ivec2 g, out uvec4 guide, out vec4 lobe) {
     ivec2 pixel = reflection_anchor_pixel(g);
