@@ -391,6 +391,8 @@ class GPUPyramid:
             if "guide_in" in self._texture_units:
                 for prog in (self.p_outline_list, self.p_outline):
                     _set(prog, "guide_in", UNIT["guide_in"])
+            if "level_values" in self._texture_units:
+                _set(self.p_outline, "level_values", UNIT["level_values"])
         # The light filter (core/denoise.py), and the naive render's samples alone for it (or for the outlines).
         self.p_denoise = self.p_denoise_first = self.p_despeckle = self.p_naive_light = None
         if self.denoise_steps:
@@ -685,7 +687,8 @@ class GPUPyramid:
         check_error(self.ctx, "the light filter of a level")
 
     def _output(self, finest_keys, base_flags_key, finest: Level, width, height):
-        self._use(self._denoised(finest_keys[0], finest, width, height), "level_values")
+        values_key = self._denoised(finest_keys[0], finest, width, height)
+        self._use(values_key, "level_values")
         self._use(finest_keys[1], "level_flags")
         self._use(base_flags_key, "base_flags")
         self._texture("out_image", (width, height), 4, "f4")
@@ -696,18 +699,18 @@ class GPUPyramid:
         fbo = self._fbo("out_image", "out_info")
         p.draw(fbo, pace=self.pace)
         if self.p_outline is not None:
-            self._antialias(width, height)
+            self._antialias(width, height, values_key)
         image = np.empty((height, width, 4), np.float32)  # fresh each time: results never alias
         self.pace.read_into(fbo, image, attachment=0)
         info = np.empty((height, width, 1), np.uint8)
         self.pace.read_into(fbo, info, attachment=1, dtype="u1")
         return image, info[:, :, 0]
 
-    def _antialias(self, width, height):
-        """Outline antialiasing of the output image just drawn: the pixels that are not on the same surface as
-        a neighbour (the geometry guide, drawn here if this view has none) listed (pass_outline_list.glsl),
-        then each one's colour from more camera rays and the colours around it (pass_outline.glsl).
-        ``outline_pixels`` counts them."""
+    def _antialias(self, width, height, values_key):
+        """Outline antialiasing of the output image just drawn from the 1:1 level's values ``values_key``: the
+        pixels that are not on the same surface as a neighbour (the geometry guide, drawn here if this view
+        has none) listed (pass_outline_list.glsl), then each one's colour from more camera rays, the colours
+        around it and its values (pass_outline.glsl). ``outline_pixels`` counts them."""
         ctx = self.ctx
         if not self._guide_drawn_for(width, height):
             for _ in self._guide(width, height):
@@ -731,6 +734,7 @@ class GPUPyramid:
         for prog, read_out in ((self.p_outline, True), (self.p_outline_apply, False)):
             if read_out:
                 self.sampler.bind(ctx, prog)
+                self._use(values_key, "level_values")
             _set(prog, "out_size", (width, height))
             counters.bind_to_storage_buffer(0)
             listed.bind_to_image(5, read=True, write=False)

@@ -675,13 +675,37 @@ vec4 pyramid_final(ivec2 pixel, vec4 value) {
 // Rotated-grid offsets of an outline pixel's extra camera rays from its centre, in pixels (samplers/scene.py).
 const vec2 OUTLINE_OFFSETS[OUTLINE_SAMPLES] = vec2[](OUTLINE_OFFSET_LIST);
 
+// The colour of surface s seen along camera ray d through outline pixel `pixel`, where no pixel around shows
+// s's surface: s's own base colour, light base (its lights unshadowed: what an output pixel knows without a
+// ray) and emission, with the outline pixel's light less its base (the pass's pyramid_value_at: the
+// shadows and the indirect light there) and the blurred world in s's mirror direction (no mirror ray),
+// composited as the final pass composites a stored surface (store_surface, stored_compose). (Shaded in full
+// instead, with s's own shadow and indirect rays, the outdoor demo's FLIP against Cycles was the same,
+// 0.0706 against 0.0705, and the outlines' pass took 6.6 times as long.)
+vec4 outline_own_colour(ivec2 pixel, Surface s, vec3 d) {
+    vec2 mr = surface_metal_rough(s);
+    vec3 D;
+    float S;
+    light_base(s, -d, mr.y, D, S);
+    vec4 light = pyramid_value_at(pixel) + vec4(D, S);
+    vec4 base = surface_base(s);
+    Mirror m = surface_mirror(s, d, base.rgb, mr.x, mr.y);
+    float specular = material_specular(s.material);
+    vec4 shading = vec4(m.weight * m.sky + surface_emission(s),
+                        encode_surface(surface_diffuse_share(s, d, mr.y, specular), mr.x, specular));
+    return stored_compose(base.rgb, shading, light);
+}
+
 // The colour of outline pixel `pixel` (`colour`: its centre's): the mean of the centre's and of what
 // OUTLINE_SAMPLES camera rays through the pixel see. A ray that hits the pixel's own surface (the geometry
 // guide's rule, the pass's pyramid_guide_at) brings the centre's colour; one that hits another surface the
 // colour (the pass's pyramid_colour_at, before this pass) of the pixel of the 3x3 around on that surface
 // nearest the hit's distance (the first in row order among equals); one that escapes the background it
-// sees. A ray whose surface no pixel around shows (geometry thinner than the pixels' spacing), or whose
-// colour there is not finite, is left out. No ray is shaded: the outlines' pixels take their coverage.
+// sees. Those rays are not shaded: the outlines' pixels take their coverage. A ray whose surface no pixel
+// around shows (geometry thinner than the pixels' spacing, a facet the pixels' centres miss) is shaded on
+// its own (outline_own_colour). (Such rays were left out: 6.7% of the outdoor demo's, on its thin bright
+// cones and its bushes' facets, and its outlines' pixels came out 5% darker than Cycles' in red; FLIP
+// 0.093, with them 0.0705.) A ray whose colour is not finite is left out.
 vec4 pyramid_antialias(ivec2 pixel, vec4 colour, ivec2 size) {
     vec4 acc = colour;
     float n = 1.0;
@@ -717,8 +741,7 @@ vec4 pyramid_antialias(ivec2 pixel, vec4 colour, ivec2 size) {
                 }
             }
         }
-        if (best.x < 0) continue;
-        vec4 c = pyramid_colour_at(best);
+        vec4 c = best.x >= 0 ? pyramid_colour_at(best) : outline_own_colour(pixel, s, d);
         if (!finite_v(c)) continue;
         acc += c;
         n += 1.0;

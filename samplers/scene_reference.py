@@ -702,19 +702,24 @@ class SceneReferenceSampler:
             out[miss, :3] = self._world_radiance(d[miss], 0.0)
             out[miss, 3] = 1.0
 
-    def _composite(self, s, d, m, light, pixels=None):
+    def _composite(self, s, d, m, light, pixels=None, world_reflection=False):
         """colour = albedo * D + F0 * S + reflection + emission (scene_surface.glsl: scene_compose; the albedo
         the base colour under the specular layer, diffuse_layer), the light
         D, S clamped at 0 (an extrapolated pixel at the frame's edge can overshoot below it); ``pixels``:
-        the output pixels (x, y) of a final pass, whose reflections may come from the reflection grid."""
+        the output pixels (x, y) of a final pass, whose reflections may come from the reflection grid;
+        ``world_reflection``: the reflection is the blurred world in the mirror direction alone (no ray)."""
         light = np.maximum(light, F32(0))
         base = self._base(s, m)
         metallic = m[:, 2, 0]
-        if pixels is None:
+        if world_reflection:
+            weight, _, _, sky = self._mirror(s, d, base, metallic, m[:, 2, 1])
+            reflection = (weight * sky).astype(F32)
+        elif pixels is None:
             reflection = self._reflection(s, d, base, metallic, m[:, 2, 1])
         else:
             reflection = self._pixel_reflections(pixels, s, d, base, metallic, m[:, 2, 1])
-        reflection = reflection + self._transmission(s, d, base, m)
+        if not world_reflection:
+            reflection = reflection + self._transmission(s, d, base, m)
         specular = m[:, 11, 2]
         layer = diffuse_layer(m[:, 2, 1], _dot(s["ns"], -d), specular) * (F32(1) - m[:, 12, 0])
         layer, metallic, specular = surface_shares(layer, metallic, specular)
@@ -1026,7 +1031,18 @@ class SceneReferenceSampler:
         out = self._final_at(xs, ys, np.stack([x.ravel(), y.ravel()], -1), image.reshape(-1, 4))
         out = out.reshape(hgt, wid, 4)
         if self.s.antialiases:
-            self._antialias(out, self.guide(wid, hgt))
+            self._antialias(out, self.guide(wid, hgt), image)
+        return out
+
+    def _own_colour(self, s, d, value):
+        """scene_sampler.glsl outline_own_colour: surfaces ``s`` seen along ``d`` with their own base colour,
+        light base and emission, the light less its base ``value`` of their outline pixels, and the blurred
+        world in their mirror direction."""
+        m = self.mats[s["material"]]
+        BD, BS = self._light_base(s, -d, m[:, 2, 1])
+        light = value + np.concatenate([BD, BS[:, None]], axis=1)
+        out = np.ones((len(d), 4), F32)
+        out[:, :3] = self._composite(s, d, m, light, world_reflection=True)
         return out
 
     def _final_at(self, xs, ys, pixels, value):
@@ -1045,9 +1061,10 @@ class SceneReferenceSampler:
             out[h, 3] = 1.0
         return out
 
-    def _antialias(self, out, guide):
+    def _antialias(self, out, guide, values):
         """Outline antialiasing of the final image ``out`` (h, w, 4) in place (pass_outline_list.glsl,
-        scene_sampler.glsl: pyramid_antialias), from the geometry guide."""
+        scene_sampler.glsl: pyramid_antialias), from the geometry guide and the values ``values`` (h, w, 4)
+        it was composited from."""
         pad = np.pad(guide, ((1, 1), (1, 1), (0, 0)), mode="edge")
         hgt, wid = guide.shape[:2]
         outline = np.zeros((hgt, wid), bool)
@@ -1069,7 +1086,8 @@ class SceneReferenceSampler:
             self._background(c, miss, d)
             h = np.flatnonzero(~miss)
             if len(h):
-                g = self._surface_guide(self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()}))
+                surf = self._surface(o[h], d[h], {k: v[h] for k, v in hit.items()})
+                g = self._surface_guide(surf)
                 mine = same_surface(own[h], g)
                 c[h[mine]] = before[y[h[mine]], x[h[mine]]]
                 # else the colour of the pixel of the 3x3 around on the hit's surface nearest its distance
@@ -1084,6 +1102,10 @@ class SceneReferenceSampler:
                         take = ~mine & same_surface(gq, g) & (gap < best)
                         best[take] = gap[take]
                         c[h[take]] = before[qy[take], qx[take]]
+                lost = ~mine & ~np.isfinite(best)  # no pixel around shows the hit's surface
+                if lost.any():
+                    c[h[lost]] = self._own_colour({k: v[lost] for k, v in surf.items()}, d[h[lost]],
+                                                  values[y[h[lost]], x[h[lost]]])
             ok = np.isfinite(c).all(axis=-1)
             acc[ok] += c[ok]
             n[ok] += 1

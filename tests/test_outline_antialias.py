@@ -88,3 +88,47 @@ def test_tiny_outputs_and_a_pyramid_render_antialias_too(gl):
     finally:
         pyr.release()
         sampler.release()
+
+
+def specks(width=40, height=30, count=120, size=0.08, seed=3):
+    """scene() with ``count`` small cubes (``size`` wide: a third of a pixel at 40x30) strewn over the ground in
+    view, red ones on its grey: many of them lie between the pixels' centres, where only an outline pixel's
+    rays see them."""
+    sc = scene(width, height, lights=("sun", "point"))
+    rng = np.random.default_rng(seed)
+    transforms = [m for m in sc.instance_matrix]
+    for x, y in rng.uniform((-2.5, -2.0), (2.5, 2.0), (count, 2)):
+        m = np.eye(4)
+        m[:3, :3] *= size
+        m[:3, 3] = (x, y, 0.0)
+        transforms.append(m)
+    return replace(sc, instance_mesh=np.concatenate([sc.instance_mesh, np.zeros(count, np.int32)]),
+                   instance_matrix=np.stack(transforms))
+
+
+def test_rays_on_surfaces_no_pixel_around_shows_are_shaded_on_their_own(gl):
+    """A ray whose surface no pixel of the 3x3 around shows (a speck between the pixels' centres) brings its
+    own base colour and light base with the pixel's light less its base (scene_sampler.glsl:
+    outline_own_colour), GLSL as numpy. The specks' coverage (the sum of red less green over the image: red
+    cubes on a grey ground) then stays within 6% of a render's at 4x4 the pixels, box-filtered (measured
+    3.6%; with those rays left out, as before, 11.8% of it was lost), and the changed pixels' mean error
+    against that render falls by at least 40% (measured 68%)."""
+    sc = specks()
+    image, ref, *_ = glsl_and_numpy(sc, config=PLAIN, indirect="ao", indirect_samples=4, light_samples=2,
+                                    antialias=True)
+    frac, mean = compare(image, ref)
+    assert frac >= 0.98 and mean < 1e-3, (frac, mean)
+    k = 4
+    truth, _ = _naive(specks(40 * k, 30 * k), 40 * k, 30 * k, **SHARP)
+    truth = truth.reshape(30, k, 40, k, 4).mean(axis=(1, 3))
+    plain, _ = _naive(sc, 40, 30, **SHARP)
+    aa, _ = _naive(sc, 40, 30, antialias=True, **SHARP)
+
+    def redness(im):
+        return float((im[..., 0] - im[..., 1]).sum())
+
+    assert abs(redness(aa) - redness(truth)) < 0.06 * redness(truth), (redness(aa), redness(truth))
+    changed = np.abs(aa - plain).max(-1) > 1e-4
+    err_plain = np.abs(plain - truth)[changed].mean()
+    err_aa = np.abs(aa - truth)[changed].mean()
+    assert changed.sum() > 50 and err_aa < 0.6 * err_plain, (changed.sum(), err_aa, err_plain)
