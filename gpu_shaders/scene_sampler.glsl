@@ -521,6 +521,15 @@ vec3 pixel_reflection(ivec2 pixel, Surface s, vec3 d, vec3 base, float metallic,
 // The camera-plane distance of point p (relative to the BVH origin): the Depth pass's.
 float camera_depth(vec3 p) { return dot(p - camera_position, view_axis); }
 
+// The shading texel of surface s seen along d, of metallic and roughness mr, that reflects `reflection`:
+// rgb its reflection plus emission (what the composite adds), a its diffuse layer's share under the specular
+// layer, its metallic and its dielectric F0 (encode_surface).
+vec4 shading_texel(Surface s, vec3 d, vec2 mr, vec3 reflection) {
+    float specular = material_specular(s.material);
+    return vec4(reflection + surface_emission(s),
+                encode_surface(surface_diffuse_share(s, d, mr.y, specular), mr.x, specular));
+}
+
 // Stores what the composite needs of output pixel `pixel` in the Albedo/Depth and shading images: surface s
 // (where found) with its base colour, and in the shading texel its reflection plus emission (what the
 // composite adds), its metallic, its dielectric F0 and the share its diffuse gets under the specular layer
@@ -538,9 +547,7 @@ vec4 store_surface(ivec2 pixel, bool found, Surface s, vec3 d, vec4 base, vec2 m
         light_base(s, -d, mr.y, base_d, base_s);
         light = vec4(base_d, base_s);
 #endif
-        float specular = material_specular(s.material);
-        shading = vec4(reflection + surface_emission(s),
-                       encode_surface(surface_diffuse_share(s, d, mr.y, specular), mr.x, specular));
+        shading = shading_texel(s, d, mr, reflection);
         aux = vec4(base.rgb, camera_depth(s.p));
     } else {
         shading = vec4(scene_background(d).rgb, -1.0);
@@ -690,10 +697,7 @@ vec4 outline_own_colour(ivec2 pixel, Surface s, vec3 d) {
     vec4 light = pyramid_value_at(pixel) + vec4(D, S);
     vec4 base = surface_base(s);
     Mirror m = surface_mirror(s, d, base.rgb, mr.x, mr.y);
-    float specular = material_specular(s.material);
-    vec4 shading = vec4(m.weight * m.sky + surface_emission(s),
-                        encode_surface(surface_diffuse_share(s, d, mr.y, specular), mr.x, specular));
-    return stored_compose(base.rgb, shading, light);
+    return stored_compose(base.rgb, shading_texel(s, d, mr, m.weight * m.sky), light);
 }
 
 // The colour of outline pixel `pixel` (`colour`: its centre's): the mean of the centre's and of what

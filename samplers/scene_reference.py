@@ -707,18 +707,17 @@ class SceneReferenceSampler:
         the base colour under the specular layer, diffuse_layer), the light
         D, S clamped at 0 (an extrapolated pixel at the frame's edge can overshoot below it); ``pixels``:
         the output pixels (x, y) of a final pass, whose reflections may come from the reflection grid;
-        ``world_reflection``: the reflection is the blurred world in the mirror direction alone (no ray)."""
+        ``world_reflection``: the reflection is the blurred world in the mirror direction alone, and no light
+        is transmitted (no ray)."""
         light = np.maximum(light, F32(0))
         base = self._base(s, m)
         metallic = m[:, 2, 0]
-        if world_reflection:
+        if world_reflection:  # (no ray: neither a mirror ray nor a transmitted one)
             weight, _, _, sky = self._mirror(s, d, base, metallic, m[:, 2, 1])
             reflection = (weight * sky).astype(F32)
-        elif pixels is None:
-            reflection = self._reflection(s, d, base, metallic, m[:, 2, 1])
         else:
-            reflection = self._pixel_reflections(pixels, s, d, base, metallic, m[:, 2, 1])
-        if not world_reflection:
+            reflection = (self._reflection(s, d, base, metallic, m[:, 2, 1]) if pixels is None else
+                          self._pixel_reflections(pixels, s, d, base, metallic, m[:, 2, 1]))
             reflection = reflection + self._transmission(s, d, base, m)
         specular = m[:, 11, 2]
         layer = diffuse_layer(m[:, 2, 1], _dot(s["ns"], -d), specular) * (F32(1) - m[:, 12, 0])
